@@ -1,0 +1,1 @@
+"""Nextage Workbench: plan and control coordinated dual-arm manipulation."""

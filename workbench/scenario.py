@@ -1,0 +1,376 @@
+"""Scenarios: where the robot, the table, the obstacles and the cube are.
+
+A scenario is a small TOML file (see `assets/scenarios/default.toml`)::
+
+    name = "default"
+    seed = 0
+
+    [robot]
+    base = { xyz = [0.0, 0.0, 0.85], yaw = 0.0 }
+
+    [table]
+    placement = { xyz = [0.8, 0.0, 0.0], yaw = -1.5707963267948966 }
+
+    [[obstacle]]
+    name = "wall"
+    size = [0.3, 0.03, 0.12]
+    placement = { xyz = [0.43, -0.1, 0.94], yaw = 0.0 }
+
+    [cube]
+    start = { xyz = [0.33, -0.3, 0.93], yaw = 0.0 }
+    goal = { xyz = [0.4, 0.11, 0.93], yaw = 0.0 }
+
+Placements in files are a position and a yaw about the vertical: the robot, the
+table, the obstacles and the cube all stand upright. Loading checks everything and
+raises `ScenarioError` naming the file, the field and the problem, so that a bad file
+never reaches the planner.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+# The lab's table (table_tallerscaled.urdf) and cube (cube_small.urdf): the scenario checks
+# placements against them, the scene and the simulator build their collision boxes from them.
+# tests/test_scenario.py checks that the model files agree.
+TABLE_TOP_SIZE = (2.099, 1.4, 0.07)
+"""Table top box edges (x, y, z) in the table's own frame (m)."""
+TABLE_TOP_CENTER_Z = 0.84
+"""Height of the table top's centre above the table placement (m)."""
+CUBE_SIZE = 0.1
+"""Edge of the cube to carry (m)."""
+CUBE_REST_GAP = 0.005
+"""The lab's cube rests 5 mm above the table top (centre at 0.93 m, surface at 0.875 m)."""
+CUBE_REST_TOLERANCE = 0.01
+"""How far (m) a cube's centre may be from its resting height and still count as resting."""
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used: names the source, the field and the problem."""
+
+    def __init__(self, source: str, field_name: str, problem: str):
+        self.source = source
+        self.field = field_name
+        self.problem = problem
+        super().__init__(f"{source}: {field_name}: {problem}")
+
+
+@dataclass(frozen=True)
+class Placement:
+    """An upright placement: position (m) and yaw about the vertical (rad)."""
+
+    xyz: tuple[float, float, float]
+    yaw: float = 0.0
+
+    def se3(self) -> pin.SE3:
+        return pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, self.yaw), np.array(self.xyz, dtype=float))
+
+    @staticmethod
+    def from_se3(placement: pin.SE3) -> Placement:
+        """The upright part of `placement` (its yaw; roll and pitch are dropped)."""
+        rotation = placement.rotation
+        yaw = math.atan2(rotation[1, 0], rotation[0, 0])
+        return Placement(tuple(float(v) for v in placement.translation), yaw)
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A box obstacle: full edge lengths (m) and the placement of its centre."""
+
+    name: str
+    size: tuple[float, float, float]
+    placement: Placement
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything that defines one task. Immutable: change it with `dataclasses.replace`."""
+
+    name: str
+    robot_base: Placement
+    table: Placement
+    cube_start: Placement
+    cube_goal: Placement
+    obstacles: tuple[Obstacle, ...] = ()
+    seed: int = 0
+    source: str = field(default="<scenario>", compare=False)
+
+    @property
+    def table_surface_z(self) -> float:
+        return self.table.xyz[2] + TABLE_TOP_CENTER_Z + TABLE_TOP_SIZE[2] / 2
+
+    @property
+    def cube_rest_z(self) -> float:
+        """Height of the cube's centre when it rests on the table."""
+        return self.table_surface_z + CUBE_SIZE / 2 + CUBE_REST_GAP
+
+    def replace(self, **changes) -> Scenario:
+        """A copy with some fields changed, validated."""
+        scenario = dataclasses.replace(self, **changes)
+        validate_scenario(scenario)
+        return scenario
+
+
+# ---------------------------------------------------------------------------- loading
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise ScenarioError(source, "file", f"cannot be read ({error.strerror or error})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ScenarioError(source, "file", f"is not valid TOML ({error})") from None
+    return scenario_from_dict(data, source=source, default_name=path.stem)
+
+
+def scenario_from_dict(data: dict, source: str = "<scenario>", default_name: str = "scenario"):
+    """Build and validate a Scenario from parsed TOML (the format in this module's docstring)."""
+    reader = _Reader(source)
+    reader.keys(data, "", required={"robot", "table", "cube"}, optional={"name", "seed", "obstacle"})
+    name = reader.string(data.get("name", default_name), "name")
+    seed = reader.integer(data.get("seed", 0), "seed")
+    robot = reader.table(data["robot"], "robot")
+    reader.keys(robot, "robot", required={"base"})
+    table = reader.table(data["table"], "table")
+    reader.keys(table, "table", required={"placement"})
+    cube = reader.table(data["cube"], "cube")
+    reader.keys(cube, "cube", required={"start", "goal"})
+    obstacles = []
+    raw_obstacles = data.get("obstacle", [])
+    if not isinstance(raw_obstacles, list):
+        raise ScenarioError(source, "obstacle", "must be an array of tables ([[obstacle]])")
+    for index, raw in enumerate(raw_obstacles):
+        where = f"obstacle[{index}]"
+        raw = reader.table(raw, where)
+        reader.keys(raw, where, required={"size", "placement"}, optional={"name"})
+        obstacles.append(
+            Obstacle(
+                name=reader.string(raw.get("name", f"obstacle{index}"), f"{where}.name"),
+                size=reader.vector3(raw["size"], f"{where}.size"),
+                placement=reader.placement(raw["placement"], f"{where}.placement"),
+            )
+        )
+    scenario = Scenario(
+        name=name,
+        seed=seed,
+        robot_base=reader.placement(robot["base"], "robot.base"),
+        table=reader.placement(table["placement"], "table.placement"),
+        cube_start=reader.placement(cube["start"], "cube.start"),
+        cube_goal=reader.placement(cube["goal"], "cube.goal"),
+        obstacles=tuple(obstacles),
+        source=source,
+    )
+    validate_scenario(scenario)
+    return scenario
+
+
+def placement_from_dict(data: object, source: str, field_name: str) -> Placement:
+    """Parse one `{ xyz = [...], yaw = ... }` table (used by case files too)."""
+    return _Reader(source).placement(data, field_name)
+
+
+class _Reader:
+    """Type checks that name the field; one instance per file being read."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, field_name: str, problem: str):
+        raise ScenarioError(self.source, field_name or "file", problem)
+
+    def keys(self, data: dict, where: str, required: set, optional: set = frozenset()):
+        prefix = f"{where}." if where else ""
+        for key in data:
+            if key not in required | optional:
+                known = ", ".join(sorted(required | optional))
+                self.fail(f"{prefix}{key}", f"unknown key (expected one of: {known})")
+        for key in sorted(required - set(data)):
+            self.fail(f"{prefix}{key}", "is missing")
+
+    def table(self, value: object, where: str) -> dict:
+        if not isinstance(value, dict):
+            self.fail(where, f"must be a table, got {type(value).__name__}")
+        return value
+
+    def string(self, value: object, where: str) -> str:
+        if not isinstance(value, str) or not value.strip():
+            self.fail(where, f"must be a non-empty string, got {value!r}")
+        return value
+
+    def integer(self, value: object, where: str) -> int:
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            self.fail(where, f"must be a non-negative integer, got {value!r}")
+        return value
+
+    def number(self, value: object, where: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(where, f"must be a number, got {value!r}")
+        if not math.isfinite(value):
+            self.fail(where, f"must be finite, got {value!r}")
+        return float(value)
+
+    def vector3(self, value: object, where: str) -> tuple[float, float, float]:
+        if not isinstance(value, list) or len(value) != 3:
+            self.fail(where, f"must be a list of 3 numbers, got {value!r}")
+        return tuple(self.number(v, f"{where}[{i}]") for i, v in enumerate(value))
+
+    def placement(self, value: object, where: str) -> Placement:
+        value = self.table(value, where)
+        self.keys(value, where, required={"xyz"}, optional={"yaw"})
+        return Placement(
+            self.vector3(value["xyz"], f"{where}.xyz"),
+            self.number(value.get("yaw", 0.0), f"{where}.yaw"),
+        )
+
+
+# ---------------------------------------------------------------------------- validation
+
+
+def validate_scenario(scenario: Scenario) -> None:
+    """Raise ScenarioError unless the scenario is physically sensible.
+
+    Checks numbers are finite, obstacle sizes positive, names unique, and that the cube's
+    start and goal rest on the table top without overlapping any obstacle.
+    """
+    source = scenario.source
+    for name in ("robot_base", "table", "cube_start", "cube_goal"):
+        _check_finite(getattr(scenario, name), source, _field_name(name))
+    names = set()
+    for index, obstacle in enumerate(scenario.obstacles):
+        where = f"obstacle[{index}]"
+        _check_finite(obstacle.placement, source, f"{where}.placement")
+        if not all(math.isfinite(s) and s > 0 for s in obstacle.size):
+            raise ScenarioError(source, f"{where}.size", f"must be positive, got {obstacle.size}")
+        if obstacle.name in names:
+            raise ScenarioError(source, f"{where}.name", f"{obstacle.name!r} is used twice")
+        names.add(obstacle.name)
+    for name in ("cube_start", "cube_goal"):
+        problem = cube_placement_problem(scenario, getattr(scenario, name))
+        if problem:
+            raise ScenarioError(source, _field_name(name), problem)
+
+
+def cube_placement_problem(scenario: Scenario, cube: Placement) -> str | None:
+    """Why the cube cannot rest at `cube` in this scenario, or None when it can."""
+    if not all(math.isfinite(v) for v in (*cube.xyz, cube.yaw)):
+        return f"must be finite, got xyz={cube.xyz}, yaw={cube.yaw}"
+    rest_z = scenario.cube_rest_z
+    if abs(cube.xyz[2] - rest_z) > CUBE_REST_TOLERANCE:
+        return (
+            f"the cube does not rest on the table: its centre is at z={cube.xyz[2]:.3f} m, "
+            f"resting height is {rest_z:.3f} m"
+        )
+    if not _cube_on_table_top(scenario.table, cube):
+        return f"the cube at xy=({cube.xyz[0]:.3f}, {cube.xyz[1]:.3f}) is not over the table top"
+    for obstacle in scenario.obstacles:
+        if boxes_overlap(
+            (CUBE_SIZE,) * 3, cube.se3(), obstacle.size, obstacle.placement.se3()
+        ):
+            return f"the cube overlaps obstacle {obstacle.name!r}"
+    return None
+
+
+def boxes_overlap(size_a, placement_a: pin.SE3, size_b, placement_b: pin.SE3) -> bool:
+    """Whether two boxes (full edge lengths, centre placements) intersect."""
+    request, result = coal.CollisionRequest(), coal.CollisionResult()
+    return bool(
+        coal.collide(
+            coal.Box(*size_a), _transform(placement_a), coal.Box(*size_b), _transform(placement_b),
+            request, result,
+        )
+    )
+
+
+def _transform(placement: pin.SE3) -> coal.Transform3s:
+    return coal.Transform3s(placement.rotation, placement.translation)
+
+
+def _cube_on_table_top(table: Placement, cube: Placement) -> bool:
+    half = CUBE_SIZE / 2
+    corners = np.array([[sx * half, sy * half, 0.0] for sx in (-1, 1) for sy in (-1, 1)])
+    in_table = table.se3().inverse() * cube.se3()
+    points = corners @ in_table.rotation.T + in_table.translation
+    limits = np.array(TABLE_TOP_SIZE[:2]) / 2
+    return bool(np.all(np.abs(points[:, :2]) <= limits))
+
+
+def _check_finite(placement: Placement, source: str, where: str):
+    if not all(math.isfinite(v) for v in (*placement.xyz, placement.yaw)):
+        raise ScenarioError(source, where, f"must be finite, got {placement}")
+
+
+def _field_name(attribute: str) -> str:
+    return {
+        "robot_base": "robot.base",
+        "table": "table.placement",
+        "cube_start": "cube.start",
+        "cube_goal": "cube.goal",
+    }[attribute]
+
+
+# ---------------------------------------------------------------------------- saving
+
+
+def scenario_to_toml(scenario: Scenario) -> str:
+    """The TOML text of a scenario; `scenario_from_dict(tomllib.loads(text))` gives it back."""
+
+    def placement(p: Placement) -> str:
+        return f"{{ xyz = [{', '.join(repr(float(v)) for v in p.xyz)}], yaw = {float(p.yaw)!r} }}"
+
+    lines = [
+        f"name = {_toml_string(scenario.name)}",
+        f"seed = {scenario.seed}",
+        "",
+        "[robot]",
+        f"base = {placement(scenario.robot_base)}",
+        "",
+        "[table]",
+        f"placement = {placement(scenario.table)}",
+        "",
+        "[cube]",
+        f"start = {placement(scenario.cube_start)}",
+        f"goal = {placement(scenario.cube_goal)}",
+    ]
+    for obstacle in scenario.obstacles:
+        lines += [
+            "",
+            "[[obstacle]]",
+            f"name = {_toml_string(obstacle.name)}",
+            f"size = [{', '.join(repr(float(v)) for v in obstacle.size)}]",
+            f"placement = {placement(obstacle.placement)}",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def save_scenario(scenario: Scenario, path: str | Path) -> Path:
+    """Validate and write a scenario file (atomically: a crash never leaves half a file)."""
+    validate_scenario(scenario)
+    path = Path(path)
+    temporary = path.with_name(path.name + ".part")
+    temporary.write_text(scenario_to_toml(scenario), encoding="utf-8")
+    temporary.replace(path)
+    return path
+
+
+def _toml_string(text: str) -> str:
+    escaped = text.replace("\\", "\\\\").replace('"', '\\"')
+    return f'"{escaped}"'
