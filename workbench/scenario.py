@@ -145,7 +145,9 @@ def load_scenario(path: str | Path) -> Scenario:
 def scenario_from_dict(data: dict, source: str = "<scenario>", default_name: str = "scenario"):
     """Build and validate a Scenario from parsed TOML (the format in this module's docstring)."""
     reader = _Reader(source)
-    reader.keys(data, "", required={"robot", "table", "cube"}, optional={"name", "seed", "obstacle"})
+    reader.keys(
+        data, "", required={"robot", "table", "cube"}, optional={"name", "seed", "obstacle"}
+    )
     name = reader.string(data.get("name", default_name), "name")
     seed = reader.integer(data.get("seed", 0), "seed")
     robot = reader.table(data["robot"], "robot")
@@ -282,9 +284,7 @@ def cube_placement_problem(scenario: Scenario, cube: Placement) -> str | None:
     if not _cube_on_table_top(scenario.table, cube):
         return f"the cube at xy=({cube.xyz[0]:.3f}, {cube.xyz[1]:.3f}) is not over the table top"
     for obstacle in scenario.obstacles:
-        if boxes_overlap(
-            (CUBE_SIZE,) * 3, cube.se3(), obstacle.size, obstacle.placement.se3()
-        ):
+        if boxes_overlap((CUBE_SIZE,) * 3, cube.se3(), obstacle.size, obstacle.placement.se3()):
             return f"the cube overlaps obstacle {obstacle.name!r}"
     return None
 
@@ -294,8 +294,12 @@ def boxes_overlap(size_a, placement_a: pin.SE3, size_b, placement_b: pin.SE3) ->
     request, result = coal.CollisionRequest(), coal.CollisionResult()
     return bool(
         coal.collide(
-            coal.Box(*size_a), _transform(placement_a), coal.Box(*size_b), _transform(placement_b),
-            request, result,
+            coal.Box(*size_a),
+            _transform(placement_a),
+            coal.Box(*size_b),
+            _transform(placement_b),
+            request,
+            result,
         )
     )
 

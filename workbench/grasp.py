@@ -1,0 +1,285 @@
+"""Dual-hand grasp IK: a configuration with both hands on the cube's hooks.
+
+Damped least squares on the stacked 6D errors of the two hands (`pin.log6` of each hand's
+placement relative to its hook, in the hand's frame), with a postural bias toward the
+scene's rest posture in the null space of the hands' Jacobian, so that the redundant
+joints (chest, head) stay natural. Joint limits are kept by clamping every step. The
+result is reported as a grasp only after `verify_grasp`, an independent check.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import eigenpy
+import numpy as np
+import pinocchio as pin
+
+from workbench.scenario import Placement
+from workbench.scene import Scene
+
+REASONS = ("ok", "unreachable", "joint_limits", "collision", "not_converged")
+
+
+@dataclass(frozen=True)
+class GraspTolerances:
+    """What counts as a hand on its hook."""
+
+    position: float = 1e-3
+    """Largest distance (m) between a hand frame and its hook."""
+    rotation: float = 1e-2
+    """Largest angle (rad) between a hand frame and its hook."""
+
+
+@dataclass(frozen=True)
+class GraspOptions:
+    """Tuning of the IK iterations; the defaults suit both cold and warm starts."""
+
+    max_iterations: int = 100
+    damping: float = 1e-6
+    """Levenberg-Marquardt damping added to J J^T; keeps steps bounded near singularities."""
+    max_step: float = 0.4
+    """Largest joint step (rad, infinity norm) per iteration: keeps cold starts stable."""
+    posture_gain: float = 0.05
+    """Fraction of the distance to the rest posture taken per iteration, in the null space.
+    Larger values make warm starts wander (and take more iterations) for little gain."""
+    convergence: float = 1e-5
+    """Stop when the stacked 6D error norm is below this (100x inside the tolerances)."""
+    stall_window: int = 8
+    """Give up when the error has not dropped by 1% over this many iterations."""
+    restarts: int = 4
+    """Further attempts from random postures near the rest posture when the first lands in
+    a collision, at a limit or stalls. The planner sets 0: it wants the grasp nearest its
+    warm start, not any grasp."""
+    restart_spread: float = 0.6
+    """Standard deviation (rad) of the random postures of the restarts."""
+    check_collisions: bool = True
+    explain: bool = True
+    """Name the colliding pairs (a full pass over every pair: ~1 ms). Off in hot loops."""
+
+
+@dataclass(frozen=True)
+class HandErrors:
+    """Distance (m) and angle (rad) from each hand frame to its hook."""
+
+    left_position: float
+    left_rotation: float
+    right_position: float
+    right_rotation: float
+
+    @property
+    def worst_position(self) -> float:
+        return max(self.left_position, self.right_position)
+
+    @property
+    def worst_rotation(self) -> float:
+        return max(self.left_rotation, self.right_rotation)
+
+
+@dataclass(frozen=True)
+class GraspVerdict:
+    """The independent check of a grasp configuration."""
+
+    ok: bool
+    reason: str
+    message: str
+    hand_errors: HandErrors
+    collision_pairs: tuple[tuple[str, str], ...] = ()
+    limit_violations: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class GraspResult:
+    """The outcome of `solve_grasp`. `ok` only when `verify_grasp` accepted `q`."""
+
+    q: np.ndarray = field(repr=False)
+    ok: bool
+    reason: str
+    """One of REASONS."""
+    message: str
+    hand_errors: HandErrors
+    iterations: int
+    seconds: float
+    collision_pairs: tuple[tuple[str, str], ...] = ()
+
+
+def solve_grasp(
+    scene: Scene,
+    cube: pin.SE3 | Placement,
+    q_init: np.ndarray | None = None,
+    options: GraspOptions = GraspOptions(),
+    tolerances: GraspTolerances = GraspTolerances(),
+    rng: np.random.Generator | None = None,
+) -> GraspResult:
+    """Find q with both hands on the hooks of the cube at `cube`, starting from `q_init`
+    (default: the rest posture). Warm starts from a nearby grasp take two or three
+    iterations. When an attempt fails, up to `options.restarts` more start from random
+    postures drawn from `rng` (default: seeded by nothing but the call, so reproducible);
+    the result reports the first verified grasp, else the first attempt's failure."""
+    started = time.perf_counter()
+    cube = cube.se3() if isinstance(cube, Placement) else cube
+    starts = [scene.q_rest if q_init is None else np.asarray(q_init, dtype=float)]
+    first = None
+    total_iterations = 0
+    for attempt in range(options.restarts + 1):
+        if attempt > 0:
+            rng = rng if rng is not None else np.random.default_rng(0)
+            starts.append(scene.q_rest + rng.normal(0.0, options.restart_spread, scene.model.nq))
+        q, iterations, error_norm, stalled = _iterate(scene, cube, starts[attempt], options)
+        total_iterations += iterations
+        verdict = verify_grasp(
+            scene,
+            q,
+            cube,
+            tolerances,
+            check_collisions=options.check_collisions,
+            explain=options.explain and first is None,
+        )
+        reason, message = verdict.reason, verdict.message
+        if not verdict.ok and reason == "off_hooks":
+            reason, message = _why_not_converged(scene, q, error_norm, stalled, iterations)
+        result = (q, verdict, reason, message)
+        if verdict.ok:
+            break
+        first = first or result
+        if reason == "not_converged":
+            break  # more iterations, not another start, is what would help
+    q, verdict, reason, message = result if verdict.ok else first
+    return GraspResult(
+        q=q,
+        ok=verdict.ok,
+        reason=reason,
+        message=message,
+        hand_errors=verdict.hand_errors,
+        iterations=total_iterations,
+        seconds=time.perf_counter() - started,
+        collision_pairs=verdict.collision_pairs,
+    )
+
+
+def _iterate(scene: Scene, cube: pin.SE3, q_init, options: GraspOptions):
+    """The damped least-squares iterations; returns (q, iterations, last error norm, stalled)."""
+    model = scene.model
+    data = scene.data().model
+    lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+    hook_left, hook_right = scene.hook_placements(cube)
+    left, right = scene.left_hand_id, scene.right_hand_id
+    q = np.asarray(scene.q_rest if q_init is None else q_init, dtype=float)
+    q = np.minimum(np.maximum(q, lower), upper)
+    jacobian = np.empty((12, model.nv))
+    error = np.empty(12)
+    damping = options.damping * np.eye(12)
+    history = []
+    error_norm = np.inf
+    for iteration in range(options.max_iterations + 1):
+        pin.computeJointJacobians(model, data, q)
+        error[:6] = pin.log6(pin.updateFramePlacement(model, data, left).actInv(hook_left)).vector
+        error[6:] = pin.log6(pin.updateFramePlacement(model, data, right).actInv(hook_right)).vector
+        error_norm = math.sqrt(error @ error)
+        if error_norm < options.convergence or iteration == options.max_iterations:
+            return q, iteration, error_norm, False
+        history.append(error_norm)
+        if (
+            len(history) > options.stall_window
+            and error_norm > 0.99 * history[-options.stall_window - 1]
+        ):
+            return q, iteration, error_norm, True
+        jacobian[:6] = pin.getFrameJacobian(model, data, left, pin.LOCAL)
+        jacobian[6:] = pin.getFrameJacobian(model, data, right, pin.LOCAL)
+        # Damped least squares with a postural prior p: minimise |J dq - e|^2 + d |dq - p|^2,
+        # i.e. dq = p + J^T (J J^T + d I)^-1 (e - J p), the posture step projected into the
+        # null space of the hands' Jacobian (as d -> 0), at the cost of one 12x12 solve.
+        posture = options.posture_gain * (scene.q_rest - q)
+        # eigenpy's Cholesky: 4.5 us against numpy.linalg.solve's 14 us for this 12x12.
+        step = posture + jacobian.T @ eigenpy.LLT(jacobian @ jacobian.T + damping).solve(
+            error - jacobian @ posture
+        )
+        largest = np.max(np.abs(step))
+        if largest > options.max_step:
+            step *= options.max_step / largest
+        q = np.minimum(np.maximum(q + step, lower), upper)
+    return q, options.max_iterations, error_norm, False  # pragma: no cover (loop returns)
+
+
+def _why_not_converged(scene: Scene, q, error_norm, stalled, iterations) -> tuple[str, str]:
+    if not stalled:
+        return "not_converged", (
+            f"the hands did not reach the hooks in {iterations} iterations (error {error_norm:.2g})"
+        )
+    model = scene.model
+    margin = 1e-6
+    at_limit = [
+        name
+        for name, value, low, high in zip(
+            scene.joint_names, q, model.lowerPositionLimit, model.upperPositionLimit
+        )
+        if value <= low + margin or value >= high - margin
+    ]
+    if at_limit:
+        return (
+            "joint_limits",
+            f"the hands cannot reach the hooks within the limits of {', '.join(at_limit)}",
+        )
+    return (
+        "unreachable",
+        f"the hooks are out of the hands' reach (error stalled at {error_norm:.2g})",
+    )
+
+
+def hand_errors(scene: Scene, q: np.ndarray, cube: pin.SE3 | Placement) -> HandErrors:
+    """Distance and angle from each hand frame at q to its hook on the cube at `cube`."""
+    hands = scene.hand_placements(q)
+    hooks = scene.hook_placements(cube)
+    values = []
+    for hand, hook in zip(hands, hooks):
+        offset = hook.translation - hand.translation
+        rotation = pin.log3(hand.rotation.T @ hook.rotation)
+        values += [math.sqrt(offset @ offset), math.sqrt(rotation @ rotation)]
+    return HandErrors(*values)
+
+
+def verify_grasp(
+    scene: Scene,
+    q: np.ndarray,
+    cube: pin.SE3 | Placement,
+    tolerances: GraspTolerances = GraspTolerances(),
+    check_collisions: bool = True,
+    explain: bool = True,
+) -> GraspVerdict:
+    """Independently check a grasp: hands on the hooks, joints within limits, no collision.
+
+    `reason` is "ok", "off_hooks", "joint_limits" or "collision".
+    """
+    errors = hand_errors(scene, q, cube)
+    if not np.all(np.isfinite(q)):
+        return GraspVerdict(False, "off_hooks", "the configuration is not finite", errors)
+    if errors.worst_position > tolerances.position or errors.worst_rotation > tolerances.rotation:
+        return GraspVerdict(
+            False,
+            "off_hooks",
+            f"hands off the hooks by {errors.worst_position * 1e3:.2f} mm / "
+            f"{errors.worst_rotation:.4f} rad",
+            errors,
+        )
+    if not scene.within_limits(q):
+        violations = scene.limit_violations(q)
+        return GraspVerdict(
+            False,
+            "joint_limits",
+            f"outside the limits of {', '.join(violations)}",
+            errors,
+            limit_violations=tuple(violations),
+        )
+    if check_collisions and scene.collides(q, cube):
+        if not explain:
+            return GraspVerdict(False, "collision", "collision", errors)
+        pairs = tuple(scene.collision_pairs(q, cube))
+        described = ", ".join(f"{a}-{b}" for a, b in pairs[:4]) + (" ..." if len(pairs) > 4 else "")
+        return GraspVerdict(
+            False, "collision", f"collision: {described}", errors, collision_pairs=pairs
+        )
+    return GraspVerdict(
+        True, "ok", "both hands on their hooks, within limits, collision free", errors
+    )

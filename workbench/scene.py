@@ -1,0 +1,285 @@
+"""The scene: the Nextage's kinematic and collision model, the table, the obstacles, the cube.
+
+One `Scene` is built per scenario and shared read-only by every stage. Its queries
+(`collides`, `collision_pairs`, `hand_placements`, ...) need mutable pinocchio `Data`;
+each thread gets its own (`Scene.data()`), so a planner thread and the UI thread can
+query the same scene at once.
+
+Collision pairs checked (coal, through pinocchio's geometry model):
+
+- robot self-collision, all link pairs except those the SRDF disables;
+- every moving robot link against the table and every obstacle;
+- the cube against the table and every obstacle;
+- every moving robot link against the cube, except the two hands that hold it
+  (the hands overlap the cube's faces a little by design).
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from workbench.scenario import CUBE_SIZE, TABLE_TOP_CENTER_Z, TABLE_TOP_SIZE, Placement, Scenario
+
+LEFT_HAND = "LARM_EFF"
+RIGHT_HAND = "RARM_EFF"
+LEFT_HOOK = "LARM_HOOK"
+RIGHT_HOOK = "RARM_HOOK"
+HAND_LINKS = ("LARM_JOINT5_Link", "RARM_JOINT5_Link")
+"""Links that hold the cube: they may touch it."""
+
+CLEARANCE = 0.001
+"""Security margin (m) between the robot or the cube and the table or obstacles: a grasp
+closer than this is reported as colliding, so that the path stays clear of the surfaces
+when the simulator tracks it with small errors. Small, because the lab's own goal grasp
+passes the wall with its right wrist 2.5 mm away."""
+
+# A natural posture: elbows bent, hands 10 cm apart in front of the chest, 20 cm above the
+# table, palms facing (the grasp of a cube at (0.35, 0, 1.05) in the lab's scene), head forward.
+# The postural bias of the grasp IK pulls toward it; the simulation starts from it.
+REST_POSTURE = {
+    "CHEST_JOINT0": 0.0,
+    "HEAD_JOINT0": 0.0,
+    "HEAD_JOINT1": 0.0,
+    "LARM_JOINT0": -0.39,
+    "LARM_JOINT1": 0.18,
+    "LARM_JOINT2": -0.79,
+    "LARM_JOINT3": 0.0,
+    "LARM_JOINT4": 0.61,
+    "LARM_JOINT5": -1.19,
+    "RARM_JOINT0": 0.39,
+    "RARM_JOINT1": 0.18,
+    "RARM_JOINT2": -0.79,
+    "RARM_JOINT3": 0.0,
+    "RARM_JOINT4": 0.61,
+    "RARM_JOINT5": 1.19,
+}
+
+
+@dataclass
+class SceneData:
+    """The mutable pinocchio and coal workspace of one thread."""
+
+    model: pin.Data
+    geometry: pin.GeometryData
+    broad_phase: pin.BroadPhaseManager_NaiveCollisionManager
+    """AABB pre-check of every pair before the exact test: 10x faster than testing all
+    pairs exactly (measured 18 us vs 186 us per query), same verdicts, margins included."""
+
+
+class Scene:
+    """The robot placed at its base, its collision model, the table, obstacles and cube."""
+
+    def __init__(self, scenario: Scenario, package_dir: str | Path):
+        package_dir = Path(package_dir)
+        urdf = package_dir / "nextagea_description" / "urdf" / "NextageaOpen.urdf"
+        srdf = package_dir / "nextagea_description" / "urdf" / "NextageAOpen.srdf"
+        cube_urdf = package_dir / "cubes" / "cube_small.urdf"
+        for path in (urdf, srdf, cube_urdf):
+            if not path.is_file():
+                raise FileNotFoundError(f"model file missing: {path}")
+        self.scenario = scenario
+        self.package_dir = package_dir
+
+        model, collision, visual = pin.buildModelsFromUrdf(
+            str(urdf), package_dirs=[str(package_dir)]
+        )
+        _place_base(model, (collision, visual), scenario.robot_base.se3())
+        collision.addAllCollisionPairs()
+        pin.removeCollisionPairs(model, collision, str(srdf))
+        self.model: pin.Model = model
+        self.collision_model: pin.GeometryModel = collision
+        self.visual_model: pin.GeometryModel = visual
+        self.robot_geometry_count = len(collision.geometryObjects)
+
+        self.left_hand_id = model.getFrameId(LEFT_HAND)
+        self.right_hand_id = model.getFrameId(RIGHT_HAND)
+        self.hook_offsets = _hook_offsets(cube_urdf)
+        self.q_rest = self.configuration(REST_POSTURE)
+
+        self.table_id = self._add_box("table", TABLE_TOP_SIZE, _table_top(scenario.table))
+        self.obstacle_ids = [
+            self._add_box(f"obstacle:{o.name}", o.size, o.placement.se3())
+            for o in scenario.obstacles
+        ]
+        self.cube_id = self._add_box("cube", (CUBE_SIZE,) * 3, pin.SE3.Identity())
+        self._add_environment_pairs()
+        self._local = threading.local()
+
+    # ------------------------------------------------------------------ building
+
+    def _add_box(self, name: str, size, placement: pin.SE3) -> int:
+        color = {"table": [0.8, 0.7, 0.55, 1.0], "cube": [0.2, 0.5, 0.9, 1.0]}.get(
+            name, [0.85, 0.25, 0.2, 1.0]
+        )
+        ids = []
+        for geometry_model in (self.collision_model, self.visual_model):
+            box = pin.GeometryObject(name, 0, 0, placement, coal.Box(*size))
+            box.meshColor = np.array(color)
+            ids.append(geometry_model.addGeometryObject(box))
+        return ids[0]
+
+    def _add_environment_pairs(self):
+        collision = self.collision_model
+        hands = {
+            i
+            for i, g in enumerate(collision.geometryObjects[: self.robot_geometry_count])
+            if self.model.frames[g.parentFrame].name in HAND_LINKS
+        }
+        moving = [
+            i
+            for i, g in enumerate(collision.geometryObjects[: self.robot_geometry_count])
+            if g.parentJoint != 0
+        ]
+        fixed = [self.table_id, *self.obstacle_ids]
+        # Environment pairs first: with stop-at-first-collision they are the likeliest to hit.
+        pairs = [pin.CollisionPair(self.cube_id, f) for f in fixed]
+        pairs += [pin.CollisionPair(r, f) for f in fixed for r in moving]
+        pairs += [pin.CollisionPair(r, self.cube_id) for r in moving if r not in hands]
+        self_pairs = list(collision.collisionPairs)
+        collision.removeAllCollisionPairs()
+        for pair in pairs + self_pairs:
+            collision.addCollisionPair(pair)
+        self._environment_pair = np.array(
+            [
+                p.first >= self.robot_geometry_count or p.second >= self.robot_geometry_count
+                for p in collision.collisionPairs
+            ]
+        )
+
+    # ------------------------------------------------------------------ data
+
+    def data(self) -> SceneData:
+        """This thread's workspace (created on first use)."""
+        data = getattr(self._local, "data", None)
+        if data is None:
+            geometry = pin.GeometryData(self.collision_model)
+            for index, request in enumerate(geometry.collisionRequests):
+                request.num_max_contacts = 1
+                request.enable_contact = False
+                cube_table = {
+                    self.collision_model.collisionPairs[index].first,
+                    self.collision_model.collisionPairs[index].second,
+                } == {self.cube_id, self.table_id}
+                # The cube rests 5 mm above the table: no margin between those two.
+                if self._environment_pair[index] and not cube_table:
+                    request.security_margin = CLEARANCE
+            broad_phase = pin.BroadPhaseManager_NaiveCollisionManager(
+                self.model, self.collision_model, geometry
+            )
+            data = SceneData(self.model.createData(), geometry, broad_phase)
+            self._local.data = data
+        return data
+
+    # ------------------------------------------------------------------ queries
+
+    def configuration(self, joints: dict[str, float]) -> np.ndarray:
+        """A configuration vector from joint names (joints not named stay at zero)."""
+        q = pin.neutral(self.model)
+        for name, value in joints.items():
+            if not self.model.existJointName(name):
+                raise KeyError(f"no joint named {name!r}")
+            q[self.model.joints[self.model.getJointId(name)].idx_q] = value
+        return q
+
+    @property
+    def joint_names(self) -> list[str]:
+        return list(self.model.names[1:])
+
+    def hook_placements(self, cube: pin.SE3 | Placement) -> tuple[pin.SE3, pin.SE3]:
+        """World placements of the left and right hooks of the cube at `cube`."""
+        cube = _se3(cube)
+        return cube * self.hook_offsets[0], cube * self.hook_offsets[1]
+
+    def hand_placements(self, q: np.ndarray) -> tuple[pin.SE3, pin.SE3]:
+        """World placements of the left and right hand frames at q."""
+        data = self.data().model
+        pin.forwardKinematics(self.model, data, q)
+        return (
+            pin.updateFramePlacement(self.model, data, self.left_hand_id).copy(),
+            pin.updateFramePlacement(self.model, data, self.right_hand_id).copy(),
+        )
+
+    def within_limits(self, q: np.ndarray, tolerance: float = 1e-9) -> bool:
+        model = self.model
+        return bool(
+            (q >= model.lowerPositionLimit - tolerance).all()
+            and (q <= model.upperPositionLimit + tolerance).all()
+        )
+
+    def limit_violations(self, q: np.ndarray, tolerance: float = 1e-9) -> list[str]:
+        """Names of the joints outside their limits at q."""
+        low = q < self.model.lowerPositionLimit - tolerance
+        high = q > self.model.upperPositionLimit + tolerance
+        return [name for name, bad in zip(self.joint_names, low | high) if bad]
+
+    def collides(self, q: np.ndarray, cube: pin.SE3 | Placement) -> bool:
+        """Whether the robot at q holding the cube at `cube` touches anything it must not.
+
+        Stops at the first colliding pair.
+        """
+        self._update(q, cube)
+        broad_phase = self.data().broad_phase
+        broad_phase.update(False)
+        return bool(pin.computeCollisions(broad_phase, True))
+
+    def collision_pairs(self, q: np.ndarray, cube: pin.SE3 | Placement) -> list[tuple[str, str]]:
+        """Every colliding pair, as (link or object, link or object) names, for diagnostics."""
+        geometry = self._update(q, cube)
+        pin.computeCollisions(self.collision_model, geometry, False)
+        names = []
+        for index, result in enumerate(geometry.collisionResults):
+            if result.isCollision():
+                pair = self.collision_model.collisionPairs[index]
+                name = (self._object_name(pair.first), self._object_name(pair.second))
+                if name not in names:
+                    names.append(name)
+        return names
+
+    def _update(self, q: np.ndarray, cube: pin.SE3 | Placement) -> pin.GeometryData:
+        data = self.data()
+        pin.forwardKinematics(self.model, data.model, q)
+        pin.updateGeometryPlacements(self.model, data.model, self.collision_model, data.geometry)
+        data.geometry.oMg[self.cube_id] = _se3(cube)
+        return data.geometry
+
+    def _object_name(self, geometry_id: int) -> str:
+        geometry = self.collision_model.geometryObjects[geometry_id]
+        if geometry_id >= self.robot_geometry_count:
+            return geometry.name
+        return self.model.frames[geometry.parentFrame].name
+
+
+def _se3(placement: pin.SE3 | Placement) -> pin.SE3:
+    return placement.se3() if isinstance(placement, Placement) else placement
+
+
+def _place_base(model: pin.Model, geometry_models, base: pin.SE3):
+    """Put the robot's fixed base at `base`: every placement expressed in the universe moves."""
+    for joint in range(1, model.njoints):
+        if model.parents[joint] == 0:
+            model.jointPlacements[joint] = base * model.jointPlacements[joint]
+    for frame in model.frames:
+        if frame.parentJoint == 0 and frame.name != "universe":
+            frame.placement = base * frame.placement
+    for geometry_model in geometry_models:
+        for geometry in geometry_model.geometryObjects:
+            if geometry.parentJoint == 0:
+                geometry.placement = base * geometry.placement
+
+
+def _table_top(table: Placement) -> pin.SE3:
+    return table.se3() * pin.SE3(np.eye(3), np.array([0.0, 0.0, TABLE_TOP_CENTER_Z]))
+
+
+def _hook_offsets(cube_urdf: Path) -> tuple[pin.SE3, pin.SE3]:
+    """The hook frames in the cube's frame, as the cube's URDF gives them."""
+    cube = pin.buildModelFromUrdf(str(cube_urdf))
+    return tuple(
+        cube.frames[cube.getFrameId(name)].placement.copy() for name in (LEFT_HOOK, RIGHT_HOOK)
+    )
