@@ -45,8 +45,9 @@ class GraspOptions:
     posture_gain: float = 0.05
     """Fraction of the distance to the rest posture taken per iteration, in the null space.
     Larger values make warm starts wander (and take more iterations) for little gain."""
-    convergence: float = 1e-5
-    """Stop when the stacked 6D error norm is below this (100x inside the tolerances)."""
+    convergence: float = 1e-4
+    """Stop when the stacked 6D error norm is below this (0.1 mm / 0.1 mrad: 10x inside the
+    tolerances). Newton's quadratic convergence lands far below it on the last step anyway."""
     stall_window: int = 8
     """Give up when the error has not dropped by 1% over this many iterations."""
     restarts: int = 4
@@ -163,23 +164,25 @@ def _iterate(scene: Scene, cube: pin.SE3, q_init, options: GraspOptions):
     """The damped least-squares iterations; returns (q, iterations, last error norm, stalled)."""
     model = scene.model
     data = scene.data().model
-    lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+    lower, upper, q_rest = scene.lower, scene.upper, scene.q_rest
     hook_left, hook_right = scene.hook_placements(cube)
     left, right = scene.left_hand_id, scene.right_hand_id
-    q = np.asarray(scene.q_rest if q_init is None else q_init, dtype=float)
+    q = np.asarray(q_rest if q_init is None else q_init, dtype=float)
     q = np.minimum(np.maximum(q, lower), upper)
     jacobian = np.empty((12, model.nv))
     error = np.empty(12)
-    damping = options.damping * np.eye(12)
+    diagonal = np.arange(12) * 13  # flat indices of a 12x12 diagonal
+    convergence_squared = options.convergence**2
     history = []
     error_norm = np.inf
     for iteration in range(options.max_iterations + 1):
         pin.computeJointJacobians(model, data, q)
         error[:6] = pin.log6(pin.updateFramePlacement(model, data, left).actInv(hook_left)).vector
         error[6:] = pin.log6(pin.updateFramePlacement(model, data, right).actInv(hook_right)).vector
-        error_norm = math.sqrt(error @ error)
-        if error_norm < options.convergence or iteration == options.max_iterations:
-            return q, iteration, error_norm, False
+        error_squared = error @ error
+        if error_squared < convergence_squared or iteration == options.max_iterations:
+            return q, iteration, math.sqrt(error_squared), False
+        error_norm = math.sqrt(error_squared)
         history.append(error_norm)
         if (
             len(history) > options.stall_window
@@ -191,12 +194,12 @@ def _iterate(scene: Scene, cube: pin.SE3, q_init, options: GraspOptions):
         # Damped least squares with a postural prior p: minimise |J dq - e|^2 + d |dq - p|^2,
         # i.e. dq = p + J^T (J J^T + d I)^-1 (e - J p), the posture step projected into the
         # null space of the hands' Jacobian (as d -> 0), at the cost of one 12x12 solve.
-        posture = options.posture_gain * (scene.q_rest - q)
+        posture = options.posture_gain * (q_rest - q)
+        normal = jacobian @ jacobian.T
+        normal.flat[diagonal] += options.damping
         # eigenpy's Cholesky: 4.5 us against numpy.linalg.solve's 14 us for this 12x12.
-        step = posture + jacobian.T @ eigenpy.LLT(jacobian @ jacobian.T + damping).solve(
-            error - jacobian @ posture
-        )
-        largest = np.max(np.abs(step))
+        step = posture + jacobian.T @ eigenpy.LLT(normal).solve(error - jacobian @ posture)
+        largest = np.abs(step).max()
         if largest > options.max_step:
             step *= options.max_step / largest
         q = np.minimum(np.maximum(q + step, lower), upper)
@@ -208,13 +211,10 @@ def _why_not_converged(scene: Scene, q, error_norm, stalled, iterations) -> tupl
         return "not_converged", (
             f"the hands did not reach the hooks in {iterations} iterations (error {error_norm:.2g})"
         )
-    model = scene.model
     margin = 1e-6
     at_limit = [
         name
-        for name, value, low, high in zip(
-            scene.joint_names, q, model.lowerPositionLimit, model.upperPositionLimit
-        )
+        for name, value, low, high in zip(scene.joint_names, q, scene.lower, scene.upper)
         if value <= low + margin or value >= high - margin
     ]
     if at_limit:
@@ -234,8 +234,8 @@ def hand_errors(scene: Scene, q: np.ndarray, cube: pin.SE3 | Placement) -> HandE
     hooks = scene.hook_placements(cube)
     values = []
     for hand, hook in zip(hands, hooks):
-        offset = hook.translation - hand.translation
-        rotation = pin.log3(hand.rotation.T @ hook.rotation)
+        relative = hand.actInv(hook)  # the hook seen from the hand: its norms are the errors
+        offset, rotation = relative.translation, pin.log3(relative.rotation)
         values += [math.sqrt(offset @ offset), math.sqrt(rotation @ rotation)]
     return HandErrors(*values)
 
@@ -253,7 +253,7 @@ def verify_grasp(
     `reason` is "ok", "off_hooks", "joint_limits" or "collision".
     """
     errors = hand_errors(scene, q, cube)
-    if not np.all(np.isfinite(q)):
+    if not math.isfinite(q.sum()):
         return GraspVerdict(False, "off_hooks", "the configuration is not finite", errors)
     if errors.worst_position > tolerances.position or errors.worst_rotation > tolerances.rotation:
         return GraspVerdict(

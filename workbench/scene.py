@@ -93,6 +93,9 @@ class Scene:
         collision.addAllCollisionPairs()
         pin.removeCollisionPairs(model, collision, str(srdf))
         self.model: pin.Model = model
+        # Copies: reading the model's limit properties converts them anew on every access.
+        self.lower = model.lowerPositionLimit.copy()
+        self.upper = model.upperPositionLimit.copy()
         self.collision_model: pin.GeometryModel = collision
         self.visual_model: pin.GeometryModel = visual
         self.robot_geometry_count = len(collision.geometryObjects)
@@ -201,21 +204,17 @@ class Scene:
         data = self.data().model
         pin.forwardKinematics(self.model, data, q)
         return (
-            pin.updateFramePlacement(self.model, data, self.left_hand_id).copy(),
-            pin.updateFramePlacement(self.model, data, self.right_hand_id).copy(),
+            pin.updateFramePlacement(self.model, data, self.left_hand_id),
+            pin.updateFramePlacement(self.model, data, self.right_hand_id),
         )
 
-    def within_limits(self, q: np.ndarray, tolerance: float = 1e-9) -> bool:
-        model = self.model
-        return bool(
-            (q >= model.lowerPositionLimit - tolerance).all()
-            and (q <= model.upperPositionLimit + tolerance).all()
-        )
+    def within_limits(self, q: np.ndarray) -> bool:
+        return bool(((q >= self.lower) & (q <= self.upper)).all())
 
-    def limit_violations(self, q: np.ndarray, tolerance: float = 1e-9) -> list[str]:
+    def limit_violations(self, q: np.ndarray) -> list[str]:
         """Names of the joints outside their limits at q."""
-        low = q < self.model.lowerPositionLimit - tolerance
-        high = q > self.model.upperPositionLimit + tolerance
+        low = q < self.lower
+        high = q > self.upper
         return [name for name, bad in zip(self.joint_names, low | high) if bad]
 
     def collides(self, q: np.ndarray, cube: pin.SE3 | Placement) -> bool:

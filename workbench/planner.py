@@ -1,0 +1,655 @@
+"""Grasp-constrained planning: carry the cube from its start to its goal placement.
+
+The search runs over cube placements (x, y, z, yaw) with RRT-Connect: two trees, one
+from the start and one from the goal, take turns to extend toward a random placement
+(or, with `goal_bias`, toward the other tree's root), and the other tree then tries to
+connect to the new node. Every edge is walked in small steps (`translation_step`,
+`rotation_step`), and at each step the grasp is projected by warm-started IK from the
+previous step's configuration and checked (hands on hooks, limits, robot and cube free of
+collision). Each verified step becomes a tree node, so the trees, and any path through
+them, are dense sequences of verified grasps. Steps whose IK jumps (a joint moving more
+than `joint_step`) are halved a few times before the edge gives up.
+
+Once the trees meet, the path is shortcut (random pairs of waypoints joined by a direct
+walked edge when that verifies and is shorter), resampled evenly, and checked by
+`verify_path`, which is independent of the planner: the planner reports `ok` only when it
+passes.
+
+Nearest neighbours are found by one vectorised numpy distance computation over the
+tree's node array (no Python loop over nodes): ~20 us for 10,000 nodes.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from workbench.events import EventSink, PathFound, PathImproved, Progress, TreeExtended
+from workbench.grasp import GraspOptions, GraspTolerances, solve_grasp, verify_grasp
+from workbench.path import Path
+from workbench.scenario import Placement
+from workbench.scene import Scene
+
+REASONS = (
+    "ok",
+    "start_invalid",
+    "goal_invalid",
+    "timeout",
+    "max_iterations",
+    "cancelled",
+    "not_verified",
+)
+
+# The planner's own IK: no random restarts (they would jump away from the warm start),
+# no pair names (a full pass over every collision pair) in the hot loop.
+_STEP_GRASP = GraspOptions(restarts=0, explain=False)
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """How the planner searches. Distances mix metres and radians through
+    `translation_step / rotation_step`, so that one step of either counts the same."""
+
+    max_iterations: int = 5000
+    time_limit: float = 10.0
+    """Seconds for the search (shortcutting and densifying come on top, bounded below)."""
+    translation_step: float = 0.01
+    """Largest cube translation (m) between consecutive waypoints."""
+    rotation_step: float = math.radians(2.0)
+    """Largest cube rotation (rad) between consecutive waypoints."""
+    joint_step: float = 0.05
+    """Largest joint motion (rad) between consecutive waypoints."""
+    extend_distance: float = 0.15
+    """How far (m, or the rotation equivalent) one extension walks toward a sample."""
+    goal_bias: float = 0.2
+    """Probability of extending toward the other tree's root rather than a random sample."""
+    bidirectional: bool = True
+    """RRT-Connect (two trees); False grows a single tree from the start, as the report did."""
+    lift: float = 0.25
+    """Sampling bounds: heights from the resting height of the cube up to this much above."""
+    margin_xy: float = 0.15
+    """Sampling bounds: the box spanned by start and goal, grown by this much (m) in x, y."""
+    margin_yaw: float = 0.6
+    """Sampling bounds: the yaw range of start and goal, grown by this much (rad)."""
+    bounds: tuple[tuple[float, float, float, float], tuple[float, float, float, float]] | None = (
+        None
+    )
+    """Explicit (low, high) sampling bounds on (x, y, z, yaw), replacing the three above."""
+    shortcut_attempts: int = 40
+    shortcut_time: float = 0.3
+    """Seconds allowed for shortcutting after the first path."""
+
+
+@dataclass(frozen=True)
+class PathTolerances:
+    """What `verify_path` accepts (the defaults are the issue's figures)."""
+
+    grasp: GraspTolerances = GraspTolerances()
+    translation_step: float = 0.01
+    rotation_step: float = 0.035
+    joint_step: float = 0.05
+    endpoint: float = 1e-6
+    """How close (m, rad) the first and last waypoints must be to the start and goal."""
+
+
+@dataclass(frozen=True)
+class Tree:
+    """A planner tree, for display: node i holds the cube at `positions[i]`, `yaws[i]`
+    with the robot at `q[i]`, and grew from node `parents[i]` (-1 for the root)."""
+
+    positions: np.ndarray
+    yaws: np.ndarray
+    parents: np.ndarray
+    q: np.ndarray = field(repr=False)
+
+    def __len__(self) -> int:
+        return len(self.parents)
+
+    def segments(self) -> np.ndarray:
+        """(n - 1, 2, 3) cube-position segments from each node's parent to it."""
+        child = np.flatnonzero(self.parents >= 0)
+        return np.stack([self.positions[self.parents[child]], self.positions[child]], axis=1)
+
+
+@dataclass(frozen=True)
+class PlanStats:
+    iterations: int = 0
+    nodes: int = 0
+    ik_calls: int = 0
+    collision_checks: int = 0
+    search_seconds: float = 0.0
+    shortcut_seconds: float = 0.0
+    densify_seconds: float = 0.0
+    verify_seconds: float = 0.0
+    first_path_seconds: float | None = None
+    first_path_waypoints: int = 0
+
+    @property
+    def seconds(self) -> float:
+        return (
+            self.search_seconds + self.shortcut_seconds + self.densify_seconds + self.verify_seconds
+        )
+
+
+@dataclass(frozen=True)
+class PathVerdict:
+    ok: bool
+    reason: str
+    """"ok", "empty", "wrong_start", "wrong_goal", "bad_waypoint" or "gap"."""
+    message: str
+    index: int | None = None
+    """The offending waypoint (for a gap, the second of the two)."""
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    ok: bool
+    reason: str
+    """One of REASONS."""
+    message: str
+    path: Path | None
+    trees: tuple[Tree, ...]
+    stats: PlanStats
+
+
+# ---------------------------------------------------------------------------- verification
+
+
+def verify_path(
+    scene: Scene,
+    path: Path,
+    start: pin.SE3 | Placement,
+    goal: pin.SE3 | Placement,
+    tolerances: PathTolerances = PathTolerances(),
+) -> PathVerdict:
+    """Check a path independently of how it was made: it starts at `start` and ends at
+    `goal`; every waypoint is a verified grasp (hands on hooks, within limits, collision
+    free); consecutive waypoints are close in cube translation, cube rotation and every
+    joint."""
+    if len(path) == 0:
+        return PathVerdict(False, "empty", "the path has no waypoints")
+    for index, target, name in ((0, start, "wrong_start"), (len(path) - 1, goal, "wrong_goal")):
+        target = target.se3() if isinstance(target, Placement) else target
+        error = pin.log6(target.actInv(path.placements[index])).vector
+        if np.max(np.abs(error)) > tolerances.endpoint:
+            where = "first" if index == 0 else "last"
+            return PathVerdict(
+                False,
+                name,
+                f"the {where} waypoint is {np.linalg.norm(error[:3]):.3g} m from it",
+                index,
+            )
+    for index, (placement, q) in enumerate(zip(path.placements, path.q)):
+        verdict = verify_grasp(scene, q, placement, tolerances.grasp)
+        if not verdict.ok:
+            return PathVerdict(False, "bad_waypoint", f"waypoint {index}: {verdict.message}", index)
+    for index in range(1, len(path)):
+        before, after = path.placements[index - 1], path.placements[index]
+        translation = float(np.linalg.norm(after.translation - before.translation))
+        rotation = float(np.linalg.norm(pin.log3(before.rotation.T @ after.rotation)))
+        joints = float(np.max(np.abs(path.q[index] - path.q[index - 1])))
+        if (
+            translation > tolerances.translation_step
+            or rotation > tolerances.rotation_step
+            or joints > tolerances.joint_step
+        ):
+            return PathVerdict(
+                False,
+                "gap",
+                f"waypoints {index - 1} and {index} are {translation * 100:.2f} cm, "
+                f"{rotation:.4f} rad and up to {joints:.4f} rad per joint apart",
+                index,
+            )
+    return PathVerdict(True, "ok", f"{len(path)} verified, dense waypoints")
+
+
+# ---------------------------------------------------------------------------- planning
+
+
+def plan_transport(
+    scene: Scene,
+    start: pin.SE3 | Placement,
+    goal: pin.SE3 | Placement,
+    q_start: np.ndarray | None = None,
+    q_goal: np.ndarray | None = None,
+    options: PlanOptions = PlanOptions(),
+    rng: np.random.Generator | None = None,
+    on_event: EventSink | None = None,
+    cancel: threading.Event | None = None,
+) -> PlanResult:
+    """Plan a grasp-constrained transport of the cube from `start` to `goal`.
+
+    `q_start` and `q_goal` are grasps of the start and goal placements (solved here when
+    None). Returns the verified dense path, or the reason there is none; the trees grown
+    so far are kept in the result either way.
+    """
+    return _Planner(scene, options, rng or np.random.default_rng(0), on_event, cancel).run(
+        start, goal, q_start, q_goal
+    )
+
+
+class _TreeBuilder:
+    """A growing tree: preallocated arrays, doubled when full."""
+
+    def __init__(self, nq: int, yaw_weight: float, capacity: int = 1024):
+        self.yaw_weight = yaw_weight
+        self.features = np.empty((capacity, 4))  # x, y, z, yaw_weight * yaw
+        self.q = np.empty((capacity, nq))
+        self.parents = np.empty(capacity, dtype=np.int64)
+        self.size = 0
+
+    def add(self, pose: np.ndarray, q: np.ndarray, parent: int) -> int:
+        if self.size == len(self.parents):
+            self.features = np.concatenate([self.features, np.empty_like(self.features)])
+            self.q = np.concatenate([self.q, np.empty_like(self.q)])
+            self.parents = np.concatenate([self.parents, np.empty_like(self.parents)])
+        index = self.size
+        self.features[index, :3] = pose[:3]
+        self.features[index, 3] = self.yaw_weight * pose[3]
+        self.q[index] = q
+        self.parents[index] = parent
+        self.size += 1
+        return index
+
+    def pose(self, index: int) -> np.ndarray:
+        feature = self.features[index]
+        return np.array([feature[0], feature[1], feature[2], feature[3] / self.yaw_weight])
+
+    def nearest(self, pose: np.ndarray) -> int:
+        target = np.array([pose[0], pose[1], pose[2], self.yaw_weight * pose[3]])
+        difference = self.features[: self.size] - target
+        return int(np.argmin(np.einsum("ij,ij->i", difference, difference)))
+
+    def branch(self, index: int) -> list[int]:
+        """Node indices from the root to `index`."""
+        chain = []
+        while index >= 0:
+            chain.append(index)
+            index = int(self.parents[index])
+        return chain[::-1]
+
+    def freeze(self) -> Tree:
+        n = self.size
+        return Tree(
+            positions=self.features[:n, :3].copy(),
+            yaws=self.features[:n, 3] / self.yaw_weight,
+            parents=self.parents[:n].copy(),
+            q=self.q[:n].copy(),
+        )
+
+
+class _Cancelled(Exception):
+    pass
+
+
+class _Planner:
+    """One planning query: holds the counters and the event sink of a single run."""
+
+    def __init__(self, scene, options: PlanOptions, rng, on_event, cancel):
+        self.scene = scene
+        self.options = options
+        self.rng = rng
+        self.emit: Callable = on_event or (lambda event: None)
+        self.cancel = cancel
+        self.yaw_weight = options.translation_step / options.rotation_step
+        self.ik_calls = 0
+        self.collision_checks = 0
+        self.iteration = 0
+
+    # -------------------------------------------------------------- steps and edges
+
+    def project(self, pose: np.ndarray, q_from: np.ndarray, q_guess=None) -> np.ndarray | None:
+        """The verified grasp of the cube at `pose`, warm-started from `q_guess` (default
+        `q_from`), or None; also None when it is more than a joint step from `q_from`."""
+        self.ik_calls += 1
+        guess = q_from if q_guess is None else q_guess
+        result = solve_grasp(self.scene, _pose_se3(pose), guess, _STEP_GRASP)
+        if result.reason in ("ok", "collision"):
+            self.collision_checks += 1
+        if not result.ok or np.abs(result.q - q_from).max() > self.options.joint_step:
+            return None
+        return result.q
+
+    def walk(self, pose_from, q_from, pose_to, max_distance=math.inf, on_step=None):
+        """Walk from (pose_from, q_from) toward pose_to in steps, calling on_step(pose, q)
+        for each verified step; returns (last pose, last q, reached)."""
+        options = self.options
+        difference = pose_to - pose_from
+        distance = math.hypot(*difference[:3], self.yaw_weight * difference[3])
+        if distance > max_distance:
+            pose_to = pose_from + difference * (max_distance / distance)
+            difference = pose_to - pose_from
+        count = max(
+            1,
+            math.ceil(
+                max(
+                    math.hypot(*difference[:3]) / options.translation_step,
+                    abs(difference[3]) / options.rotation_step,
+                )
+                - 1e-9
+            ),
+        )
+        pose, q = pose_from, q_from
+        velocity = None  # joint motion per unit of `done`: a first-order guess for the IK
+        done = 0.0
+        for _ in range(8 * count):  # halvings may add steps; never loop forever
+            if self.cancel is not None and self.cancel.is_set():
+                raise _Cancelled
+            step = 1.0 / count
+            for _halving in range(4):
+                fraction = min(1.0, done + step)
+                candidate = pose_from + difference * fraction
+                guess = None if velocity is None else q + velocity * (fraction - done)
+                q_next = self.project(candidate, q, guess)
+                if q_next is not None:
+                    break
+                step /= 2
+            else:
+                return pose, q, False
+            velocity = (q_next - q) / (fraction - done)
+            pose, q, done = candidate, q_next, fraction
+            if on_step is not None:
+                on_step(pose, q)
+            if done >= 1.0:
+                return pose, q, distance <= max_distance
+        return pose, q, False
+
+    def join(self, q_from: np.ndarray, q_to: np.ndarray, pose: np.ndarray, on_step=None) -> bool:
+        """Move the robot from one grasp of `pose` to another (the grasp is redundant: the
+        chest can turn while the hands stay on the hooks), in verified joint steps."""
+        gap = float(np.max(np.abs(q_to - q_from)))
+        if gap <= self.options.joint_step:
+            return True
+        count = math.ceil(gap / (0.8 * self.options.joint_step))
+        q = q_from
+        for index in range(1, count):
+            q_next = self.project(pose, q_from + (q_to - q_from) * (index / count))
+            if q_next is None or np.max(np.abs(q_next - q)) > self.options.joint_step:
+                return False
+            q = q_next
+            if on_step is not None:
+                on_step(pose, q)
+        return float(np.max(np.abs(q_to - q))) <= self.options.joint_step
+
+    # -------------------------------------------------------------- the search
+
+    def run(self, start, goal, q_start, q_goal) -> PlanResult:
+        started = time.perf_counter()
+        scene, options = self.scene, self.options
+        start_pose, goal_pose = _pose(start), _pose(goal)
+        trees = [_TreeBuilder(scene.model.nq, self.yaw_weight)]
+        if options.bidirectional:
+            trees.append(_TreeBuilder(scene.model.nq, self.yaw_weight))
+        stats = {}
+
+        def finish(ok, reason, message, path=None) -> PlanResult:
+            stats.setdefault("search_seconds", time.perf_counter() - started)
+            return PlanResult(
+                ok,
+                reason,
+                message,
+                path,
+                tuple(t.freeze() for t in trees),
+                PlanStats(
+                    iterations=self.iteration,
+                    nodes=sum(t.size for t in trees),
+                    ik_calls=self.ik_calls,
+                    collision_checks=self.collision_checks,
+                    **stats,
+                ),
+            )
+
+        if not _upright(start) or not _upright(goal):
+            return finish(
+                False, "start_invalid", "the planner searches upright placements (roll = pitch = 0)"
+            )
+        ends = []
+        for name, pose, q in (("start", start_pose, q_start), ("goal", goal_pose, q_goal)):
+            placement = _pose_se3(pose)
+            if q is None:
+                q = solve_grasp(scene, placement).q
+            verdict = verify_grasp(scene, q, placement)
+            if not verdict.ok:
+                return finish(
+                    False, f"{name}_invalid", f"no valid grasp at the {name}: {verdict.message}"
+                )
+            ends.append(np.asarray(q, dtype=float))
+
+        self._add(trees, 0, start_pose, ends[0], -1)
+        if options.bidirectional:
+            self._add(trees, 1, goal_pose, ends[1], -1)
+        low, high = self._bounds(start_pose, goal_pose)
+        deadline = started + options.time_limit
+        try:
+            meeting = None
+            while meeting is None:
+                if self.iteration >= options.max_iterations:
+                    return finish(
+                        False, "max_iterations", f"no path in {options.max_iterations} iterations"
+                    )
+                if time.perf_counter() > deadline:
+                    return finish(False, "timeout", f"no path in {options.time_limit:g} s")
+                meeting = self._iterate(trees, low, high, start_pose, goal_pose, ends)
+                self.iteration += 1
+                if self.iteration % 20 == 0:
+                    self.emit(Progress("plan", None, f"{self.iteration} iterations"))
+            stats["search_seconds"] = time.perf_counter() - started
+            path = self._path(trees, meeting)
+            stats["first_path_seconds"] = stats["search_seconds"]
+            stats["first_path_waypoints"] = len(path)
+            self.emit(PathFound(path, self.iteration, stats["search_seconds"]))
+
+            clock = time.perf_counter()
+            path = self._shortcut(path)
+            stats["shortcut_seconds"] = time.perf_counter() - clock
+            clock = time.perf_counter()
+            path = self._densify(path)
+            stats["densify_seconds"] = time.perf_counter() - clock
+        except _Cancelled:
+            return finish(False, "cancelled", "cancelled")
+
+        clock = time.perf_counter()
+        verdict = verify_path(scene, path, _pose_se3(start_pose), _pose_se3(goal_pose))
+        stats["verify_seconds"] = time.perf_counter() - clock
+        if not verdict.ok:
+            return finish(
+                False, "not_verified", f"the path failed its check: {verdict.message}", path
+            )
+        self.emit(PathImproved(path, time.perf_counter() - started))
+        return finish(True, "ok", f"{len(path)} waypoints, {path.length_m:.2f} m", path)
+
+    def _add(self, trees, tree_index, pose, q, parent) -> int:
+        index = trees[tree_index].add(pose, q, parent)
+        self.emit(TreeExtended(tree_index, parent, index, _pose_se3(pose), q, self.iteration))
+        return index
+
+    def _bounds(self, start_pose, goal_pose):
+        options = self.options
+        if options.bounds is not None:
+            return np.array(options.bounds[0], float), np.array(options.bounds[1], float)
+        rest_z = min(start_pose[2], goal_pose[2])
+        low = np.minimum(start_pose, goal_pose)
+        high = np.maximum(start_pose, goal_pose)
+        low = np.array(
+            [
+                low[0] - options.margin_xy,
+                low[1] - options.margin_xy,
+                rest_z,
+                low[3] - options.margin_yaw,
+            ]
+        )
+        high = np.array(
+            [
+                high[0] + options.margin_xy,
+                high[1] + options.margin_xy,
+                max(high[2], rest_z + options.lift),
+                high[3] + options.margin_yaw,
+            ]
+        )
+        return low, high
+
+    def _iterate(self, trees, low, high, start_pose, goal_pose, ends):
+        """One RRT(-Connect) iteration; returns the meeting point when the trees join."""
+        options = self.options
+        growing = self.iteration % len(trees)
+        other = 1 - growing if len(trees) == 2 else None
+        target_pose = goal_pose if growing == 0 else start_pose
+        if self.rng.random() < options.goal_bias:
+            sample = target_pose
+        else:
+            sample = self.rng.uniform(low, high)
+        new = self._extend(trees, growing, sample, options.extend_distance)
+        if new is None:
+            return None
+        tree = trees[growing]
+        if other is None:
+            # Single tree: try to walk straight to the goal from the new node.
+            reached = self._extend(trees, 0, goal_pose, math.inf, from_index=new)
+            if reached is not None and np.allclose(tree.pose(reached), goal_pose, atol=1e-12):
+                return (reached, None)
+            return None
+        # RRT-Connect: the other tree walks toward the new node as far as it can.
+        new_pose = tree.pose(new)
+        reached = self._extend(trees, other, new_pose, math.inf)
+        if reached is None or not np.allclose(trees[other].pose(reached), new_pose, atol=1e-12):
+            return None
+        if not self.join(trees[other].q[reached], tree.q[new], new_pose):
+            return None
+        return (new, reached) if growing == 0 else (reached, new)
+
+    def _extend(self, trees, tree_index, pose_to, max_distance, from_index=None):
+        """Grow a tree from its nearest node (or `from_index`) toward pose_to; returns the
+        index of the last node added, or None when not even one step verified."""
+        tree = trees[tree_index]
+        index = tree.nearest(pose_to) if from_index is None else from_index
+        last = [None, index]
+
+        def on_step(pose, q):
+            last[1] = self._add(trees, tree_index, pose, q, last[1])
+            last[0] = last[1]
+
+        self.walk(tree.pose(index), tree.q[index], pose_to, max_distance, on_step)
+        return last[0] if last[0] is not None else (index if from_index is not None else None)
+
+    def _path(self, trees, meeting) -> Path:
+        start_tree = trees[0]
+        start_index, goal_index = meeting
+        waypoints = [(start_tree.pose(i), start_tree.q[i]) for i in start_tree.branch(start_index)]
+        if goal_index is not None:
+            goal_tree = trees[1]
+            branch = goal_tree.branch(goal_index)[::-1]
+            joint_pose = goal_tree.pose(branch[0])
+            self._join_into(waypoints, goal_tree.q[branch[0]], joint_pose)
+            waypoints += [(goal_tree.pose(i), goal_tree.q[i]) for i in branch[1:]]
+        return Path.from_waypoints((_pose_se3(p), q) for p, q in waypoints)
+
+    def _join_into(self, waypoints, q_to, pose):
+        """Append the self-motion steps that join the two trees' grasps at the meeting
+        placement (already verified by `join`; replayed here to record them)."""
+        steps = []
+        self.join(waypoints[-1][1], q_to, pose, lambda p, q: steps.append((p, q)))
+        waypoints += steps
+        waypoints.append((pose, q_to))
+
+    # -------------------------------------------------------------- after the search
+
+    def _shortcut(self, path: Path) -> Path:
+        """Replace stretches of the path by direct walked edges where those verify."""
+        options = self.options
+        deadline = time.perf_counter() + options.shortcut_time
+        poses = [_pose(p) for p in path.placements]
+        qs = list(path.q)
+        attempts = 0
+        pairs = [(0, len(poses) - 1)]
+        segment: list = []
+
+        def collect(pose, q):
+            segment.append((pose, q))
+
+        while attempts < options.shortcut_attempts and time.perf_counter() < deadline:
+            if len(poses) < 3:
+                break
+            if pairs:
+                i, j = pairs.pop()
+            else:
+                i, j = sorted(self.rng.choice(len(poses), size=2, replace=False))
+            attempts += 1
+            if j - i < 2:
+                continue
+            old = _length(poses[i : j + 1], self.yaw_weight)
+            if _length([poses[i], poses[j]], self.yaw_weight) >= old - 1e-9:
+                continue
+            segment.clear()
+            pose, q, reached = self.walk(poses[i], qs[i], poses[j], on_step=collect)
+            if not reached or not segment or not self.join(q, qs[j], poses[j], collect):
+                continue
+            poses[i + 1 : j] = [p for p, _ in segment]
+            qs[i + 1 : j] = [q for _, q in segment]
+        return Path.from_waypoints((_pose_se3(p), q) for p, q in zip(poses, qs))
+
+    def _densify(self, path: Path) -> Path:
+        """Resample the path at even spacing (just under the steps), projecting each new
+        waypoint by IK warm-started from the path's own neighbouring configuration.
+        Keeps the path as it is when a projection fails (it is already dense)."""
+        poses = np.array([_pose(p) for p in path.placements])
+        if len(poses) < 3:
+            return path
+        options = self.options
+        translation = np.linalg.norm(np.diff(poses[:, :3], axis=0), axis=1)
+        rotation = np.abs(np.diff(poses[:, 3]))
+        joints = np.max(np.abs(np.diff(path.q, axis=0)), axis=1)
+        # Arc length counted in steps: the largest of the three step ratios per segment.
+        steps = np.maximum.reduce(
+            [
+                translation / options.translation_step,
+                rotation / options.rotation_step,
+                joints / options.joint_step,
+            ]
+        )
+        arc = np.concatenate([[0.0], np.cumsum(steps)])
+        count = max(2, math.ceil(arc[-1] / 0.95) + 1)
+        samples = np.linspace(0.0, arc[-1], count)
+        waypoints = [(poses[0], path.q[0])]
+        for s in samples[1:-1]:
+            k = min(int(np.searchsorted(arc, s, side="right")) - 1, len(poses) - 2)
+            fraction = (s - arc[k]) / (arc[k + 1] - arc[k]) if arc[k + 1] > arc[k] else 0.0
+            pose = poses[k] + (poses[k + 1] - poses[k]) * fraction
+            q_guess = path.q[k] + (path.q[k + 1] - path.q[k]) * fraction
+            q = self.project(pose, q_guess)
+            if q is None or np.max(np.abs(q - waypoints[-1][1])) > options.joint_step:
+                return path
+            waypoints.append((pose, q))
+        if np.max(np.abs(path.q[-1] - waypoints[-1][1])) > options.joint_step:
+            return path
+        waypoints.append((poses[-1], path.q[-1]))
+        return Path.from_waypoints((_pose_se3(p), q) for p, q in waypoints)
+
+
+def _pose(placement: pin.SE3 | Placement) -> np.ndarray:
+    """(x, y, z, yaw) of an upright placement."""
+    placement = Placement.from_se3(placement) if isinstance(placement, pin.SE3) else placement
+    return np.array([*placement.xyz, placement.yaw], dtype=float)
+
+
+def _pose_se3(pose: np.ndarray) -> pin.SE3:
+    c, s = math.cos(pose[3]), math.sin(pose[3])
+    return pin.SE3(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), pose[:3].copy())
+
+
+def _upright(placement: pin.SE3 | Placement) -> bool:
+    if isinstance(placement, Placement):
+        return True
+    return bool(abs(placement.rotation[2, 2] - 1.0) < 1e-9)
+
+
+def _length(poses, yaw_weight: float) -> float:
+    poses = np.asarray(poses)
+    difference = np.diff(poses, axis=0)
+    difference[:, 3] *= yaw_weight
+    return float(np.sum(np.linalg.norm(difference, axis=1)))
