@@ -16,6 +16,7 @@ Collision pairs checked (coal, through pinocchio's geometry model):
 
 from __future__ import annotations
 
+import copy
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -113,6 +114,13 @@ class Scene:
         self.cube_id = self._add_box("cube", (CUBE_SIZE,) * 3, pin.SE3.Identity())
         self._add_environment_pairs()
         self._local = threading.local()
+
+    def with_cube(self, start: Placement, goal: Placement) -> Scene:
+        """This scene with other cube start and goal placements: the models (and each
+        thread's workspace) are shared, since the cube's placements are not built in."""
+        scene = copy.copy(self)
+        scene.scenario = self.scenario.replace(cube_start=start, cube_goal=goal)
+        return scene
 
     # ------------------------------------------------------------------ building
 

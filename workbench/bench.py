@@ -1,0 +1,292 @@
+"""Benchmarks: run the pipeline over a case file, check every result independently.
+
+`run_bench` runs each case of a case file (workbench/cases.py) for each seed through the
+stages asked for, and returns a JSON-able report::
+
+    {"cases": [{"name", "seed", "settings", "grasp": {"start": {...}, "goal": {...}},
+                "plan": {...}, ...}],
+     "summary": {"grasp": {...}, "plan": {...}, ...}}
+
+Every stage entry has `ok` (what the stage said) and `verified` (what the stage's
+`verify_*` function, run here again on the result, says). A case that raises is recorded
+as failed with its error and the run goes on. `settings` overrides options
+(`plan.max_iterations=100`); a sweep runs the whole file once per value of one setting,
+which is how the report's experiments are reproduced (see the README).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import traceback
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from workbench.cases import Case
+from workbench.grasp import GraspOptions, solve_grasp, verify_grasp
+from workbench.pipeline import PipelineOptions, RunReport, run_pipeline, stages_through
+from workbench.planner import verify_path
+from workbench.scene import Scene
+
+
+@dataclass(frozen=True)
+class BenchOptions:
+    stages: tuple[str, ...] = ("grasp",)
+    seeds: int = 1
+    """Each case runs with seeds 0 .. seeds - 1."""
+    time_limit: float | None = None
+    """Wall-clock bound (s) on each stage of each case."""
+    settings: tuple[tuple[str, str], ...] = ()
+    """Option overrides, as ("plan.max_iterations", "100") pairs."""
+    reachability_restarts: int = 0
+    """When > 0, also decide whether each grasp placement is reachable at all, by this many
+    random restarts: the grasp success rate is then quoted over reachable placements."""
+
+
+ProgressCallback = Callable[[int, int, str], None]
+
+
+def pipeline_options(settings: Sequence[tuple[str, str]], time_limit: float | None):
+    """PipelineOptions with `settings` applied ("stage.field", "text value")."""
+    options = PipelineOptions(stage_time_limit=time_limit)
+    if time_limit is not None:
+        options = dataclasses.replace(
+            options, plan=dataclasses.replace(options.plan, time_limit=time_limit)
+        )
+    for key, text in settings:
+        options = apply_setting(options, key, text)
+    return options
+
+
+def apply_setting(options: PipelineOptions, key: str, text: str) -> PipelineOptions:
+    """Set `stage.field` of the pipeline options from text, converted to the field's type."""
+    stage, _, name = key.partition(".")
+    group = getattr(options, stage, None)
+    if not dataclasses.is_dataclass(group) or name not in {
+        f.name for f in dataclasses.fields(group)
+    }:
+        raise ValueError(
+            f"unknown setting {key!r} (expected stage.field, e.g. plan.max_iterations)"
+        )
+    current = getattr(group, name)
+    value = _convert(text, current, key)
+    return dataclasses.replace(options, **{stage: dataclasses.replace(group, **{name: value})})
+
+
+def _convert(text: str, current, key: str):
+    try:
+        if isinstance(current, bool):
+            if text.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                raise ValueError
+            return text.lower() in ("true", "1", "yes")
+        if isinstance(current, int):
+            return int(text)
+        if isinstance(current, float):
+            return float(text)
+    except ValueError:
+        raise ValueError(
+            f"setting {key!r}: cannot use {text!r} for a {type(current).__name__}"
+        ) from None
+    raise ValueError(f"setting {key!r} cannot be set from the command line")
+
+
+def run_bench(
+    cases: Sequence[Case],
+    assets_dir,
+    options: BenchOptions = BenchOptions(),
+    on_progress: ProgressCallback | None = None,
+) -> dict:
+    """Run every case for every seed; returns the JSON-able report (see module docstring)."""
+    stages = stages_through(options.stages)
+    pipeline = pipeline_options(options.settings, options.time_limit)
+    scenes: dict = {}
+    entries = []
+    total = len(cases) * options.seeds
+    for index, (case, seed) in enumerate((c, s) for c in cases for s in range(options.seeds)):
+        if on_progress is not None:
+            on_progress(index, total, f"{case.name} seed {seed}")
+        entry = {"name": case.name, "seed": seed, "settings": dict(options.settings)}
+        if case.expect:
+            entry["expect"] = case.expect
+        try:
+            scene = _scene_for(scenes, case.scenario, assets_dir)
+            report = run_pipeline(scene, stages, pipeline, seed=seed, scenario=case.scenario)
+            scene = scene.with_cube(case.scenario.cube_start, case.scenario.cube_goal)
+            entry.update(stage_summaries(scene, report, options, seed))
+        except Exception as error:  # noqa: BLE001 - a crashing case is a result, not the end
+            entry["error"] = f"{type(error).__name__}: {error}"
+            entry["traceback"] = traceback.format_exc(limit=4)
+        entries.append(entry)
+    if on_progress is not None:
+        on_progress(total, total, "done")
+    return {"stages": list(stages), "cases": entries, "summary": summarize(entries, stages)}
+
+
+def _scene_for(scenes: dict, scenario, assets_dir) -> Scene:
+    """One Scene per environment (robot base, table, obstacles): cases share it."""
+    key = (scenario.robot_base, scenario.table, scenario.obstacles)
+    if key not in scenes:
+        scenes[key] = Scene(scenario, assets_dir)
+    return scenes[key]
+
+
+def stage_summaries(
+    scene: Scene, report: RunReport, options: BenchOptions | None = None, seed: int = 0
+) -> dict:
+    """JSON-able figures of each stage of a run, each with `verified`: the stage's result
+    checked again by its verify function. With bench options, grasps also get a timed warm
+    start and (when asked) a reachability verdict."""
+    summaries = {}
+    for name in report.stages:
+        result = report.results.get(name)
+        if result is None:
+            summaries[name] = {"ok": False, "verified": False, "reason": "not_run"}
+        elif name == "grasp":
+            summaries[name] = _grasp_summary(scene, result, options, seed)
+        elif name == "plan":
+            summaries[name] = _plan_summary(scene, result)
+    return summaries
+
+
+def _grasp_summary(scene: Scene, result, options: BenchOptions | None, seed: int) -> dict:
+    summary = {}
+    scenario = scene.scenario
+    rng = np.random.default_rng(seed)
+    for end, grasp, placement in (
+        ("start", result.start, scenario.cube_start),
+        ("goal", result.goal, scenario.cube_goal),
+    ):
+        entry = {
+            "ok": grasp.ok,
+            "verified": verify_grasp(scene, grasp.q, placement).ok if grasp.ok else False,
+            "reason": grasp.reason,
+            "message": grasp.message,
+            "seconds": grasp.seconds,
+            "iterations": grasp.iterations,
+        }
+        if options is None:
+            summary[end] = entry
+            continue
+        if grasp.ok:
+            entry.update(_warm_start(scene, placement.se3(), rng))
+        if options.reachability_restarts > 0:
+            entry["reachable"] = grasp.ok or _reachable(scene, placement, options, seed)
+        summary[end] = entry
+    return summary
+
+
+def _warm_start(scene: Scene, placement: pin.SE3, rng) -> dict:
+    """Time a warm start: from the grasp of a placement 1 cm away (random direction)."""
+    direction = rng.normal(size=3)
+    nearby = pin.SE3(
+        placement.rotation, placement.translation + 0.01 * direction / np.linalg.norm(direction)
+    )
+    near = solve_grasp(scene, nearby, options=GraspOptions(check_collisions=False))
+    if not near.ok:
+        return {"warm_ok": False}
+    warm = solve_grasp(scene, placement, near.q, GraspOptions(restarts=0))
+    return {"warm_ok": warm.ok, "warm_seconds": warm.seconds, "warm_iterations": warm.iterations}
+
+
+def _reachable(scene: Scene, placement, options: BenchOptions, seed: int) -> bool:
+    restarts = GraspOptions(restarts=options.reachability_restarts, explain=False)
+    return solve_grasp(
+        scene, placement, options=restarts, rng=np.random.default_rng(10_000 + seed)
+    ).ok
+
+
+def _plan_summary(scene: Scene, result) -> dict:
+    scenario = scene.scenario
+    verified = (
+        result.path is not None
+        and verify_path(scene, result.path, scenario.cube_start, scenario.cube_goal).ok
+    )
+    stats = result.stats
+    return {
+        "ok": result.ok,
+        "verified": verified,
+        "reason": result.reason,
+        "message": result.message,
+        "seconds": stats.seconds,
+        "first_path_seconds": stats.first_path_seconds,
+        "iterations": stats.iterations,
+        "waypoints": len(result.path) if result.path is not None else 0,
+        "path_length_m": result.path.length_m if result.path is not None else None,
+        "nodes": stats.nodes,
+        "ik_calls": stats.ik_calls,
+        "collision_checks": stats.collision_checks,
+    }
+
+
+# ---------------------------------------------------------------------------- summaries
+
+
+def summarize(entries: list[dict], stages: Sequence[str]) -> dict:
+    """Success rates and time percentiles per stage."""
+    summary = {}
+    for stage in stages:
+        if stage == "grasp":
+            ends = [e["grasp"][end] for e in entries if "grasp" in e for end in ("start", "goal")]
+            row = _rates(ends, len(entries) * 2)
+            row.update(_percentiles("seconds", [g["seconds"] for g in ends]))
+            row.update(
+                _percentiles(
+                    "warm_seconds", [g["warm_seconds"] for g in ends if "warm_seconds" in g]
+                )
+            )
+            reachable = [g for g in ends if g.get("reachable")]
+            if any("reachable" in g for g in ends):
+                row["reachable"] = len(reachable)
+                row["verified_of_reachable"] = _fraction(
+                    sum(g["verified"] for g in reachable), len(reachable)
+                )
+            summary[stage] = row
+        else:
+            runs = [e[stage] for e in entries if stage in e]
+            row = _rates(runs, len(entries))
+            row.update(_percentiles("seconds", [r["seconds"] for r in runs if r.get("ok")]))
+            if stage == "plan":
+                row.update(
+                    _percentiles(
+                        "first_path_seconds",
+                        [
+                            r["first_path_seconds"]
+                            for r in runs
+                            if r.get("first_path_seconds") is not None
+                        ],
+                    )
+                )
+                reasons = {}
+                for r in runs:
+                    reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
+                row["reasons"] = reasons
+            summary[stage] = row
+    summary["errors"] = sum("error" in e for e in entries)
+    return summary
+
+
+def _rates(runs: list[dict], expected: int) -> dict:
+    return {
+        "runs": expected,
+        "ok": sum(bool(r.get("ok")) for r in runs),
+        "verified": sum(bool(r.get("verified")) for r in runs),
+        "success_rate": _fraction(sum(bool(r.get("verified")) for r in runs), expected),
+    }
+
+
+def _percentiles(name: str, values: list[float]) -> dict:
+    if not values:
+        return {}
+    values = np.asarray(values, dtype=float)
+    return {
+        f"{name}_min": float(values.min()),
+        f"{name}_median": float(np.median(values)),
+        f"{name}_p95": float(np.percentile(values, 95)),
+        f"{name}_max": float(values.max()),
+    }
+
+
+def _fraction(count: int, total: int) -> float | None:
+    return count / total if total else None

@@ -1,0 +1,172 @@
+"""The pipeline: grasp, plan, trajectory, control, in order, on one scene.
+
+`run_pipeline` runs the stages up to the last one asked for (a stage implies the stages
+before it), stops at the first that fails, and returns a `RunReport` holding every
+stage's result. Events go to `on_event` (`StageStarted`, `StageFinished` and whatever the
+stages emit); `cancel` (anything with `is_set()`, e.g. a `threading.Event`) stops the run
+soon after it is set. Nothing here prints: the CLI, the UI and the recorder are sinks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from workbench.events import EventSink, StageFinished, StageStarted
+from workbench.grasp import GraspOptions, GraspResult, solve_grasp
+from workbench.planner import PlanOptions, plan_transport
+from workbench.scenario import Scenario
+from workbench.scene import Scene
+
+STAGES = ("grasp", "plan")
+"""Every stage, in the order they run."""
+
+
+@dataclass(frozen=True)
+class PipelineOptions:
+    grasp: GraspOptions = GraspOptions()
+    plan: PlanOptions = PlanOptions()
+    stage_time_limit: float | None = None
+    """Wall-clock bound (s) on each stage; a stage that runs over fails with `timeout`."""
+
+
+@dataclass(frozen=True)
+class GraspStageResult:
+    """The grasps of the cube's start and goal placements, from the rest posture."""
+
+    ok: bool
+    reason: str
+    message: str
+    start: GraspResult
+    goal: GraspResult
+    seconds: float
+
+
+@dataclass(frozen=True)
+class RunReport:
+    """What a run did: each stage's result, in order, up to the first failure."""
+
+    scenario_name: str
+    seed: int
+    stages: tuple[str, ...]
+    """The stages asked for (with the ones they imply)."""
+    results: dict[str, object] = field(default_factory=dict)
+    seconds: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return all(name in self.results and self.results[name].ok for name in self.stages)
+
+    @property
+    def failed_stage(self) -> str | None:
+        for name in self.stages:
+            if name not in self.results or not self.results[name].ok:
+                return name
+        return None
+
+    @property
+    def reason(self) -> str:
+        stage = self.failed_stage
+        if stage is None:
+            return "ok"
+        return self.results[stage].reason if stage in self.results else "not_run"
+
+
+def stages_through(last: str | list[str] | tuple[str, ...]) -> tuple[str, ...]:
+    """The stages to run for `last` (a name, or several: the latest counts)."""
+    names = [last] if isinstance(last, str) else list(last)
+    unknown = [name for name in names if name not in STAGES]
+    if unknown or not names:
+        raise ValueError(f"unknown stage {unknown or names}: choose from {', '.join(STAGES)}")
+    return STAGES[: max(STAGES.index(name) for name in names) + 1]
+
+
+class _Deadline:
+    """A cancel token that also trips when a stage's time is up."""
+
+    def __init__(self, cancel, seconds: float | None):
+        self.cancel = cancel
+        self.deadline = None if seconds is None else time.perf_counter() + seconds
+
+    def expired(self) -> bool:
+        return self.deadline is not None and time.perf_counter() > self.deadline
+
+    def is_set(self) -> bool:
+        return (self.cancel is not None and self.cancel.is_set()) or self.expired()
+
+
+def run_pipeline(
+    scene: Scene,
+    stages: str | list[str] | tuple[str, ...] = STAGES,
+    options: PipelineOptions = PipelineOptions(),
+    seed: int | None = None,
+    on_event: EventSink | None = None,
+    cancel: threading.Event | None = None,
+    scenario: Scenario | None = None,
+) -> RunReport:
+    """Run the stages through the last of `stages` on the scene's scenario.
+
+    `seed` (default: the scenario's) seeds the one random generator the stages share, so
+    a run is reproducible from its scenario and seed. `scenario` moves the cube's start
+    and goal without rebuilding the scene (its robot, table and obstacles must be the
+    scene's).
+    """
+    started = time.perf_counter()
+    stages = stages_through(stages)
+    if scenario is not None:
+        scene = scene.with_cube(scenario.cube_start, scenario.cube_goal)
+    seed = scene.scenario.seed if seed is None else seed
+    rng = np.random.default_rng(seed)
+    emit = on_event or (lambda event: None)
+    results: dict[str, object] = {}
+    for name in stages:
+        emit(StageStarted(name))
+        token = _Deadline(cancel, options.stage_time_limit)
+        result = _STAGE_RUNNERS[name](scene, results, options, rng, emit, token)
+        if not result.ok and result.reason == "cancelled" and token.expired():
+            result = _replace_reason(result, "timeout", f"over {options.stage_time_limit:g} s")
+        results[name] = result
+        emit(StageFinished(name, result))
+        if not result.ok:
+            break
+    return RunReport(scene.scenario.name, seed, stages, results, time.perf_counter() - started)
+
+
+def _replace_reason(result, reason: str, message: str):
+    return dataclasses.replace(result, reason=reason, message=message)
+
+
+def _run_grasp(scene: Scene, results, options: PipelineOptions, rng, emit, cancel):
+    started = time.perf_counter()
+    scenario = scene.scenario
+    start = solve_grasp(scene, scenario.cube_start, options=options.grasp, rng=rng)
+    goal = solve_grasp(scene, scenario.cube_goal, options=options.grasp, rng=rng)
+    failed = [(name, r) for name, r in (("start", start), ("goal", goal)) if not r.ok]
+    if failed:
+        name, result = failed[0]
+        reason, message = f"{name}_{result.reason}", f"no grasp at the {name}: {result.message}"
+    else:
+        reason, message = "ok", "verified grasps at the start and the goal"
+    return GraspStageResult(not failed, reason, message, start, goal, time.perf_counter() - started)
+
+
+def _run_plan(scene: Scene, results, options: PipelineOptions, rng, emit, cancel):
+    grasps = results["grasp"]
+    return plan_transport(
+        scene,
+        scene.scenario.cube_start,
+        scene.scenario.cube_goal,
+        grasps.start.q,
+        grasps.goal.q,
+        options.plan,
+        rng,
+        emit,
+        cancel,
+    )
+
+
+_STAGE_RUNNERS = {"grasp": _run_grasp, "plan": _run_plan}
