@@ -1,0 +1,353 @@
+"""The pybullet world: the Nextage under torque control, the table, the obstacles, the cube.
+
+Built from the same `Scenario` and asset folder as the `Scene`, so that the simulated robot
+is the pinocchio model the controller computes with. Three differences between pybullet's
+reading of the URDF and pinocchio's are removed here (tests/test_sim.py checks that the two
+models agree):
+
+- links without an `<inertial>` tag (`base_link`, `LARM_EFF_Link`, `RARM_EFF_Link`) get
+  1 kg and a unit inertia in pybullet but nothing in pinocchio: they are set massless (so
+  are the cube's two hook links, which would otherwise make the 0.14 kg cube weigh 2.14 kg);
+- pybullet recomputes inertias from the collision shapes unless told to read them from the
+  file (`URDF_USE_INERTIA_FROM_FILE`);
+- pybullet applies the URDF's viscous joint damping (`<dynamics damping=...>`) and its own
+  link damping (0.04) that pinocchio's rigid-body model does not have: both are set to
+  zero, the controller's PD supplies the damping. (pybullet ignores the URDF's joint
+  `friction`, as pinocchio's dynamics do.)
+
+Each world has its own physics client (DIRECT unless a GUI is asked for), so several can
+live in one process. The 1 kHz loop calls `state()` and `step(tau)` only: they are kept to
+one pybullet call each (plus the step).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from workbench.scenario import Placement, Scenario
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """Send what C code prints on stdout (file descriptor 1) to stderr meanwhile: pybullet
+    prints its banner and URDF warnings there, where the CLI writes its results (JSON)."""
+    with contextlib.suppress(AttributeError, OSError, ValueError):
+        sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+with _stdout_to_stderr():
+    import pybullet
+
+DT = 1e-3
+"""Simulation time step (s): 1 kHz."""
+GRAVITY = 9.81
+"""Gravity (m/s^2), pinocchio's default."""
+MASSLESS_LINKS = ("LARM_EFF_Link", "RARM_EFF_Link")
+"""Frame-only links that pybullet would give 1 kg (the fixed base link is massless anyway)."""
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    dt: float = DT
+    gui: bool = False
+    """Open pybullet's own window (one per process) instead of running headless."""
+    solver_iterations: int = 50
+    """Constraint solver iterations per step (pybullet's default)."""
+
+
+@dataclass(frozen=True)
+class Contacts:
+    """Which links touch what, now: names of distinct robot links (sorted)."""
+
+    robot_obstacle: tuple[str, ...]
+    robot_table: tuple[str, ...]
+    cube_hands: tuple[str, ...]
+    """Robot links touching the cube (the two hand links while it is held)."""
+
+    @property
+    def counts(self) -> tuple[int, int, int]:
+        return len(self.robot_obstacle), len(self.robot_table), len(self.cube_hands)
+
+
+class SimWorld:
+    """A pybullet world of one scenario, stepped at `options.dt` under joint torques.
+
+    Joint vectors (q, dq, tau) are in pinocchio's order, given by `joint_names`
+    (`scene.joint_names`); `SimWorld.for_scene(scene)` builds it from a Scene.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        package_dir: str | Path,
+        joint_names: Sequence[str],
+        options: SimOptions = SimOptions(),
+    ):
+        package_dir = Path(package_dir)
+        robot_urdf = package_dir / "nextagea_description" / "urdf" / "NextageaOpen.urdf"
+        table_urdf = package_dir / "table" / "table_tallerscaled.urdf"
+        cube_urdf = package_dir / "cubes" / "cube_small.urdf"
+        for path in (robot_urdf, table_urdf, cube_urdf):
+            if not path.is_file():
+                raise FileNotFoundError(f"model file missing: {path}")
+        self.scenario = scenario
+        self.options = options
+        self.dt = options.dt
+        self.time = 0.0
+        with _stdout_to_stderr():
+            self._client = pybullet.connect(pybullet.GUI if options.gui else pybullet.DIRECT)
+        if self._client < 0:
+            raise RuntimeError("pybullet could not connect (a GUI is already open?)")
+        client = self._client
+        pybullet.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=client)
+        pybullet.setPhysicsEngineParameter(
+            fixedTimeStep=options.dt,
+            numSubSteps=0,
+            numSolverIterations=options.solver_iterations,
+            physicsClientId=client,
+        )
+        with _stdout_to_stderr():
+            self.robot = pybullet.loadURDF(
+                str(robot_urdf),
+                *_position_orientation(scenario.robot_base),
+                useFixedBase=True,
+                flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+                physicsClientId=client,
+            )
+            self.table = pybullet.loadURDF(
+                str(table_urdf),
+                *_position_orientation(scenario.table),
+                useFixedBase=True,
+                physicsClientId=client,
+            )
+            # The cube's inertia is computed from its shape (its URDF's is a placeholder).
+            self.cube = pybullet.loadURDF(
+                str(cube_urdf), *_position_orientation(scenario.cube_start), physicsClientId=client
+            )
+        # The cube's hook links are frames without <inertial>: 1 kg each to pybullet.
+        for index in range(pybullet.getNumJoints(self.cube, physicsClientId=client)):
+            pybullet.changeDynamics(
+                self.cube, index, mass=0.0, localInertiaDiagonal=[0.0] * 3, physicsClientId=client
+            )
+        self.obstacles = [self._add_box(o.size, o.placement) for o in scenario.obstacles]
+        self._obstacle_set = frozenset(self.obstacles)
+
+        self.link_names = {-1: "base_link"}
+        by_name = {}
+        for index in range(pybullet.getNumJoints(self.robot, physicsClientId=client)):
+            info = pybullet.getJointInfo(self.robot, index, physicsClientId=client)
+            by_name[info[1].decode()] = index
+            self.link_names[index] = info[12].decode()
+        missing = [name for name in joint_names if name not in by_name]
+        if missing:
+            raise KeyError(f"joints not in the robot's URDF: {', '.join(missing)}")
+        self.joint_names = tuple(joint_names)
+        self.joint_indices = [by_name[name] for name in joint_names]
+        self._make_rigid_body_model(client)
+        # Torque control: the default velocity motors would hold every joint still.
+        pybullet.setJointMotorControlArray(
+            self.robot,
+            self.joint_indices,
+            pybullet.VELOCITY_CONTROL,
+            forces=[0.0] * len(self.joint_indices),
+            physicsClientId=client,
+        )
+
+    @staticmethod
+    def for_scene(scene, options: SimOptions = SimOptions()) -> SimWorld:
+        """The world of a `Scene`'s scenario and model files, joints in its model's order."""
+        return SimWorld(scene.scenario, scene.package_dir, scene.joint_names, options)
+
+    def _make_rigid_body_model(self, client: int):
+        """Make pybullet's robot the rigid-body model pinocchio reads (see module docstring)."""
+        for index, name in self.link_names.items():
+            changes = {"linearDamping": 0.0, "angularDamping": 0.0}
+            if index >= 0:
+                changes["jointDamping"] = 0.0
+            if name in MASSLESS_LINKS:
+                changes.update(mass=0.0, localInertiaDiagonal=[0.0, 0.0, 0.0])
+            pybullet.changeDynamics(self.robot, index, physicsClientId=client, **changes)
+
+    def _add_box(self, size, placement: Placement) -> int:
+        half = [s / 2 for s in size]
+        shape = pybullet.createCollisionShape(
+            pybullet.GEOM_BOX, halfExtents=half, physicsClientId=self._client
+        )
+        visual = pybullet.createVisualShape(
+            pybullet.GEOM_BOX,
+            halfExtents=half,
+            rgbaColor=[0.85, 0.25, 0.2, 1.0],
+            physicsClientId=self._client,
+        )
+        position, orientation = _position_orientation(placement)
+        return pybullet.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=shape,
+            baseVisualShapeIndex=visual,
+            basePosition=position,
+            baseOrientation=orientation,
+            physicsClientId=self._client,
+        )
+
+    # ------------------------------------------------------------------ the loop
+
+    def reset(self, q: np.ndarray, dq: np.ndarray | None = None):
+        """Put the robot's joints at q (and dq, default zero); the clock restarts at 0."""
+        dq = np.zeros(len(q)) if dq is None else dq
+        for index, value, rate in zip(self.joint_indices, q, dq):
+            pybullet.resetJointState(
+                self.robot, index, float(value), float(rate), physicsClientId=self._client
+            )
+        self.time = 0.0
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Measured joint positions and velocities, in pinocchio's order."""
+        states = pybullet.getJointStates(
+            self.robot, self.joint_indices, physicsClientId=self._client
+        )
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
+    def step(self, tau: np.ndarray):
+        """Apply joint torques (pinocchio's order) for one time step."""
+        pybullet.setJointMotorControlArray(
+            self.robot,
+            self.joint_indices,
+            pybullet.TORQUE_CONTROL,
+            forces=tau.tolist(),
+            physicsClientId=self._client,
+        )
+        pybullet.stepSimulation(physicsClientId=self._client)
+        self.time += self.dt
+
+    # ------------------------------------------------------------------ the cube
+
+    def cube_pose(self) -> np.ndarray:
+        """The cube's placement as x, y, z, qx, qy, qz, qw (pin.SE3ToXYZQUAT layout)."""
+        position, orientation = pybullet.getBasePositionAndOrientation(
+            self.cube, physicsClientId=self._client
+        )
+        return np.array((*position, *orientation))
+
+    def cube_placement(self) -> pin.SE3:
+        return pin.XYZQUATToSE3(self.cube_pose())
+
+    def place_cube(self, placement: pin.SE3 | Placement):
+        """Put the cube at `placement`, at rest."""
+        placement = placement.se3() if isinstance(placement, Placement) else placement
+        pose = pin.SE3ToXYZQUAT(placement)
+        client = self._client
+        pybullet.resetBasePositionAndOrientation(
+            self.cube, pose[:3].tolist(), pose[3:].tolist(), physicsClientId=client
+        )
+        pybullet.resetBaseVelocity(self.cube, [0.0] * 3, [0.0] * 3, physicsClientId=client)
+
+    # ------------------------------------------------------------------ queries
+
+    def contacts(self) -> Contacts:
+        """Robot links touching an obstacle, the table, the cube (after the last step)."""
+        client = self._client
+
+        def touching(other: int) -> tuple[str, ...]:
+            points = pybullet.getContactPoints(self.robot, other, physicsClientId=client)
+            return tuple(sorted({self.link_names[p[3]] for p in points}))
+
+        on_obstacles = sorted({name for o in self.obstacles for name in touching(o)})
+        return Contacts(tuple(on_obstacles), touching(self.table), touching(self.cube))
+
+    def contact_counts(self) -> tuple[int, int, int]:
+        """`contacts().counts` from one pybullet query: for sampling in the 1 kHz loop."""
+        points = pybullet.getContactPoints(self.robot, physicsClientId=self._client)
+        if not points:
+            return 0, 0, 0
+        touching = {(p[2], p[3]) for p in points}  # (other body, robot link)
+        obstacles = {link for body, link in touching if body in self._obstacle_set}
+        table = sum(1 for body, _ in touching if body == self.table)
+        cube = sum(1 for body, _ in touching if body == self.cube)
+        return len(obstacles), table, cube
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """pybullet's joint-space mass matrix at q, rows and columns in pinocchio's order."""
+        movable = self._movable_indices()
+        positions = [0.0] * len(movable)
+        for index, value in zip(self.joint_indices, q):
+            positions[movable.index(index)] = float(value)
+        matrix = np.array(
+            pybullet.calculateMassMatrix(self.robot, positions, physicsClientId=self._client)
+        )
+        order = [movable.index(index) for index in self.joint_indices]
+        return matrix[np.ix_(order, order)]
+
+    def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        """pybullet's joint torques for (q, dq, ddq), in pinocchio's order (for checks)."""
+        movable = self._movable_indices()
+        vectors = []
+        for values in (q, dq, ddq):
+            full = [0.0] * len(movable)
+            for index, value in zip(self.joint_indices, values):
+                full[movable.index(index)] = float(value)
+            vectors.append(full)
+        torques = np.array(
+            pybullet.calculateInverseDynamics(self.robot, *vectors, physicsClientId=self._client)
+        )
+        return torques[[movable.index(index) for index in self.joint_indices]]
+
+    def _movable_indices(self) -> list[int]:
+        client = self._client
+        return [
+            index
+            for index in range(pybullet.getNumJoints(self.robot, physicsClientId=client))
+            if pybullet.getJointInfo(self.robot, index, physicsClientId=client)[2]
+            != pybullet.JOINT_FIXED
+        ]
+
+    def link_position(self, link_name: str) -> np.ndarray:
+        """World position of a robot link's frame (for tests and diagnostics)."""
+        index = next(i for i, name in self.link_names.items() if name == link_name)
+        if index < 0:
+            return np.array(
+                pybullet.getBasePositionAndOrientation(self.robot, physicsClientId=self._client)[0]
+            )
+        state = pybullet.getLinkState(
+            self.robot, index, computeForwardKinematics=True, physicsClientId=self._client
+        )
+        return np.array(state[4])
+
+    def body_pose(self, body: int) -> pin.SE3:
+        position, orientation = pybullet.getBasePositionAndOrientation(
+            body, physicsClientId=self._client
+        )
+        return pin.XYZQUATToSE3(np.array((*position, *orientation)))
+
+    # ------------------------------------------------------------------ lifetime
+
+    def close(self):
+        if self._client is not None and self._client >= 0:
+            with contextlib.suppress(pybullet.error):
+                pybullet.disconnect(physicsClientId=self._client)
+        self._client = None
+
+    def __enter__(self) -> SimWorld:
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _position_orientation(placement: Placement) -> tuple[list[float], list[float]]:
+    pose = pin.SE3ToXYZQUAT(placement.se3())
+    return pose[:3].tolist(), pose[3:].tolist()
