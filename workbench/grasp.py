@@ -121,6 +121,18 @@ def solve_grasp(
     the result reports the first verified grasp, else the first attempt's failure."""
     started = time.perf_counter()
     cube = cube.se3() if isinstance(cube, Placement) else cube
+    too_far = scene.out_of_reach(cube)
+    if too_far is not None:
+        q = scene.q_rest.copy() if q_init is None else np.asarray(q_init, dtype=float)
+        return GraspResult(
+            q,
+            False,
+            "unreachable",
+            too_far,
+            hand_errors(scene, q, cube),
+            0,
+            time.perf_counter() - started,
+        )
     starts = [scene.q_rest if q_init is None else np.asarray(q_init, dtype=float)]
     first = None
     total_iterations = 0

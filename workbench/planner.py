@@ -412,13 +412,16 @@ class _Planner:
         ends = []
         for name, pose, q in (("start", start_pose, q_start), ("goal", goal_pose, q_goal)):
             placement = _pose_se3(pose)
-            if q is None:
-                q = solve_grasp(scene, placement).q
-            verdict = verify_grasp(scene, q, placement)
-            if not verdict.ok:
+            check = (
+                solve_grasp(scene, placement) if q is None else verify_grasp(scene, q, placement)
+            )
+            if not check.ok:
                 return finish(
-                    False, f"{name}_invalid", f"no valid grasp at the {name}: {verdict.message}"
+                    False,
+                    f"{name}_invalid",
+                    f"no valid grasp at the {name} ({check.reason}): {check.message}",
                 )
+            q = check.q if q is None else q
             ends.append(np.asarray(q, dtype=float))
 
         self._add(trees, 0, start_pose, ends[0], -1)

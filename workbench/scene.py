@@ -17,6 +17,7 @@ Collision pairs checked (coal, through pinocchio's geometry model):
 from __future__ import annotations
 
 import copy
+import math
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -105,6 +106,7 @@ class Scene:
         self.right_hand_id = model.getFrameId(RIGHT_HAND)
         self.hook_offsets = _hook_offsets(cube_urdf)
         self.q_rest = self.configuration(REST_POSTURE)
+        self._reach = [_arm_reach(model, arm) for arm in ("LARM", "RARM")]
 
         self.table_id = self._add_box("table", TABLE_TOP_SIZE, _table_top(scenario.table))
         self.obstacle_ids = [
@@ -216,6 +218,20 @@ class Scene:
             pin.updateFramePlacement(self.model, data, self.right_hand_id),
         )
 
+    def out_of_reach(self, cube: pin.SE3 | Placement) -> str | None:
+        """Which hook no configuration can reach, or None. A quick bound, not a proof of
+        reachability: a hook is out of reach when it is farther from every position its
+        shoulder can take (a circle about the chest's axis) than the arm is long."""
+        for hook, side, (shoulder_radius, shoulder_height, length, chest) in zip(
+            self.hook_placements(cube), ("left", "right"), self._reach
+        ):
+            offset = hook.translation - chest
+            horizontal = math.hypot(offset[0], offset[1]) - shoulder_radius
+            distance = math.hypot(horizontal, offset[2] - shoulder_height)
+            if distance > length:
+                return f"the {side} hook is {distance - length:.2f} m beyond the {side} arm's reach"
+        return None
+
     def within_limits(self, q: np.ndarray) -> bool:
         return bool(((q >= self.lower) & (q <= self.upper)).all())
 
@@ -278,6 +294,36 @@ def _place_base(model: pin.Model, geometry_models, base: pin.SE3):
         for geometry in geometry_model.geometryObjects:
             if geometry.parentJoint == 0:
                 geometry.placement = base * geometry.placement
+
+
+def _arm_reach(model: pin.Model, arm: str) -> tuple[float, float, float, np.ndarray]:
+    """(shoulder radius about the chest axis, shoulder height above the chest joint, arm
+    length from shoulder to hand, chest joint position) for the arm named LARM or RARM.
+
+    The shoulder is joint 1 (joint 0 turns about the axis it sits on, so it does not move
+    it); the length adds the distances between the joints that follow, and to the hand.
+    """
+    chest = model.getJointId("CHEST_JOINT0")
+    shoulder = model.getJointId(f"{arm}_JOINT1")
+    in_chest = (
+        model.jointPlacements[model.getJointId(f"{arm}_JOINT0")] * model.jointPlacements[shoulder]
+    )
+    length = sum(
+        float(
+            np.linalg.norm(model.jointPlacements[model.getJointId(f"{arm}_JOINT{i}")].translation)
+        )
+        for i in range(2, 6)
+    )
+    length += float(
+        np.linalg.norm(model.frames[model.getFrameId(f"{arm}_EFF")].placement.translation)
+    )
+    radius = float(np.hypot(*in_chest.translation[:2]))
+    return (
+        radius,
+        float(in_chest.translation[2]),
+        length,
+        model.jointPlacements[chest].translation.copy(),
+    )
 
 
 def _table_top(table: Placement) -> pin.SE3:

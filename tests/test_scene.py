@@ -1,0 +1,130 @@
+"""Scene: the robot placed at its base, collision queries, limits, reach."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from workbench.grasp import solve_grasp
+from workbench.scenario import Placement
+
+
+def test_robot_stands_at_its_base(scene, default_scenario):
+    data = scene.model.createData()
+    pin.framesForwardKinematics(scene.model, data, scene.q_rest)
+    waist = data.oMf[scene.model.getFrameId("WAIST")]
+    assert np.allclose(waist.translation, default_scenario.robot_base.xyz)
+
+
+def test_hooks_sit_on_the_cube_faces(scene):
+    cube = Placement((0.4, 0.0, 0.93), yaw=np.pi / 2)
+    left, right = scene.hook_placements(cube)
+    # Turned by 90 degrees, the cube's +y face (left hook) looks along -x.
+    assert np.allclose(left.translation, [0.35, 0.0, 0.93])
+    assert np.allclose(right.translation, [0.45, 0.0, 0.93])
+    # The right hook faces the other way (turned by -3.14 about z in the cube's URDF).
+    assert np.dot(left.rotation[:, 0], right.rotation[:, 0]) < -0.99
+
+
+def test_zero_configuration_puts_the_hands_in_the_table(scene, default_scenario):
+    q = np.zeros(scene.model.nq)
+    assert scene.collides(q, default_scenario.cube_start)
+    pairs = scene.collision_pairs(q, default_scenario.cube_start)
+    assert ("LARM_JOINT5_Link", "table") in pairs
+    assert ("RARM_JOINT5_Link", "table") in pairs
+
+
+def test_rest_posture_is_free_and_within_limits(scene, default_scenario):
+    assert not scene.collides(scene.q_rest, default_scenario.cube_start)
+    assert scene.collision_pairs(scene.q_rest, default_scenario.cube_start) == []
+    assert scene.within_limits(scene.q_rest)
+
+
+def test_hands_may_hold_the_cube_but_forearms_may_not(scene, default_scenario):
+    grasp = solve_grasp(scene, default_scenario.cube_start)
+    assert grasp.ok and not scene.collides(grasp.q, default_scenario.cube_start)
+    # The same robot, with the cube moved into its right forearm.
+    data = scene.model.createData()
+    pin.framesForwardKinematics(scene.model, data, grasp.q)
+    forearm = data.oMf[scene.model.getFrameId("RARM_JOINT3_Link")].translation
+    cube = pin.SE3(np.eye(3), forearm.copy())
+    pairs = scene.collision_pairs(grasp.q, cube)
+    assert any("cube" in pair and pair[0].startswith("RARM") for pair in pairs)
+
+
+def test_cube_in_the_obstacle_collides(scene, default_scenario):
+    wall = default_scenario.obstacles[0].placement
+    cube = Placement((wall.xyz[0], wall.xyz[1], 0.93))
+    assert ("cube", "obstacle:wall") in scene.collision_pairs(scene.q_rest, cube)
+
+
+def test_srdf_adjacent_pairs_are_not_checked(scene):
+    geometry = scene.collision_model.geometryObjects
+    links = {
+        frozenset(
+            (
+                scene.model.frames[geometry[pair.first].parentFrame].name,
+                scene.model.frames[geometry[pair.second].parentFrame].name,
+            )
+        )
+        for pair in scene.collision_model.collisionPairs
+    }
+    assert frozenset(("LARM_JOINT0_Link", "LARM_JOINT1_Link")) not in links
+    assert frozenset(("CHEST_JOINT0_Link", "LARM_JOINT4_Link")) in links
+
+
+def test_fast_check_agrees_with_the_full_pass(scene, default_scenario):
+    """The broad-phase check and the exact all-pairs pass give the same verdicts."""
+    rng = np.random.default_rng(0)
+    grasp = solve_grasp(scene, default_scenario.cube_start).q
+    for _ in range(300):
+        q = grasp + rng.normal(0.0, 0.3, scene.model.nq)
+        cube = Placement((rng.uniform(0.2, 0.6), rng.uniform(-0.4, 0.4), 0.93), rng.uniform(-1, 1))
+        assert scene.collides(q, cube) == bool(scene.collision_pairs(q, cube))
+
+
+def test_limits(scene):
+    q = scene.q_rest.copy()
+    q[scene.model.joints[scene.model.getJointId("LARM_JOINT2")].idx_q] = 3.0
+    assert not scene.within_limits(q)
+    assert scene.limit_violations(q) == ["LARM_JOINT2"]
+
+
+def test_out_of_reach(scene):
+    assert scene.out_of_reach(Placement((1.3, 0.0, 0.93))) is not None
+    assert scene.out_of_reach(Placement((0.33, -0.3, 0.93))) is None
+
+
+def test_threads_get_their_own_workspace(scene, default_scenario):
+    rng = np.random.default_rng(1)
+    configurations = [scene.q_rest + rng.normal(0, 0.4, scene.model.nq) for _ in range(200)]
+    cube = default_scenario.cube_start
+    expected = [scene.collides(q, cube) for q in configurations]
+    answers = {}
+
+    def work(name):
+        answers[name] = [scene.collides(q, cube) for q in configurations]
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert answers[0] == expected and answers[1] == expected
+
+
+def test_with_cube_shares_the_models(scene, default_scenario):
+    moved = scene.with_cube(Placement((0.3, -0.2, 0.93)), default_scenario.cube_goal)
+    assert moved.model is scene.model
+    assert moved.scenario.cube_start.xyz == (0.3, -0.2, 0.93)
+    assert scene.scenario.cube_start == default_scenario.cube_start
+
+
+def test_missing_model_file_is_named(tmp_path, default_scenario):
+    from workbench.scene import Scene
+
+    with pytest.raises(FileNotFoundError, match="NextageaOpen.urdf"):
+        Scene(default_scenario, tmp_path)
