@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
 
+from workbench.assets import ensure_assets
 from workbench.scenario import load_scenario
 from workbench.scene import Scene
 
@@ -15,13 +15,9 @@ PROJECT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="session")
 def assets_dir() -> Path:
-    """The model files: $WORKBENCH_ASSETS (CI sets it), else ../shared/assets."""
-    candidate = Path(os.environ.get("WORKBENCH_ASSETS", PROJECT.parent / "shared" / "assets"))
-    if not candidate.is_absolute():
-        candidate = PROJECT / candidate
-    if not (candidate / "nextagea_description").is_dir():
-        pytest.fail(f"model files not found at {candidate}: set WORKBENCH_ASSETS")
-    return candidate
+    """The model files, found the way the workbench finds them ($WORKBENCH_ASSETS, which
+    CI points at ../shared/assets; assets/models/; the user cache), or fetched."""
+    return ensure_assets().package_dir
 
 
 @pytest.fixture(scope="session")
