@@ -1,0 +1,340 @@
+"""The torque law, its hold of the rest posture, a whole carry in pybullet, and its verdict."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from workbench.control import (
+    CARRY,
+    ControlLaw,
+    ControlOptions,
+    ControlResult,
+    simulate_transport,
+    verify_delivery,
+)
+from workbench.events import PHASES, Progress, SimSteps
+from workbench.grasp import GraspOptions, solve_grasp
+from workbench.scenario import Placement
+from workbench.scene import Scene
+from workbench.sim import SimWorld
+
+
+class Hold:
+    """A reference that stays at q."""
+
+    def __init__(self, q, duration=1.0):
+        self.q, self.duration = np.asarray(q, dtype=float), duration
+
+    def evaluate(self, t):
+        t = np.atleast_1d(t)
+        zero = np.zeros((len(t), len(self.q)))
+        return np.tile(self.q, (len(t), 1)), zero, zero.copy()
+
+    def cube_poses(self, t):
+        return None
+
+
+class Waypoints:
+    """A test carry: the waypoints joined by straight joint-space lines, timed by one
+    quintic over the whole path (rest to rest), with the cube moving along with them."""
+
+    def __init__(self, q, cubes, duration):
+        self.q, self.cubes, self.duration = np.asarray(q), np.asarray(cubes), duration
+
+    def _locate(self, t):
+        x = np.clip(np.atleast_1d(np.asarray(t, dtype=float)) / self.duration, 0.0, 1.0)
+        s = 10 * x**3 - 15 * x**4 + 6 * x**5
+        ds = (30 * x**2 - 60 * x**3 + 30 * x**4) / self.duration
+        dds = (60 * x - 180 * x**2 + 120 * x**3) / self.duration**2
+        segments = len(self.q) - 1
+        index = np.minimum((s * segments).astype(int), segments - 1)
+        return index, (s * segments - index)[:, None], segments, ds[:, None], dds[:, None]
+
+    def evaluate(self, t):
+        index, fraction, segments, ds, dds = self._locate(t)
+        q = self.q[index] * (1 - fraction) + self.q[index + 1] * fraction
+        slope = (self.q[index + 1] - self.q[index]) * segments
+        return q, slope * ds, slope * dds
+
+    def cube_poses(self, t):
+        index, fraction, _, _, _ = self._locate(t)
+        return self.cubes[index] * (1 - fraction) + self.cubes[index + 1] * fraction
+
+
+GOAL_SHIFT = np.array([0.1, 0.0, 0.0])
+"""The test carry's goal: 10 cm from the default start, away from the wall."""
+
+
+@pytest.fixture(scope="module")
+def carry_scene(default_scenario, assets_dir) -> Scene:
+    start = np.array(default_scenario.cube_start.xyz)
+    goal = Placement(tuple(start + GOAL_SHIFT), default_scenario.cube_start.yaw)
+    return Scene(default_scenario.replace(cube_goal=goal), assets_dir)
+
+
+def _test_carry(scene: Scene, duration: float = 3.0) -> Waypoints:
+    """Warm-started grasps every 5 mm along start -> up 8 cm -> across 10 cm -> down."""
+    start = np.array(scene.scenario.cube_start.xyz)
+    goal = np.array(scene.scenario.cube_goal.xyz)
+    up = np.array([0.0, 0.0, 0.08])
+    corners = [start, start + up, goal + up, goal]
+    rotation = scene.scenario.cube_start.se3().rotation
+    q, configurations, cubes = None, [], []
+    for a, b in zip(corners[:-1], corners[1:]):
+        count = int(math.ceil(np.linalg.norm(b - a) / 0.005))
+        for i in range(count):
+            placement = pin.SE3(rotation, a + (b - a) * i / count)
+            grasp = solve_grasp(scene, placement, q, GraspOptions(restarts=4 if q is None else 0))
+            assert grasp.ok, grasp.message
+            q = grasp.q
+            configurations.append(q)
+            cubes.append(pin.SE3ToXYZQUAT(placement))
+    placement = pin.SE3(rotation, goal)
+    grasp = solve_grasp(scene, placement, q, GraspOptions(restarts=0))
+    assert grasp.ok, grasp.message
+    configurations.append(grasp.q)
+    cubes.append(pin.SE3ToXYZQUAT(placement))
+    return Waypoints(configurations, cubes, duration)
+
+
+@pytest.fixture(scope="module")
+def carried(carry_scene):
+    """One whole transport in pybullet, with its events."""
+    events = []
+    result = simulate_transport(
+        carry_scene,
+        lambda: SimWorld.for_scene(carry_scene),
+        _test_carry(carry_scene),
+        on_event=events.append,
+    )
+    return result, events
+
+
+# ---------------------------------------------------------------------------- the law
+
+
+def test_holds_the_rest_posture_within_a_milliradian(scene):
+    law = ControlLaw(scene)
+    reference = Hold(scene.q_rest)
+    q_ref, dq_ref, ddq_ref = (v[0] for v in reference.evaluate(0.0))
+    worst = 0.0
+    with SimWorld.for_scene(scene) as sim:
+        sim.reset(scene.q_rest)
+        for _ in range(2000):  # 2 s
+            q, dq = sim.state()
+            sim.step(law.torque(q, dq, q_ref, dq_ref, ddq_ref, 0.0))
+            worst = max(worst, float(np.max(np.abs(q - scene.q_rest))))
+    assert worst < 1e-3
+
+
+def test_pd_pulls_back_toward_the_reference(scene):
+    """Started 0.05 rad off on every joint, the arms converge (critically damped: no
+    overshoot beyond a few percent) within half a second."""
+    law = ControlLaw(scene)
+    zero = np.zeros(scene.model.nv)
+    with SimWorld.for_scene(scene) as sim:
+        sim.reset(scene.q_rest + 0.05)
+        for _ in range(500):
+            q, dq = sim.state()
+            sim.step(law.torque(q, dq, scene.q_rest, zero, zero, 0.0))
+        q, _ = sim.state()
+    assert np.max(np.abs(q - scene.q_rest)) < 0.05 * 0.01
+
+
+def test_torque_matches_a_hand_computation(scene):
+    options = ControlOptions(kp=300.0, kd=30.0, squeeze_force=12.0, cube_mass=0.2)
+    law = ControlLaw(scene, options)
+    model, data = scene.model, scene.model.createData()
+    rng = np.random.default_rng(7)
+    q = scene.q_rest + rng.normal(0, 0.05, model.nq)
+    dq, q_ref = rng.normal(0, 0.3, model.nv), scene.q_rest
+    dq_ref, ddq_ref = rng.normal(0, 0.2, model.nv), rng.normal(0, 0.5, model.nv)
+    force = 6.0  # half the nominal force: the weight feedforward is halved too
+
+    mass = pin.crba(model, data, q)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    bias = pin.nonLinearEffects(model, data, q, dq)
+    acceleration = ddq_ref + 300.0 * (q_ref - q) + 30.0 * (dq_ref - dq)
+    pin.computeJointJacobians(model, data, q)
+    pin.framesForwardKinematics(model, data, q)
+    left = data.oMf[scene.left_hand_id].translation
+    right = data.oMf[scene.right_hand_id].translation
+    u = (right - left) / np.linalg.norm(right - left)
+    lift = np.array([0.0, 0.0, 0.2 * 9.81 / 2 * 0.5])
+    world = pin.LOCAL_WORLD_ALIGNED
+    jacobian_left = pin.getFrameJacobian(model, data, scene.left_hand_id, world)[:3]
+    jacobian_right = pin.getFrameJacobian(model, data, scene.right_hand_id, world)[:3]
+    expected = (
+        mass @ acceleration
+        + bias
+        + jacobian_left.T @ (force * u + lift)
+        + jacobian_right.T @ (-force * u + lift)
+    )
+    assert np.allclose(law.torque(q, dq, q_ref, dq_ref, ddq_ref, force), expected, atol=1e-9)
+
+
+def test_squeeze_pushes_the_hands_toward_each_other(scene):
+    """With the robot held still, the squeeze torques do work that closes the hands: the
+    hands' velocities they cause (through M^-1) point toward each other."""
+    law = ControlLaw(scene, ControlOptions(weight_feedforward=False))
+    model, data = scene.model, scene.model.createData()
+    q, zero = scene.q_rest, np.zeros(model.nv)
+    squeeze = law.torque(q, zero, q, zero, zero, 10.0) - law.torque(q, zero, q, zero, zero, 0.0)
+    acceleration = pin.aba(model, data, q, zero, squeeze) - pin.aba(model, data, q, zero, zero)
+    pin.computeJointJacobians(model, data, q)
+    world = pin.LOCAL_WORLD_ALIGNED
+    left, right = scene.hand_placements(q)
+    u = right.translation - left.translation
+    moving_left = pin.getFrameJacobian(model, data, scene.left_hand_id, world)[:3] @ acceleration
+    moving_right = pin.getFrameJacobian(model, data, scene.right_hand_id, world)[:3] @ acceleration
+    assert moving_left @ u > 0 and moving_right @ u < 0
+
+
+def test_torques_are_clipped_to_the_effort_limits(scene):
+    law = ControlLaw(scene)
+    zero = np.zeros(scene.model.nv)
+    tau = law.torque(scene.q_rest, zero, scene.q_rest + 2.0, zero, zero, 0.0)
+    assert np.all(np.abs(tau) <= scene.model.effortLimit + 1e-12)
+    assert np.any(np.isclose(np.abs(tau), scene.model.effortLimit))
+
+
+# ---------------------------------------------------------------------------- a whole carry
+
+
+def test_carry_delivers_the_cube(carried):
+    result, _ = carried
+    assert result.ok, result.message
+    assert result.reason == "ok"
+    metrics = result.metrics
+    assert metrics.final_position_error_m < 0.02
+    assert metrics.final_yaw_error_rad < 0.1
+    assert metrics.lifted_m > 0.05  # the path goes 8 cm up
+    assert metrics.max_slip_m < 0.005
+    assert metrics.obstacle_contacts == 0
+    assert metrics.tracking_max_rad < 0.05
+    assert metrics.duration_s == pytest.approx(len(result.steps) * 1e-3)
+
+
+def test_carry_goes_through_every_phase_in_order(carried):
+    steps = carried[0].steps
+    assert list(np.unique(steps.phase)) == list(range(len(PHASES)))
+    assert np.all(np.diff(steps.phase) >= 0)
+    assert np.allclose(np.diff(steps.t), 1e-3)
+    carrying = steps.phase == CARRY
+    assert np.all(steps.force[carrying] == pytest.approx(ControlOptions().squeeze_force))
+    assert steps.force[0] == 0.0 and steps.force[-1] == 0.0
+    # Both hands touch the cube while carrying it, and nothing else is touched then.
+    assert np.all(steps.contacts[carrying, 2] == 2)
+    assert np.all(steps.contacts[:, 0] == 0)
+    # The hands stay on the simulated cube's hooks while carrying (a few mm: the squeeze).
+    assert np.max(steps.hand_errors[carrying][:, [0, 2]]) < 0.01
+    assert np.max(steps.hand_errors[carrying][:, [1, 3]]) < 0.02
+    # The run ends at the rest posture, the cube left on the table.
+    assert np.max(np.abs(steps.q[-1] - steps.q_ref[-1])) < 1e-3
+
+
+def test_carry_events_are_the_run(carried):
+    result, events = carried
+    batches = [e for e in events if isinstance(e, SimSteps)]
+    progress = [e for e in events if isinstance(e, Progress)]
+    assert len(batches) == len(progress) > 10
+    whole = SimSteps.concatenate(batches)
+    for name in SimSteps.__dataclass_fields__:
+        assert np.array_equal(getattr(whole, name), getattr(result.steps, name)), name
+    fractions = [p.fraction for p in progress]
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
+    assert progress[-1].message == "retreat"
+
+
+def test_cancel_stops_the_run(carry_scene):
+    cancel = threading.Event()
+
+    def sink(event):
+        if isinstance(event, SimSteps):
+            cancel.set()
+
+    options = ControlOptions(batch_steps=50)
+    result = simulate_transport(
+        carry_scene,
+        lambda: SimWorld.for_scene(carry_scene),
+        _test_carry(carry_scene),
+        options,
+        on_event=sink,
+        cancel=cancel,
+    )
+    assert not result.ok and result.reason == "cancelled"
+    assert len(result.steps) == 50
+
+
+# ---------------------------------------------------------------------------- the verdict
+
+
+def _changed(steps: SimSteps, **arrays) -> SimSteps:
+    return dataclasses.replace(steps, **arrays)
+
+
+def test_verify_accepts_the_carry(carried, carry_scene):
+    verdict = verify_delivery(carry_scene.scenario, carried[0], carry_scene)
+    assert verdict.ok and verdict.reason == "ok"
+
+
+def test_verify_rejects_a_dropped_cube(carried, carry_scene):
+    steps = carried[0].steps
+    carrying = np.flatnonzero(steps.phase == CARRY)
+    cube = steps.cube.copy()
+    # Halfway through the carry the cube falls back to where it started.
+    falls = carrying[len(carrying) // 2 :]
+    cube[falls] = steps.cube[carrying[0]]
+    verdict = verify_delivery(carry_scene.scenario, _changed(steps, cube=cube), carry_scene)
+    assert not verdict.ok and verdict.reason == "dropped"
+    assert verdict.max_slip_m > 0.05
+
+
+def test_verify_rejects_a_cube_far_from_the_goal(carried, carry_scene):
+    steps = carried[0].steps
+    cube = steps.cube.copy()
+    after = steps.phase > CARRY
+    cube[after, 0] += 0.05  # pushed 5 cm once let go
+    verdict = verify_delivery(carry_scene.scenario, _changed(steps, cube=cube), carry_scene)
+    assert not verdict.ok and verdict.reason == "missed_goal"
+    assert verdict.position_error_m == pytest.approx(0.05, abs=0.01)
+    # The other scenario's goal is far from where this cube went.
+    other = verify_delivery(
+        carry_scene.scenario.replace(cube_goal=Placement((0.4, 0.11, 0.93))), steps, carry_scene
+    )
+    assert not other.ok and other.reason == "missed_goal"
+
+
+def test_verify_rejects_an_obstacle_touch_and_a_cube_never_lifted(carried, carry_scene):
+    steps = carried[0].steps
+    contacts = steps.contacts.copy()
+    contacts[len(contacts) // 3, 0] = 1
+    verdict = verify_delivery(carry_scene.scenario, _changed(steps, contacts=contacts), carry_scene)
+    assert not verdict.ok and verdict.reason == "hit_obstacle"
+    # A "carry" in which the hands (and so the cube) stayed on the table.
+    carrying = steps.phase == CARRY
+    cube, q = steps.cube.copy(), steps.q.copy()
+    cube[carrying] = steps.cube[np.flatnonzero(carrying)[0]]
+    q[carrying] = steps.q[np.flatnonzero(carrying)[0]]
+    verdict = verify_delivery(carry_scene.scenario, _changed(steps, cube=cube, q=q), carry_scene)
+    assert not verdict.ok and verdict.reason == "not_lifted"
+
+
+def test_result_is_frozen(carried):
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        carried[0].ok = False  # type: ignore[misc]
+    assert isinstance(carried[0], ControlResult)
+
+
+def test_a_carry_that_does_not_start_at_the_cube_is_refused(scene):
+    """A reference without cube poses: the cube is the one its hands would hold (here, at
+    the rest posture, 12 cm above the table and 30 cm from the cube's start)."""
+    result = simulate_transport(scene, lambda: SimWorld.for_scene(scene), Hold(scene.q_rest))
+    assert not result.ok and result.reason == "wrong_start"
+    assert len(result.steps) == 0

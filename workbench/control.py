@@ -1,0 +1,777 @@
+"""Torque control of the transport in pybullet: inverse-dynamics PD plus a squeezing force.
+
+The control law, at 1 kHz::
+
+    ddq* = ddq_ref + Kp (q_ref - q) + Kd (dq_ref - dq)
+    tau  = M(q) ddq* + h(q, dq) + J_L(q)^T f_L + J_R(q)^T f_R
+
+(`pin.rnea` with ddq* gives M ddq* + h in one call.) J_L, J_R are the translational
+Jacobians of the hand frames in LOCAL_WORLD_ALIGNED (world-frame forces at the hand frames'
+origins); f_L = F u + w, f_R = -F u + w, with u the unit vector from the left hand to the
+right one, so each hand pushes toward the other with the squeezing force F, and w half the
+cube's weight upward (scaled like F), so the PD does not have to sag to carry it. The cube
+is held by friction only.
+
+A run (`simulate_transport`) goes through the phases of `events.PHASES`:
+
+- approach: rest posture -> pre-grasp (hands `standoff` outside the hooks, along the line
+  between them), a joint-space motion checked for collisions at fine steps, through a
+  posture with the hands raised above the cube when the straight one collides;
+- close: pre-grasp -> grasp (the carry trajectory's start), then the force ramps up;
+- carry: the carry trajectory, force held;
+- release: the force ramps down, the hands open to the goal's pre-grasp;
+- retreat: back to the rest posture (collision checked like the approach).
+
+The run is then judged by `verify_delivery`, which reads only the recorded steps.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import coal
+import eigenpy
+import numpy as np
+import pinocchio as pin
+
+from workbench.events import PHASES, EventSink, Progress, SimSteps
+from workbench.scenario import CUBE_SIZE, Placement, Scenario
+from workbench.scene import HAND_LINKS, Scene
+from workbench.sim import GRAVITY, SimWorld
+
+REASONS = (
+    "ok",
+    "wrong_start",
+    "no_pregrasp",
+    "approach_blocked",
+    "unstable",
+    "cancelled",
+    "hit_obstacle",
+    "dropped",
+    "not_lifted",
+    "missed_goal",
+)
+
+APPROACH, CLOSE, CARRY, RELEASE, RETREAT = range(len(PHASES))
+START_TOLERANCE = 0.01
+"""Largest distance (m) between the carry's first cube placement and the scenario's start
+(where the simulated cube is put)."""
+_STAGE = "control"
+
+
+class Reference(Protocol):
+    """A timed joint reference (workbench.trajectory's trajectories are ones)."""
+
+    duration: float
+
+    def evaluate(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, dq, ddq), each (k, nq) for a (k,) array of times clipped to [0, duration]."""
+        ...
+
+    def cube_poses(self, t) -> np.ndarray | None:
+        """(k, 7) planned cube placements (x y z qx qy qz qw), or None without a cube."""
+        ...
+
+
+@dataclass(frozen=True)
+class ControlOptions:
+    """Gains, force and phase timing. The defaults carry the default scenario's cube."""
+
+    kp: float = 400.0
+    """Position gain (1/s^2): a 20 rad/s bandwidth on every joint (inverse dynamics makes
+    the joints' error dynamics decoupled and unit-mass)."""
+    kd: float = 40.0
+    """Velocity gain (1/s): 2 sqrt(kp), critically damped."""
+    squeeze_force: float = 15.0
+    """Force (N) with which each hand pushes toward the other while holding. The hands'
+    friction with the cube is 0.5 (pybullet multiplies the robot's 0.5 by the cube's 1.0),
+    so two hands hold 15 N of friction against the cube's 1.4 N weight."""
+    cube_mass: float = 0.14
+    """Mass (kg) of the cube (its URDF's), for the weight feedforward."""
+    weight_feedforward: bool = True
+    force_ramp_s: float = 0.3
+    """Time to ramp the squeezing force up (close) or down (release)."""
+    settle_s: float = 0.2
+    """Hold before carrying and before releasing, force on, for the contacts to settle."""
+    standoff: float = 0.03
+    """Distance (m) of each hand outside its hook before closing and after opening."""
+    raise_height: float = 0.1
+    """How far above the cube the hands go when the straight approach collides (m)."""
+    joint_speed: float = 0.8
+    """Peak joint speed (rad/s) of the phase motions (the URDF's limit is 1 rad/s)."""
+    min_motion_s: float = 0.5
+    collision_step: float = 0.01
+    """Largest joint change (rad) between collision checks of a phase motion."""
+    batch_steps: int = 100
+    """Steps per SimSteps event (and between cancel checks): 0.1 s at 1 kHz."""
+    contact_every: int = 1
+    """Query pybullet's contacts every this many steps (rows between repeat the last)."""
+
+
+@dataclass(frozen=True)
+class DeliveryTolerances:
+    position: float = 0.02
+    """Largest distance (m) of the cube's final position from the goal."""
+    yaw: float = 0.1
+    """Largest yaw error (rad) of the cube's final placement."""
+    lift: float = 0.01
+    """Smallest height (m) of the cube's bottom above the table during the carry."""
+    slip: float = 0.02
+    """Largest drift (m) of the cube's centre from the hands' midpoint during the carry."""
+
+
+@dataclass(frozen=True)
+class DeliveryVerdict:
+    ok: bool
+    reason: str
+    """"ok", "hit_obstacle", "dropped", "not_lifted" or "missed_goal" (the first that fails)."""
+    message: str
+    position_error_m: float
+    yaw_error_rad: float
+    lifted_m: float
+    max_slip_m: float
+    obstacle_contacts: int
+    """Steps during which the robot touched an obstacle."""
+
+
+@dataclass(frozen=True)
+class ControlMetrics:
+    final_position_error_m: float
+    final_yaw_error_rad: float
+    lifted_m: float
+    max_slip_m: float
+    obstacle_contacts: int
+    tracking_rms_rad: float
+    """RMS of q - q_ref over the carry phase, all joints."""
+    tracking_max_rad: float
+    """Largest |q - q_ref| over the carry phase."""
+    duration_s: float
+    """Simulated time."""
+    wall_s: float
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.duration_s / self.wall_s if self.wall_s > 0 else math.inf
+
+
+@dataclass(frozen=True)
+class ControlResult:
+    ok: bool
+    """Only when `verify_delivery` accepted the run."""
+    reason: str
+    """One of REASONS."""
+    message: str
+    steps: SimSteps = field(repr=False)
+    metrics: ControlMetrics
+
+
+# ---------------------------------------------------------------------------- the law
+
+
+class ControlLaw:
+    """The torque law of this module's docstring, with its own pinocchio Data."""
+
+    def __init__(self, scene: Scene, options: ControlOptions = ControlOptions()):
+        self.model = scene.model
+        self.data = scene.model.createData()
+        self.options = options
+        self.left = scene.left_hand_id
+        self.right = scene.right_hand_id
+        self.effort_limit = scene.model.effortLimit.copy()
+        self.half_weight = np.array([0.0, 0.0, options.cube_mass * GRAVITY / 2])
+
+    def torque(self, q, dq, q_ref, dq_ref, ddq_ref, force: float) -> np.ndarray:
+        """Joint torques for the measured (q, dq), the reference and the squeezing force (N).
+
+        Clipped to the URDF's effort limits. Leaves the hand placements in `self.data.oMf`.
+        """
+        model, data, options = self.model, self.data, self.options
+        acceleration = ddq_ref + options.kp * (q_ref - q) + options.kd * (dq_ref - dq)
+        tau = pin.rnea(model, data, q, dq, acceleration).copy()
+        pin.computeJointJacobians(model, data, q)
+        left = pin.updateFramePlacement(model, data, self.left).translation
+        right = pin.updateFramePlacement(model, data, self.right).translation
+        if force > 0.0:
+            between = right - left
+            push = force / math.sqrt(between @ between) * between
+            weight = (
+                self.half_weight * (force / options.squeeze_force)
+                if options.weight_feedforward and options.squeeze_force > 0
+                else 0.0
+            )
+            rotation = pin.LOCAL_WORLD_ALIGNED
+            jacobian_left = pin.getFrameJacobian(model, data, self.left, rotation)[:3]
+            jacobian_right = pin.getFrameJacobian(model, data, self.right, rotation)[:3]
+            tau += jacobian_left.T @ (push + weight) + jacobian_right.T @ (weight - push)
+        # (np.minimum/np.maximum: half the cost of np.clip on small vectors)
+        return np.minimum(np.maximum(tau, -self.effort_limit), self.effort_limit)
+
+    def hands(self) -> tuple[pin.SE3, pin.SE3]:
+        """The hand placements of the last `torque` call."""
+        return self.data.oMf[self.left], self.data.oMf[self.right]
+
+
+# ---------------------------------------------------------------------------- references
+
+
+class _Motion:
+    """A quintic joint-space move from rest to rest (zero end velocity and acceleration),
+    or a hold when q_from == q_to. Follows the straight joint-space line, which is the line
+    checked for collisions."""
+
+    def __init__(self, q_from, q_to, duration: float):
+        self.q_from = np.asarray(q_from, dtype=float)
+        self.delta = np.asarray(q_to, dtype=float) - self.q_from
+        self.duration = float(duration)
+
+    def evaluate(self, t):
+        s = np.clip(np.asarray(t, dtype=float) / self.duration, 0.0, 1.0)[..., None]
+        shape = 10 * s**3 - 15 * s**4 + 6 * s**5
+        rate = (30 * s**2 - 60 * s**3 + 30 * s**4) / self.duration
+        curvature = (60 * s - 180 * s**2 + 120 * s**3) / self.duration**2
+        return self.q_from + shape * self.delta, rate * self.delta, curvature * self.delta
+
+    def cube_poses(self, t):
+        return None
+
+
+@dataclass(frozen=True)
+class _Segment:
+    phase: int
+    reference: Reference
+    force: tuple[float, float]
+    """Squeezing force at the segment's start and end (smoothstep between)."""
+    cube: np.ndarray | None
+    """Planned cube pose during the segment, or None: the reference's cube_poses."""
+
+    @property
+    def duration(self) -> float:
+        return self.reference.duration
+
+
+class _Schedule:
+    """The phases' segments end to end, evaluated in batches of times."""
+
+    def __init__(self, segments: list[_Segment]):
+        self.segments = segments
+        self.starts = np.cumsum([0.0] + [s.duration for s in segments])
+        self.duration = float(self.starts[-1])
+
+    def evaluate(self, t: np.ndarray):
+        """phase, q_ref, dq_ref, ddq_ref, force, cube_ref for the times t (k,)."""
+        which = np.clip(
+            np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.segments) - 1
+        )
+        k, nq = len(t), len(self.segments[0].reference.evaluate(np.zeros(1))[0][0])
+        phase = np.empty(k, dtype=int)
+        q, dq, ddq = np.empty((k, nq)), np.empty((k, nq)), np.empty((k, nq))
+        force, cube = np.empty(k), np.empty((k, 7))
+        for index in np.unique(which):
+            segment = self.segments[index]
+            rows = which == index
+            local = t[rows] - self.starts[index]
+            phase[rows] = segment.phase
+            q[rows], dq[rows], ddq[rows] = segment.reference.evaluate(local)
+            s = np.clip(local / segment.duration, 0.0, 1.0) if segment.duration > 0 else 1.0
+            start, end = segment.force
+            force[rows] = start + (end - start) * (3 * s**2 - 2 * s**3)
+            cube[rows] = (
+                segment.cube if segment.cube is not None else segment.reference.cube_poses(local)
+            )
+        return phase, q, dq, ddq, force, cube
+
+
+# ---------------------------------------------------------------------------- phase planning
+
+
+@dataclass(frozen=True)
+class _Plan:
+    ok: bool
+    reason: str
+    message: str
+    schedule: _Schedule | None = None
+
+
+def _plan_phases(scene: Scene, carry: Reference, options: ControlOptions) -> _Plan:
+    """The segments of a run around the carry trajectory (see the module docstring)."""
+    q_grasp_start = carry.evaluate(np.zeros(1))[0][0]
+    q_grasp_goal = carry.evaluate(np.array([carry.duration]))[0][0]
+    if carry.cube_poses(np.zeros(1)) is None:
+        carry = _HeldCube(scene, carry)
+    cube_start, cube_goal = carry.cube_poses(np.array([0.0, carry.duration]))
+    start_offset = np.linalg.norm(cube_start[:3] - np.array(scene.scenario.cube_start.xyz))
+    if start_offset > START_TOLERANCE:
+        return _Plan(
+            False,
+            "wrong_start",
+            f"the carry starts with the cube {start_offset * 100:.1f} cm from the scenario's start",
+        )
+    q_pre_start = _widest_pregrasp(scene, cube_start, q_grasp_start, options)
+    q_pre_goal = _widest_pregrasp(scene, cube_goal, q_grasp_goal, options)
+    if q_pre_start is None or q_pre_goal is None:
+        where = "start" if q_pre_start is None else "goal"
+        return _Plan(False, "no_pregrasp", f"no collision-free pre-grasp at the cube's {where}")
+    approach = _free_motion(scene, scene.q_rest, q_pre_start, cube_start, options)
+    retreat = _free_motion(scene, q_pre_goal, scene.q_rest, cube_goal, options)
+    if approach is None or retreat is None:
+        which = "approach" if approach is None else "retreat"
+        return _Plan(
+            False,
+            "approach_blocked",
+            f"no collision-free {which} between the rest posture and the pre-grasp "
+            "(straight or with the hands raised)",
+        )
+
+    force = options.squeeze_force
+    segments = [_Segment(APPROACH, m, (0.0, 0.0), cube_start) for m in _moves(approach, options)]
+    segments += [
+        _Segment(CLOSE, _move(q_pre_start, q_grasp_start, options), (0.0, 0.0), cube_start),
+        _Segment(
+            CLOSE,
+            _Motion(q_grasp_start, q_grasp_start, options.force_ramp_s),
+            (0.0, force),
+            cube_start,
+        ),
+        _Segment(
+            CLOSE,
+            _Motion(q_grasp_start, q_grasp_start, options.settle_s),
+            (force, force),
+            cube_start,
+        ),
+        _Segment(CARRY, carry, (force, force), None),
+        _Segment(
+            RELEASE,
+            _Motion(q_grasp_goal, q_grasp_goal, options.settle_s),
+            (force, force),
+            cube_goal,
+        ),
+        _Segment(
+            RELEASE,
+            _Motion(q_grasp_goal, q_grasp_goal, options.force_ramp_s),
+            (force, 0.0),
+            cube_goal,
+        ),
+        _Segment(RELEASE, _move(q_grasp_goal, q_pre_goal, options), (0.0, 0.0), cube_goal),
+    ]
+    segments += [_Segment(RETREAT, m, (0.0, 0.0), cube_goal) for m in _moves(retreat, options)]
+    return _Plan(True, "ok", "phases planned", _Schedule(segments))
+
+
+class _HeldCube:
+    """A carry reference without cube poses, given the cube that its left hand holds."""
+
+    def __init__(self, scene: Scene, carry: Reference):
+        self.scene, self.carry, self.duration = scene, carry, carry.duration
+        self.left_hook_inverse = scene.hook_offsets[0].inverse()
+
+    def evaluate(self, t):
+        return self.carry.evaluate(t)
+
+    def cube_poses(self, t):
+        q = self.carry.evaluate(np.atleast_1d(t))[0]
+        return np.array(
+            [
+                pin.SE3ToXYZQUAT(self.scene.hand_placements(row)[0] * self.left_hook_inverse)
+                for row in q
+            ]
+        )
+
+
+def _move(q_from, q_to, options: ControlOptions) -> _Motion:
+    """A rest-to-rest move whose peak joint speed is `options.joint_speed`."""
+    distance = float(np.max(np.abs(np.asarray(q_to) - q_from)))
+    # A quintic's peak speed is 15/8 of its mean speed.
+    return _Motion(q_from, q_to, max(options.min_motion_s, 1.875 * distance / options.joint_speed))
+
+
+def _moves(waypoints: list[np.ndarray], options: ControlOptions) -> list[_Motion]:
+    return [_move(a, b, options) for a, b in zip(waypoints[:-1], waypoints[1:])]
+
+
+def _widest_pregrasp(scene: Scene, cube: np.ndarray, q_grasp, options: ControlOptions):
+    """The pre-grasp with the widest opening, then the lowest lift, from which the hands
+    close onto the hooks without collision: the full `options.standoff` outward when there
+    is room, else less, raised a little (next to an obstacle a wrist may have no room to
+    open sideways, but room above)."""
+    placement = pin.XYZQUATToSE3(cube)
+    for fraction in (1.0, 2 / 3, 1 / 3):
+        for lift in (0.0, 1 / 3, 2 / 3, 1.0):
+            q = pregrasp(
+                scene, placement, q_grasp, fraction * options.standoff, lift * options.standoff
+            )
+            # Closing from it (and opening back to it) must be free too.
+            if q is not None and _line_is_free(
+                scene, q, q_grasp, cube, options.collision_step, hands_too=False
+            ):
+                return q
+    return None
+
+
+def pregrasp(
+    scene: Scene, cube: pin.SE3, q_grasp: np.ndarray, standoff: float, lift: float = 0.0
+) -> np.ndarray | None:
+    """A configuration near `q_grasp` with each hand `standoff` outside its hook (along the
+    line between the hooks: the hooks' +y axes point outward) and `lift` above it, within
+    limits and collision free, else None."""
+    up = pin.SE3(np.eye(3), np.array([0.0, 0.0, lift]))
+    outward = pin.SE3(np.eye(3), np.array([0.0, standoff, 0.0]))
+    targets = [up * hook * outward for hook in scene.hook_placements(cube)]
+    q = _hands_ik(scene, targets, q_grasp)
+    if q is None or not scene.within_limits(q) or scene.collides(q, cube):
+        return None
+    return q
+
+
+def _hands_ik(scene: Scene, targets, q_init, iterations: int = 50, tolerance: float = 1e-5):
+    """Damped least squares on both hands' 6D errors toward `targets`, from q_init (the
+    grasp's own iteration, without its postural bias: the pre-grasp should stay near the
+    grasp). None when it does not converge."""
+    model = scene.model
+    data = model.createData()
+    q = np.array(q_init, dtype=float)
+    frames = (scene.left_hand_id, scene.right_hand_id)
+    error = np.empty(12)
+    jacobian = np.empty((12, model.nv))
+    for _ in range(iterations):
+        pin.computeJointJacobians(model, data, q)
+        for row, (frame, target) in enumerate(zip(frames, targets)):
+            hand = pin.updateFramePlacement(model, data, frame)
+            error[6 * row : 6 * row + 6] = pin.log6(hand.actInv(target)).vector
+            jacobian[6 * row : 6 * row + 6] = pin.getFrameJacobian(model, data, frame, pin.LOCAL)
+        if math.sqrt(error @ error) < tolerance:
+            return q
+        step = jacobian.T @ eigenpy.LLT(jacobian @ jacobian.T + 1e-6 * np.eye(12)).solve(error)
+        q = np.clip(q + step, model.lowerPositionLimit, model.upperPositionLimit)
+    return None
+
+
+def _free_motion(scene: Scene, q_from, q_to, cube, options: ControlOptions):
+    """Waypoints of a collision-free joint-space motion between the rest posture and a
+    pre-grasp (either way): straight, else through postures with the hands raised above
+    the pre-grasp by `raise_height`, then 2x and 1x that, then 3x, 2x, 1x (a straight
+    joint-space line bends in Cartesian space: long descents swing the hands into the cube,
+    short ones do not). None when all collide."""
+    step = options.collision_step
+    if _line_is_free(scene, q_from, q_to, cube, step):
+        return [q_from, q_to]
+    toward_pregrasp = np.array_equal(q_from, scene.q_rest)
+    q_pre = q_to if toward_pregrasp else q_from
+    placement = pin.XYZQUATToSE3(cube)
+    raised = {}
+    for levels in (1, 2, 3):
+        for level in range(1, levels + 1):
+            if level not in raised:
+                raised[level] = _raised(scene, q_pre, level * options.raise_height, placement)
+        chain = [raised[level] for level in range(levels, 0, -1)]
+        if any(q is None for q in chain):
+            continue
+        waypoints = [scene.q_rest, *chain, q_pre]
+        if all(_line_is_free(scene, a, b, cube, step) for a, b in zip(waypoints, waypoints[1:])):
+            return waypoints if toward_pregrasp else waypoints[::-1]
+    return None
+
+
+def _raised(scene: Scene, q: np.ndarray, height: float, cube: pin.SE3) -> np.ndarray | None:
+    """q with both hands `height` higher, same orientations; None when out of reach,
+    limits or colliding."""
+    up = pin.SE3(np.eye(3), np.array([0.0, 0.0, height]))
+    q_up = _hands_ik(scene, [up * hand for hand in scene.hand_placements(q)], q)
+    if q_up is None or not scene.within_limits(q_up) or scene.collides(q_up, cube):
+        return None
+    return q_up
+
+
+def _line_is_free(scene: Scene, q_from, q_to, cube, step: float, hands_too: bool = True) -> bool:
+    """Whether the straight joint-space line is free of collisions at steps of `step` rad,
+    the hands included against the cube (the Scene lets them touch it) unless `hands_too`
+    is False (closing and opening, where they come within `standoff` of it on purpose)."""
+    q_from, q_to = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
+    placement = pin.XYZQUATToSE3(cube)
+    count = max(1, int(math.ceil(np.max(np.abs(q_to - q_from)) / step)))
+    hands = _HandsAgainstCube(scene) if hands_too else None
+    for index in range(count + 1):
+        q = q_from + (q_to - q_from) * (index / count)
+        if scene.collides(q, placement) or (hands is not None and hands.touch(q, placement)):
+            return False
+    return True
+
+
+class _HandsAgainstCube:
+    """The hand links' collision shapes against the cube (the pairs the Scene leaves out)."""
+
+    def __init__(self, scene: Scene, margin: float = 0.005):
+        self.scene = scene
+        geometry = scene.collision_model
+        self.hand_ids = [
+            i
+            for i, g in enumerate(geometry.geometryObjects[: scene.robot_geometry_count])
+            if scene.model.frames[g.parentFrame].name in HAND_LINKS
+        ]
+        self.cube = coal.Box(*(CUBE_SIZE,) * 3)
+        self.data = scene.model.createData()
+        self.geometry_data = pin.GeometryData(geometry)
+        self.request = coal.CollisionRequest()
+        self.request.security_margin = margin
+
+    def touch(self, q, cube: pin.SE3) -> bool:
+        model, geometry = self.scene.model, self.scene.collision_model
+        pin.forwardKinematics(model, self.data, q)
+        pin.updateGeometryPlacements(model, self.data, geometry, self.geometry_data)
+        cube_transform = coal.Transform3s(cube.rotation, cube.translation)
+        for index in self.hand_ids:
+            placement = self.geometry_data.oMg[index]
+            result = coal.CollisionResult()
+            if coal.collide(
+                geometry.geometryObjects[index].geometry,
+                coal.Transform3s(placement.rotation, placement.translation),
+                self.cube,
+                cube_transform,
+                self.request,
+                result,
+            ):
+                return True
+        return False
+
+
+# ---------------------------------------------------------------------------- the run
+
+
+def simulate_transport(
+    scene: Scene,
+    sim_or_factory: SimWorld | Callable[[], SimWorld],
+    carry_trajectory: Reference,
+    options: ControlOptions = ControlOptions(),
+    on_event: EventSink | None = None,
+    cancel: threading.Event | None = None,
+) -> ControlResult:
+    """Simulate the whole transport (approach, close, carry, release, retreat) and verify it.
+
+    `sim_or_factory` is a SimWorld (reset here: robot at rest, cube at the scenario's
+    start; the caller closes it) or a callable that makes one (closed here). Emits a
+    SimSteps batch and a Progress event every `options.batch_steps` steps and checks
+    `cancel` as often. `ok` only when `verify_delivery` passes.
+    """
+    started = time.perf_counter()
+    plan = _plan_phases(scene, carry_trajectory, options)
+    if not plan.ok:
+        return _failed(scene, plan.reason, plan.message, started)
+    owned = not isinstance(sim_or_factory, SimWorld)
+    sim = sim_or_factory() if owned else sim_or_factory
+    try:
+        steps, stopped = _run(scene, sim, plan.schedule, options, on_event, cancel)
+    finally:
+        if owned:
+            sim.close()
+    duration = float(len(steps)) * sim.dt
+    wall = time.perf_counter() - started
+    verdict = verify_delivery(scene.scenario, steps, scene)
+    carrying = steps.phase == CARRY
+    error = (steps.q - steps.q_ref)[carrying]
+    metrics = ControlMetrics(
+        final_position_error_m=verdict.position_error_m,
+        final_yaw_error_rad=verdict.yaw_error_rad,
+        lifted_m=verdict.lifted_m,
+        max_slip_m=verdict.max_slip_m,
+        obstacle_contacts=verdict.obstacle_contacts,
+        tracking_rms_rad=float(np.sqrt(np.mean(error**2))) if error.size else math.nan,
+        tracking_max_rad=float(np.max(np.abs(error))) if error.size else math.nan,
+        duration_s=duration,
+        wall_s=wall,
+    )
+    if stopped is not None:
+        reason, message = stopped
+        return ControlResult(False, reason, message, steps, metrics)
+    return ControlResult(verdict.ok, verdict.reason, verdict.message, steps, metrics)
+
+
+def _run(scene, sim: SimWorld, schedule: _Schedule, options, on_event, cancel):
+    """The 1 kHz loop; returns (all steps, None or (reason, message) when stopped early)."""
+    law = ControlLaw(scene, options)
+    placements = law.data.oMf
+    sim.reset(scene.q_rest)
+    sim.place_cube(scene.scenario.cube_start)
+    total = int(round(schedule.duration / sim.dt)) + 1
+    nq = scene.model.nq
+    batches = []
+    stopped = None
+    contacts = np.zeros(3)
+    hook_offsets = scene.hook_offsets
+    for first in range(0, total, options.batch_steps):
+        if cancel is not None and cancel.is_set():
+            stopped = ("cancelled", f"cancelled at t = {first * sim.dt:.2f} s")
+            break
+        k = min(options.batch_steps, total - first)
+        t = (first + np.arange(k)) * sim.dt
+        phase, q_ref, dq_ref, ddq_ref, force, cube_ref = schedule.evaluate(t)
+        q_log, dq_log, tau_log = np.empty((k, nq)), np.empty((k, nq)), np.empty((k, nq))
+        cube_log, contact_log = np.empty((k, 7)), np.empty((k, 3))
+        hand_positions, hand_rotations = np.empty((k, 2, 3)), np.empty((k, 2, 3, 3))
+        for i in range(k):
+            q, dq = sim.state()
+            cube_log[i] = sim.cube_pose()
+            tau = law.torque(q, dq, q_ref[i], dq_ref[i], ddq_ref[i], force[i])
+            left, right = placements[law.left], placements[law.right]
+            hand_positions[i, 0], hand_positions[i, 1] = left.translation, right.translation
+            hand_rotations[i, 0], hand_rotations[i, 1] = left.rotation, right.rotation
+            sim.step(tau)
+            if (first + i) % options.contact_every == 0:
+                contacts = sim.contact_counts()
+            q_log[i], dq_log[i], tau_log[i], contact_log[i] = q, dq, tau, contacts
+        batch = SimSteps(
+            t=t,
+            phase=phase,
+            q=q_log,
+            dq=dq_log,
+            tau=tau_log,
+            q_ref=q_ref,
+            dq_ref=dq_ref,
+            cube=cube_log,
+            cube_ref=cube_ref,
+            hand_errors=_hand_errors(hand_positions, hand_rotations, cube_log, hook_offsets),
+            force=force,
+            contacts=contact_log,
+        )
+        batches.append(batch)
+        if on_event is not None:
+            on_event(batch)
+            on_event(Progress(_STAGE, min(1.0, (first + k) / total), PHASES[phase[-1]]))
+        if not np.all(np.isfinite(q_log)):
+            stopped = ("unstable", f"the simulation diverged at t = {t[-1]:.2f} s")
+            break
+    steps = SimSteps.concatenate(batches) if batches else _empty_steps(nq)
+    return steps, stopped
+
+
+def _hand_errors(hand_positions, hand_rotations, cube_poses, hook_offsets) -> np.ndarray:
+    """(k, 4) distance and angle from each hand to its hook on the simulated cube."""
+    cube_rotations = _quaternion_matrices(cube_poses[:, 3:])
+    errors = np.empty((len(cube_poses), 4))
+    for side, offset in enumerate(hook_offsets):
+        hook_positions = cube_poses[:, :3] + cube_rotations @ offset.translation
+        hook_rotations = cube_rotations @ offset.rotation
+        errors[:, 2 * side] = np.linalg.norm(hook_positions - hand_positions[:, side], axis=1)
+        # trace(R_hand^T R_hook) = 1 + 2 cos(angle)
+        trace = np.einsum("kij,kij->k", hand_rotations[:, side], hook_rotations)
+        errors[:, 2 * side + 1] = np.arccos(np.clip((trace - 1) / 2, -1.0, 1.0))
+    return errors
+
+
+def _quaternion_matrices(quaternions: np.ndarray) -> np.ndarray:
+    """(k, 3, 3) rotation matrices of (k, 4) unit quaternions qx, qy, qz, qw."""
+    x, y, z, w = quaternions.T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def _empty_steps(nq: int) -> SimSteps:
+    return SimSteps(
+        t=np.empty(0),
+        phase=np.empty(0, dtype=int),
+        q=np.empty((0, nq)),
+        dq=np.empty((0, nq)),
+        tau=np.empty((0, nq)),
+        q_ref=np.empty((0, nq)),
+        dq_ref=np.empty((0, nq)),
+        cube=np.empty((0, 7)),
+        cube_ref=np.empty((0, 7)),
+        hand_errors=np.empty((0, 4)),
+        force=np.empty(0),
+        contacts=np.empty((0, 3)),
+    )
+
+
+def _failed(scene: Scene, reason: str, message: str, started: float) -> ControlResult:
+    nan = math.nan
+    metrics = ControlMetrics(nan, nan, nan, nan, 0, nan, nan, 0.0, time.perf_counter() - started)
+    return ControlResult(False, reason, message, _empty_steps(scene.model.nq), metrics)
+
+
+# ---------------------------------------------------------------------------- verification
+
+
+def verify_delivery(
+    scenario: Scenario,
+    result_or_steps: ControlResult | SimSteps,
+    scene: Scene,
+    tolerances: DeliveryTolerances = DeliveryTolerances(),
+) -> DeliveryVerdict:
+    """Judge a simulated run from its recorded steps alone (not the controller's word).
+
+    In order: the robot never touched an obstacle; during the carry the cube's centre
+    never drifted more than `tolerances.slip` from the hands' midpoint (relative to its
+    offset when the carry started), else it was dropped; it was lifted at least
+    `tolerances.lift` off the table; its final placement is within `tolerances.position`
+    and `tolerances.yaw` of the scenario's goal. `scene` gives the hands' kinematics.
+    """
+    steps = result_or_steps.steps if isinstance(result_or_steps, ControlResult) else result_or_steps
+    if len(steps) == 0:
+        return DeliveryVerdict(False, "missed_goal", "nothing was simulated", *(math.nan,) * 4, 0)
+    goal = scenario.cube_goal
+    final = steps.cube[-1]
+    position_error = float(np.linalg.norm(final[:3] - np.array(goal.xyz)))
+    final_yaw = Placement.from_se3(pin.XYZQUATToSE3(final)).yaw
+    yaw_error = abs(math.remainder(final_yaw - goal.yaw, 2 * math.pi))
+    carrying = np.flatnonzero(steps.phase == CARRY)
+    resting_z = scenario.table_surface_z + CUBE_SIZE / 2
+    lifted = float(np.max(steps.cube[carrying, 2]) - resting_z) if carrying.size else 0.0
+    slip = _max_slip(scene, steps, carrying)
+    touches = int(np.count_nonzero(steps.contacts[:, 0]))
+    figures = (position_error, yaw_error, lifted, slip, touches)
+    if touches:
+        return DeliveryVerdict(
+            False, "hit_obstacle", f"the robot touched an obstacle during {touches} steps", *figures
+        )
+    if not carrying.size or slip > tolerances.slip:
+        return DeliveryVerdict(
+            False,
+            "dropped",
+            f"the cube slipped {slip * 100:.1f} cm from between the hands during the carry",
+            *figures,
+        )
+    if lifted < tolerances.lift:
+        return DeliveryVerdict(
+            False,
+            "not_lifted",
+            f"the cube was lifted only {lifted * 100:.1f} cm off the table",
+            *figures,
+        )
+    if position_error > tolerances.position or yaw_error > tolerances.yaw:
+        return DeliveryVerdict(
+            False,
+            "missed_goal",
+            f"the cube ended {position_error * 100:.1f} cm and {yaw_error:.3f} rad from the goal",
+            *figures,
+        )
+    return DeliveryVerdict(
+        True,
+        "ok",
+        f"delivered: {position_error * 100:.1f} cm and {yaw_error:.3f} rad from the goal, "
+        f"lifted {lifted * 100:.1f} cm, slipped at most {slip * 100:.1f} cm",
+        *figures,
+    )
+
+
+def _max_slip(scene: Scene, steps: SimSteps, rows: np.ndarray) -> float:
+    """Largest drift of the cube's centre from the hands' midpoint over `rows`, relative to
+    its offset at the first of them."""
+    if rows.size == 0:
+        return math.inf
+    model, data = scene.model, scene.model.createData()
+    offsets = np.empty((rows.size, 3))
+    for row, index in enumerate(rows):
+        pin.forwardKinematics(model, data, steps.q[index])
+        left = pin.updateFramePlacement(model, data, scene.left_hand_id).translation
+        right = pin.updateFramePlacement(model, data, scene.right_hand_id).translation
+        offsets[row] = steps.cube[index, :3] - (left + right) / 2
+    return float(np.max(np.linalg.norm(offsets - offsets[0], axis=1)))
