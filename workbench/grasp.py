@@ -45,9 +45,10 @@ class GraspOptions:
     posture_gain: float = 0.05
     """Fraction of the distance to the rest posture taken per iteration, in the null space.
     Larger values make warm starts wander (and take more iterations) for little gain."""
-    convergence: float = 1e-4
-    """Stop when the stacked 6D error norm is below this (0.1 mm / 0.1 mrad: 10x inside the
-    tolerances). Newton's quadratic convergence lands far below it on the last step anyway."""
+    convergence: float = 5e-4
+    """Stop when the stacked 6D error norm is below this (m and rad: at most 0.5 mm and
+    0.5 mrad per hand, half the tolerances). A warm start 1 cm away gets there in one
+    Newton step (measured: 2-3.5e-4 after it), a cold start lands far below it."""
     stall_window: int = 8
     """Give up when the error has not dropped by 1% over this many iterations."""
     restarts: int = 4
