@@ -476,6 +476,9 @@ def fit_spline(
         control[free] = np.linalg.solve(lhs.T @ lhs, lhs.T @ rhs)
     windows = np.lib.stride_tricks.sliding_window_view(control, 4, axis=0)  # (m, nq, 4)
     points = np.einsum("bc,mjc->mbj", _BSPLINE_TO_BEZIER, windows)
+    # Equal in exact arithmetic; set exactly so that dq and ddq are exactly zero at the ends.
+    points[0, :3] = q[0]
+    points[-1, 1:] = q[-1]
     return PiecewiseBezier(np.linspace(0.0, times[-1], m + 1), points)
 
 

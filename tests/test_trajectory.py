@@ -1,0 +1,322 @@
+"""Bezier curves, the fitted trajectory of a grasp path, joint motions, verify_trajectory."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from workbench.grasp import GraspOptions, solve_grasp
+from workbench.path import Path
+from workbench.trajectory import (
+    Bezier,
+    CubeMotion,
+    PiecewiseBezier,
+    Trajectory,
+    TrajectoryOptions,
+    bernstein,
+    build_trajectory,
+    fit_spline,
+    joint_motion,
+    segment_demand,
+    verify_trajectory,
+)
+
+
+def polyline_path(scene, start: pin.SE3, offsets, step: float = 0.005) -> Path:
+    """Cube placements along a polyline from `start` (offsets in metres), every `step`,
+    each held by a warm-started grasp; fails the test if a grasp is not verified."""
+    corners = [start.translation.copy()]
+    for offset in offsets:
+        corners.append(corners[-1] + np.asarray(offset, dtype=float))
+    points = [corners[0]]
+    for a, b in zip(corners[:-1], corners[1:]):
+        count = max(1, math.ceil(np.linalg.norm(b - a) / step))
+        points += [a + (b - a) * k / count for k in range(1, count + 1)]
+    q = scene.q_rest
+    waypoints = []
+    for point in points:
+        placement = pin.SE3(start.rotation, point)
+        grasp = solve_grasp(scene, placement, q, options=GraspOptions(restarts=0))
+        assert grasp.ok, grasp.message
+        q = grasp.q
+        waypoints.append((placement, q))
+    return Path.from_waypoints(waypoints)
+
+
+@pytest.fixture(scope="module")
+def path(scene, default_scenario) -> Path:
+    """Up 8 cm, 10 cm away from the robot, down: two right-angle corners."""
+    return polyline_path(
+        scene, default_scenario.cube_start.se3(), [(0, 0, 0.08), (0.1, 0, 0), (0, 0, -0.08)]
+    )
+
+
+@pytest.fixture(scope="module")
+def built(scene, path):
+    return build_trajectory(scene, path)
+
+
+# ---------------------------------------------------------------------------- Bezier
+
+
+def test_bernstein_basis_is_a_partition_of_unity_and_matches_the_formula():
+    s = np.linspace(0.0, 1.0, 11)
+    basis = bernstein(7, s)
+    assert basis.shape == (11, 8)
+    np.testing.assert_allclose(basis.sum(axis=1), 1.0, atol=1e-14)
+    assert (basis >= 0).all()
+    np.testing.assert_allclose(basis[:, 2], math.comb(7, 2) * s**2 * (1 - s) ** 5, atol=1e-15)
+    # High degree: no overflow, still a partition of unity.
+    np.testing.assert_allclose(bernstein(200, s).sum(axis=1), 1.0, atol=1e-12)
+
+
+def test_degree_one_bezier_is_a_line():
+    line = Bezier(np.array([[0.0, 1.0], [2.0, -1.0]]), duration=4.0)
+    t = np.array([0.0, 1.0, 2.0, 4.0])
+    np.testing.assert_allclose(line(t), [[0, 1], [0.5, 0.5], [1, 0], [2, -1]], atol=1e-15)
+    np.testing.assert_allclose(line.derivative()(t), [[0.5, -0.5]] * 4, atol=1e-15)
+    np.testing.assert_allclose(line(10.0), [2.0, -1.0])  # clipped, scalar in -> (d,) out
+
+
+def test_degree_two_bezier_is_a_parabola():
+    # Control points 0, 0, 1 on [0, 2]: x(t) = (t / 2)^2.
+    parabola = Bezier(np.array([[0.0], [0.0], [1.0]]), duration=2.0)
+    t = np.linspace(0.0, 2.0, 9)
+    np.testing.assert_allclose(parabola(t)[:, 0], (t / 2) ** 2, atol=1e-15)
+    np.testing.assert_allclose(parabola.derivative(1)(t)[:, 0], t / 2, atol=1e-15)
+    np.testing.assert_allclose(parabola.derivative(2)(t)[:, 0], 0.5, atol=1e-15)
+
+
+def test_derivatives_match_finite_differences():
+    rng = np.random.default_rng(3)
+    curve = Bezier(rng.normal(size=(7, 3)), duration=1.7)
+    t = np.linspace(0.05, 1.65, 17)
+    step = 1e-5
+    for order in (1, 2, 3):
+        lower = curve.derivative(order - 1)
+        numeric = (lower(t + step) - lower(t - step)) / (2 * step)
+        np.testing.assert_allclose(curve.derivative(order)(t), numeric, rtol=1e-6, atol=1e-6)
+        assert curve.derivative(order).degree == 6 - order
+
+
+def test_derivative_beyond_the_degree_is_zero():
+    curve = Bezier(np.array([[1.0, 2.0], [3.0, 5.0], [-1.0, 0.0]]))
+    for order in (3, 4):
+        zero = curve.derivative(order)
+        assert zero.degree == 0
+        np.testing.assert_array_equal(zero(np.linspace(0, 1, 5)), 0.0)
+
+
+def test_degree_elevation_keeps_the_curve():
+    rng = np.random.default_rng(4)
+    curve = Bezier(rng.normal(size=(4, 2)), duration=0.8)
+    t = np.linspace(0.0, 0.8, 13)
+    np.testing.assert_allclose(curve.elevated(7)(t), curve(t), atol=1e-13)
+
+
+def test_piecewise_bezier_is_its_segments_laid_end_to_end():
+    first = Bezier(np.array([[0.0], [1.0], [1.0], [2.0]]), duration=1.0)
+    second = Bezier(np.array([[2.0], [3.0], [1.0]]), duration=0.5)
+    curve = PiecewiseBezier.from_segments([first, second])
+    np.testing.assert_allclose(curve.breakpoints, [0.0, 1.0, 1.5])
+    np.testing.assert_allclose(curve(np.array([0.25, 0.75])), first(np.array([0.25, 0.75])))
+    np.testing.assert_allclose(curve(1.25), second(0.25))
+    np.testing.assert_allclose(curve.derivative(2)(1.25), second.derivative(2)(0.25))
+
+
+# ---------------------------------------------------------------------------- spline fit
+
+
+def test_fit_spline_is_c2_and_starts_and_ends_at_rest():
+    times = np.linspace(0.0, 2.0, 41)
+    q = np.stack([np.sin(times), times**2], axis=1)
+    curve = fit_spline(times, q, 12)
+    for order in range(3):
+        derivative = curve.derivative(order)
+        inner = curve.breakpoints[1:-1]
+        np.testing.assert_allclose(derivative(inner - 1e-12), derivative(inner + 1e-12), atol=1e-8)
+    np.testing.assert_allclose(curve(0.0), q[0], atol=1e-14)
+    np.testing.assert_allclose(curve(2.0), q[-1], atol=1e-14)
+    for order in (1, 2):
+        np.testing.assert_allclose(curve.derivative(order)(np.array([0.0, 2.0])), 0.0, atol=1e-12)
+
+
+def test_segment_demand_is_the_exact_peak():
+    rng = np.random.default_rng(5)
+    curve = fit_spline(np.linspace(0, 1, 30), rng.normal(size=(30, 2)), 8)
+    velocity, acceleration = np.array([1.0, 0.5]), np.array([2.0, 3.0])
+    peak_velocity, peak_acceleration = segment_demand(curve, velocity, acceleration)
+    t = np.linspace(0, 1, 200001)
+    sampled_velocity = (np.abs(curve.derivative(1)(t)) / velocity).max()
+    sampled_acceleration = (np.abs(curve.derivative(2)(t)) / acceleration).max()
+    assert sampled_velocity <= peak_velocity.max() <= sampled_velocity * (1 + 1e-6)
+    assert sampled_acceleration <= peak_acceleration.max() <= sampled_acceleration * (1 + 1e-9)
+
+
+# ---------------------------------------------------------------------------- built trajectory
+
+
+def test_trajectory_of_a_path_is_verified_within_limits_and_close_to_the_grasp(scene, path, built):
+    assert built.ok, built.message
+    assert built.max_velocity_ratio <= 1.0 + 1e-9
+    assert built.max_acceleration_ratio <= 1.0 + 1e-9
+    # As fast as the limits allow: one of them is reached.
+    assert max(built.max_velocity_ratio, built.max_acceleration_ratio) > 0.99
+    assert built.max_hand_deviation_m < 0.005
+    assert built.duration_s <= built.uniform_duration_s
+
+
+def test_trajectory_ends_at_the_path_ends_at_rest(path, built):
+    trajectory = built.trajectory
+    q, dq, ddq = trajectory.evaluate(np.array([0.0, trajectory.duration]))
+    np.testing.assert_allclose(q, path.q[[0, -1]], atol=1e-12)
+    np.testing.assert_allclose(dq, 0.0, atol=1e-12)
+    np.testing.assert_allclose(ddq, 0.0, atol=1e-12)
+    cube = trajectory.cube_poses(np.array([0.0, trajectory.duration]))
+    np.testing.assert_allclose(cube[0], pin.SE3ToXYZQUAT(path.placements[0]), atol=1e-12)
+    np.testing.assert_allclose(cube[1], pin.SE3ToXYZQUAT(path.placements[-1]), atol=1e-12)
+
+
+def test_hands_follow_the_cube_independently_measured(scene, built):
+    trajectory = built.trajectory
+    times = np.linspace(0.0, trajectory.duration, 401)
+    q = trajectory.evaluate(times)[0]
+    worst = 0.0
+    for configuration, pose in zip(q, trajectory.cube_poses(times)):
+        hands = scene.hand_placements(configuration)
+        hooks = scene.hook_placements(pin.XYZQUATToSE3(pose))
+        for hand, hook in zip(hands, hooks):
+            worst = max(worst, float(np.linalg.norm(hand.translation - hook.translation)))
+    assert worst < 0.005
+    assert worst == pytest.approx(built.max_hand_deviation_m, abs=5e-4)
+
+
+def test_evaluate_scalar_and_batch_agree_and_clip(built):
+    trajectory = built.trajectory
+    times = np.array([-1.0, 0.3, 1.1, trajectory.duration + 2.0])
+    batch = trajectory.evaluate(times)
+    for k, t in enumerate(times):
+        single = trajectory.evaluate(float(t))
+        for part_batch, part_single in zip(batch, single):
+            assert part_single.shape == (trajectory.nq,)
+            np.testing.assert_allclose(part_batch[k], part_single, atol=1e-12)
+    np.testing.assert_allclose(batch[0][0], trajectory.evaluate(0.0)[0])
+    np.testing.assert_allclose(batch[0][-1], trajectory.evaluate(trajectory.duration)[0])
+
+
+def test_velocity_and_acceleration_are_the_derivatives_of_position(built):
+    trajectory = built.trajectory
+    t = np.linspace(0.1, trajectory.duration - 0.1, 23)
+    step = 1e-6
+    q_plus, dq_plus, _ = trajectory.evaluate(t + step)
+    q_minus, dq_minus, _ = trajectory.evaluate(t - step)
+    _, dq, ddq = trajectory.evaluate(t)
+    np.testing.assert_allclose(dq, (q_plus - q_minus) / (2 * step), atol=1e-6)
+    np.testing.assert_allclose(ddq, (dq_plus - dq_minus) / (2 * step), atol=1e-4)
+
+
+def test_slower_options_give_a_slower_trajectory(scene, path, built):
+    slow = build_trajectory(scene, path, TrajectoryOptions(velocity_scale=0.3))
+    assert slow.ok, slow.message
+    assert slow.max_velocity_ratio <= 1.0 + 1e-9
+    assert slow.duration_s > built.duration_s
+    # And the peak velocity respects the scaled limit, checked here directly.
+    times = np.linspace(0, slow.duration_s, 2001)
+    assert np.abs(slow.trajectory.evaluate(times)[1]).max() <= 0.3 * (1 + 1e-6)
+
+
+def test_uniform_time_scaling_alone_is_verified_too(scene, path, built):
+    uniform = build_trajectory(scene, path, TrajectoryOptions(profiled_timing=False))
+    assert uniform.ok, uniform.message
+    assert uniform.duration_s == pytest.approx(uniform.uniform_duration_s)
+    assert uniform.duration_s >= built.duration_s
+
+
+def test_a_path_of_one_waypoint_is_refused(scene, path):
+    result = build_trajectory(scene, Path(path.placements[:1], path.q[:1]))
+    assert not result.ok
+    assert result.reason == "bad_path"
+    assert result.trajectory is None
+
+
+# ---------------------------------------------------------------------------- verify
+
+
+def test_verify_rejects_a_trajectory_above_the_velocity_limit(scene, path, built):
+    fast = built.trajectory.time_scaled(0.5)
+    verdict = verify_trajectory(scene, fast, path)
+    assert not verdict.ok
+    assert verdict.reason in ("velocity", "acceleration")
+    assert verdict.max_velocity_ratio > 1.0 or verdict.max_acceleration_ratio > 1.0
+    # With only the velocity limit tightened, it is the velocity that fails.
+    verdict = verify_trajectory(
+        scene, built.trajectory, path, TrajectoryOptions(velocity_scale=0.5)
+    )
+    assert not verdict.ok
+    assert verdict.reason == "velocity"
+    assert verdict.max_velocity_ratio > 1.0
+
+
+def test_verify_rejects_a_trajectory_that_leaves_the_grasp(scene, path, built):
+    # The straight joint-space line between the path's ends, with the path's cube motion,
+    # at a pace within the limits: right ends, right limits, hands off the hooks between.
+    straight = joint_motion(scene, path.q[0], path.q[-1])
+    cube = CubeMotion(np.linspace(0.0, straight.duration, len(path)), path.placements)
+    verdict = verify_trajectory(scene, Trajectory(straight.positions, cube), path)
+    assert not verdict.ok
+    assert verdict.reason == "off_grasp"
+    assert verdict.max_hand_deviation_m > 0.005
+
+
+def test_verify_rejects_a_trajectory_that_does_not_end_at_the_path(scene, path, built):
+    reversed_path = Path(path.placements[::-1], path.q[::-1])
+    verdict = verify_trajectory(scene, built.trajectory, reversed_path)
+    assert not verdict.ok
+    assert verdict.reason == "endpoints"
+
+
+# ---------------------------------------------------------------------------- joint motion
+
+
+def test_joint_motion_ends_at_rest_within_limits(scene):
+    options = TrajectoryOptions()
+    q_to = scene.q_rest.copy()
+    q_to[3] += 0.6
+    q_to[10] -= 0.2
+    motion = joint_motion(scene, scene.q_rest, q_to, options)
+    assert motion.cube is None and motion.cube_poses(0.0) is None
+    q, dq, ddq = motion.evaluate(np.array([0.0, motion.duration]))
+    np.testing.assert_allclose(q, [scene.q_rest, q_to], atol=1e-12)
+    np.testing.assert_allclose(dq, 0.0, atol=1e-12)
+    np.testing.assert_allclose(ddq, 0.0, atol=1e-12)
+    times = np.linspace(0.0, motion.duration, 20001)
+    _, dq, ddq = motion.evaluate(times)
+    velocity_ratio = np.abs(dq).max() / scene.model.velocityLimit[3]
+    acceleration_ratio = np.abs(ddq).max() / options.acceleration_limit
+    # The closed-form duration is the shortest: one limit is met exactly, none exceeded.
+    assert max(velocity_ratio, acceleration_ratio) == pytest.approx(1.0, abs=1e-6)
+    assert velocity_ratio <= 1 + 1e-9 and acceleration_ratio <= 1 + 1e-9
+
+
+def test_joint_motion_through_via_points_stops_at_each(scene):
+    a = scene.q_rest
+    b = a + 0.1
+    c = a - 0.05
+    motion = joint_motion(scene, a, c, via=[b])
+    assert len(motion.positions.segments) == 2
+    middle = motion.positions.breakpoints[1]
+    q, dq, ddq = motion.evaluate(middle)
+    np.testing.assert_allclose(q, b, atol=1e-12)
+    np.testing.assert_allclose(dq, 0.0, atol=1e-12)
+    np.testing.assert_allclose(ddq, 0.0, atol=1e-12)
+
+
+def test_joint_motion_that_does_not_move_holds_still(scene):
+    motion = joint_motion(scene, scene.q_rest, scene.q_rest)
+    assert motion.duration > 0
+    q, dq, _ = motion.evaluate(np.linspace(0, motion.duration, 5))
+    np.testing.assert_allclose(q, np.tile(scene.q_rest, (5, 1)))
+    np.testing.assert_allclose(dq, 0.0)
