@@ -82,8 +82,8 @@ class PlanOptions:
     )
     """Explicit (low, high) sampling bounds on (x, y, z, yaw), replacing the three above."""
     shortcut_attempts: int = 40
-    shortcut_time: float = 0.3
-    """Seconds allowed for shortcutting after the first path."""
+    """Direct edges tried between waypoints of the first path (the first joins its ends).
+    A count, not a time budget, so that a seed gives the same path on any machine."""
 
 
 @dataclass(frozen=True)
@@ -565,7 +565,6 @@ class _Planner:
     def _shortcut(self, path: Path) -> Path:
         """Replace stretches of the path by direct walked edges where those verify."""
         options = self.options
-        deadline = time.perf_counter() + options.shortcut_time
         poses = [_pose(p) for p in path.placements]
         qs = list(path.q)
         attempts = 0
@@ -575,7 +574,7 @@ class _Planner:
         def collect(pose, q):
             segment.append((pose, q))
 
-        while attempts < options.shortcut_attempts and time.perf_counter() < deadline:
+        while attempts < options.shortcut_attempts:
             if len(poses) < 3:
                 break
             if pairs:
