@@ -20,9 +20,11 @@ from workbench.control import (
 )
 from workbench.events import PHASES, Progress, SimSteps
 from workbench.grasp import GraspOptions, solve_grasp
+from workbench.path import Path
 from workbench.scenario import Placement
 from workbench.scene import Scene
 from workbench.sim import SimWorld
+from workbench.trajectory import build_trajectory
 
 
 class Hold:
@@ -40,33 +42,6 @@ class Hold:
         return None
 
 
-class Waypoints:
-    """A test carry: the waypoints joined by straight joint-space lines, timed by one
-    quintic over the whole path (rest to rest), with the cube moving along with them."""
-
-    def __init__(self, q, cubes, duration):
-        self.q, self.cubes, self.duration = np.asarray(q), np.asarray(cubes), duration
-
-    def _locate(self, t):
-        x = np.clip(np.atleast_1d(np.asarray(t, dtype=float)) / self.duration, 0.0, 1.0)
-        s = 10 * x**3 - 15 * x**4 + 6 * x**5
-        ds = (30 * x**2 - 60 * x**3 + 30 * x**4) / self.duration
-        dds = (60 * x - 180 * x**2 + 120 * x**3) / self.duration**2
-        segments = len(self.q) - 1
-        index = np.minimum((s * segments).astype(int), segments - 1)
-        return index, (s * segments - index)[:, None], segments, ds[:, None], dds[:, None]
-
-    def evaluate(self, t):
-        index, fraction, segments, ds, dds = self._locate(t)
-        q = self.q[index] * (1 - fraction) + self.q[index + 1] * fraction
-        slope = (self.q[index + 1] - self.q[index]) * segments
-        return q, slope * ds, slope * dds
-
-    def cube_poses(self, t):
-        index, fraction, _, _, _ = self._locate(t)
-        return self.cubes[index] * (1 - fraction) + self.cubes[index + 1] * fraction
-
-
 GOAL_SHIFT = np.array([0.1, 0.0, 0.0])
 """The test carry's goal: 10 cm from the default start, away from the wall."""
 
@@ -78,40 +53,43 @@ def carry_scene(default_scenario, assets_dir) -> Scene:
     return Scene(default_scenario.replace(cube_goal=goal), assets_dir)
 
 
-def _test_carry(scene: Scene, duration: float = 3.0) -> Waypoints:
-    """Warm-started grasps every 5 mm along start -> up 8 cm -> across 10 cm -> down."""
+def _test_carry(scene: Scene):
+    """The timed carry (workbench.trajectory) of warm-started grasps every 5 mm along
+    start -> up 8 cm -> across 10 cm -> down to the goal."""
     start = np.array(scene.scenario.cube_start.xyz)
     goal = np.array(scene.scenario.cube_goal.xyz)
     up = np.array([0.0, 0.0, 0.08])
     corners = [start, start + up, goal + up, goal]
     rotation = scene.scenario.cube_start.se3().rotation
-    q, configurations, cubes = None, [], []
-    for a, b in zip(corners[:-1], corners[1:]):
-        count = int(math.ceil(np.linalg.norm(b - a) / 0.005))
-        for i in range(count):
-            placement = pin.SE3(rotation, a + (b - a) * i / count)
-            grasp = solve_grasp(scene, placement, q, GraspOptions(restarts=4 if q is None else 0))
-            assert grasp.ok, grasp.message
-            q = grasp.q
-            configurations.append(q)
-            cubes.append(pin.SE3ToXYZQUAT(placement))
-    placement = pin.SE3(rotation, goal)
-    grasp = solve_grasp(scene, placement, q, GraspOptions(restarts=0))
-    assert grasp.ok, grasp.message
-    configurations.append(grasp.q)
-    cubes.append(pin.SE3ToXYZQUAT(placement))
-    return Waypoints(configurations, cubes, duration)
+    points = [
+        a + (b - a) * i / count
+        for a, b in zip(corners[:-1], corners[1:])
+        for count in [int(math.ceil(np.linalg.norm(b - a) / 0.005))]
+        for i in range(count)
+    ] + [goal]
+    q, waypoints = None, []
+    for point in points:
+        placement = pin.SE3(rotation, point)
+        grasp = solve_grasp(scene, placement, q, GraspOptions(restarts=4 if q is None else 0))
+        assert grasp.ok, grasp.message
+        q = grasp.q
+        waypoints.append((placement, q))
+    built = build_trajectory(scene, Path.from_waypoints(waypoints))
+    assert built.ok, built.message
+    return built.trajectory
 
 
 @pytest.fixture(scope="module")
-def carried(carry_scene):
+def carry(carry_scene):
+    return _test_carry(carry_scene)
+
+
+@pytest.fixture(scope="module")
+def carried(carry_scene, carry):
     """One whole transport in pybullet, with its events."""
     events = []
     result = simulate_transport(
-        carry_scene,
-        lambda: SimWorld.for_scene(carry_scene),
-        _test_carry(carry_scene),
-        on_event=events.append,
+        carry_scene, lambda: SimWorld.for_scene(carry_scene), carry, on_event=events.append
     )
     return result, events
 
@@ -217,7 +195,8 @@ def test_carry_delivers_the_cube(carried):
     assert metrics.lifted_m > 0.05  # the path goes 8 cm up
     assert metrics.max_slip_m < 0.005
     assert metrics.obstacle_contacts == 0
-    assert metrics.tracking_max_rad < 0.05
+    assert metrics.tracking_rms_rad < 0.002
+    assert metrics.tracking_max_rad < 0.01
     assert metrics.duration_s == pytest.approx(len(result.steps) * 1e-3)
 
 
@@ -252,7 +231,7 @@ def test_carry_events_are_the_run(carried):
     assert progress[-1].message == "retreat"
 
 
-def test_cancel_stops_the_run(carry_scene):
+def test_cancel_stops_the_run(carry_scene, carry):
     cancel = threading.Event()
 
     def sink(event):
@@ -263,7 +242,7 @@ def test_cancel_stops_the_run(carry_scene):
     result = simulate_transport(
         carry_scene,
         lambda: SimWorld.for_scene(carry_scene),
-        _test_carry(carry_scene),
+        carry,
         options,
         on_event=sink,
         cancel=cancel,

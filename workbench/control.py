@@ -43,6 +43,7 @@ from workbench.events import PHASES, EventSink, Progress, SimSteps
 from workbench.scenario import CUBE_SIZE, Placement, Scenario
 from workbench.scene import HAND_LINKS, Scene
 from workbench.sim import GRAVITY, SimWorld
+from workbench.trajectory import TrajectoryOptions, joint_motion
 
 REASONS = (
     "ok",
@@ -102,9 +103,8 @@ class ControlOptions:
     """Distance (m) of each hand outside its hook before closing and after opening."""
     raise_height: float = 0.1
     """How far above the cube the hands go when the straight approach collides (m)."""
-    joint_speed: float = 0.8
-    """Peak joint speed (rad/s) of the phase motions (the URDF's limit is 1 rad/s)."""
-    min_motion_s: float = 0.5
+    motion: TrajectoryOptions = TrajectoryOptions(velocity_scale=0.8)
+    """Limits of the phase motions (`trajectory.joint_motion`): 80% of the URDF's speeds."""
     collision_step: float = 0.01
     """Largest joint change (rad) between collision checks of a phase motion."""
     batch_steps: int = 100
@@ -219,22 +219,17 @@ class ControlLaw:
 # ---------------------------------------------------------------------------- references
 
 
-class _Motion:
-    """A quintic joint-space move from rest to rest (zero end velocity and acceleration),
-    or a hold when q_from == q_to. Follows the straight joint-space line, which is the line
-    checked for collisions."""
+class _Hold:
+    """A reference that stays at q for `duration` (while the force ramps or settles)."""
 
-    def __init__(self, q_from, q_to, duration: float):
-        self.q_from = np.asarray(q_from, dtype=float)
-        self.delta = np.asarray(q_to, dtype=float) - self.q_from
+    def __init__(self, q, duration: float):
+        self.q = np.asarray(q, dtype=float)
         self.duration = float(duration)
 
     def evaluate(self, t):
-        s = np.clip(np.asarray(t, dtype=float) / self.duration, 0.0, 1.0)[..., None]
-        shape = 10 * s**3 - 15 * s**4 + 6 * s**5
-        rate = (30 * s**2 - 60 * s**3 + 30 * s**4) / self.duration
-        curvature = (60 * s - 180 * s**2 + 120 * s**3) / self.duration**2
-        return self.q_from + shape * self.delta, rate * self.delta, curvature * self.delta
+        count = len(np.atleast_1d(t))
+        zero = np.zeros((count, len(self.q)))
+        return np.tile(self.q, (count, 1)), zero, zero.copy()
 
     def cube_poses(self, t):
         return None
@@ -328,37 +323,42 @@ def _plan_phases(scene: Scene, carry: Reference, options: ControlOptions) -> _Pl
         )
 
     force = options.squeeze_force
-    segments = [_Segment(APPROACH, m, (0.0, 0.0), cube_start) for m in _moves(approach, options)]
-    segments += [
-        _Segment(CLOSE, _move(q_pre_start, q_grasp_start, options), (0.0, 0.0), cube_start),
+    motion = options.motion
+    segments = [
+        _Segment(APPROACH, _through(scene, approach, motion), (0.0, 0.0), cube_start),
+        _Segment(
+            CLOSE, joint_motion(scene, q_pre_start, q_grasp_start, motion), (0.0, 0.0), cube_start
+        ),
         _Segment(
             CLOSE,
-            _Motion(q_grasp_start, q_grasp_start, options.force_ramp_s),
+            _Hold(q_grasp_start, options.force_ramp_s),
             (0.0, force),
             cube_start,
         ),
         _Segment(
             CLOSE,
-            _Motion(q_grasp_start, q_grasp_start, options.settle_s),
+            _Hold(q_grasp_start, options.settle_s),
             (force, force),
             cube_start,
         ),
         _Segment(CARRY, carry, (force, force), None),
         _Segment(
             RELEASE,
-            _Motion(q_grasp_goal, q_grasp_goal, options.settle_s),
+            _Hold(q_grasp_goal, options.settle_s),
             (force, force),
             cube_goal,
         ),
         _Segment(
             RELEASE,
-            _Motion(q_grasp_goal, q_grasp_goal, options.force_ramp_s),
+            _Hold(q_grasp_goal, options.force_ramp_s),
             (force, 0.0),
             cube_goal,
         ),
-        _Segment(RELEASE, _move(q_grasp_goal, q_pre_goal, options), (0.0, 0.0), cube_goal),
+        _Segment(
+            RELEASE, joint_motion(scene, q_grasp_goal, q_pre_goal, motion), (0.0, 0.0), cube_goal
+        ),
+        _Segment(RETREAT, _through(scene, retreat, motion), (0.0, 0.0), cube_goal),
     ]
-    segments += [_Segment(RETREAT, m, (0.0, 0.0), cube_goal) for m in _moves(retreat, options)]
     return _Plan(True, "ok", "phases planned", _Schedule(segments))
 
 
@@ -382,15 +382,9 @@ class _HeldCube:
         )
 
 
-def _move(q_from, q_to, options: ControlOptions) -> _Motion:
-    """A rest-to-rest move whose peak joint speed is `options.joint_speed`."""
-    distance = float(np.max(np.abs(np.asarray(q_to) - q_from)))
-    # A quintic's peak speed is 15/8 of its mean speed.
-    return _Motion(q_from, q_to, max(options.min_motion_s, 1.875 * distance / options.joint_speed))
-
-
-def _moves(waypoints: list[np.ndarray], options: ControlOptions) -> list[_Motion]:
-    return [_move(a, b, options) for a, b in zip(waypoints[:-1], waypoints[1:])]
+def _through(scene: Scene, waypoints: list[np.ndarray], options: TrajectoryOptions):
+    """A joint motion stopping at each waypoint: straight lines, the ones checked."""
+    return joint_motion(scene, waypoints[0], waypoints[-1], options, via=waypoints[1:-1])
 
 
 def _widest_pregrasp(scene: Scene, cube: np.ndarray, q_grasp, options: ControlOptions):
