@@ -2,45 +2,52 @@
 
 The curve
 ---------
-q(t) is a uniform cubic B-spline in time, stored as a composite of cubic Bezier segments
+q(t) is a uniform cubic B-spline, stored as a composite of cubic Bezier segments
 (`PiecewiseBezier`): C2 everywhere (continuous acceleration for the inverse-dynamics
-feed-forward), each joint a polynomial of degree 3 on each segment. Its control points are
-fitted by penalised linear least squares to the path's waypoints, each waypoint timed
-(below): rows of Bernstein values times the fixed B-spline-to-Bezier matrix, a small
-second-difference penalty (P-spline) so that knot spans without waypoints stay determined.
-The first three and the last three B-spline control points are fixed at the path's end
-configurations, which makes q, dq and ddq at both ends exactly q_start, 0, 0 (and q_goal, 0,
-0). A single high-degree Bezier through the same points is the report's approach; its
-Bernstein least-squares matrix is ill-conditioned (measured on the test path: condition
-number 3e7 at degree 20, 4e13 at degree 40, while the spline's stays below 20 at any
-number of segments), and its fit error does not fall with the degree near corners.
+feed-forward). Its control points are fitted by penalised linear least squares to the
+path's waypoints at their parameters (below): rows of Bernstein values times the fixed
+B-spline-to-Bezier matrix, plus a penalty on the integral of |q''|^2. The first three and
+the last three B-spline control points are fixed at the path's end configurations, which
+makes q, dq, ddq exactly (q_start, 0, 0) and (q_goal, 0, 0) at the ends.
 
-Cubic, not quintic, because it keeps the limits exact and cheap: ddq is linear on a
-segment, so its peak is at a breakpoint; dq is quadratic, so its peak is at a breakpoint or
-at the one root of ddq. The builder therefore meets the limits exactly, not at samples.
+Why a spline, not one Bezier: the report's single Bezier through duplicated points cannot
+follow corners, and a single least-squares Bezier fit is ill-conditioned. Measured on the
+test path (54 waypoints, two right-angle corners): degree 10, condition number 1e2 and the
+hands 8.9 mm off the hooks; degree 20, 4e5 and 5.4 mm; degree 30, 9e9 and the fit
+collapses (0.8 m); degree 40, 2e15. The penalised spline's condition number stays below 15
+at 20 to 106 spans (without the penalty it is singular as soon as a span holds no waypoint).
 
-The timing (non-uniform time scaling)
--------------------------------------
-The spline is fitted directly in time: each waypoint i gets a time t_i, and the cube's
-placement at time t is interpolated on SE3 between the path's placements at the same t_i,
-so "the same path parameter" is the waypoint time. The first timing eases in and out along
-the limit-normalised path length (the sum of max_j |dq_j| / v_j over the waypoint steps),
-accelerating at a_max / v_max to full speed. Then, a few times: fit, take on each segment
-the exact demand r = max(|dq|/v, sqrt(|ddq|/a)) and stretch (r > 1) or shrink (r < 1)
-each waypoint interval by its neighbourhood's r. This slows the motion only where the path
-turns (a corner of the cube's polyline needs a large joint acceleration) and lets it run
-at the velocity limit elsewhere, and, since knots are uniform in time, it puts more knots
-where the path turns. A final uniform time scaling by the largest remaining demand makes
-the peak exactly the limit (or, with `velocity_scale` < 1, the slowed limit). On the test
-path (up 8 cm, across 10 cm, down, two right-angle corners) this is 2.2x faster than the
-uniform time scaling of the same fit.
+Why the penalty is searched: forced through a corner, an unpenalised spline rings (the
+hands 2.7 mm off at one span per waypoint); a heavy penalty rounds the corner too far. The
+builder takes the largest penalty (decade scan, then bisection) whose hands stay within
+`target_deviation_m` (2 mm) of the hooks of the interpolated cube, measured by FK at 4
+samples per waypoint interval. Rounding the corners as far as the tolerance allows is what
+lowers the accelerations there, hence the duration.
 
-The number of segments starts from one per two waypoints and grows until the hands stay
-within `target_deviation_m` of the hooks of the interpolated cube (FK at fine samples).
+Why cubic: the limits are exact and cheap. ddq is linear on a segment, so its peak is at a
+breakpoint; dq is quadratic, so its peak is at a breakpoint or at the root of ddq
+(`segment_demand`). The builder meets the limits exactly, not at samples.
+
+The timing
+----------
+Waypoint parameters: the limit-normalised path length (sum of max_j |dq_j| / v_j over the
+waypoint steps), eased in and out at a_max / v_max and normalised to [0, 1] (the spline
+starts at rest, so the cube's parameter must too). The cube's placement is interpolated on
+SE3 between the path's placements at the same parameters.
+
+1. Uniform time scaling (the baseline): the shape Q(s) fitted on [0, 1], t = T s with the
+   smallest T meeting both limits exactly (dq scales by 1/T, ddq by 1/T^2).
+2. Profiled (non-uniform) time scaling, kept when faster (it always was in the tests):
+   a phase-plane speed profile along Q(s) (velocity limits, a share of the acceleration
+   limit for turning, the rest for speeding up and slowing down; forward and backward
+   passes) gives each waypoint a time; the spline is refitted directly in time (knots every
+   20 ms, penalty searched again), then uniformly scaled so that its exact peak demand is
+   the limit. The motion slows only where the path turns. On the test path: 2.35 s against
+   5.69 s for uniform scaling, hands within 2.0 mm.
 
 `joint_motion` builds the approach/retreat motions in joint space: rest-to-rest quintic
-Bezier legs (triple end control points) whose durations follow from the same limits in
-closed form. `verify_trajectory` checks any `Trajectory` against a path by sampling alone.
+Bezier legs (triple end control points) whose durations follow from the limits in closed
+form. `verify_trajectory` checks any `Trajectory` against a path by sampling alone.
 """
 
 from __future__ import annotations
@@ -372,6 +379,10 @@ class TrajectoryOptions:
     smoothing_steps: int = 4
     """Bisection steps on the smoothing weight within a decade (each a fit and a deviation
     measurement)."""
+    spans_per_waypoint: int = 2
+    """Spline spans per waypoint interval of the shape Q(s)."""
+    fit_samples: int = 4
+    """Points per waypoint interval of the path's joint-space polyline that the spline fits."""
     deviation_samples: int = 4
     """Samples per waypoint interval where the builder measures the hands."""
     sample_step_s: float = 1e-3
@@ -441,7 +452,10 @@ control points."""
 
 
 def fit_spline(
-    times: np.ndarray, q: np.ndarray, segments: int, smoothing: float = 1e-12
+    times: np.ndarray,
+    q: np.ndarray,
+    segments: int,
+    smoothing: float = 1e-12,
 ) -> PiecewiseBezier:
     """The uniform cubic B-spline with `segments` spans on [0, times[-1]] that minimises
     mean_i |q(times[i]) - q[i]|^2 + smoothing * integral |q''(t)|^2 dt (penalised least
@@ -495,8 +509,14 @@ def _smoothest_fit(
     the accelerations there (hence the duration) and removes the ringing of a spline
     forced through a corner."""
 
+    # Fit to the path's joint-space polyline sampled between waypoints too (its hands stay
+    # within a fraction of a millimetre of the grasp): between sparse data a spline forced
+    # through a corner overshoots it.
+    data_times = _waypoint_samples(times, options.fit_samples)
+    data_q = np.stack([np.interp(data_times, times, joint) for joint in path.q.T], axis=1)
+
     def attempt(log_smoothing: float) -> tuple[Trajectory, float]:
-        curve = fit_spline(times, path.q, segments, 10.0**log_smoothing)
+        curve = fit_spline(data_times, data_q, segments, 10.0**log_smoothing)
         trajectory = Trajectory(curve, CubeMotion(times, path.placements))
         return trajectory, _builder_deviation(scene, trajectory, options.deviation_samples)
 
@@ -549,14 +569,22 @@ def segment_demand(
 
 
 def _eased_times(q: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
-    """Waypoint times at full speed along the limit-normalised length (seconds at the
-    velocity limit), easing in and out at the acceleration limit."""
+    """Waypoint times at full speed along the limit-normalised length L (seconds at the
+    velocity limit), easing in and out as the fitted spline can: it starts at rest with
+    zero acceleration (like t^3), so the length covered must grow like t^3 too, i.e. the
+    speed like L^(2/3), up to full speed at L_r = v / (2 a) (where a constant-acceleration
+    ramp would reach it). Exact integral of dL / speed, mirrored for the end."""
     steps = np.maximum(np.abs(np.diff(q, axis=0) / velocity).max(axis=1), 1e-9)
     length = np.concatenate([[0.0], np.cumsum(steps)])
-    middle = 0.5 * (length[:-1] + length[1:])
-    rate = float(np.min(acceleration / velocity))  # full speed per second, on any joint
-    speed = np.minimum(1.0, np.sqrt(2 * rate * np.minimum(middle, length[-1] - middle)) + 1e-9)
-    return np.concatenate([[0.0], np.cumsum(steps / speed)])
+    ramp = 0.5 / float(np.min(acceleration / velocity))
+
+    def from_rest(covered: np.ndarray) -> np.ndarray:
+        easing = 3.0 * ramp ** (2.0 / 3.0) * np.cbrt(np.minimum(covered, ramp))
+        return easing + np.maximum(covered - ramp, 0.0)
+
+    total = length[-1]
+    half = 2.0 * from_rest(np.array(0.5 * total))
+    return np.where(length <= 0.5 * total, from_rest(length), half - from_rest(total - length))
 
 
 def _profiled_times(
@@ -658,26 +686,8 @@ def build_trajectory(
     eased = _eased_times(q, velocity, acceleration)
     parameters = eased / eased[-1]
 
-    # The shape Q(s), one span per waypoint interval, as smooth as the tolerance allows.
-    segments = min(max(4, len(path) - 1), options.max_segments)
-    unit, shape_deviation = _smoothest_fit(scene, parameters, path, segments, options)
-    shape = unit.positions
-    # Uniform time scaling t = T s: dq scales by 1/T, ddq by 1/T^2.
-    uniform_duration = _scale_for(*segment_demand(shape, velocity, acceleration))
-    candidates = [(shape_deviation, unit.time_scaled(uniform_duration))]
-
-    if options.profiled_timing:
-        times = _profiled_times(shape, parameters, velocity, acceleration, options.turning_share)
-        spans = min(
-            max(segments, math.ceil(times[-1] / options.knot_spacing_s)), options.max_segments
-        )
-        timed, deviation = _smoothest_fit(scene, times, path, spans, options)
-        scale = _scale_for(*segment_demand(timed.positions, velocity, acceleration))
-        candidates.append((deviation, timed.time_scaled(scale)))
-
-    within = [c for c in candidates if c[0] <= options.target_deviation_m]
-    _, trajectory = (
-        min(within, key=lambda c: c[1].duration) if within else min(candidates, key=lambda c: c[0])
+    trajectory, uniform_duration = _fastest_fit(
+        scene, path, parameters, velocity, acceleration, options
     )
     verdict = verify_trajectory(scene, trajectory, path, options)
     return TrajectoryResult(
@@ -693,6 +703,37 @@ def build_trajectory(
         segments=len(trajectory.positions.segments),
         uniform_duration_s=uniform_duration,
     )
+
+
+def _fastest_fit(
+    scene: Scene,
+    path: Path,
+    parameters: np.ndarray,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    options: TrajectoryOptions,
+) -> tuple[Trajectory, float]:
+    """The faster of the uniformly and the profiled time-scaled fits that stay within the
+    target deviation (else the closer one), and the uniform duration."""
+    segments = min(max(4, options.spans_per_waypoint * (len(path) - 1)), options.max_segments)
+    unit, shape_deviation = _smoothest_fit(scene, parameters, path, segments, options)
+    shape = unit.positions
+    # Uniform time scaling t = T s: dq scales by 1/T, ddq by 1/T^2.
+    uniform_duration = _scale_for(*segment_demand(shape, velocity, acceleration))
+    candidates = [(shape_deviation, unit.time_scaled(uniform_duration))]
+    if options.profiled_timing:
+        times = _profiled_times(shape, parameters, velocity, acceleration, options.turning_share)
+        spans = min(
+            max(segments, math.ceil(times[-1] / options.knot_spacing_s)), options.max_segments
+        )
+        timed, deviation = _smoothest_fit(scene, times, path, spans, options)
+        scale = _scale_for(*segment_demand(timed.positions, velocity, acceleration))
+        candidates.append((deviation, timed.time_scaled(scale)))
+    within = [c for c in candidates if c[0] <= options.target_deviation_m]
+    _, trajectory = (
+        min(within, key=lambda c: c[1].duration) if within else min(candidates, key=lambda c: c[0])
+    )
+    return trajectory, uniform_duration
 
 
 def _scale_for(peak_velocity: np.ndarray, peak_acceleration: np.ndarray) -> float:
