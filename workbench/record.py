@@ -1,0 +1,1356 @@
+"""Rerun recordings of runs: one `.rrd` file per run, a JSON sidecar, and a listing.
+
+A `Recorder` is an event sink (`recorder(event)`, called from the pipeline's worker thread).
+It writes everything a run emits to its own `rr.RecordingStream` (never rerun's global
+recording, so UI runs and tests can record at once), to a file and/or to a live viewer,
+and opens on a blueprint with the 3D scene, joint positions against references, torques
+and errors.
+
+Files: ``<dir>/<scenario>-<UTC time>-<seed>.rrd`` (``_2``, ``_3``... appended when that name
+is taken), written as ``<name>.rrd.part`` and renamed when the recording is closed, then
+``<name>.json`` beside it (written to ``.json.part`` and renamed too), so that a crash never
+leaves a file that looks whole. `list_recordings` reads the sidecars.
+
+Timelines:
+
+- ``plan_iteration`` (sequence): the planner's trees and paths as the planner grows them;
+- ``path_waypoint`` (sequence): the robot and the cube along the final path, q per waypoint;
+- ``sim_time`` (duration, s): the trajectory and the simulated run. The trajectory's time 0
+  is placed at the first simulated step of the ``carry`` phase (at 0 when nothing was
+  simulated), so that it lines up with the references the controller tracked.
+
+The robot and the cube are posed at index 0 of every timeline from the start (the rest
+posture, the cube on its start placement), so no timeline shows an empty scene.
+
+Entity tree (all lengths m, angles rad, torques N m, forces N):
+
+``world``                                   view coordinates, Z up (static)
+``world/robot/<link>``                      link frame in the world: Transform3D, animated
+                                            on every timeline from q (pinocchio FK)
+``world/robot/<link>/<visual>``             the link's mesh (Mesh3D) at its placement in
+                                            the link frame (static)
+``world/table``, ``world/obstacles/<name>`` boxes (static)
+``world/cube_start``, ``world/cube_goal``   the cube's start and goal (wire boxes, static)
+``world/cube``                              the cube: Transform3D (start, path, simulated
+                                            placement) and its box
+``world/cube_ref``                          the cube where the plan puts it (ghost, sim_time)
+``world/plan/trees/<k>``                    planner tree k (0 grows from the start, 1 from
+                                            the goal): LineStrips3D of its edges, plan_iteration
+``world/plan/path_found``                   the first path found (cube centres)
+``world/plan/path``                         the final path (cube centres), on every timeline
+``world/trajectory/cube``                   the cube centre along the trajectory (sim_time)
+``plan/tree_nodes``                         nodes per tree (plan_iteration)
+``plan/path/joints/<group>/q``              q per waypoint (path_waypoint)
+``trajectory/joints/<group>/{q,dq,ddq}``    the timed trajectory (sim_time)
+``sim/joints/<group>/{q,q_ref,dq,dq_ref,tau,tracking_error}``
+                                            measured, reference, velocities, commanded
+                                            torque, q_ref - q (sim_time)
+``sim/hands/{position_error,rotation_error}``  hand-to-hook errors, left and right
+``sim/cube/{goal_position_error,goal_rotation_error,ref_position_error}``
+                                            simulated cube vs goal and vs the planned cube
+``sim/grasp/force``                         squeezing force commanded
+``sim/contacts``                            contact counts: robot-obstacle, robot-table,
+                                            cube-hands
+``sim/phase``                               TextLog at each phase change
+``log``                                     TextLog: stage starts, verdicts, recorder problems
+``report``                                  the run's report (markdown TextDocument, static)
+
+Joint groups (``<group>``): ``torso`` (chest, head), ``left_arm``, ``right_arm``; each scalar
+entity holds one instance per joint of its group, named after the joint. Per-joint scalars
+are grouped so that a 1 kHz run costs few rows: rerun's cost is per row and per call
+(see examples/record_overhead.py for the figures).
+
+Simulation data is logged incrementally from the `SimSteps` batches, buffered and sent in
+columns every `RecorderOptions.flush_steps` steps, so that a live viewer follows the run
+and a run that dies mid-simulation still has what it simulated; the control stage's
+final result only fills in steps that no batch carried (none, when the batches were all
+sent), so nothing is logged twice.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import os
+import re
+import shutil
+import socket
+import sys
+import threading
+import time
+import urllib.parse
+import uuid
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import rerun as rr
+import rerun.blueprint as rrb
+
+from workbench.events import (
+    PHASES,
+    PathFound,
+    PathImproved,
+    SimSteps,
+    StageFinished,
+    StageStarted,
+    TreeExtended,
+)
+from workbench.scenario import CUBE_SIZE
+from workbench.scene import Scene
+
+APPLICATION_ID = "nextage_workbench"
+STAGES = ("grasp", "plan", "trajectory", "control")
+"""The pipeline's stages, in order; the recording closes itself when the last one finishes."""
+SIDECAR_FORMAT = 1
+DEFAULT_VIEWER_PORT = 9876
+
+PLAN_TIMELINE = "plan_iteration"
+PATH_TIMELINE = "path_waypoint"
+SIM_TIMELINE = "sim_time"
+
+_NAME = re.compile(r"^(?P<scenario>.+)-(?P<time>\d{8}T\d{6}Z)-(?P<seed>\d+)(?:_\d+)?$")
+_TIME_FORMAT = "%Y%m%dT%H%M%SZ"
+_PALETTE = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+)
+_TREE_COLORS = ((60, 170, 90), (150, 90, 200), (90, 140, 220), (220, 160, 40))
+
+
+def default_recordings_dir() -> Path:
+    """``recordings/`` in the project root (the parent of the workbench package's folder)."""
+    return Path(__file__).resolve().parent.parent / "recordings"
+
+
+# ---------------------------------------------------------------------------- options
+
+
+@dataclass(frozen=True)
+class RecorderOptions:
+    """Where a recording goes and how much of a run it keeps."""
+
+    directory: Path | None = None
+    """Folder of the .rrd and its sidecar; None: `default_recordings_dir()`."""
+    path: Path | None = None
+    """Exact .rrd path (the sidecar goes beside it); overrides `directory` and the name."""
+    save: bool = True
+    """Write a file. False with `connect` or `spawn`: stream to the viewer only."""
+    connect: str | None = None
+    """Stream to a running viewer at this gRPC address, e.g. rerun+http://127.0.0.1:9876/proxy."""
+    spawn: bool = False
+    """Start a viewer (the `rerun` executable, on a machine with a display) and stream to it."""
+    spawn_port: int = DEFAULT_VIEWER_PORT
+    application_id: str = APPLICATION_ID
+    tree_every: int = 100
+    """Log each planner tree whole every this many planner iterations (and at the end)."""
+    transform_rate_hz: float = 50.0
+    """Rate of the robot's and the cube's poses in the 3D view (the scalars keep every step)."""
+    trajectory_rate_hz: float = 100.0
+    """Rate at which the timed trajectory is sampled."""
+    flush_steps: int = 2000
+    """Simulation steps buffered before they are sent (few calls, yet a live view follows)."""
+    viewer_timeout_s: float = 0.5
+    """How long to wait for a viewer to accept a connection before streaming without it."""
+
+
+@dataclass(frozen=True)
+class StageVerdict:
+    """What a stage said about its own result."""
+
+    name: str
+    ok: bool
+    reason: str
+    message: str
+
+
+@dataclass(frozen=True)
+class RecordingInfo:
+    """One recording in a folder, from its sidecar (or from its file name when that is bad)."""
+
+    path: Path
+    scenario: str | None
+    seed: int | None
+    utc_time: str | None
+    """ISO 8601, e.g. 2026-01-31T12:00:00Z."""
+    stages: tuple[StageVerdict, ...] = ()
+    duration_s: float | None = None
+    """Wall time of the run, first event to close."""
+    sim_duration_s: float | None = None
+    size_bytes: int = 0
+    planned: tuple[str, ...] = STAGES
+    """The stages the run was to run."""
+    problem: str | None = None
+    """Why the sidecar could not be used ("no sidecar", "corrupt sidecar: ..."), else None."""
+
+    @property
+    def ok(self) -> bool:
+        """Every planned stage ran and succeeded."""
+        done = {s.name: s.ok for s in self.stages}
+        return all(done.get(name, False) for name in self.planned)
+
+    @property
+    def verdict(self) -> str:
+        """A short verdict: "ok", the first failing stage and its reason, or "incomplete"."""
+        for stage in self.stages:
+            if not stage.ok:
+                return f"{stage.name}: {stage.reason}"
+        if self.ok:
+            return "ok"
+        return "unknown" if self.problem else "incomplete"
+
+
+@dataclass(frozen=True)
+class LinkVisual:
+    """One mesh of the robot, ready to log: the link it moves with and its triangles."""
+
+    link: str
+    name: str
+    placement: pin.SE3
+    """Placement of the mesh in the link's frame."""
+    vertices: np.ndarray = field(repr=False)
+    triangles: np.ndarray = field(repr=False)
+    normals: np.ndarray = field(repr=False)
+    color: tuple[int, int, int, int] = (229, 229, 229, 255)
+
+
+def load_robot_visuals(scene: Scene) -> tuple[LinkVisual, ...]:
+    """The robot's meshes from the scene's visual model (trimesh reads the .dae files).
+
+    About 0.2 s for the Nextage: a caller that records many runs of one scene loads them
+    once and passes them to each `Recorder`. Meshes that cannot be read are left out.
+    """
+    import trimesh  # only recording needs it
+
+    model = scene.model
+    visuals = []
+    for geometry in scene.visual_model.geometryObjects:
+        mesh_path = geometry.meshPath
+        if _scene_box(geometry.name) or not mesh_path or not Path(mesh_path).is_file():
+            continue
+        try:
+            mesh = trimesh.load(mesh_path, force="mesh")
+        except Exception:  # a mesh trimesh cannot read is skipped, not fatal
+            continue
+        frame = model.frames[geometry.parentFrame]
+        vertices = np.asarray(mesh.vertices, dtype=np.float32) * np.asarray(
+            geometry.meshScale, dtype=np.float32
+        )
+        visuals.append(
+            LinkVisual(
+                link=frame.name,
+                name=geometry.name,
+                placement=frame.placement.inverse() * geometry.placement,
+                vertices=vertices,
+                triangles=np.asarray(mesh.faces, dtype=np.uint32),
+                normals=_vertex_normals(mesh),
+                color=_mesh_color(mesh, geometry.meshColor),
+            )
+        )
+    return tuple(visuals)
+
+
+def _vertex_normals(mesh) -> np.ndarray:
+    """Area-weighted vertex normals. trimesh's own need scipy, without which they take
+    seconds per mesh (and print tracebacks)."""
+    faces = np.asarray(mesh.faces)
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    # The cross product's length is twice the face's area: a face weighs by its area.
+    weighted = np.cross(
+        vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]]
+    )
+    normals = np.zeros_like(vertices)
+    for corner in range(3):
+        np.add.at(normals, faces[:, corner], weighted)
+    lengths = np.linalg.norm(normals, axis=1, keepdims=True)
+    return (normals / np.where(lengths > 0, lengths, 1.0)).astype(np.float32)
+
+
+def _scene_box(name: str) -> str | None:
+    """ "table", "cube" or an obstacle's name for the boxes the Scene adds to its models
+    ("table", "cube", "obstacle:<name>"); None for the robot's own geometry."""
+    if name in ("table", "cube"):
+        return name
+    return name.partition(":")[2] if name.startswith("obstacle:") else None
+
+
+def _mesh_color(mesh, fallback) -> tuple[int, int, int, int]:
+    material = getattr(mesh.visual, "material", None)
+    color = getattr(material, "main_color", None)
+    if color is None and getattr(mesh.visual, "kind", None) == "vertex":
+        color = np.asarray(mesh.visual.vertex_colors).reshape(-1, 4).mean(axis=0)
+    if color is None:
+        color = np.asarray(fallback) * 255
+    return tuple(int(round(c)) for c in np.asarray(color, dtype=float)[:4])
+
+
+# ---------------------------------------------------------------------------- blueprint
+
+
+def build_blueprint(groups: Sequence[str], look_target=(0.4, 0.0, 1.0)) -> rrb.Blueprint:
+    """The layout a recording opens on: the 3D scene and the report on the left; tabs of
+    joint positions vs references, torques, errors, grasp and planning on the right."""
+
+    def series(name: str, contents) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(name=name, contents=contents)
+
+    target = np.asarray(look_target, dtype=float)
+    scene = rrb.Spatial3DView(
+        name="Scene",
+        origin="world",
+        eye_controls=rrb.EyeControls3D(
+            position=target + np.array([1.6, -1.3, 0.9]), look_target=target, eye_up=[0, 0, 1]
+        ),
+    )
+    positions = rrb.Vertical(
+        *[
+            series(f"{g}: q vs q_ref (rad)", [f"sim/joints/{g}/q", f"sim/joints/{g}/q_ref"])
+            for g in groups
+        ],
+        name="Joint positions",
+    )
+    torques = rrb.Vertical(
+        *[series(f"{g}: torque (N m)", f"sim/joints/{g}/tau") for g in groups], name="Torques"
+    )
+    errors = rrb.Vertical(
+        series(
+            "Tracking error q_ref - q (rad)", [f"sim/joints/{g}/tracking_error" for g in groups]
+        ),
+        series("Hand-to-hook position error (m)", "sim/hands/position_error"),
+        series("Hand-to-hook rotation error (rad)", "sim/hands/rotation_error"),
+        series("Cube error to goal (m)", "sim/cube/goal_position_error"),
+        series("Cube error to goal (rad)", "sim/cube/goal_rotation_error"),
+        series("Cube error to planned cube (m)", "sim/cube/ref_position_error"),
+        name="Errors",
+    )
+    grasp = rrb.Vertical(
+        series("Grasp force (N)", "sim/grasp/force"),
+        series("Contacts", "sim/contacts"),
+        rrb.TextLogView(name="Phases", origin="sim/phase"),
+        name="Grasp & contacts",
+    )
+    planning = rrb.Vertical(
+        series("Path q (timeline path_waypoint)", "plan/path/**"),
+        series("Tree nodes (timeline plan_iteration)", "plan/tree_nodes"),
+        name="Planning",
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                scene,
+                rrb.Tabs(
+                    rrb.TextDocumentView(name="Report", origin="report"),
+                    rrb.TextLogView(name="Events", origin="log"),
+                ),
+                row_shares=[3, 1],
+            ),
+            rrb.Tabs(positions, torques, errors, grasp, planning),
+            column_shares=[1, 1],
+        ),
+        rrb.TimePanel(timeline=SIM_TIMELINE),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
+
+
+# ---------------------------------------------------------------------------- recorder
+
+
+class _Tree:
+    """The edges of one planner tree, grown as its nodes arrive."""
+
+    def __init__(self):
+        self.positions = np.zeros((256, 3))
+        self.known = np.zeros(256, dtype=bool)
+        self.segments = np.zeros((256, 2, 3))
+        self.edges = 0
+        self.nodes = 0
+
+    def add(self, parent: int, node: int, position: np.ndarray):
+        if node >= len(self.positions):
+            size = max(2 * len(self.positions), node + 1)
+            self.positions = np.resize(self.positions, (size, 3))
+            self.known = np.concatenate([self.known, np.zeros(size - len(self.known), bool)])
+        self.positions[node] = position
+        if not self.known[node]:
+            self.nodes += 1
+        self.known[node] = True
+        if 0 <= parent < len(self.known) and self.known[parent]:
+            if self.edges == len(self.segments):
+                self.segments = np.resize(self.segments, (2 * self.edges, 2, 3))
+            self.segments[self.edges] = (self.positions[parent], position)
+            self.edges += 1
+
+
+@dataclass(frozen=True)
+class _Group:
+    name: str
+    joints: tuple[str, ...]
+    iq: np.ndarray
+    iv: np.ndarray
+
+
+class Recorder:
+    """An event sink that records one run (see the module docstring for what and where).
+
+    Closes itself (renames the file, writes the sidecar) when the last pipeline stage
+    finishes or a stage fails (the pipeline stops there); otherwise `close()` or the
+    context manager does. Events after closing are ignored. A problem while recording is
+    kept in `errors` and logged, never raised into the run it records.
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        *,
+        seed: int | None = None,
+        options: RecorderOptions = RecorderOptions(),
+        visuals: Sequence[LinkVisual] | None = None,
+        started: datetime | None = None,
+        stages: Sequence[str] = STAGES,
+    ):
+        self.scene = scene
+        self.options = options
+        self.stages = tuple(stages)
+        """The stages the run will run: the recording closes itself after the last."""
+        self.seed = int(scene.scenario.seed if seed is None else seed)
+        self.started = (started or datetime.now(timezone.utc)).astimezone(timezone.utc)
+        self.recording_id = str(uuid.uuid4())
+        self._lock = threading.RLock()
+        self._warnings: list[str] = []
+        self._errors: list[str] = []
+        self._verdicts: dict[str, StageVerdict] = {}
+        self._metrics: dict[str, object] = {}
+        self._closed = False
+        self._created_at = time.monotonic()
+        self._first_event_at: float | None = None
+        self._finished_at: float | None = None
+        self._data = scene.model.createData()
+
+        self.path: Path | None = None
+        """The finished .rrd (None while recording, or when nothing is saved)."""
+        self._partial: Path | None = None
+        self._final: Path | None = None
+        self._rec = rr.RecordingStream(options.application_id, recording_id=self.recording_id)
+        sinks = []
+        if options.save:
+            self._final = _unique_path(self._target_path())
+            self._final.parent.mkdir(parents=True, exist_ok=True)
+            self._partial = self._final.with_name(self._final.name + ".part")
+            sinks.append(rr.FileSink(self._partial))
+        viewer = self._viewer_url()
+        if viewer:
+            sinks.append(rr.GrpcSink(viewer))
+        self.enabled = bool(sinks)
+        self.streaming_to = viewer
+        """The viewer address the run streams to, or None."""
+
+        self._groups = _joint_groups(scene)
+        self._links = self._moving_links(visuals)
+        self._trees: dict[int, _Tree] = {}
+        self._plan_iteration = 0
+        self._last_snapshot = 0
+        self._pending: list[SimSteps] = []
+        self._pending_steps = 0
+        self._sim_last_t = -math.inf
+        self._sim_last_step: SimSteps | None = None
+        self._frame_last = -1
+        self._phase_last = -1
+        self._carry_start: float | None = None
+        self._sim_stats = _SimStats()
+        self._trajectory_result = None
+        self._sim_frame_logged_t: float | None = None
+
+        if not self.enabled:
+            return
+        goal = scene.scenario.cube_goal.xyz
+        start = scene.scenario.cube_start.xyz
+        blueprint = build_blueprint(
+            [g.name for g in self._groups], look_target=(np.add(start, goal) / 2)
+        )
+        self._rec.set_sinks(*sinks, default_blueprint=blueprint)
+        self._rec.send_recording_name(self.name)
+        self._rec.send_property(
+            "run",
+            rr.AnyValues(scenario=scene.scenario.name, seed=self.seed, utc_time=self.utc_time_iso),
+        )
+        self._guarded(self._log_scene, visuals)
+        for warning in self._warnings:
+            self._log_text(warning, "WARN")
+
+    # ------------------------------------------------------------------ public
+
+    @property
+    def name(self) -> str:
+        """`<scenario>-<UTC time>-<seed>`: the file's name without its extension."""
+        return recording_name(self.scene.scenario.name, self.started, self.seed)
+
+    @property
+    def utc_time_iso(self) -> str:
+        return self.started.strftime("%Y-%m-%dT%H:%M:%SZ")
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """What could not be done as asked (no viewer to stream to, ...), in sentences."""
+        return tuple(self._warnings)
+
+    @property
+    def errors(self) -> tuple[str, ...]:
+        """Problems met while recording (each also logged to ``log``)."""
+        return tuple(self._errors)
+
+    @property
+    def verdicts(self) -> tuple[StageVerdict, ...]:
+        return tuple(self._verdicts.values())
+
+    @property
+    def sidecar_path(self) -> Path | None:
+        return None if self._final is None else self._final.with_suffix(".json")
+
+    def __call__(self, event) -> None:
+        close = False
+        with self._lock:
+            if self._closed or not self.enabled:
+                return
+            if self._first_event_at is None:
+                self._first_event_at = time.monotonic()
+            self._guarded(self._handle, event)
+            if isinstance(event, StageFinished):
+                last = event.name == self.stages[-1]
+                close = last or not bool(getattr(event.result, "ok", True))
+        if close:
+            self._guarded(self.close)
+
+    def close(self) -> Path | None:
+        """Finish the recording: send what is buffered, rename the file, write the sidecar.
+
+        Idempotent. Returns the .rrd path (None when nothing was saved)."""
+        with self._lock:
+            if self._closed:
+                return self.path
+            self._closed = True
+            self._finished_at = time.monotonic()
+            if not self.enabled:
+                return None
+            self._guarded(self._flush_sim)
+            self._guarded(self._log_final_frame)
+            self._guarded(self._log_trajectory)
+            self._guarded(self._log_report)
+            try:
+                self._rec.flush(timeout_sec=10.0)
+            except Exception as error:  # a lost viewer must not lose the file
+                self._warnings.append(f"flushing the recording failed: {error}")
+            self._rec.disconnect()
+            if self._partial is not None:
+                self._partial.replace(self._final)
+                self.path = self._final
+                _write_atomically(self.sidecar_path, json.dumps(self.sidecar(), indent=2))
+            return self.path
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    def sidecar(self) -> dict:
+        """What the sidecar JSON says: scenario, seed, time, verdicts, metrics, durations."""
+        end = self._finished_at if self._finished_at is not None else time.monotonic()
+        start = self._first_event_at if self._first_event_at is not None else self._created_at
+        return {
+            "format": SIDECAR_FORMAT,
+            "file": None if self._final is None else self._final.name,
+            "scenario": self.scene.scenario.name,
+            "scenario_source": self.scene.scenario.source,
+            "seed": self.seed,
+            "utc_time": self.utc_time_iso,
+            "recording_id": self.recording_id,
+            "planned_stages": list(self.stages),
+            "complete": all(name in self._verdicts for name in self.stages),
+            "duration_s": round(end - start, 6),
+            "sim_duration_s": self._sim_stats.duration(),
+            "stages": {name: dataclasses.asdict(v) for name, v in self._verdicts.items()},
+            "metrics": self._metrics,
+            "warnings": list(self._warnings),
+            "errors": list(self._errors),
+        }
+
+    def report(self) -> str:
+        """The run's report as markdown (also logged to the ``report`` entity)."""
+        scenario = self.scene.scenario
+        lines = [
+            f"# {scenario.name}, seed {self.seed}",
+            "",
+            f"Recorded {self.utc_time_iso}"
+            + (f" to `{self._final.name}`" if self._final else "")
+            + f" from `{scenario.source}`.",
+            "",
+            "| stage | ok | reason | message |",
+            "| --- | --- | --- | --- |",
+        ]
+        for name in self.stages + tuple(n for n in self._verdicts if n not in self.stages):
+            verdict = self._verdicts.get(name)
+            if verdict is None:
+                lines.append(f"| {name} | - | not run | |")
+            else:
+                mark = "yes" if verdict.ok else "**no**"
+                lines.append(f"| {name} | {mark} | {verdict.reason} | {verdict.message} |")
+        metrics = _flatten(self._metrics)
+        if metrics:
+            lines += ["", "## Metrics", ""]
+            lines += [f"- {key}: {_format_value(value)}" for key, value in metrics.items()]
+        for title, items in (("Warnings", self._warnings), ("Recorder errors", self._errors)):
+            if items:
+                lines += ["", f"## {title}", ""] + [f"- {item}" for item in items]
+        return "\n".join(lines) + "\n"
+
+    # ------------------------------------------------------------------ setup
+
+    def _target_path(self) -> Path:
+        if self.options.path is not None:
+            return Path(self.options.path)
+        directory = Path(self.options.directory or default_recordings_dir())
+        return directory / f"{self.name}.rrd"
+
+    def _viewer_url(self) -> str | None:
+        options = self.options
+        if options.connect:
+            url = options.connect
+        elif options.spawn:
+            problem = _cannot_spawn()
+            if problem:
+                self._warnings.append(f"no viewer spawned: {problem}")
+                return None
+            self._rec.spawn(port=options.spawn_port, connect=False)  # starts the process only
+            url = f"rerun+http://127.0.0.1:{options.spawn_port}/proxy"
+        else:
+            return None
+        if not _reachable(url, options.viewer_timeout_s):
+            self._warnings.append(f"no rerun viewer answers at {url}: not streaming to it")
+            return None
+        return url
+
+    def _moving_links(self, visuals):
+        """(entity, joint id, frame placement) of each link that moves and has a mesh."""
+        model = self.scene.model
+        names = {v.link for v in visuals} if visuals is not None else None
+        links = []
+        for frame in model.frames:
+            if frame.type != pin.FrameType.BODY or frame.parentJoint == 0:
+                continue
+            if names is not None and frame.name not in names:
+                continue
+            links.append((f"world/robot/{frame.name}", frame.parentJoint, frame.placement.copy()))
+        return links
+
+    def _log_scene(self, visuals):
+        rec, scene = self._rec, self.scene
+        scenario = scene.scenario
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        if visuals is None:
+            visuals = load_robot_visuals(scene)
+            self._links = self._moving_links(visuals)
+        model = scene.model
+        fixed = {f.name: f for f in model.frames if f.parentJoint == 0}
+        for link in sorted({v.link for v in visuals if v.link in fixed}):
+            rec.log(f"world/robot/{link}", _transform(fixed[link].placement), static=True)
+        for visual in visuals:
+            entity = f"world/robot/{visual.link}/{visual.name}"
+            rec.log(entity, _transform(visual.placement), static=True)
+            rec.log(
+                entity,
+                rr.Mesh3D(
+                    vertex_positions=visual.vertices,
+                    triangle_indices=visual.triangles,
+                    vertex_normals=visual.normals,
+                    albedo_factor=visual.color,
+                ),
+                static=True,
+            )
+        for geometry in scene.visual_model.geometryObjects:
+            name = geometry.name
+            if _scene_box(name) in (None, "cube") or not hasattr(geometry.geometry, "halfSide"):
+                continue
+            entity = "world/table" if name == "table" else f"world/obstacles/{_scene_box(name)}"
+            rec.log(
+                entity,
+                _boxes(geometry.placement, geometry.geometry.halfSide, geometry.meshColor),
+                static=True,
+            )
+        half = np.full(3, CUBE_SIZE / 2)
+        for entity, placement, color in (
+            ("world/cube_start", scenario.cube_start.se3(), (60, 200, 90, 255)),
+            ("world/cube_goal", scenario.cube_goal.se3(), (240, 190, 40, 255)),
+        ):
+            rec.log(entity, _boxes(placement, half, color, solid=False), static=True)
+        rec.log("world/cube", _boxes(pin.SE3.Identity(), half, (50, 125, 230, 255)), static=True)
+        rec.log(
+            "world/cube_ref",
+            _boxes(pin.SE3.Identity(), half, (50, 125, 230, 90), solid=False),
+            static=True,
+        )
+        self._log_series_styles()
+        # Index 0 of every timeline: the rest posture, the cube at its start.
+        zero = _indexes(plan=[0], path=[0], sim=[0.0])
+        self._log_robot(zero, scene.q_rest[None])
+        self._log_cubes("world/cube", zero, [_xyzquat(scenario.cube_start.se3())])
+        self._log_report()
+
+    def _log_series_styles(self):
+        rec = self._rec
+        for group in self._groups:
+            colors = [_PALETTE[i % len(_PALETTE)] for i in range(len(group.joints))]
+            light = [tuple(int(c + (255 - c) * 0.55) for c in color) for color in colors]
+            styles = {
+                "q": (colors, "", 1.5),
+                "q_ref": (light, " ref", 1.0),
+                "dq": (colors, "", 1.5),
+                "dq_ref": (light, " ref", 1.0),
+                "tau": (colors, "", 1.5),
+                "tracking_error": (colors, "", 1.5),
+            }
+            for quantity, (palette, suffix, width) in styles.items():
+                names = [f"{joint}{suffix}" for joint in group.joints]
+                style = rr.SeriesLines(colors=palette, names=names, widths=width)
+                rec.log(f"sim/joints/{group.name}/{quantity}", style, static=True)
+            for quantity in ("q", "dq", "ddq"):
+                style = rr.SeriesLines(colors=colors, names=list(group.joints))
+                rec.log(f"trajectory/joints/{group.name}/{quantity}", style, static=True)
+            style = rr.SeriesLines(colors=colors, names=list(group.joints))
+            rec.log(f"plan/path/joints/{group.name}/q", style, static=True)
+        left_right = rr.SeriesLines(names=["left", "right"], colors=[_PALETTE[0], _PALETTE[3]])
+        rec.log("sim/hands/position_error", left_right, static=True)
+        rec.log("sim/hands/rotation_error", left_right, static=True)
+        for entity, name in (
+            ("sim/cube/goal_position_error", "to goal"),
+            ("sim/cube/goal_rotation_error", "to goal"),
+            ("sim/cube/ref_position_error", "to planned cube"),
+            ("sim/grasp/force", "force"),
+        ):
+            rec.log(entity, rr.SeriesLines(names=[name]), static=True)
+        rec.log(
+            "sim/contacts",
+            rr.SeriesLines(
+                names=["robot-obstacle", "robot-table", "cube-hands"],
+                colors=[_PALETTE[3], _PALETTE[1], _PALETTE[2]],
+                interpolation_mode=rr.components.InterpolationMode.StepAfter,
+            ),
+            static=True,
+        )
+
+    # ------------------------------------------------------------------ events
+
+    def _handle(self, event):
+        if isinstance(event, TreeExtended):
+            self._on_tree_extended(event)
+        elif isinstance(event, SimSteps):
+            self._on_sim_steps(event)
+        elif isinstance(event, StageStarted):
+            self._log_text(f"{event.name}: started")
+        elif isinstance(event, StageFinished):
+            self._on_stage_finished(event)
+        elif isinstance(event, PathFound):
+            self._plan_iteration = max(self._plan_iteration, int(event.iteration))
+            self._log_path("world/plan/path_found", event.path, _indexes(plan=[event.iteration]))
+            self._log_text(f"plan: first path found at iteration {event.iteration}")
+        elif isinstance(event, PathImproved):
+            self._log_path("world/plan/path", event.path, _indexes(plan=[self._plan_iteration]))
+
+    def _on_tree_extended(self, event: TreeExtended):
+        tree = self._trees.get(event.tree)
+        if tree is None:
+            tree = self._trees[event.tree] = _Tree()
+        tree.add(event.parent_index, event.node_index, event.placement.translation)
+        self._plan_iteration = max(self._plan_iteration, int(event.iteration))
+        if self._plan_iteration >= self._last_snapshot + self.options.tree_every:
+            self._log_trees(self._plan_iteration)
+
+    def _on_sim_steps(self, steps: SimSteps):
+        self._pending.append(steps)
+        self._pending_steps += len(steps)
+        if self._pending_steps >= self.options.flush_steps:
+            self._flush_sim()
+
+    def _on_stage_finished(self, event: StageFinished):
+        name, result = event.name, event.result
+        verdict = StageVerdict(
+            name,
+            bool(getattr(result, "ok", False)),
+            str(getattr(result, "reason", "unknown")),
+            str(getattr(result, "message", "")),
+        )
+        self._verdicts[name] = verdict
+        level = "INFO" if verdict.ok else "ERROR"
+        self._log_text(f"{name}: {verdict.reason}: {verdict.message}", level)
+        # The result's scalar fields (nested dataclasses too) are the stage's metrics.
+        self._metrics[name] = _metrics(result, top=True)
+        handler = {
+            "grasp": self._on_grasp,
+            "plan": self._on_plan,
+            "trajectory": self._on_trajectory,
+            "control": self._on_control,
+        }.get(name)
+        if handler is not None:
+            handler(result)
+        self._log_report()
+
+    def _on_grasp(self, result):
+        start = getattr(result, "start", None)
+        if start is not None and getattr(start, "ok", False):
+            # The planner starts from the start grasp: pose the robot there.
+            self._log_robot(_indexes(plan=[0], path=[0]), np.asarray(start.q)[None])
+
+    def _on_plan(self, result):
+        stats = getattr(result, "stats", None)
+        iterations = int(getattr(stats, "iterations", 0) or 0)
+        final = max(self._plan_iteration, iterations)
+        self._plan_iteration = final
+        trees = getattr(result, "trees", None)
+        if trees:
+            self._trees = {}
+            for index, tree in enumerate(trees):
+                self._trees[index] = _tree_from_arrays(tree.positions, tree.parents)
+        self._log_trees(final)
+        path = getattr(result, "path", None)
+        if path is not None and len(path):
+            self._metrics["plan"].update(waypoints=len(path), path_length_m=path.length_m)
+            # On every timeline: seen as the planner's result, along the path, and in the sim.
+            self._log_path("world/plan/path", path, _indexes(plan=[final], path=[0], sim=[0.0]))
+            self._log_along_path(path)
+
+    def _on_trajectory(self, result):
+        trajectory = getattr(result, "trajectory", None)
+        if trajectory is not None:
+            self._metrics["trajectory"]["duration_s"] = float(trajectory.duration)
+            # Logged once the simulation says where its carry phase starts (or at close).
+            self._trajectory_result = trajectory
+
+    def _on_control(self, result):
+        self._flush_sim()
+        steps = getattr(result, "steps", None)
+        if steps is not None and len(steps):
+            unlogged = np.flatnonzero(steps.t > self._sim_last_t)
+            if len(unlogged):
+                self._log_sim(_take(steps, unlogged))
+        self._log_final_frame()
+        self._log_trajectory()
+        self._metrics["control"]["recorded"] = self._sim_stats.summary()
+
+    # ------------------------------------------------------------------ planning
+
+    def _log_trees(self, iteration: int):
+        self._last_snapshot = iteration
+        if not self._trees:
+            return
+        rec = self._rec
+        rec.set_time(PLAN_TIMELINE, sequence=int(iteration))
+        for index, tree in sorted(self._trees.items()):
+            color = _TREE_COLORS[index % len(_TREE_COLORS)]
+            rec.log(
+                f"world/plan/trees/{index}",
+                rr.LineStrips3D(tree.segments[: tree.edges], radii=0.0015, colors=color),
+            )
+        counts = [tree.nodes for _, tree in sorted(self._trees.items())]
+        rec.log("plan/tree_nodes", rr.Scalars(counts))
+        rec.reset_time()
+
+    def _log_path(self, entity: str, path, indexes):
+        positions = path.cube_positions
+        color = (255, 140, 0) if entity.endswith("found") else (230, 40, 40)
+        strip = rr.LineStrips3D.columns(strips=[positions], radii=[0.004], colors=[color])
+        self._rec.send_columns(entity, indexes=indexes, columns=strip.partition([1]))
+
+    def _log_along_path(self, path):
+        waypoints = np.arange(len(path))
+        indexes = _indexes(path=waypoints)
+        q = np.asarray(path.q, dtype=float)
+        for group in self._groups:
+            self._send_scalars(f"plan/path/joints/{group.name}/q", indexes, q[:, group.iq])
+        self._log_robot(indexes, q)
+        self._log_cubes("world/cube", indexes, [_xyzquat(p) for p in path.placements])
+
+    # ------------------------------------------------------------------ simulation
+
+    def _flush_sim(self):
+        if not self._pending:
+            return
+        steps = self._pending[0] if len(self._pending) == 1 else SimSteps.concatenate(self._pending)
+        self._pending, self._pending_steps = [], 0
+        fresh = np.flatnonzero(steps.t > self._sim_last_t)
+        if len(fresh) < len(steps):
+            steps = _take(steps, fresh)
+        if len(steps):
+            self._log_sim(steps)
+
+    def _log_sim(self, steps: SimSteps):
+        """Every step's scalars in columns, the 3D poses at `transform_rate_hz`."""
+        k = len(steps)
+        indexes = _indexes(sim=steps.t)
+        error = steps.q_ref - steps.q
+        for group in self._groups:
+            prefix = f"sim/joints/{group.name}"
+            self._send_scalars(f"{prefix}/q", indexes, steps.q[:, group.iq])
+            self._send_scalars(f"{prefix}/q_ref", indexes, steps.q_ref[:, group.iq])
+            self._send_scalars(f"{prefix}/dq", indexes, steps.dq[:, group.iv])
+            self._send_scalars(f"{prefix}/dq_ref", indexes, steps.dq_ref[:, group.iv])
+            self._send_scalars(f"{prefix}/tau", indexes, steps.tau[:, group.iv])
+            self._send_scalars(f"{prefix}/tracking_error", indexes, error[:, group.iq])
+        hands = steps.hand_errors
+        self._send_scalars("sim/hands/position_error", indexes, hands[:, [0, 2]])
+        self._send_scalars("sim/hands/rotation_error", indexes, hands[:, [1, 3]])
+        goal = _xyzquat(self.scene.scenario.cube_goal.se3())
+        goal_position = np.linalg.norm(steps.cube[:, :3] - goal[:3], axis=1)
+        goal_rotation = _quaternion_angle(steps.cube[:, 3:], goal[3:])
+        ref_position = np.linalg.norm(steps.cube[:, :3] - steps.cube_ref[:, :3], axis=1)
+        self._send_scalars("sim/cube/goal_position_error", indexes, goal_position[:, None])
+        self._send_scalars("sim/cube/goal_rotation_error", indexes, goal_rotation[:, None])
+        self._send_scalars("sim/cube/ref_position_error", indexes, ref_position[:, None])
+        self._send_scalars("sim/grasp/force", indexes, np.reshape(steps.force, (k, 1)))
+        self._send_scalars("sim/contacts", indexes, np.asarray(steps.contacts, dtype=float))
+        self._log_phases(steps)
+
+        frames = np.floor(steps.t * self.options.transform_rate_hz).astype(np.int64)
+        chosen = np.flatnonzero(np.diff(frames, prepend=self._frame_last) != 0)
+        self._frame_last = int(frames[-1])
+        if len(chosen):
+            self._log_poses(_take(steps, chosen))
+
+        self._sim_last_t = float(steps.t[-1])
+        self._sim_last_step = _take(steps, np.array([k - 1]))
+        self._sim_frame_logged_t = float(steps.t[chosen[-1]]) if len(chosen) else None
+        self._sim_stats.add(steps, error, goal_position, goal_rotation)
+
+    def _log_phases(self, steps: SimSteps):
+        phase = np.asarray(steps.phase, dtype=np.int64)
+        changes = np.flatnonzero(np.diff(phase, prepend=self._phase_last) != 0)
+        self._phase_last = int(phase[-1])
+        if not len(changes):
+            return
+        carry = PHASES.index("carry")
+        if self._carry_start is None and np.any(phase == carry):
+            self._carry_start = float(steps.t[np.argmax(phase == carry)])
+        names = [PHASES[p] if 0 <= p < len(PHASES) else f"phase {p}" for p in phase[changes]]
+        self._rec.send_columns(
+            "sim/phase",
+            indexes=_indexes(sim=steps.t[changes]),
+            columns=rr.TextLog.columns(text=names, level=["INFO"] * len(names)),
+        )
+
+    def _log_poses(self, steps: SimSteps):
+        indexes = _indexes(sim=steps.t)
+        self._log_robot(indexes, steps.q)
+        self._log_cubes("world/cube", indexes, steps.cube)
+        self._log_cubes("world/cube_ref", indexes, steps.cube_ref)
+
+    def _log_final_frame(self):
+        """The run's last step in 3D, when decimation skipped it."""
+        last = self._sim_last_step
+        if last is not None and self._sim_frame_logged_t != self._sim_last_t:
+            self._log_poses(last)
+            self._sim_frame_logged_t = self._sim_last_t
+
+    def _log_trajectory(self):
+        trajectory, self._trajectory_result = self._trajectory_result, None
+        if trajectory is None:
+            return
+        duration = float(trajectory.duration)
+        count = max(2, int(math.ceil(duration * self.options.trajectory_rate_hz)) + 1)
+        times = np.linspace(0.0, duration, count)
+        q, dq, ddq = (np.asarray(a, dtype=float) for a in trajectory.evaluate(times))
+        offset = self._carry_start if self._carry_start is not None else 0.0
+        indexes = _indexes(sim=times + offset)
+        for group in self._groups:
+            prefix = f"trajectory/joints/{group.name}"
+            self._send_scalars(f"{prefix}/q", indexes, q[:, group.iq])
+            self._send_scalars(f"{prefix}/dq", indexes, dq[:, group.iv])
+            self._send_scalars(f"{prefix}/ddq", indexes, ddq[:, group.iv])
+        cube = trajectory.cube_poses(times)
+        if cube is None:  # a free motion of the arms: no cube to draw
+            return
+        cube = np.asarray(cube, dtype=float)
+        strip = rr.LineStrips3D.columns(strips=[cube[:, :3]], radii=[0.002], colors=[(40, 90, 230)])
+        self._rec.send_columns(
+            "world/trajectory/cube", indexes=_indexes(sim=[0.0]), columns=strip.partition([1])
+        )
+
+    # ------------------------------------------------------------------ low level
+
+    def _send_scalars(self, entity: str, indexes, values: np.ndarray):
+        """One entity, one row per time, one instance per column of `values` (k, m)."""
+        values = np.asarray(values, dtype=np.float64)
+        k, m = values.shape
+        columns = rr.Scalars.columns(scalars=values.reshape(-1))
+        if m != 1:
+            columns = columns.partition(np.full(k, m))
+        self._rec.send_columns(entity, indexes=indexes, columns=columns)
+
+    def _log_robot(self, indexes, q: np.ndarray):
+        """World placements of the moving links at each row of q, in columns."""
+        if not self._links:
+            return
+        model, data = self.scene.model, self._data
+        q = np.asarray(q, dtype=float)
+        poses = np.empty((len(self._links), len(q), 7))
+        for row, configuration in enumerate(q):
+            pin.forwardKinematics(model, data, configuration)
+            for index, (_, joint, placement) in enumerate(self._links):
+                poses[index, row] = pin.SE3ToXYZQUAT(data.oMi[joint] * placement)
+        for index, (entity, _, _) in enumerate(self._links):
+            columns = rr.Transform3D.columns(
+                translation=poses[index, :, :3], quaternion=poses[index, :, 3:]
+            )
+            self._rec.send_columns(entity, indexes=indexes, columns=columns)
+
+    def _log_cubes(self, entity: str, indexes, poses):
+        poses = np.asarray(poses, dtype=float).reshape(-1, 7)
+        columns = rr.Transform3D.columns(translation=poses[:, :3], quaternion=poses[:, 3:])
+        self._rec.send_columns(entity, indexes=indexes, columns=columns)
+
+    def _log_text(self, text: str, level: str = "INFO"):
+        self._rec.log("log", rr.TextLog(text, level=level))
+
+    def _log_report(self):
+        self._rec.log(
+            "report", rr.TextDocument(self.report(), media_type=rr.MediaType.MARKDOWN), static=True
+        )
+
+    def _guarded(self, action, *args):
+        """Run `action`; a failure is kept and logged, never raised into the run."""
+        try:
+            return action(*args)
+        except Exception as error:  # the recorder must not break the run
+            message = f"{getattr(action, '__name__', 'recorder')}: {type(error).__name__}: {error}"
+            self._errors.append(message)
+            if self.enabled and not self._closed:
+                with contextlib.suppress(Exception):  # already kept in `errors`
+                    self._log_text(message, "ERROR")
+            return None
+
+
+class _SimStats:
+    """Running figures of the simulated run, for the sidecar and the report."""
+
+    def __init__(self):
+        self.steps = 0
+        self.last_t: float | None = None
+        self.max_tracking_error = 0.0
+        self.max_carry_hand_position = 0.0
+        self.max_carry_hand_rotation = 0.0
+        self.max_force = 0.0
+        self.robot_obstacle_contact_steps = 0
+        self.robot_table_contact_steps = 0
+        self.final_goal_position: float | None = None
+        self.final_goal_rotation: float | None = None
+
+    def add(self, steps: SimSteps, error, goal_position, goal_rotation):
+        self.steps += len(steps)
+        self.last_t = float(steps.t[-1])
+        self.max_tracking_error = max(self.max_tracking_error, float(np.max(np.abs(error))))
+        carry = np.asarray(steps.phase) == PHASES.index("carry")
+        if np.any(carry):
+            hands = steps.hand_errors[carry]
+            self.max_carry_hand_position = max(
+                self.max_carry_hand_position, float(np.max(hands[:, [0, 2]]))
+            )
+            self.max_carry_hand_rotation = max(
+                self.max_carry_hand_rotation, float(np.max(hands[:, [1, 3]]))
+            )
+        self.max_force = max(self.max_force, float(np.max(steps.force)))
+        contacts = np.asarray(steps.contacts)
+        self.robot_obstacle_contact_steps += int(np.count_nonzero(contacts[:, 0]))
+        self.robot_table_contact_steps += int(np.count_nonzero(contacts[:, 1]))
+        self.final_goal_position = float(goal_position[-1])
+        self.final_goal_rotation = float(goal_rotation[-1])
+
+    def duration(self) -> float | None:
+        return self.last_t
+
+    def summary(self) -> dict:
+        return {
+            "steps": self.steps,
+            "sim_duration_s": self.last_t,
+            "max_tracking_error_rad": self.max_tracking_error,
+            "max_carry_hand_position_error_m": self.max_carry_hand_position,
+            "max_carry_hand_rotation_error_rad": self.max_carry_hand_rotation,
+            "max_force_n": self.max_force,
+            "robot_obstacle_contact_steps": self.robot_obstacle_contact_steps,
+            "robot_table_contact_steps": self.robot_table_contact_steps,
+            "final_cube_goal_position_error_m": self.final_goal_position,
+            "final_cube_goal_rotation_error_rad": self.final_goal_rotation,
+        }
+
+
+# ---------------------------------------------------------------------------- listing
+
+
+def recording_name(scenario: str, started: datetime, seed: int) -> str:
+    """`<scenario>-<UTC time>-<seed>`, the scenario's name made safe for a file name."""
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", scenario).strip("._") or "scenario"
+    return f"{safe}-{started.astimezone(timezone.utc).strftime(_TIME_FORMAT)}-{int(seed)}"
+
+
+def list_recordings(directory: str | Path | None = None) -> list[RecordingInfo]:
+    """The finished recordings in `directory` (default `default_recordings_dir()`), oldest
+    first. A recording whose sidecar is missing or unreadable is listed with what its file
+    name tells, and `problem` says why; unfinished `.part` files are not listed."""
+    directory = Path(directory) if directory is not None else default_recordings_dir()
+    if not directory.is_dir():
+        return []
+    infos = [_recording_info(path) for path in directory.glob("*.rrd") if path.is_file()]
+    return sorted(infos, key=lambda info: (info.utc_time or "", info.path.name))
+
+
+def format_recordings(infos: Sequence[RecordingInfo]) -> str:
+    """A plain table of recordings, for `workbench recordings`."""
+    if not infos:
+        return "no recordings"
+    rows = [("file", "scenario", "seed", "utc time", "duration", "verdict")]
+    for info in infos:
+        rows.append(
+            (
+                info.path.name,
+                info.scenario or "?",
+                "?" if info.seed is None else str(info.seed),
+                info.utc_time or "?",
+                "?" if info.duration_s is None else f"{info.duration_s:.1f} s",
+                info.verdict + (f" ({info.problem})" if info.problem else ""),
+            )
+        )
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    return "\n".join(
+        "  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip() for row in rows
+    )
+
+
+def _recording_info(path: Path) -> RecordingInfo:
+    match = _NAME.match(path.stem)
+    known = {"scenario": None, "seed": None, "utc_time": None}
+    if match:
+        stamp = datetime.strptime(match["time"], _TIME_FORMAT).replace(tzinfo=timezone.utc)
+        known = {
+            "scenario": match["scenario"],
+            "seed": int(match["seed"]),
+            "utc_time": stamp.strftime("%Y-%m-%dT%H:%M:%SZ"),
+        }
+    size = path.stat().st_size
+    sidecar = path.with_suffix(".json")
+    try:
+        data = json.loads(sidecar.read_text(encoding="utf-8"))
+        if not isinstance(data, dict):
+            raise ValueError("not a JSON object")
+        stages = tuple(
+            StageVerdict(str(name), bool(v["ok"]), str(v["reason"]), str(v.get("message", "")))
+            for name, v in dict(data.get("stages") or {}).items()
+        )
+        return RecordingInfo(
+            path=path,
+            scenario=_typed(data.get("scenario"), str, known["scenario"]),
+            seed=_typed(data.get("seed"), int, known["seed"]),
+            utc_time=_typed(data.get("utc_time"), str, known["utc_time"]),
+            stages=stages,
+            duration_s=_typed(data.get("duration_s"), float, None),
+            sim_duration_s=_typed(data.get("sim_duration_s"), float, None),
+            size_bytes=size,
+            planned=tuple(str(n) for n in data.get("planned_stages") or STAGES),
+        )
+    except FileNotFoundError:
+        problem = "no sidecar"
+    except (OSError, ValueError, TypeError, KeyError, AttributeError) as error:
+        problem = f"corrupt sidecar: {type(error).__name__}: {error}"
+    return RecordingInfo(path=path, size_bytes=size, problem=problem, **known)
+
+
+def _typed(value, kind, default):
+    if kind is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if kind is int and isinstance(value, bool):
+        return default
+    return value if isinstance(value, kind) else default
+
+
+# ---------------------------------------------------------------------------- helpers
+
+
+def _joint_groups(scene: Scene) -> tuple[_Group, ...]:
+    """Torso (chest, head), left arm, right arm: the joints by name prefix, in model order."""
+    model = scene.model
+    members: dict[str, list[str]] = {"torso": [], "left_arm": [], "right_arm": []}
+    for name in scene.joint_names:
+        group = (
+            "left_arm"
+            if name.startswith("LARM")
+            else "right_arm"
+            if name.startswith("RARM")
+            else "torso"
+        )
+        members[group].append(name)
+    groups = []
+    for group, names in members.items():
+        if not names:
+            continue
+        joints = [model.joints[model.getJointId(n)] for n in names]
+        groups.append(
+            _Group(
+                group,
+                tuple(names),
+                np.array([j.idx_q for j in joints]),
+                np.array([j.idx_v for j in joints]),
+            )
+        )
+    return tuple(groups)
+
+
+def _indexes(plan=None, path=None, sim=None) -> list[rr.TimeColumn]:
+    """Time columns for send_columns: plan iterations, path waypoints, sim seconds."""
+    columns = []
+    if plan is not None:
+        columns.append(rr.TimeColumn(PLAN_TIMELINE, sequence=np.asarray(plan, dtype=np.int64)))
+    if path is not None:
+        columns.append(rr.TimeColumn(PATH_TIMELINE, sequence=np.asarray(path, dtype=np.int64)))
+    if sim is not None:
+        # Rounded to whole nanoseconds (a float cast would truncate 0.003 s to 2999999 ns).
+        nanoseconds = np.round(np.asarray(sim, dtype=float) * 1e9).astype(np.int64)
+        columns.append(rr.TimeColumn(SIM_TIMELINE, duration=nanoseconds.astype("timedelta64[ns]")))
+    return columns
+
+
+def _take(steps: SimSteps, rows: np.ndarray) -> SimSteps:
+    return SimSteps(**{name: getattr(steps, name)[rows] for name in SimSteps.__dataclass_fields__})
+
+
+def _tree_from_arrays(positions, parents) -> _Tree:
+    tree = _Tree()
+    positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+    parents = np.asarray(parents, dtype=np.int64).reshape(-1)
+    tree.positions = positions.copy()
+    tree.known = np.ones(len(positions), dtype=bool)
+    tree.nodes = len(positions)
+    children = np.flatnonzero(parents >= 0)
+    tree.segments = np.stack([positions[parents[children]], positions[children]], axis=1)
+    tree.edges = len(children)
+    return tree
+
+
+def _xyzquat(placement: pin.SE3) -> np.ndarray:
+    return np.asarray(pin.SE3ToXYZQUAT(placement), dtype=float)
+
+
+def _transform(placement: pin.SE3) -> rr.Transform3D:
+    pose = _xyzquat(placement)
+    return rr.Transform3D(translation=pose[:3], quaternion=pose[3:])
+
+
+def _boxes(placement: pin.SE3, half_size, color, solid: bool = True) -> rr.Boxes3D:
+    pose = _xyzquat(placement)
+    color = np.asarray(color, dtype=float)
+    if color.max() <= 1.0:
+        color = color * 255
+    return rr.Boxes3D(
+        centers=[pose[:3]],
+        half_sizes=[np.asarray(half_size, dtype=float)],
+        quaternions=[pose[3:]],
+        colors=[tuple(int(round(c)) for c in color)],
+        fill_mode=rr.components.FillMode.Solid if solid else rr.components.FillMode.MajorWireframe,
+        radii=None if solid else [0.002],
+    )
+
+
+def _quaternion_angle(quaternions: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Angle (rad) between each quaternion (k, 4) and a reference (4,), both xyzw."""
+    norms = np.linalg.norm(quaternions, axis=1) * np.linalg.norm(reference)
+    cosine = np.abs(quaternions @ reference) / np.where(norms > 0, norms, 1.0)
+    return 2.0 * np.arccos(np.clip(cosine, 0.0, 1.0))
+
+
+def _unique_path(path: Path) -> Path:
+    """`path`, or `<stem>_2<suffix>`, `_3`... when it (or its partial file) exists."""
+    candidate, number = path, 1
+    while candidate.exists() or candidate.with_name(candidate.name + ".part").exists():
+        number += 1
+        candidate = path.with_name(f"{path.stem}_{number}{path.suffix}")
+    return candidate
+
+
+def _write_atomically(path: Path, text: str):
+    partial = path.with_name(path.name + ".part")
+    partial.write_text(text, encoding="utf-8")
+    partial.replace(path)
+
+
+def _reachable(url: str, timeout_s: float) -> bool:
+    """Whether something accepts TCP connections at the viewer address `url`.
+
+    rerun's gRPC sink stalls set_sinks and disconnect by 5 s each when nothing listens."""
+    parsed = urllib.parse.urlparse(url)
+    host = parsed.hostname or "127.0.0.1"
+    port = parsed.port or DEFAULT_VIEWER_PORT
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            return True
+    except OSError:
+        return False
+
+
+def _cannot_spawn() -> str | None:
+    """Why no viewer can be spawned here, or None."""
+    if shutil.which("rerun") is None:
+        return "the rerun executable is not on PATH"
+    on_linux = sys.platform.startswith("linux")
+    if on_linux and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return "no display (neither DISPLAY nor WAYLAND_DISPLAY is set)"
+    return None
+
+
+def _metrics(value, top: bool = False):
+    """The scalar leaves of a result, as plain JSON data: numbers (non-finite ones as None),
+    bools and strings; dataclasses and dicts become objects; arrays, sequences and other
+    objects (paths, trees, trajectories, steps) are left out. At the top, `ok`, `reason`
+    and `message` are left out too: they are the stage's verdict."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        value = {f.name: getattr(value, f.name) for f in dataclasses.fields(value)}
+    if not isinstance(value, dict):
+        return {}
+    metrics = {}
+    for key, item in value.items():
+        if top and key in ("ok", "reason", "message"):
+            continue
+        if isinstance(item, (bool, str, np.bool_)):
+            metrics[str(key)] = item if isinstance(item, str) else bool(item)
+        elif isinstance(item, (int, float, np.integer, np.floating)):
+            number = item.item() if isinstance(item, np.generic) else item
+            metrics[str(key)] = number if math.isfinite(number) else None
+        elif item is None:
+            metrics[str(key)] = None
+        elif dataclasses.is_dataclass(item) or isinstance(item, dict):
+            nested = _metrics(item)
+            if nested:
+                metrics[str(key)] = nested
+    return metrics
+
+
+def _flatten(value, prefix: str = "") -> dict:
+    if isinstance(value, dict):
+        flat = {}
+        for key, item in value.items():
+            flat.update(_flatten(item, f"{prefix}{key}."))
+        return flat
+    return {prefix[:-1]: value} if prefix else {}
+
+
+def _format_value(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
