@@ -17,12 +17,15 @@ hands 8.9 mm off the hooks; degree 20, 4e5 and 5.4 mm; degree 30, 9e9 and the fi
 collapses (0.8 m); degree 40, 2e15. The penalised spline's condition number stays below 15
 at 20 to 106 spans (without the penalty it is singular as soon as a span holds no waypoint).
 
-Why the penalty is searched: forced through a corner, an unpenalised spline rings (the
-hands 2.7 mm off at one span per waypoint); a heavy penalty rounds the corner too far. The
-builder takes the largest penalty (decade scan, then bisection) whose hands stay within
-`target_deviation_m` (2 mm) of the hooks of the interpolated cube, measured by FK at 4
-samples per waypoint interval. Rounding the corners as far as the tolerance allows is what
-lowers the accelerations there, hence the duration.
+Why the penalty is searched: forced through a corner, an unpenalised spline rings; a heavy
+penalty rounds the corner too far. The builder takes the largest penalty (decade scan, then
+bisection) whose hands stay within `target_deviation_m` (2 mm) of the hooks of the
+interpolated cube, measured by FK at 4 samples per waypoint interval. Rounding the corners
+as far as the tolerance allows is what lowers the accelerations there, hence the duration.
+The data are the path's joint-space polyline sampled 4 times per waypoint interval (its
+hands stay within 0.5 mm of the grasp on planned paths), with two spans per waypoint
+interval: with data only at the waypoints, the spline overshoots the planner's sharp
+corners by more than 2 mm whatever the penalty.
 
 Why cubic: the limits are exact and cheap. ddq is linear on a segment, so its peak is at a
 breakpoint; dq is quadratic, so its peak is at a breakpoint or at the root of ddq
@@ -30,10 +33,10 @@ breakpoint; dq is quadratic, so its peak is at a breakpoint or at the root of dd
 
 The timing
 ----------
-Waypoint parameters: the limit-normalised path length (sum of max_j |dq_j| / v_j over the
-waypoint steps), eased in and out at a_max / v_max and normalised to [0, 1] (the spline
-starts at rest, so the cube's parameter must too). The cube's placement is interpolated on
-SE3 between the path's placements at the same parameters.
+Waypoint parameters: the limit-normalised path length L (sum of max_j |dq_j| / v_j over
+the waypoint steps), eased in and out the way the spline starts (like t^3: speed growing
+as L^(2/3)), normalised to [0, 1]. The cube's placement is interpolated on SE3 between the
+path's placements at the same parameters.
 
 1. Uniform time scaling (the baseline): the shape Q(s) fitted on [0, 1], t = T s with the
    smallest T meeting both limits exactly (dq scales by 1/T, ddq by 1/T^2).
@@ -42,8 +45,9 @@ SE3 between the path's placements at the same parameters.
    limit for turning, the rest for speeding up and slowing down; forward and backward
    passes) gives each waypoint a time; the spline is refitted directly in time (knots every
    20 ms, penalty searched again), then uniformly scaled so that its exact peak demand is
-   the limit. The motion slows only where the path turns. On the test path: 2.35 s against
-   5.69 s for uniform scaling, hands within 2.0 mm.
+   the limit. The motion slows only where the path turns. On the test path (up 8 cm, 10 cm
+   away, down): 2.6 s against 8.5 s for uniform scaling; on planned paths of the default
+   scenario 2.5-3x faster too.
 
 `joint_motion` builds the approach/retreat motions in joint space: rest-to-rest quintic
 Bezier legs (triple end control points) whose durations follow from the limits in closed
