@@ -247,12 +247,6 @@ def test_missing_file_is_named(tmp_path):
     assert "cannot be read" in caught.value.problem
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=UnicodeDecodeError,
-    reason="scenario.py bug: load_scenario catches OSError only; a file that is not UTF-8 "
-    "escapes as UnicodeDecodeError instead of ScenarioError(source, 'file', ...)",
-)
 def test_file_that_is_not_utf8_is_a_scenario_error(tmp_path):
     path = tmp_path / "latin1.toml"
     path.write_bytes(DEFAULT_TEXT.replace("default", "d\xe9faut").encode("latin-1"))
@@ -312,12 +306,6 @@ def test_save_refuses_an_invalid_scenario(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ScenarioError,
-    reason="scenario.py bug: _toml_string escapes only backslashes and quotes, so a name with "
-    "a newline (valid in a loaded file as \\n) is saved as invalid TOML",
-)
 def test_save_round_trips_a_name_with_a_newline(tmp_path):
     scenario = dataclasses.replace(load_scenario(DEFAULT), name="two\nlines")
     assert load_scenario(save_scenario(scenario, tmp_path / "newline.toml")).name == "two\nlines"

@@ -29,6 +29,7 @@ never reaches the planner.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import sys
 from dataclasses import dataclass, field
@@ -135,6 +136,8 @@ def load_scenario(path: str | Path) -> Scenario:
         text = path.read_text(encoding="utf-8")
     except OSError as error:
         raise ScenarioError(source, "file", f"cannot be read ({error.strerror or error})") from None
+    except UnicodeDecodeError as error:
+        raise ScenarioError(source, "file", f"is not UTF-8 text ({error.reason})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
@@ -376,5 +379,5 @@ def save_scenario(scenario: Scenario, path: str | Path) -> Path:
 
 
 def _toml_string(text: str) -> str:
-    escaped = text.replace("\\", "\\\\").replace('"', '\\"')
-    return f'"{escaped}"'
+    # A JSON string is a valid TOML basic string, once DEL is escaped too.
+    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")

@@ -154,7 +154,8 @@ class Scene:
         pairs = [pin.CollisionPair(self.cube_id, f) for f in fixed]
         pairs += [pin.CollisionPair(r, f) for f in fixed for r in moving]
         pairs += [pin.CollisionPair(r, self.cube_id) for r in moving if r not in hands]
-        self_pairs = list(collision.collisionPairs)
+        # Copies: the pair list hands out references that removeAllCollisionPairs recycles.
+        self_pairs = [pin.CollisionPair(p.first, p.second) for p in collision.collisionPairs]
         collision.removeAllCollisionPairs()
         for pair in pairs + self_pairs:
             collision.addCollisionPair(pair)
