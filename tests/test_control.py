@@ -21,7 +21,7 @@ from workbench.control import (
 from workbench.events import PHASES, Progress, SimSteps
 from workbench.grasp import GraspOptions, solve_grasp
 from workbench.path import Path
-from workbench.scenario import Placement
+from workbench.scenario import Obstacle, Placement
 from workbench.scene import Scene
 from workbench.sim import SimWorld
 from workbench.trajectory import build_trajectory
@@ -317,3 +317,13 @@ def test_a_carry_that_does_not_start_at_the_cube_is_refused(scene):
     result = simulate_transport(scene, lambda: SimWorld.for_scene(scene), Hold(scene.q_rest))
     assert not result.ok and result.reason == "wrong_start"
     assert len(result.steps) == 0
+
+
+def test_a_rest_posture_in_collision_is_refused(scene, default_scenario, assets_dir, carry):
+    """An obstacle where the right hand rests: the run would start inside it."""
+    _, right = scene.hand_placements(scene.q_rest)
+    post = Obstacle("post", (0.04, 0.04, 0.04), Placement(tuple(right.translation)))
+    blocked = Scene(default_scenario.replace(obstacles=(post,)), assets_dir)
+    result = simulate_transport(blocked, lambda: SimWorld.for_scene(blocked), carry)
+    assert not result.ok and result.reason == "rest_in_collision"
+    assert "RARM_JOINT5_Link-obstacle:post" in result.message

@@ -40,14 +40,15 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.events import PHASES, EventSink, Progress, SimSteps
-from workbench.scenario import CUBE_SIZE, Placement, Scenario
+from workbench.scenario import CUBE_REST_TOLERANCE, CUBE_SIZE, Placement, Scenario
 from workbench.scene import HAND_LINKS, Scene
 from workbench.sim import GRAVITY, SimWorld
-from workbench.trajectory import TrajectoryOptions, joint_motion
+from workbench.trajectory import Trajectory, TrajectoryOptions, fit_spline, joint_motion
 
 REASONS = (
     "ok",
     "wrong_start",
+    "rest_in_collision",
     "no_pregrasp",
     "approach_blocked",
     "unstable",
@@ -59,6 +60,11 @@ REASONS = (
 )
 
 APPROACH, CLOSE, CARRY, RELEASE, RETREAT = range(len(PHASES))
+RESTING_MARGIN = 0.001
+"""Height (m) of pybullet's resting cube above the table top (its collision margins;
+measured 0.99 mm), which also keeps the Scene's cube-table pair apart."""
+RISE_STEP = 0.01
+"""Spacing (m) of the IK samples when the hands rise above the pre-grasp."""
 START_TOLERANCE = 0.01
 """Largest distance (m) between the carry's first cube placement and the scenario's start
 (where the simulated cube is put)."""
@@ -304,15 +310,28 @@ def _plan_phases(scene: Scene, carry: Reference, options: ControlOptions) -> _Pl
         return _Plan(
             False,
             "wrong_start",
+            "rest_in_collision",
             f"the carry starts with the cube {start_offset * 100:.1f} cm from the scenario's start",
         )
-    q_pre_start = _widest_pregrasp(scene, cube_start, q_grasp_start, options)
-    q_pre_goal = _widest_pregrasp(scene, cube_goal, q_grasp_goal, options)
-    if q_pre_start is None or q_pre_goal is None:
-        where = "start" if q_pre_start is None else "goal"
+    rest_start = _on_table(scene, cube_start)
+    if scene.collides(scene.q_rest, pin.XYZQUATToSE3(rest_start)):
+        pairs = scene.collision_pairs(scene.q_rest, pin.XYZQUATToSE3(rest_start))
+        pairs = ", ".join(f"{a}-{b}" for a, b in pairs)
+        return _Plan(False, "rest_in_collision", f"the rest posture collides: {pairs}")
+    # The cube rests a few mm lower in pybullet than the scenario's resting height (the
+    # lab's 5 mm gap): the hands take it where it lies, then lift it to the planned grasp,
+    # and at the goal put it down on the table before letting go.
+    rest_goal = _on_table(scene, cube_goal)
+    q_pick = _regrasp(scene, rest_start, q_grasp_start)
+    q_place = _regrasp(scene, rest_goal, q_grasp_goal)
+    opening_start = _widest_opening(scene, rest_start, q_pick, options)
+    opening_goal = _widest_opening(scene, rest_goal, q_place, options)
+    if opening_start is None or opening_goal is None:
+        where = "start" if opening_start is None else "goal"
         return _Plan(False, "no_pregrasp", f"no collision-free pre-grasp at the cube's {where}")
-    approach = _free_motion(scene, scene.q_rest, q_pre_start, cube_start, options)
-    retreat = _free_motion(scene, q_pre_goal, scene.q_rest, cube_goal, options)
+    q_pre_start, q_pre_goal = opening_start[-1], opening_goal[-1]
+    approach = _free_motion(scene, q_pre_start, rest_start, options)
+    retreat = _free_motion(scene, q_pre_goal, rest_goal, options)
     if approach is None or retreat is None:
         which = "approach" if approach is None else "retreat"
         return _Plan(
@@ -322,44 +341,49 @@ def _plan_phases(scene: Scene, carry: Reference, options: ControlOptions) -> _Pl
             "(straight or with the hands raised)",
         )
 
-    force = options.squeeze_force
-    motion = options.motion
+    force, motion = options.squeeze_force, options.motion
+    held = (force, force)
     segments = [
-        _Segment(APPROACH, _through(scene, approach, motion), (0.0, 0.0), cube_start),
-        _Segment(
-            CLOSE, joint_motion(scene, q_pre_start, q_grasp_start, motion), (0.0, 0.0), cube_start
+        *(
+            _Segment(APPROACH, reference, (0.0, 0.0), rest_start)
+            for reference in _way_there(scene, approach, motion)
         ),
-        _Segment(
-            CLOSE,
-            _Hold(q_grasp_start, options.force_ramp_s),
-            (0.0, force),
-            cube_start,
+        _Segment(CLOSE, _along(scene, opening_start[::-1], motion), (0.0, 0.0), rest_start),
+        _Segment(CLOSE, _Hold(q_pick, options.force_ramp_s), (0.0, force), rest_start),
+        _Segment(CLOSE, _Hold(q_pick, options.settle_s), held, rest_start),
+        _Segment(CLOSE, joint_motion(scene, q_pick, q_grasp_start, motion), held, cube_start),
+        _Segment(CARRY, carry, held, None),
+        _Segment(RELEASE, joint_motion(scene, q_grasp_goal, q_place, motion), held, rest_goal),
+        _Segment(RELEASE, _Hold(q_place, options.settle_s), held, rest_goal),
+        _Segment(RELEASE, _Hold(q_place, options.force_ramp_s), (force, 0.0), rest_goal),
+        _Segment(RELEASE, _along(scene, opening_goal, motion), (0.0, 0.0), rest_goal),
+        *(
+            _Segment(RETREAT, reference, (0.0, 0.0), rest_goal)
+            for reference in _way_back(scene, retreat, motion)
         ),
-        _Segment(
-            CLOSE,
-            _Hold(q_grasp_start, options.settle_s),
-            (force, force),
-            cube_start,
-        ),
-        _Segment(CARRY, carry, (force, force), None),
-        _Segment(
-            RELEASE,
-            _Hold(q_grasp_goal, options.settle_s),
-            (force, force),
-            cube_goal,
-        ),
-        _Segment(
-            RELEASE,
-            _Hold(q_grasp_goal, options.force_ramp_s),
-            (force, 0.0),
-            cube_goal,
-        ),
-        _Segment(
-            RELEASE, joint_motion(scene, q_grasp_goal, q_pre_goal, motion), (0.0, 0.0), cube_goal
-        ),
-        _Segment(RETREAT, _through(scene, retreat, motion), (0.0, 0.0), cube_goal),
     ]
     return _Plan(True, "ok", "phases planned", _Schedule(segments))
+
+
+def _on_table(scene: Scene, pose: np.ndarray) -> np.ndarray:
+    """The cube pose moved down (or up) onto the table top, where pybullet's cube lies,
+    when it is near it (within the scenario's resting tolerance); else unchanged."""
+    scenario = scene.scenario
+    if abs(pose[2] - scenario.cube_rest_z) > CUBE_REST_TOLERANCE:
+        return pose
+    resting = np.array(pose, dtype=float)
+    resting[2] = scenario.table_surface_z + CUBE_SIZE / 2 + RESTING_MARGIN
+    return resting
+
+
+def _regrasp(scene: Scene, cube: np.ndarray, q_near: np.ndarray) -> np.ndarray:
+    """The grasp of the cube at `cube` nearest q_near (warm-started IK), or q_near itself
+    when that is out of reach, limits or collision free."""
+    placement = pin.XYZQUATToSE3(cube)
+    q = _hands_ik(scene, scene.hook_placements(placement), q_near)
+    if q is None or not scene.within_limits(q) or scene.collides(q, placement):
+        return np.asarray(q_near, dtype=float)
+    return q
 
 
 class _HeldCube:
@@ -382,43 +406,89 @@ class _HeldCube:
         )
 
 
-def _through(scene: Scene, waypoints: list[np.ndarray], options: TrajectoryOptions):
-    """A joint motion stopping at each waypoint: straight lines, the ones checked."""
-    return joint_motion(scene, waypoints[0], waypoints[-1], options, via=waypoints[1:-1])
+def _way_there(scene: Scene, way, options: TrajectoryOptions) -> list[Reference]:
+    """The motions from the rest posture to the pre-grasp along `way` (`_free_motion`)."""
+    line, rise = way
+    motions = [joint_motion(scene, line[0], line[1], options)]
+    return motions if rise is None else [*motions, _along(scene, rise[::-1], options)]
 
 
-def _widest_pregrasp(scene: Scene, cube: np.ndarray, q_grasp, options: ControlOptions):
-    """The pre-grasp with the widest opening, then the lowest lift, from which the hands
-    close onto the hooks without collision: the full `options.standoff` outward when there
-    is room, else less, raised a little (next to an obstacle a wrist may have no room to
-    open sideways, but room above)."""
+def _way_back(scene: Scene, way, options: TrajectoryOptions) -> list[Reference]:
+    """The motions from the pre-grasp back to the rest posture along `way`."""
+    line, rise = way
+    motions = [joint_motion(scene, line[1], line[0], options)]
+    return motions if rise is None else [_along(scene, rise, options), *motions]
+
+
+def _widest_opening(scene: Scene, cube: np.ndarray, q_grasp, options: ControlOptions):
+    """The opening of the hands (`_opening`) widest, then lowest, that is free of
+    collisions: the full `options.standoff` outward when there is room, else less and
+    raised a little (next to an obstacle a wrist may have no room to open sideways, but
+    room above). None when every candidate collides."""
     placement = pin.XYZQUATToSE3(cube)
-    for fraction in (1.0, 2 / 3, 1 / 3):
-        for lift in (0.0, 1 / 3, 2 / 3, 1.0):
-            q = pregrasp(
+    for fraction in (1.0, 2 / 3, 1 / 3, 1 / 6):
+        for lift in (0.0, 1 / 3, 2 / 3, 1.0, 5 / 3):
+            path = _opening(
                 scene, placement, q_grasp, fraction * options.standoff, lift * options.standoff
             )
-            # Closing from it (and opening back to it) must be free too.
-            if q is not None and _line_is_free(
-                scene, q, q_grasp, cube, options.collision_step, hands_too=False
-            ):
-                return q
+            if path is not None:
+                return path
     return None
 
 
-def pregrasp(
-    scene: Scene, cube: pin.SE3, q_grasp: np.ndarray, standoff: float, lift: float = 0.0
+def _opening(
+    scene: Scene, cube: pin.SE3, q_grasp: np.ndarray, standoff: float, lift: float, samples=16
 ) -> np.ndarray | None:
-    """A configuration near `q_grasp` with each hand `standoff` outside its hook (along the
-    line between the hooks: the hooks' +y axes point outward) and `lift` above it, within
-    limits and collision free, else None."""
-    up = pin.SE3(np.eye(3), np.array([0.0, 0.0, lift]))
-    outward = pin.SE3(np.eye(3), np.array([0.0, standoff, 0.0]))
-    targets = [up * hook * outward for hook in scene.hook_placements(cube)]
-    q = _hands_ik(scene, targets, q_grasp)
-    if q is None or not scene.within_limits(q) or scene.collides(q, cube):
-        return None
-    return q
+    """(samples + 1, nq) configurations from q_grasp to the pre-grasp, each hand moving on
+    a straight line to `standoff` outside its hook (along the line between the hooks: the
+    hooks' +y axes point outward) and `lift` above it (`_hands_path`)."""
+    hooks = scene.hook_placements(cube)
+
+    def targets(s: float) -> list[pin.SE3]:
+        up = pin.SE3(np.eye(3), np.array([0.0, 0.0, s * lift]))
+        outward = pin.SE3(np.eye(3), np.array([0.0, s * standoff, 0.0]))
+        return [up * hook * outward for hook in hooks]
+
+    return _hands_path(scene, q_grasp, targets, cube, samples, hands_too=False)
+
+
+def _hands_path(scene: Scene, q_from, targets, cube: pin.SE3, samples: int, hands_too: bool):
+    """(samples + 1, nq) configurations from q_from with the hands at `targets(s)` for s
+    evenly spaced in (0, 1] (warm-started IK), each within limits and collision free (the
+    hands against the cube too, when `hands_too`); None otherwise. The hands move on the
+    Cartesian lines asked for: a straight joint-space line between the ends would bend
+    the wrists into an obstacle a few mm away, or the hands into the cube."""
+    hands = _HandsAgainstCube(scene) if hands_too else None
+    path = [np.asarray(q_from, dtype=float)]
+    for index in range(1, samples + 1):
+        q = _hands_ik(scene, targets(index / samples), path[-1])
+        if (
+            q is None
+            or not scene.within_limits(q)
+            or scene.collides(q, cube)
+            or (hands is not None and hands.touch(q, cube))
+        ):
+            return None
+        path.append(q)
+    return np.array(path)
+
+
+def _along(scene: Scene, path: np.ndarray, options: TrajectoryOptions) -> Trajectory:
+    """A rest-to-rest motion through a dense joint path: the C2 spline fitted to it
+    (`trajectory.fit_spline`), timed like the straight joint motion between its ends and
+    eased in and out (the path's samples placed at quintic times)."""
+    duration = joint_motion(scene, path[0], path[-1], options).duration
+    count = len(path) - 1
+    # Sample i is at fraction i/count of the path: reached at the time where the quintic
+    # 10 x^3 - 15 x^4 + 6 x^5 equals it (by bisection, vectorised).
+    fractions = np.arange(count + 1) / count
+    low, high = np.zeros_like(fractions), np.ones_like(fractions)
+    for _ in range(40):
+        middle = (low + high) / 2
+        below = 10 * middle**3 - 15 * middle**4 + 6 * middle**5 < fractions
+        low, high = np.where(below, middle, low), np.where(below, high, middle)
+    times = duration * (low + high) / 2
+    return Trajectory(fit_spline(times, path, count))
 
 
 def _hands_ik(scene: Scene, targets, q_init, iterations: int = 50, tolerance: float = 1e-5):
@@ -444,40 +514,29 @@ def _hands_ik(scene: Scene, targets, q_init, iterations: int = 50, tolerance: fl
     return None
 
 
-def _free_motion(scene: Scene, q_from, q_to, cube, options: ControlOptions):
-    """Waypoints of a collision-free joint-space motion between the rest posture and a
-    pre-grasp (either way): straight, else through postures with the hands raised above
-    the pre-grasp by `raise_height`, then 2x and 1x that, then 3x, 2x, 1x (a straight
-    joint-space line bends in Cartesian space: long descents swing the hands into the cube,
-    short ones do not). None when all collide."""
+def _free_motion(scene: Scene, q_pre: np.ndarray, cube, options: ControlOptions):
+    """A collision-free way between the rest posture and the pre-grasp q_pre, as
+    (line, rise): `line` the two ends of a straight joint-space motion from the rest
+    posture, `rise` None when that line ends at q_pre, else the dense path that raises
+    both hands vertically from q_pre to line[1] (by `raise_height`, else 2x or 3x that).
+    None when every way collides."""
     step = options.collision_step
-    if _line_is_free(scene, q_from, q_to, cube, step):
-        return [q_from, q_to]
-    toward_pregrasp = np.array_equal(q_from, scene.q_rest)
-    q_pre = q_to if toward_pregrasp else q_from
+    if _line_is_free(scene, scene.q_rest, q_pre, cube, step):
+        return [scene.q_rest, q_pre], None
     placement = pin.XYZQUATToSE3(cube)
-    raised = {}
-    for levels in (1, 2, 3):
-        for level in range(1, levels + 1):
-            if level not in raised:
-                raised[level] = _raised(scene, q_pre, level * options.raise_height, placement)
-        chain = [raised[level] for level in range(levels, 0, -1)]
-        if any(q is None for q in chain):
-            continue
-        waypoints = [scene.q_rest, *chain, q_pre]
-        if all(_line_is_free(scene, a, b, cube, step) for a, b in zip(waypoints, waypoints[1:])):
-            return waypoints if toward_pregrasp else waypoints[::-1]
+    start = scene.hand_placements(q_pre)
+    for level in (1, 2, 3):
+        height = level * options.raise_height
+
+        def targets(s: float, height=height) -> list[pin.SE3]:
+            up = pin.SE3(np.eye(3), np.array([0.0, 0.0, s * height]))
+            return [up * hand for hand in start]
+
+        samples = max(1, int(math.ceil(height / RISE_STEP)))
+        rise = _hands_path(scene, q_pre, targets, placement, samples, hands_too=True)
+        if rise is not None and _line_is_free(scene, scene.q_rest, rise[-1], cube, step):
+            return [scene.q_rest, rise[-1]], rise
     return None
-
-
-def _raised(scene: Scene, q: np.ndarray, height: float, cube: pin.SE3) -> np.ndarray | None:
-    """q with both hands `height` higher, same orientations; None when out of reach,
-    limits or colliding."""
-    up = pin.SE3(np.eye(3), np.array([0.0, 0.0, height]))
-    q_up = _hands_ik(scene, [up * hand for hand in scene.hand_placements(q)], q)
-    if q_up is None or not scene.within_limits(q_up) or scene.collides(q_up, cube):
-        return None
-    return q_up
 
 
 def _line_is_free(scene: Scene, q_from, q_to, cube, step: float, hands_too: bool = True) -> bool:
@@ -498,7 +557,7 @@ def _line_is_free(scene: Scene, q_from, q_to, cube, step: float, hands_too: bool
 class _HandsAgainstCube:
     """The hand links' collision shapes against the cube (the pairs the Scene leaves out)."""
 
-    def __init__(self, scene: Scene, margin: float = 0.005):
+    def __init__(self, scene: Scene, margin: float = 0.003):
         self.scene = scene
         geometry = scene.collision_model
         self.hand_ids = [

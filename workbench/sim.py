@@ -57,6 +57,9 @@ DT = 1e-3
 """Simulation time step (s): 1 kHz."""
 GRAVITY = 9.81
 """Gravity (m/s^2), pinocchio's default."""
+TOUCH = 0.0
+"""Largest contact distance (m) that counts as touching: pybullet also reports points of
+its contact manifolds that are still apart (up to its contact breaking threshold, 2 cm)."""
 MASSLESS_LINKS = ("LARM_EFF_Link", "RARM_EFF_Link")
 """Frame-only links that pybullet would give 1 kg (the fixed base link is massless anyway)."""
 
@@ -259,12 +262,13 @@ class SimWorld:
     # ------------------------------------------------------------------ queries
 
     def contacts(self) -> Contacts:
-        """Robot links touching an obstacle, the table, the cube (after the last step)."""
+        """Robot links touching (at `TOUCH` or closer) an obstacle, the table, the cube,
+        after the last step."""
         client = self._client
 
         def touching(other: int) -> tuple[str, ...]:
             points = pybullet.getContactPoints(self.robot, other, physicsClientId=client)
-            return tuple(sorted({self.link_names[p[3]] for p in points}))
+            return tuple(sorted({self.link_names[p[3]] for p in points if p[8] <= TOUCH}))
 
         on_obstacles = sorted({name for o in self.obstacles for name in touching(o)})
         return Contacts(tuple(on_obstacles), touching(self.table), touching(self.cube))
@@ -274,7 +278,7 @@ class SimWorld:
         points = pybullet.getContactPoints(self.robot, physicsClientId=self._client)
         if not points:
             return 0, 0, 0
-        touching = {(p[2], p[3]) for p in points}  # (other body, robot link)
+        touching = {(p[2], p[3]) for p in points if p[8] <= TOUCH}  # (other body, robot link)
         obstacles = {link for body, link in touching if body in self._obstacle_set}
         table = sum(1 for body, _ in touching if body == self.table)
         cube = sum(1 for body, _ in touching if body == self.cube)
