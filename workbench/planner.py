@@ -141,7 +141,8 @@ class PlanStats:
 class PathVerdict:
     ok: bool
     reason: str
-    """"ok", "empty", "wrong_start", "wrong_goal", "bad_waypoint" or "gap"."""
+    """"ok", "empty", "wrong_start", "wrong_goal", "bad_waypoint", "gap" or
+    "collision_between" (the motion between two waypoints collides halfway)."""
     message: str
     index: int | None = None
     """The offending waypoint (for a gap, the second of the two)."""
@@ -171,7 +172,7 @@ def verify_path(
     """Check a path independently of how it was made: it starts at `start` and ends at
     `goal`; every waypoint is a verified grasp (hands on hooks, within limits, collision
     free); consecutive waypoints are close in cube translation, cube rotation and every
-    joint."""
+    joint, and the motion between them is collision free halfway."""
     if len(path) == 0:
         return PathVerdict(False, "empty", "the path has no waypoints")
     for index, target, name in ((0, start, "wrong_start"), (len(path) - 1, goal, "wrong_goal")):
@@ -204,6 +205,14 @@ def verify_path(
                 "gap",
                 f"waypoints {index - 1} and {index} are {translation * 100:.2f} cm, "
                 f"{rotation:.4f} rad and up to {joints:.4f} rad per joint apart",
+                index,
+            )
+        middle = before * pin.exp6(0.5 * pin.log6(before.actInv(after)))
+        if scene.collides((path.q[index - 1] + path.q[index]) / 2, middle):
+            return PathVerdict(
+                False,
+                "collision_between",
+                f"the motion from waypoint {index - 1} to {index} collides halfway",
                 index,
             )
     return PathVerdict(True, "ok", f"{len(path)} verified, dense waypoints")
@@ -304,17 +313,27 @@ class _Planner:
 
     # -------------------------------------------------------------- steps and edges
 
-    def project(self, pose: np.ndarray, q_from: np.ndarray, q_guess=None) -> np.ndarray | None:
+    def project(self, pose_from, q_from, pose, q_guess=None) -> np.ndarray | None:
         """The verified grasp of the cube at `pose`, warm-started from `q_guess` (default
-        `q_from`), or None; also None when it is more than a joint step from `q_from`."""
+        `q_from`), or None. None too when it is more than a joint step from `q_from`, or
+        when the motion from (pose_from, q_from) collides halfway: waypoints 1 mm clear of
+        a surface can dip into it between them, and the trajectory passes there."""
         self.ik_calls += 1
         guess = q_from if q_guess is None else q_guess
         result = solve_grasp(self.scene, _pose_se3(pose), guess, _STEP_GRASP)
         if result.reason in ("ok", "collision"):
             self.collision_checks += 1
-        if not result.ok or np.abs(result.q - q_from).max() > self.options.joint_step:
+        if not result.ok or not self.close(pose_from, q_from, pose, result.q):
             return None
         return result.q
+
+    def close(self, pose_a, q_a, pose_b, q_b) -> bool:
+        """Whether two grasps may be consecutive waypoints: within a joint step, and the
+        motion between them clear of collision halfway."""
+        if np.abs(q_b - q_a).max() > self.options.joint_step:
+            return False
+        self.collision_checks += 1
+        return not self.scene.collides((q_a + q_b) / 2, _pose_se3((pose_a + pose_b) / 2))
 
     def walk(self, pose_from, q_from, pose_to, max_distance=math.inf, on_step=None):
         """Walk from (pose_from, q_from) toward pose_to in steps, calling on_step(pose, q)
@@ -346,7 +365,7 @@ class _Planner:
                 fraction = min(1.0, done + step)
                 candidate = pose_from + difference * fraction
                 guess = None if velocity is None else q + velocity * (fraction - done)
-                q_next = self.project(candidate, q, guess)
+                q_next = self.project(pose, q, candidate, guess)
                 if q_next is not None:
                     break
                 step /= 2
@@ -364,18 +383,16 @@ class _Planner:
         """Move the robot from one grasp of `pose` to another (the grasp is redundant: the
         chest can turn while the hands stay on the hooks), in verified joint steps."""
         gap = float(np.max(np.abs(q_to - q_from)))
-        if gap <= self.options.joint_step:
-            return True
         count = math.ceil(gap / (0.8 * self.options.joint_step))
         q = q_from
         for index in range(1, count):
-            q_next = self.project(pose, q_from + (q_to - q_from) * (index / count))
-            if q_next is None or np.max(np.abs(q_next - q)) > self.options.joint_step:
+            q_next = self.project(pose, q, pose, q_from + (q_to - q_from) * (index / count))
+            if q_next is None:
                 return False
             q = q_next
             if on_step is not None:
                 on_step(pose, q)
-        return float(np.max(np.abs(q_to - q))) <= self.options.joint_step
+        return self.close(pose, q, pose, q_to)
 
     # -------------------------------------------------------------- the search
 
@@ -623,11 +640,11 @@ class _Planner:
             fraction = (s - arc[k]) / (arc[k + 1] - arc[k]) if arc[k + 1] > arc[k] else 0.0
             pose = poses[k] + (poses[k + 1] - poses[k]) * fraction
             q_guess = path.q[k] + (path.q[k + 1] - path.q[k]) * fraction
-            q = self.project(pose, q_guess)
-            if q is None or np.max(np.abs(q - waypoints[-1][1])) > options.joint_step:
+            q = self.project(waypoints[-1][0], waypoints[-1][1], pose, q_guess)
+            if q is None:
                 return path
             waypoints.append((pose, q))
-        if np.max(np.abs(path.q[-1] - waypoints[-1][1])) > options.joint_step:
+        if not self.close(*waypoints[-1], poses[-1], path.q[-1]):
             return path
         waypoints.append((poses[-1], path.q[-1]))
         return Path.from_waypoints((_pose_se3(p), q) for p, q in waypoints)

@@ -35,11 +35,12 @@ RIGHT_HOOK = "RARM_HOOK"
 HAND_LINKS = ("LARM_JOINT5_Link", "RARM_JOINT5_Link")
 """Links that hold the cube: they may touch it."""
 
-CLEARANCE = 0.001
+CLEARANCE = 0.002
 """Security margin (m) between the robot or the cube and the table or obstacles: a grasp
-closer than this is reported as colliding, so that the path stays clear of the surfaces
-when the simulator tracks it with small errors. Small, because the lab's own goal grasp
-passes the wall with its right wrist 2.5 mm away."""
+closer than this counts as colliding (`Scene.collides`), so that planned paths leave room
+for the trajectory's rounding and the controller's tracking errors (`Scene.touches` tests
+actual contact). Small, because the lab's own goal grasp passes the wall with its right
+wrist 2.5 mm away."""
 
 # A natural posture: elbows bent, hands 10 cm apart in front of the chest, 20 cm above the
 # table, palms facing (the grasp of a cube at (0.35, 0, 1.05) in the lab's scene), head forward.
@@ -64,14 +65,24 @@ REST_POSTURE = {
 
 
 @dataclass
+class CollisionChecker:
+    """Coal's per-pair state for one set of margins, and its broad phase: an AABB pre-check
+    of every pair before the exact test, 10x faster than testing every pair exactly
+    (measured 18 us against 186 us per query), with the same verdicts, margins included."""
+
+    geometry: pin.GeometryData
+    broad_phase: pin.BroadPhaseManager_NaiveCollisionManager
+
+
+@dataclass
 class SceneData:
     """The mutable pinocchio and coal workspace of one thread."""
 
     model: pin.Data
-    geometry: pin.GeometryData
-    broad_phase: pin.BroadPhaseManager_NaiveCollisionManager
-    """AABB pre-check of every pair before the exact test: 10x faster than testing all
-    pairs exactly (measured 18 us vs 186 us per query), same verdicts, margins included."""
+    padded: CollisionChecker
+    """Robot and cube kept CLEARANCE away from the table and the obstacles."""
+    exact: CollisionChecker
+    """Actual contact only (no margins)."""
 
 
 class Scene:
@@ -172,23 +183,24 @@ class Scene:
         """This thread's workspace (created on first use)."""
         data = getattr(self._local, "data", None)
         if data is None:
-            geometry = pin.GeometryData(self.collision_model)
-            for index, request in enumerate(geometry.collisionRequests):
-                request.num_max_contacts = 1
-                request.enable_contact = False
-                cube_table = {
-                    self.collision_model.collisionPairs[index].first,
-                    self.collision_model.collisionPairs[index].second,
-                } == {self.cube_id, self.table_id}
-                # The cube rests 5 mm above the table: no margin between those two.
-                if self._environment_pair[index] and not cube_table:
-                    request.security_margin = CLEARANCE
-            broad_phase = pin.BroadPhaseManager_NaiveCollisionManager(
-                self.model, self.collision_model, geometry
-            )
-            data = SceneData(self.model.createData(), geometry, broad_phase)
+            data = SceneData(self.model.createData(), self._checker(CLEARANCE), self._checker(0.0))
             self._local.data = data
         return data
+
+    def _checker(self, clearance: float) -> CollisionChecker:
+        geometry = pin.GeometryData(self.collision_model)
+        for index, request in enumerate(geometry.collisionRequests):
+            request.num_max_contacts = 1
+            request.enable_contact = False
+            pair = self.collision_model.collisionPairs[index]
+            cube_table = {pair.first, pair.second} == {self.cube_id, self.table_id}
+            # The cube rests 5 mm above the table: no margin between those two.
+            if self._environment_pair[index] and not cube_table:
+                request.security_margin = clearance
+        broad_phase = pin.BroadPhaseManager_NaiveCollisionManager(
+            self.model, self.collision_model, geometry
+        )
+        return CollisionChecker(geometry, broad_phase)
 
     # ------------------------------------------------------------------ queries
 
@@ -243,18 +255,22 @@ class Scene:
         return [name for name, bad in zip(self.joint_names, low | high) if bad]
 
     def collides(self, q: np.ndarray, cube: pin.SE3 | Placement) -> bool:
-        """Whether the robot at q holding the cube at `cube` touches anything it must not.
+        """Whether the robot at q holding the cube at `cube` comes closer than CLEARANCE to
+        the table or an obstacle, or touches itself or the cube (except with the hands).
+        Stops at the first colliding pair."""
+        return self._check(q, cube, self.data().padded)
 
-        Stops at the first colliding pair.
-        """
-        self._update(q, cube)
-        broad_phase = self.data().broad_phase
-        broad_phase.update(False)
-        return bool(pin.computeCollisions(broad_phase, True))
+    def touches(self, q: np.ndarray, cube: pin.SE3 | Placement) -> bool:
+        """Like `collides`, but actual contact only: no clearance."""
+        return self._check(q, cube, self.data().exact)
 
-    def collision_pairs(self, q: np.ndarray, cube: pin.SE3 | Placement) -> list[tuple[str, str]]:
-        """Every colliding pair, as (link or object, link or object) names, for diagnostics."""
-        geometry = self._update(q, cube)
+    def collision_pairs(
+        self, q: np.ndarray, cube: pin.SE3 | Placement, exact: bool = False
+    ) -> list[tuple[str, str]]:
+        """Every colliding pair, as (link or object, link or object) names, for diagnostics
+        (of `collides`, or of `touches` when `exact`)."""
+        data = self.data()
+        geometry = self._place(q, cube, data.exact if exact else data.padded)
         pin.computeCollisions(self.collision_model, geometry, False)
         names = []
         for index, result in enumerate(geometry.collisionResults):
@@ -265,12 +281,17 @@ class Scene:
                     names.append(name)
         return names
 
-    def _update(self, q: np.ndarray, cube: pin.SE3 | Placement) -> pin.GeometryData:
-        data = self.data()
-        pin.forwardKinematics(self.model, data.model, q)
-        pin.updateGeometryPlacements(self.model, data.model, self.collision_model, data.geometry)
-        data.geometry.oMg[self.cube_id] = _se3(cube)
-        return data.geometry
+    def _check(self, q, cube, checker: CollisionChecker) -> bool:
+        self._place(q, cube, checker)
+        checker.broad_phase.update(False)
+        return bool(pin.computeCollisions(checker.broad_phase, True))
+
+    def _place(self, q, cube, checker: CollisionChecker) -> pin.GeometryData:
+        model = self.data().model
+        pin.forwardKinematics(self.model, model, q)
+        pin.updateGeometryPlacements(self.model, model, self.collision_model, checker.geometry)
+        checker.geometry.oMg[self.cube_id] = _se3(cube)
+        return checker.geometry
 
     def _object_name(self, geometry_id: int) -> str:
         geometry = self.collision_model.geometryObjects[geometry_id]
