@@ -316,6 +316,7 @@ def test_a_carry_that_does_not_start_at_the_cube_is_refused(scene):
     the rest posture, 12 cm above the table and 30 cm from the cube's start)."""
     result = simulate_transport(scene, lambda: SimWorld.for_scene(scene), Hold(scene.q_rest))
     assert not result.ok and result.reason == "wrong_start"
+    assert "from the scenario's start" in result.message
     assert len(result.steps) == 0
 
 

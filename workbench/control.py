@@ -14,14 +14,20 @@ is held by friction only.
 
 A run (`simulate_transport`) goes through the phases of `events.PHASES`:
 
-- approach: rest posture -> pre-grasp (hands `standoff` outside the hooks, along the line
-  between them), a joint-space motion checked for collisions at fine steps, through a
-  posture with the hands raised above the cube when the straight one collides;
-- close: pre-grasp -> grasp (the carry trajectory's start), then the force ramps up;
+- approach: rest posture -> pre-grasp (hands `standoff` outside the hooks along the line
+  between them, less and a little raised when an obstacle leaves no room), a straight
+  joint-space motion checked for collisions at fine steps; when it collides, the straight
+  motion goes to a posture with the hands raised above the pre-grasp, and they come down
+  on vertical lines (IK at 1 cm steps, each checked, the hands against the cube too);
+- close: the hands close on straight lines onto the hooks of the cube where it lies (in
+  pybullet it settles ~4 mm below the scenario's resting height), the force ramps up, and
+  the hands lift it to the carry trajectory's start;
 - carry: the carry trajectory, force held;
-- release: the force ramps down, the hands open to the goal's pre-grasp;
-- retreat: back to the rest posture (collision checked like the approach).
+- release: the hands put the cube down on the table, the force ramps down, the hands open
+  on straight lines;
+- retreat: back to the rest posture (the approach's way, reversed).
 
+Contacts are queried every step by default (`contact_every`; one pybullet call, ~5 us).
 The run is then judged by `verify_delivery`, which reads only the recorded steps.
 """
 
@@ -310,7 +316,6 @@ def _plan_phases(scene: Scene, carry: Reference, options: ControlOptions) -> _Pl
         return _Plan(
             False,
             "wrong_start",
-            "rest_in_collision",
             f"the carry starts with the cube {start_offset * 100:.1f} cm from the scenario's start",
         )
     rest_start = _on_table(scene, cube_start)
@@ -378,7 +383,7 @@ def _on_table(scene: Scene, pose: np.ndarray) -> np.ndarray:
 
 def _regrasp(scene: Scene, cube: np.ndarray, q_near: np.ndarray) -> np.ndarray:
     """The grasp of the cube at `cube` nearest q_near (warm-started IK), or q_near itself
-    when that is out of reach, limits or collision free."""
+    when that is out of reach, beyond the limits or in collision."""
     placement = pin.XYZQUATToSE3(cube)
     q = _hands_ik(scene, scene.hook_placements(placement), q_near)
     if q is None or not scene.within_limits(q) or scene.collides(q, placement):
@@ -539,17 +544,16 @@ def _free_motion(scene: Scene, q_pre: np.ndarray, cube, options: ControlOptions)
     return None
 
 
-def _line_is_free(scene: Scene, q_from, q_to, cube, step: float, hands_too: bool = True) -> bool:
+def _line_is_free(scene: Scene, q_from, q_to, cube, step: float) -> bool:
     """Whether the straight joint-space line is free of collisions at steps of `step` rad,
-    the hands included against the cube (the Scene lets them touch it) unless `hands_too`
-    is False (closing and opening, where they come within `standoff` of it on purpose)."""
+    the hands against the cube included (the Scene lets them touch it)."""
     q_from, q_to = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
     placement = pin.XYZQUATToSE3(cube)
     count = max(1, int(math.ceil(np.max(np.abs(q_to - q_from)) / step)))
-    hands = _HandsAgainstCube(scene) if hands_too else None
+    hands = _HandsAgainstCube(scene)
     for index in range(count + 1):
         q = q_from + (q_to - q_from) * (index / count)
-        if scene.collides(q, placement) or (hands is not None and hands.touch(q, placement)):
+        if scene.collides(q, placement) or hands.touch(q, placement):
             return False
     return True
 
