@@ -48,6 +48,10 @@ DT = 1e-3
 BATCH = 250
 TREE_NODES = 30
 CARRY_S = 0.8
+LEFT_CHAIN = ["world/robot/CHEST_JOINT0_Link"]
+for _joint in range(6):
+    LEFT_CHAIN.append(f"{LEFT_CHAIN[-1]}/LARM_JOINT{_joint}_Link")
+"""The left arm's link entities, chest to hand: they nest as the kinematic tree."""
 
 
 # ---------------------------------------------------------------------------- a synthetic run
@@ -245,8 +249,8 @@ def test_recording_has_the_documented_entities_and_a_blueprint(recorded):
         "world/cube_ref",
         "world/cube_start",
         "world/cube_goal",
-        "world/robot/LARM_JOINT5_Link",
-        "world/robot/LARM_JOINT5_Link/LARM_JOINT5_Link_0",
+        LEFT_CHAIN[-1],
+        f"{LEFT_CHAIN[-1]}/LARM_JOINT5_Link_0",
         "world/robot/nextage_base/nextage_base_0",
         "world/plan/trees/0",
         "world/plan/trees/1",
@@ -271,11 +275,9 @@ def test_recording_has_the_documented_entities_and_a_blueprint(recorded):
             expected.add(f"sim/joints/{group}/{quantity}")
     assert expected <= recording.entities
     # One mesh entity per visual of the robot (19 for the Nextage).
-    meshes = [e for e in recording.entities if e.startswith("world/robot/") and e.count("/") == 3]
+    meshes = [e for e in recording.entities if recording.static(e, "Mesh3D:vertex_positions")]
     assert len(meshes) == 19
-    assert recording.static(
-        "world/robot/LARM_JOINT5_Link/LARM_JOINT5_Link_0", "Mesh3D:vertex_positions"
-    )
+    assert recording.static(f"{LEFT_CHAIN[-1]}/LARM_JOINT5_Link_0", "Mesh3D:vertex_positions")
 
 
 def test_every_simulated_step_is_logged_once_per_joint(recorded, run, scene):
@@ -296,20 +298,34 @@ def test_every_simulated_step_is_logged_once_per_joint(recorded, run, scene):
     assert len(force) == STEPS and force[0] == [20.0]
     _, phases = recording.column("sim/phase", "TextLog:text", "sim_time")
     assert phases == [[p] for p in PHASES]
+    # Stage events are on every timeline, where the run had got to.
+    times, events = recording.column("log", "TextLog:text", "sim_time")
+    assert events[-1] == ["control: ok: delivered"]
+    assert times[-1].total_seconds() == pytest.approx((STEPS - 1) * DT)
+    iterations, events = recording.column("log", "TextLog:text", "plan_iteration")
+    assert (iterations[0], events[0]) == (0, ["grasp: started"])
+    assert iterations[-1] == TREE_NODES
 
 
 def test_robot_and_cube_are_posed_at_the_transform_rate(recorded, run, scene):
     _, recording, _ = recorded
-    times, translations = recording.column(
-        "world/robot/LARM_JOINT3_Link", "Transform3D:translation", "sim_time"
-    )
-    # 2 s at 50 Hz, plus the last step, plus the rest posture at t = 0 logged first.
-    assert len(times) == 2 * 50 + 1 + 1
+    # The links nest as the kinematic tree: composing their transforms is pinocchio's FK.
+    chain = LEFT_CHAIN[:5]  # down to LARM_JOINT3_Link
+    placement = pin.SE3.Identity()
+    for entity in chain:
+        times, translations = recording.column(entity, "Transform3D:translation", "sim_time")
+        _, quaternions = recording.column(entity, "Transform3D:quaternion", "sim_time")
+        # 2 s at 50 Hz, plus the last step, plus the rest posture at t = 0 logged first.
+        assert len(times) == 2 * 50 + 1 + 1
+        quaternion = pin.Quaternion(np.array(quaternions[-1][0], dtype=float))
+        placement = placement * pin.SE3(
+            quaternion.normalized().matrix(), np.array(translations[-1][0])
+        )
     data = scene.model.createData()
     pin.forwardKinematics(scene.model, data, run.steps.q[-1])
-    frame = scene.model.getFrameId("LARM_JOINT3_Link")
-    expected = pin.updateFramePlacement(scene.model, data, frame).translation
-    np.testing.assert_allclose(translations[-1][0], expected, atol=1e-6)
+    expected = pin.updateFramePlacement(scene.model, data, scene.model.getFrameId(chain[-1][-16:]))
+    np.testing.assert_allclose(placement.translation, expected.translation, atol=1e-5)
+    np.testing.assert_allclose(placement.rotation, expected.rotation, atol=1e-5)
     times, cube = recording.column("world/cube", "Transform3D:translation", "sim_time")
     np.testing.assert_allclose(cube[-1][0], run.steps.cube[-1, :3], atol=1e-6)
     _, along_path = recording.column("world/cube", "Transform3D:translation", "path_waypoint")
@@ -484,10 +500,28 @@ def test_explicit_path_and_no_file(scene, visuals, tmp_path):
     assert nothing.close() is None
 
 
-def test_an_absent_viewer_is_a_warning_not_a_stall(scene, visuals, tmp_path, monkeypatch):
-    with socket.socket() as probe:  # a port nothing listens on
+def free_port() -> int:
+    with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
+        return probe.getsockname()[1]
+
+
+def test_streams_to_a_running_viewer_and_still_saves(scene, visuals, tmp_path):
+    # A gRPC server in this process stands in for the viewer (rerun's own, as a viewer hosts).
+    server = rr.RecordingStream("viewer_stand_in", recording_id="stand-in")
+    url = server.serve_grpc(grpc_port=free_port())
+    try:
+        recorder = Recorder(scene, options=options(tmp_path, connect=url), visuals=visuals)
+        assert recorder.streaming_to == url and recorder.warnings == ()
+        recorder(StageStarted("grasp"))
+        assert recorder.close().is_file()
+        assert recorder.errors == ()
+    finally:
+        server.disconnect()
+
+
+def test_an_absent_viewer_is_a_warning_not_a_stall(scene, visuals, tmp_path, monkeypatch):
+    port = free_port()  # nothing listens there
     recorder = Recorder(
         scene,
         options=options(tmp_path, connect=f"rerun+http://127.0.0.1:{port}/proxy"),

@@ -61,10 +61,10 @@ are grouped so that a 1 kHz run costs few rows: rerun's cost is per row and per 
 (see examples/record_overhead.py for the figures).
 
 Simulation data is logged incrementally from the `SimSteps` batches, buffered and sent in
-columns every `RecorderOptions.flush_steps` steps, so that a live viewer follows the run
-and a run that dies mid-simulation still has what it simulated; the control stage's
-final result only fills in steps that no batch carried (none, when the batches were all
-sent), so nothing is logged twice.
+columns every `RecorderOptions.flush_every_s` of wall time, so that a live viewer follows
+the run and a run that dies mid-simulation still has what it simulated; the control
+stage's final result only fills in steps that no batch carried (none, when the batches
+were all sent), so nothing is logged twice.
 """
 
 from __future__ import annotations
@@ -123,7 +123,17 @@ _PALETTE = (
     (214, 39, 40),
     (148, 103, 189),
     (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
+    (57, 59, 121),
+    (99, 121, 57),
+    (140, 109, 49),
+    (132, 60, 57),
+    (123, 65, 115),
 )
+"""One color per joint (in the model's order), so a joint keeps its color in every plot."""
 _TREE_COLORS = ((60, 170, 90), (150, 90, 200), (90, 140, 220), (220, 160, 40))
 
 
@@ -151,14 +161,18 @@ class RecorderOptions:
     """Start a viewer (the `rerun` executable, on a machine with a display) and stream to it."""
     spawn_port: int = DEFAULT_VIEWER_PORT
     application_id: str = APPLICATION_ID
-    tree_every: int = 100
-    """Log each planner tree whole every this many planner iterations (and at the end)."""
+    tree_every: int = 10
+    """Log each planner tree whole every this many planner iterations, or every tenth of the
+    iterations so far once that is longer (a long search costs ~10 snapshots per tenfold
+    growth, not thousands), and at the end."""
     transform_rate_hz: float = 50.0
     """Rate of the robot's and the cube's poses in the 3D view (the scalars keep every step)."""
     trajectory_rate_hz: float = 100.0
     """Rate at which the timed trajectory is sampled."""
-    flush_steps: int = 2000
-    """Simulation steps buffered before they are sent (few calls, yet a live view follows)."""
+    flush_every_s: float = 0.5
+    """Send the buffered simulation steps at most this often (wall clock), and at the end:
+    a live viewer follows the run, and the calls stay few (each costs ~0.2 ms per entity,
+    ~45 entities)."""
     viewer_timeout_s: float = 0.5
     """How long to wait for a viewer to accept a connection before streaming without it."""
 
@@ -213,10 +227,13 @@ class RecordingInfo:
 class LinkVisual:
     """One mesh of the robot, ready to log: the link it moves with and its triangles."""
 
-    link: str
+    joint: int
+    """The joint the mesh moves with (0: fixed to the world)."""
+    frame: str
+    """The mesh's link (its pinocchio frame)."""
     name: str
     placement: pin.SE3
-    """Placement of the mesh in the link's frame."""
+    """Placement of the mesh in its joint's frame (in the world's for joint 0)."""
     vertices: np.ndarray = field(repr=False)
     triangles: np.ndarray = field(repr=False)
     normals: np.ndarray = field(repr=False)
@@ -241,15 +258,15 @@ def load_robot_visuals(scene: Scene) -> tuple[LinkVisual, ...]:
             mesh = trimesh.load(mesh_path, force="mesh")
         except Exception:  # a mesh trimesh cannot read is skipped, not fatal
             continue
-        frame = model.frames[geometry.parentFrame]
         vertices = np.asarray(mesh.vertices, dtype=np.float32) * np.asarray(
             geometry.meshScale, dtype=np.float32
         )
         visuals.append(
             LinkVisual(
-                link=frame.name,
+                joint=geometry.parentJoint,
+                frame=model.frames[geometry.parentFrame].name,
                 name=geometry.name,
-                placement=frame.placement.inverse() * geometry.placement,
+                placement=geometry.placement.copy(),
                 vertices=vertices,
                 triangles=np.asarray(mesh.faces, dtype=np.uint32),
                 normals=_vertex_normals(mesh),
@@ -308,7 +325,7 @@ def build_blueprint(groups: Sequence[str], look_target=(0.4, 0.0, 1.0)) -> rrb.B
         name="Scene",
         origin="world",
         eye_controls=rrb.EyeControls3D(
-            position=target + np.array([1.6, -1.3, 0.9]), look_target=target, eye_up=[0, 0, 1]
+            position=target + np.array([1.0, -0.9, 0.55]), look_target=target, eye_up=[0, 0, 1]
         ),
     )
     positions = rrb.Vertical(
@@ -399,6 +416,77 @@ class _Group:
     iv: np.ndarray
 
 
+class _RobotTransforms:
+    """The robot's link entities, nested as its kinematic tree (``world/robot/<link>/...``),
+    and each link's placement in its parent's frame as columns computed from q samples.
+
+    A 1-dof joint's motion is a rotation about, or a translation along, a fixed axis of its
+    placement (found with pinocchio once), so the columns of every sample are a few numpy
+    operations per joint, and the viewer composes the tree: 25x faster than pinocchio's
+    forward kinematics sample by sample, which remains for any other kind of joint.
+    """
+
+    def __init__(self, model: pin.Model):
+        self.model = model
+        self.data = model.createData()
+        bodies = {}
+        for frame in model.frames:
+            if frame.type == pin.FrameType.BODY and frame.parentJoint not in bodies:
+                bodies[frame.parentJoint] = frame.name  # a joint's child link comes first
+        self.entities = {0: "world/robot"}
+        self.motions = []
+        neutral = pin.neutral(model)
+        for joint in range(1, model.njoints):
+            name = bodies.get(joint, model.names[joint])
+            self.entities[joint] = f"{self.entities[model.parents[joint]]}/{name}"
+            self.motions.append(self._motion(joint, neutral))
+
+    def _motion(self, joint: int, neutral: np.ndarray):
+        """(joint, idx_q, kind, q0, base pose, axis): kind "revolute", "prismatic", "other"."""
+        model, data = self.model, self.data
+        jmodel = model.joints[joint]
+        pin.forwardKinematics(model, data, neutral)
+        base = data.liMi[joint].copy()
+        kind, axis = "other", None
+        if jmodel.nq == 1 and jmodel.nv == 1:
+            moved = neutral.copy()
+            moved[jmodel.idx_q] += 1.0
+            pin.forwardKinematics(model, data, moved)
+            motion = pin.log6(base.actInv(data.liMi[joint]))
+            angular, linear = motion.angular, motion.linear
+            if np.linalg.norm(linear) < 1e-9 and abs(np.linalg.norm(angular) - 1) < 1e-9:
+                kind, axis = "revolute", angular.copy()
+            elif np.linalg.norm(angular) < 1e-9 and abs(np.linalg.norm(linear) - 1) < 1e-9:
+                kind, axis = "prismatic", base.rotation @ linear
+        q0 = float(neutral[jmodel.idx_q])
+        return joint, jmodel.idx_q, kind, q0, _xyzquat(base), axis
+
+    def visual_entity(self, visual: LinkVisual) -> str:
+        if visual.joint == 0:
+            return f"world/robot/{visual.frame}/{visual.name}"
+        return f"{self.entities[visual.joint]}/{visual.name}"
+
+    def transforms(self, q: np.ndarray):
+        """(entity, translations (k, 3), quaternions xyzw (k, 4)) of every moving link."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        k = len(q)
+        for joint, index, kind, q0, base, axis in self.motions:
+            entity = self.entities[joint]
+            delta = q[:, index] - q0
+            if kind == "revolute":
+                half = delta / 2
+                relative = np.column_stack([np.outer(np.sin(half), axis), np.cos(half)])
+                yield entity, np.tile(base[:3], (k, 1)), _quaternion_product(base[3:], relative)
+            elif kind == "prismatic":
+                yield entity, base[:3] + np.outer(delta, axis), np.tile(base[3:], (k, 1))
+            else:
+                poses = np.empty((k, 7))
+                for row, configuration in enumerate(q):
+                    pin.forwardKinematics(self.model, self.data, configuration)
+                    poses[row] = pin.SE3ToXYZQUAT(self.data.liMi[joint])
+                yield entity, poses[:, :3], poses[:, 3:]
+
+
 class Recorder:
     """An event sink that records one run (see the module docstring for what and where).
 
@@ -434,7 +522,6 @@ class Recorder:
         self._created_at = time.monotonic()
         self._first_event_at: float | None = None
         self._finished_at: float | None = None
-        self._data = scene.model.createData()
 
         self.path: Path | None = None
         """The finished .rrd (None while recording, or when nothing is saved)."""
@@ -455,12 +542,12 @@ class Recorder:
         """The viewer address the run streams to, or None."""
 
         self._groups = _joint_groups(scene)
-        self._links = self._moving_links(visuals)
+        self._robot = _RobotTransforms(scene.model)
         self._trees: dict[int, _Tree] = {}
         self._plan_iteration = 0
         self._last_snapshot = 0
         self._pending: list[SimSteps] = []
-        self._pending_steps = 0
+        self._flushed_at: float | None = None
         self._sim_last_t = -math.inf
         self._sim_last_step: SimSteps | None = None
         self._frame_last = -1
@@ -472,11 +559,11 @@ class Recorder:
 
         if not self.enabled:
             return
-        goal = scene.scenario.cube_goal.xyz
-        start = scene.scenario.cube_start.xyz
-        blueprint = build_blueprint(
-            [g.name for g in self._groups], look_target=(np.add(start, goal) / 2)
-        )
+        scenario = scene.scenario
+        cube_middle = (np.array(scenario.cube_start.xyz) + scenario.cube_goal.xyz) / 2
+        # The camera looks halfway between the robot's base and the cube, a little higher.
+        target = (cube_middle + scenario.robot_base.xyz) / 2 + np.array([0.0, 0.0, 0.05])
+        blueprint = build_blueprint([g.name for g in self._groups], look_target=target)
         self._rec.set_sinks(*sinks, default_blueprint=blueprint)
         self._rec.send_recording_name(self.name)
         self._rec.send_property(
@@ -643,32 +730,14 @@ class Recorder:
             return None
         return url
 
-    def _moving_links(self, visuals):
-        """(entity, joint id, frame placement) of each link that moves and has a mesh."""
-        model = self.scene.model
-        names = {v.link for v in visuals} if visuals is not None else None
-        links = []
-        for frame in model.frames:
-            if frame.type != pin.FrameType.BODY or frame.parentJoint == 0:
-                continue
-            if names is not None and frame.name not in names:
-                continue
-            links.append((f"world/robot/{frame.name}", frame.parentJoint, frame.placement.copy()))
-        return links
-
     def _log_scene(self, visuals):
         rec, scene = self._rec, self.scene
         scenario = scene.scenario
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         if visuals is None:
             visuals = load_robot_visuals(scene)
-            self._links = self._moving_links(visuals)
-        model = scene.model
-        fixed = {f.name: f for f in model.frames if f.parentJoint == 0}
-        for link in sorted({v.link for v in visuals if v.link in fixed}):
-            rec.log(f"world/robot/{link}", _transform(fixed[link].placement), static=True)
         for visual in visuals:
-            entity = f"world/robot/{visual.link}/{visual.name}"
+            entity = self._robot.visual_entity(visual)
             rec.log(entity, _transform(visual.placement), static=True)
             rec.log(
                 entity,
@@ -712,7 +781,7 @@ class Recorder:
     def _log_series_styles(self):
         rec = self._rec
         for group in self._groups:
-            colors = [_PALETTE[i % len(_PALETTE)] for i in range(len(group.joints))]
+            colors = [_PALETTE[i % len(_PALETTE)] for i in group.iv]
             light = [tuple(int(c + (255 - c) * 0.55) for c in color) for color in colors]
             styles = {
                 "q": (colors, "", 1.5),
@@ -731,6 +800,14 @@ class Recorder:
                 rec.log(f"trajectory/joints/{group.name}/{quantity}", style, static=True)
             style = rr.SeriesLines(colors=colors, names=list(group.joints))
             rec.log(f"plan/path/joints/{group.name}/q", style, static=True)
+        rec.log(
+            "plan/tree_nodes",
+            rr.SeriesLines(
+                names=["tree 0 (from the start)", "tree 1 (from the goal)"],
+                colors=list(_TREE_COLORS[:2]),
+            ),
+            static=True,
+        )
         left_right = rr.SeriesLines(names=["left", "right"], colors=[_PALETTE[0], _PALETTE[3]])
         rec.log("sim/hands/position_error", left_right, static=True)
         rec.log("sim/hands/rotation_error", left_right, static=True)
@@ -775,14 +852,18 @@ class Recorder:
             tree = self._trees[event.tree] = _Tree()
         tree.add(event.parent_index, event.node_index, event.placement.translation)
         self._plan_iteration = max(self._plan_iteration, int(event.iteration))
-        if self._plan_iteration >= self._last_snapshot + self.options.tree_every:
+        interval = max(self.options.tree_every, self._last_snapshot // 10)
+        if self._plan_iteration >= self._last_snapshot + interval:
             self._log_trees(self._plan_iteration)
 
     def _on_sim_steps(self, steps: SimSteps):
         self._pending.append(steps)
-        self._pending_steps += len(steps)
-        if self._pending_steps >= self.options.flush_steps:
+        now = time.monotonic()
+        if self._flushed_at is None:
+            self._flushed_at = now
+        elif now - self._flushed_at >= self.options.flush_every_s:
             self._flush_sim()
+            self._flushed_at = now
 
     def _on_stage_finished(self, event: StageFinished):
         name, result = event.name, event.result
@@ -793,8 +874,6 @@ class Recorder:
             str(getattr(result, "message", "")),
         )
         self._verdicts[name] = verdict
-        level = "INFO" if verdict.ok else "ERROR"
-        self._log_text(f"{name}: {verdict.reason}: {verdict.message}", level)
         # The result's scalar fields (nested dataclasses too) are the stage's metrics.
         self._metrics[name] = _metrics(result, top=True)
         handler = {
@@ -804,7 +883,10 @@ class Recorder:
             "control": self._on_control,
         }.get(name)
         if handler is not None:
-            handler(result)
+            self._guarded(handler, result)
+        # After the handler: the verdict is logged where the stage's data ends.
+        level = "INFO" if verdict.ok else "ERROR"
+        self._log_text(f"{name}: {verdict.reason}: {verdict.message}", level)
         self._log_report()
 
     def _on_grasp(self, result):
@@ -861,7 +943,7 @@ class Recorder:
             color = _TREE_COLORS[index % len(_TREE_COLORS)]
             rec.log(
                 f"world/plan/trees/{index}",
-                rr.LineStrips3D(tree.segments[: tree.edges], radii=0.0015, colors=color),
+                rr.LineStrips3D(tree.segments[: tree.edges], radii=0.0025, colors=color),
             )
         counts = [tree.nodes for _, tree in sorted(self._trees.items())]
         rec.log("plan/tree_nodes", rr.Scalars(counts))
@@ -888,7 +970,7 @@ class Recorder:
         if not self._pending:
             return
         steps = self._pending[0] if len(self._pending) == 1 else SimSteps.concatenate(self._pending)
-        self._pending, self._pending_steps = [], 0
+        self._pending = []
         fresh = np.flatnonzero(steps.t > self._sim_last_t)
         if len(fresh) < len(steps):
             steps = _take(steps, fresh)
@@ -990,37 +1072,47 @@ class Recorder:
 
     def _send_scalars(self, entity: str, indexes, values: np.ndarray):
         """One entity, one row per time, one instance per column of `values` (k, m)."""
-        values = np.asarray(values, dtype=np.float64)
+        values = np.ascontiguousarray(values, dtype=np.float64)
         k, m = values.shape
-        columns = rr.Scalars.columns(scalars=values.reshape(-1))
-        if m != 1:
-            columns = columns.partition(np.full(k, m))
-        self._rec.send_columns(entity, indexes=indexes, columns=columns)
+        column = rr.ComponentColumn(
+            rr.Scalars.descriptor_scalars(),
+            rr.components.ScalarBatch(values.reshape(-1)),
+            lengths=np.full(k, m),
+        )
+        self._rec.send_columns(entity, indexes=indexes, columns=[column])
 
     def _log_robot(self, indexes, q: np.ndarray):
-        """World placements of the moving links at each row of q, in columns."""
-        if not self._links:
-            return
-        model, data = self.scene.model, self._data
-        q = np.asarray(q, dtype=float)
-        poses = np.empty((len(self._links), len(q), 7))
-        for row, configuration in enumerate(q):
-            pin.forwardKinematics(model, data, configuration)
-            for index, (_, joint, placement) in enumerate(self._links):
-                poses[index, row] = pin.SE3ToXYZQUAT(data.oMi[joint] * placement)
-        for index, (entity, _, _) in enumerate(self._links):
-            columns = rr.Transform3D.columns(
-                translation=poses[index, :, :3], quaternion=poses[index, :, 3:]
-            )
-            self._rec.send_columns(entity, indexes=indexes, columns=columns)
+        """Each link's placement in its parent link's frame at each row of q, in columns."""
+        for entity, translations, quaternions in self._robot.transforms(q):
+            self._send_transforms(entity, indexes, translations, quaternions)
+
+    def _send_transforms(self, entity: str, indexes, translations, quaternions):
+        # Component columns built directly: a third of Transform3D.columns' time per call.
+        columns = [
+            rr.ComponentColumn(
+                rr.Transform3D.descriptor_translation(),
+                rr.components.Translation3DBatch(np.asarray(translations, dtype=np.float32)),
+            ),
+            rr.ComponentColumn(
+                rr.Transform3D.descriptor_quaternion(),
+                rr.components.RotationQuatBatch(np.asarray(quaternions, dtype=np.float32)),
+            ),
+        ]
+        self._rec.send_columns(entity, indexes=indexes, columns=columns)
 
     def _log_cubes(self, entity: str, indexes, poses):
         poses = np.asarray(poses, dtype=float).reshape(-1, 7)
-        columns = rr.Transform3D.columns(translation=poses[:, :3], quaternion=poses[:, 3:])
-        self._rec.send_columns(entity, indexes=indexes, columns=columns)
+        self._send_transforms(entity, indexes, poses[:, :3], poses[:, 3:])
 
     def _log_text(self, text: str, level: str = "INFO"):
-        self._rec.log("log", rr.TextLog(text, level=level))
+        # On every timeline, where the run has got to, so that the Events view lists it
+        # whichever timeline is shown (a row only shows on the timelines it is indexed on).
+        rec = self._rec
+        rec.set_time(PLAN_TIMELINE, sequence=self._plan_iteration)
+        rec.set_time(PATH_TIMELINE, sequence=0)
+        rec.set_time(SIM_TIMELINE, duration=max(self._sim_last_t, 0.0))
+        rec.log("log", rr.TextLog(text, level=level))
+        rec.reset_time()
 
     def _log_report(self):
         self._rec.log(
@@ -1265,6 +1357,20 @@ def _boxes(placement: pin.SE3, half_size, color, solid: bool = True) -> rr.Boxes
         colors=[tuple(int(round(c)) for c in color)],
         fill_mode=rr.components.FillMode.Solid if solid else rr.components.FillMode.MajorWireframe,
         radii=None if solid else [0.002],
+    )
+
+
+def _quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a * b of a quaternion (4,) and quaternions (k, 4), all xyzw."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = np.asarray(b).T
+    return np.column_stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ]
     )
 
 
