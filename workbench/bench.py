@@ -25,10 +25,12 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.cases import Case
+from workbench.control import verify_delivery
 from workbench.grasp import GraspOptions, solve_grasp, verify_grasp
 from workbench.pipeline import PipelineOptions, RunReport, run_pipeline, stages_through
 from workbench.planner import verify_path
 from workbench.scene import Scene
+from workbench.trajectory import verify_trajectory
 
 
 @dataclass(frozen=True)
@@ -147,6 +149,10 @@ def stage_summaries(
             summaries[name] = _grasp_summary(scene, result, options, seed)
         elif name == "plan":
             summaries[name] = _plan_summary(scene, result)
+        elif name == "trajectory":
+            summaries[name] = _trajectory_summary(scene, result, report)
+        elif name == "control":
+            summaries[name] = _control_summary(scene, result)
     return summaries
 
 
@@ -220,6 +226,47 @@ def _plan_summary(scene: Scene, result) -> dict:
     }
 
 
+def _trajectory_summary(scene: Scene, result, report: RunReport) -> dict:
+    path = report.results["plan"].path
+    verified = (
+        result.trajectory is not None and verify_trajectory(scene, result.trajectory, path).ok
+    )
+    return {
+        "ok": result.ok,
+        "verified": verified,
+        "reason": result.reason,
+        "message": result.message,
+        "seconds": result.seconds,
+        "duration_s": result.duration_s,
+        "uniform_duration_s": result.uniform_duration_s,
+        "max_hand_deviation_m": result.max_hand_deviation_m,
+        "max_velocity_ratio": result.max_velocity_ratio,
+        "max_acceleration_ratio": result.max_acceleration_ratio,
+    }
+
+
+def _control_summary(scene: Scene, result) -> dict:
+    verified = len(result.steps) > 0 and verify_delivery(scene.scenario, result, scene).ok
+    metrics = result.metrics
+    return {
+        "ok": result.ok,
+        "verified": verified,
+        "reason": result.reason,
+        "message": result.message,
+        "seconds": metrics.wall_s,
+        "final_position_error_m": metrics.final_position_error_m,
+        "final_yaw_error_rad": metrics.final_yaw_error_rad,
+        "lifted_m": metrics.lifted_m,
+        "max_slip_m": metrics.max_slip_m,
+        "obstacle_contacts": metrics.obstacle_contacts,
+        "tracking_rms_rad": metrics.tracking_rms_rad,
+        "tracking_max_rad": metrics.tracking_max_rad,
+        "duration_s": metrics.duration_s,
+        "wall_s": metrics.wall_s,
+        "real_time_factor": metrics.real_time_factor,
+    }
+
+
 # ---------------------------------------------------------------------------- summaries
 
 
@@ -247,6 +294,24 @@ def summarize(entries: list[dict], stages: Sequence[str]) -> dict:
             runs = [e[stage] for e in entries if stage in e]
             row = _rates(runs, len(entries))
             row.update(_percentiles("seconds", [r["seconds"] for r in runs if r.get("ok")]))
+            if stage == "control":
+                for name in (
+                    "final_position_error_m",
+                    "tracking_rms_rad",
+                    "tracking_max_rad",
+                    "real_time_factor",
+                ):
+                    row.update(
+                        _percentiles(name, [r[name] for r in runs if name in r and r["verified"]])
+                    )
+                planned = sum(bool(e.get("plan", {}).get("verified")) for e in entries)
+                row["planned"] = planned
+                row["verified_of_planned"] = _fraction(row["verified"], planned)
+            if stage in ("plan", "trajectory", "control"):
+                reasons = {}
+                for r in runs:
+                    reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
+                row["reasons"] = reasons
             if stage == "plan":
                 row.update(
                     _percentiles(
@@ -258,10 +323,6 @@ def summarize(entries: list[dict], stages: Sequence[str]) -> dict:
                         ],
                     )
                 )
-                reasons = {}
-                for r in runs:
-                    reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
-                row["reasons"] = reasons
             summary[stage] = row
     summary["errors"] = sum("error" in e for e in entries)
     return summary

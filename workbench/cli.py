@@ -256,6 +256,26 @@ def _print_stage(console: Console, name: str, result) -> None:
             f"{stats.shortcut_seconds:.3f} s, densify {stats.densify_seconds:.3f} s, verify "
             f"{stats.verify_seconds:.3f} s"
         )
+    elif name == "trajectory" and result.trajectory is not None:
+        console.print(
+            f"  {result.duration_s:.2f} s long (uniform time scaling: "
+            f"{result.uniform_duration_s:.2f} s), hands within "
+            f"{result.max_hand_deviation_m * 1e3:.2f} mm of the grasp, peak velocity "
+            f"{result.max_velocity_ratio:.0%} and acceleration {result.max_acceleration_ratio:.0%} "
+            f"of the limits; built in {result.seconds:.2f} s"
+        )
+    elif name == "control" and len(result.steps):
+        m = result.metrics
+        console.print(
+            f"  cube {m.final_position_error_m * 1e3:.1f} mm / {m.final_yaw_error_rad:.3f} rad from "
+            f"the goal, lifted {m.lifted_m * 100:.1f} cm, slipped {m.max_slip_m * 1e3:.1f} mm, "
+            f"{m.obstacle_contacts} steps touching an obstacle"
+        )
+        console.print(
+            f"  tracking RMS {m.tracking_rms_rad * 1e3:.2f} mrad, max {m.tracking_max_rad * 1e3:.2f} "
+            f"mrad; {m.duration_s:.1f} s simulated in {m.wall_s:.1f} s "
+            f"({m.real_time_factor:.1f}x real time)"
+        )
 
 
 def _report_json(scene, report) -> dict:
@@ -354,6 +374,12 @@ def _print_bench(console: Console, result: dict, title: str) -> None:
             notes.append(
                 f"{row['verified_of_reachable']:.1%} of {row['reachable']} reachable verified"
             )
+        if row.get("verified_of_planned") is not None:
+            notes.append(f"{row['verified_of_planned']:.0%} of {row['planned']} planned delivered")
+        if "final_position_error_m_median" in row:
+            notes.append(f"final error median {row['final_position_error_m_median'] * 1e3:.1f} mm")
+        if "real_time_factor_min" in row:
+            notes.append(f"real time x{row['real_time_factor_min']:.1f} at worst")
         if "first_path_seconds_median" in row:
             notes.append(f"first path median {row['first_path_seconds_median']:.3f} s")
         if "reasons" in row:

@@ -117,6 +117,10 @@ class ControlOptions:
     """How far above the cube the hands go when the straight approach collides (m)."""
     motion: TrajectoryOptions = TrajectoryOptions(velocity_scale=0.8)
     """Limits of the phase motions (`trajectory.joint_motion`): 80% of the URDF's speeds."""
+    clearance: float = 0.001
+    """Clearance (m) that the phase motions keep from the table and obstacles. Less than
+    the planner's: the hands leave the cube beside the wall, where the lab's goal grasp
+    leaves the right wrist 2.5 mm from it."""
     collision_step: float = 0.01
     """Largest joint change (rad) between collision checks of a phase motion."""
     batch_steps: int = 100
@@ -327,8 +331,8 @@ def _plan_phases(scene: Scene, carry: Reference, options: ControlOptions) -> _Pl
     # lab's 5 mm gap): the hands take it where it lies, then lift it to the planned grasp,
     # and at the goal put it down on the table before letting go.
     rest_goal = _on_table(scene, cube_goal)
-    q_pick = _regrasp(scene, rest_start, q_grasp_start)
-    q_place = _regrasp(scene, rest_goal, q_grasp_goal)
+    q_pick = _regrasp(scene, rest_start, q_grasp_start, options.clearance)
+    q_place = _regrasp(scene, rest_goal, q_grasp_goal, options.clearance)
     opening_start = _widest_opening(scene, rest_start, q_pick, options)
     opening_goal = _widest_opening(scene, rest_goal, q_place, options)
     if opening_start is None or opening_goal is None:
@@ -381,12 +385,12 @@ def _on_table(scene: Scene, pose: np.ndarray) -> np.ndarray:
     return resting
 
 
-def _regrasp(scene: Scene, cube: np.ndarray, q_near: np.ndarray) -> np.ndarray:
+def _regrasp(scene: Scene, cube: np.ndarray, q_near: np.ndarray, clearance: float) -> np.ndarray:
     """The grasp of the cube at `cube` nearest q_near (warm-started IK), or q_near itself
     when that is out of reach, beyond the limits or in collision."""
     placement = pin.XYZQUATToSE3(cube)
     q = _hands_ik(scene, scene.hook_placements(placement), q_near)
-    if q is None or not scene.within_limits(q) or scene.collides(q, placement):
+    if q is None or not scene.within_limits(q) or scene.collides(q, placement, clearance):
         return np.asarray(q_near, dtype=float)
     return q
 
@@ -434,7 +438,12 @@ def _widest_opening(scene: Scene, cube: np.ndarray, q_grasp, options: ControlOpt
     for fraction in (1.0, 2 / 3, 1 / 3, 1 / 6):
         for lift in (0.0, 1 / 3, 2 / 3, 1.0, 5 / 3):
             path = _opening(
-                scene, placement, q_grasp, fraction * options.standoff, lift * options.standoff
+                scene,
+                placement,
+                q_grasp,
+                fraction * options.standoff,
+                lift * options.standoff,
+                options.clearance,
             )
             if path is not None:
                 return path
@@ -442,7 +451,13 @@ def _widest_opening(scene: Scene, cube: np.ndarray, q_grasp, options: ControlOpt
 
 
 def _opening(
-    scene: Scene, cube: pin.SE3, q_grasp: np.ndarray, standoff: float, lift: float, samples=16
+    scene: Scene,
+    cube: pin.SE3,
+    q_grasp: np.ndarray,
+    standoff: float,
+    lift: float,
+    clearance: float,
+    samples=16,
 ) -> np.ndarray | None:
     """(samples + 1, nq) configurations from q_grasp to the pre-grasp, each hand moving on
     a straight line to `standoff` outside its hook (along the line between the hooks: the
@@ -454,10 +469,12 @@ def _opening(
         outward = pin.SE3(np.eye(3), np.array([0.0, s * standoff, 0.0]))
         return [up * hook * outward for hook in hooks]
 
-    return _hands_path(scene, q_grasp, targets, cube, samples, hands_too=False)
+    return _hands_path(scene, q_grasp, targets, cube, samples, clearance, hands_too=False)
 
 
-def _hands_path(scene: Scene, q_from, targets, cube: pin.SE3, samples: int, hands_too: bool):
+def _hands_path(
+    scene: Scene, q_from, targets, cube: pin.SE3, samples: int, clearance: float, hands_too: bool
+):
     """(samples + 1, nq) configurations from q_from with the hands at `targets(s)` for s
     evenly spaced in (0, 1] (warm-started IK), each within limits and collision free (the
     hands against the cube too, when `hands_too`); None otherwise. The hands move on the
@@ -470,7 +487,7 @@ def _hands_path(scene: Scene, q_from, targets, cube: pin.SE3, samples: int, hand
         if (
             q is None
             or not scene.within_limits(q)
-            or scene.collides(q, cube)
+            or scene.collides(q, cube, clearance)
             or (hands is not None and hands.touch(q, cube))
         ):
             return None
@@ -526,7 +543,7 @@ def _free_motion(scene: Scene, q_pre: np.ndarray, cube, options: ControlOptions)
     both hands vertically from q_pre to line[1] (by `raise_height`, else 2x or 3x that).
     None when every way collides."""
     step = options.collision_step
-    if _line_is_free(scene, scene.q_rest, q_pre, cube, step):
+    if _line_is_free(scene, scene.q_rest, q_pre, cube, step, options.clearance):
         return [scene.q_rest, q_pre], None
     placement = pin.XYZQUATToSE3(cube)
     start = scene.hand_placements(q_pre)
@@ -538,13 +555,17 @@ def _free_motion(scene: Scene, q_pre: np.ndarray, cube, options: ControlOptions)
             return [up * hand for hand in start]
 
         samples = max(1, int(math.ceil(height / RISE_STEP)))
-        rise = _hands_path(scene, q_pre, targets, placement, samples, hands_too=True)
-        if rise is not None and _line_is_free(scene, scene.q_rest, rise[-1], cube, step):
+        rise = _hands_path(
+            scene, q_pre, targets, placement, samples, options.clearance, hands_too=True
+        )
+        if rise is not None and _line_is_free(
+            scene, scene.q_rest, rise[-1], cube, step, options.clearance
+        ):
             return [scene.q_rest, rise[-1]], rise
     return None
 
 
-def _line_is_free(scene: Scene, q_from, q_to, cube, step: float) -> bool:
+def _line_is_free(scene: Scene, q_from, q_to, cube, step: float, clearance: float) -> bool:
     """Whether the straight joint-space line is free of collisions at steps of `step` rad,
     the hands against the cube included (the Scene lets them touch it)."""
     q_from, q_to = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
@@ -553,7 +574,7 @@ def _line_is_free(scene: Scene, q_from, q_to, cube, step: float) -> bool:
     hands = _HandsAgainstCube(scene)
     for index in range(count + 1):
         q = q_from + (q_to - q_from) * (index / count)
-        if scene.collides(q, placement) or hands.touch(q, placement):
+        if scene.collides(q, placement, clearance) or hands.touch(q, placement):
             return False
     return True
 

@@ -16,13 +16,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from workbench.control import ControlOptions, simulate_transport
 from workbench.events import EventSink, StageFinished, StageStarted
 from workbench.grasp import GraspOptions, GraspResult, solve_grasp
 from workbench.planner import PlanOptions, plan_transport
 from workbench.scenario import Scenario
 from workbench.scene import Scene
+from workbench.sim import SimOptions, SimWorld
+from workbench.trajectory import TrajectoryOptions, build_trajectory
 
-STAGES = ("grasp", "plan")
+STAGES = ("grasp", "plan", "trajectory", "control")
 """Every stage, in the order they run."""
 
 
@@ -30,6 +33,9 @@ STAGES = ("grasp", "plan")
 class PipelineOptions:
     grasp: GraspOptions = GraspOptions()
     plan: PlanOptions = PlanOptions()
+    trajectory: TrajectoryOptions = TrajectoryOptions()
+    control: ControlOptions = ControlOptions()
+    sim: SimOptions = SimOptions()
     stage_time_limit: float | None = None
     """Wall-clock bound (s) on each stage; a stage that runs over fails with `timeout`."""
 
@@ -169,4 +175,24 @@ def _run_plan(scene: Scene, results, options: PipelineOptions, rng, emit, cancel
     )
 
 
-_STAGE_RUNNERS = {"grasp": _run_grasp, "plan": _run_plan}
+def _run_trajectory(scene: Scene, results, options: PipelineOptions, rng, emit, cancel):
+    return build_trajectory(scene, results["plan"].path, options.trajectory)
+
+
+def _run_control(scene: Scene, results, options: PipelineOptions, rng, emit, cancel):
+    return simulate_transport(
+        scene,
+        lambda: SimWorld.for_scene(scene, options.sim),
+        results["trajectory"].trajectory,
+        options.control,
+        emit,
+        cancel,
+    )
+
+
+_STAGE_RUNNERS = {
+    "grasp": _run_grasp,
+    "plan": _run_plan,
+    "trajectory": _run_trajectory,
+    "control": _run_control,
+}

@@ -38,9 +38,9 @@ HAND_LINKS = ("LARM_JOINT5_Link", "RARM_JOINT5_Link")
 CLEARANCE = 0.002
 """Security margin (m) between the robot or the cube and the table or obstacles: a grasp
 closer than this counts as colliding (`Scene.collides`), so that planned paths leave room
-for the trajectory's rounding and the controller's tracking errors (`Scene.touches` tests
-actual contact). Small, because the lab's own goal grasp passes the wall with its right
-wrist 2.5 mm away."""
+for the trajectory's rounding and the controller's tracking errors (which are checked
+against actual contact, `clearance=0`). Small, because the lab's own goal grasp passes
+the wall with its right wrist 2.5 mm away."""
 
 # A natural posture: elbows bent, hands 10 cm apart in front of the chest, 20 cm above the
 # table, palms facing (the grasp of a cube at (0.35, 0, 1.05) in the lab's scene), head forward.
@@ -79,10 +79,8 @@ class SceneData:
     """The mutable pinocchio and coal workspace of one thread."""
 
     model: pin.Data
-    padded: CollisionChecker
-    """Robot and cube kept CLEARANCE away from the table and the obstacles."""
-    exact: CollisionChecker
-    """Actual contact only (no margins)."""
+    checkers: dict[float, CollisionChecker]
+    """One per clearance asked for, made on first use."""
 
 
 class Scene:
@@ -183,11 +181,17 @@ class Scene:
         """This thread's workspace (created on first use)."""
         data = getattr(self._local, "data", None)
         if data is None:
-            data = SceneData(self.model.createData(), self._checker(CLEARANCE), self._checker(0.0))
+            data = SceneData(self.model.createData(), {})
             self._local.data = data
         return data
 
     def _checker(self, clearance: float) -> CollisionChecker:
+        checkers = self.data().checkers
+        if clearance not in checkers:
+            checkers[clearance] = self._new_checker(clearance)
+        return checkers[clearance]
+
+    def _new_checker(self, clearance: float) -> CollisionChecker:
         geometry = pin.GeometryData(self.collision_model)
         for index, request in enumerate(geometry.collisionRequests):
             request.num_max_contacts = 1
@@ -254,23 +258,20 @@ class Scene:
         high = q > self.upper
         return [name for name, bad in zip(self.joint_names, low | high) if bad]
 
-    def collides(self, q: np.ndarray, cube: pin.SE3 | Placement) -> bool:
-        """Whether the robot at q holding the cube at `cube` comes closer than CLEARANCE to
-        the table or an obstacle, or touches itself or the cube (except with the hands).
-        Stops at the first colliding pair."""
-        return self._check(q, cube, self.data().padded)
-
-    def touches(self, q: np.ndarray, cube: pin.SE3 | Placement) -> bool:
-        """Like `collides`, but actual contact only: no clearance."""
-        return self._check(q, cube, self.data().exact)
+    def collides(
+        self, q: np.ndarray, cube: pin.SE3 | Placement, clearance: float = CLEARANCE
+    ) -> bool:
+        """Whether the robot at q holding the cube at `cube` comes closer than `clearance`
+        to the table or an obstacle, or touches itself or the cube (except with the
+        hands). `clearance=0` asks for actual contact. Stops at the first colliding pair."""
+        return self._check(q, cube, self._checker(clearance))
 
     def collision_pairs(
-        self, q: np.ndarray, cube: pin.SE3 | Placement, exact: bool = False
+        self, q: np.ndarray, cube: pin.SE3 | Placement, clearance: float = CLEARANCE
     ) -> list[tuple[str, str]]:
-        """Every colliding pair, as (link or object, link or object) names, for diagnostics
-        (of `collides`, or of `touches` when `exact`)."""
-        data = self.data()
-        geometry = self._place(q, cube, data.exact if exact else data.padded)
+        """Every pair that `collides` would find, as (link or object, link or object)
+        names, for diagnostics."""
+        geometry = self._place(q, cube, self._checker(clearance))
         pin.computeCollisions(self.collision_model, geometry, False)
         names = []
         for index, result in enumerate(geometry.collisionResults):

@@ -807,7 +807,7 @@ def verify_trajectory(
       (URDF velocity limits times `velocity_scale`, `acceleration_limit`), both hands within
       `max_deviation_m` of the hooks of the trajectory's cube;
     - every `collision_step_s`: the cube within `path_tolerance_m` of the path's polyline of
-      cube positions, and `scene.touches(q(t), cube(t))` false (actual contact: the
+      cube positions, and no actual contact (`scene.collides(q(t), cube(t), clearance=0)`: the
       planner's clearance is the room the trajectory's rounding may use).
 
     `reason` is one of "ok", "endpoints", "joint_limits", "velocity", "acceleration",
@@ -891,8 +891,8 @@ def verify_trajectory(
         q_coarse = trajectory.evaluate(coarse)[0]
         for t, configuration, pose in zip(coarse, q_coarse, cube_coarse):
             cube = pin.XYZQUATToSE3(pose)
-            if scene.touches(configuration, cube):
-                pairs = scene.collision_pairs(configuration, cube, exact=True)
+            if scene.collides(configuration, cube, clearance=0.0):
+                pairs = scene.collision_pairs(configuration, cube, clearance=0.0)
                 pairs = ", ".join(f"{a}-{b}" for a, b in pairs)
                 return TrajectoryVerdict(
                     False,
