@@ -539,6 +539,15 @@ def test_an_absent_viewer_is_a_warning_not_a_stall(scene, visuals, tmp_path, mon
     assert sidecar["warnings"] == list(spawned.warnings)
 
 
+def test_rerun_switched_off_records_nothing_and_says_so(scene, visuals, tmp_path, monkeypatch):
+    monkeypatch.setenv("RERUN", "off")
+    recorder = Recorder(scene, options=options(tmp_path), visuals=visuals)
+    assert not recorder.enabled and "RERUN=off" in recorder.warnings[0]
+    recorder(StageStarted("grasp"))
+    assert recorder.close() is None
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_bad_event_is_kept_as_an_error_not_raised(scene, visuals, tmp_path):
     recorder = Recorder(scene, options=options(tmp_path), visuals=visuals)
     recorder(StageFinished("control", ControlResult(True, "ok", "", "not steps", None)))

@@ -25,10 +25,15 @@ posture, the cube on its start placement), so no timeline shows an empty scene.
 Entity tree (all lengths m, angles rad, torques N m, forces N):
 
 ``world``                                   view coordinates, Z up (static)
-``world/robot/<link>``                      link frame in the world: Transform3D, animated
-                                            on every timeline from q (pinocchio FK)
-``world/robot/<link>/<visual>``             the link's mesh (Mesh3D) at its placement in
-                                            the link frame (static)
+``world/robot/<link>/.../<link>``           the robot's links, nested as its kinematic tree
+                                            (e.g. ``world/robot/CHEST_JOINT0_Link/
+                                            LARM_JOINT0_Link/.../LARM_JOINT5_Link``): each
+                                            holds its joint's transform in its parent link's
+                                            frame (Transform3D), animated from q on every
+                                            timeline; fixed links (``world/robot/WAIST``...)
+                                            hold none
+``world/robot/.../<link>/<visual>``         the link's meshes (Mesh3D, from the scene's
+                                            visual model) at their placements (static)
 ``world/table``, ``world/obstacles/<name>`` boxes (static)
 ``world/cube_start``, ``world/cube_goal``   the cube's start and goal (wire boxes, static)
 ``world/cube``                              the cube: Transform3D (start, path, simulated
@@ -56,9 +61,10 @@ Entity tree (all lengths m, angles rad, torques N m, forces N):
 ``report``                                  the run's report (markdown TextDocument, static)
 
 Joint groups (``<group>``): ``torso`` (chest, head), ``left_arm``, ``right_arm``; each scalar
-entity holds one instance per joint of its group, named after the joint. Per-joint scalars
-are grouped so that a 1 kHz run costs few rows: rerun's cost is per row and per call
-(see examples/record_overhead.py for the figures).
+entity holds one instance per joint of its group, named after the joint (a joint keeps its
+color in every plot). Per-joint scalars are grouped so that a 1 kHz run costs few rows:
+rerun's cost is per row and per call (examples/record_overhead.py measures it). Every
+simulated step's scalars are kept; the 3D poses are kept at `RecorderOptions.transform_rate_hz`.
 
 Simulation data is logged incrementally from the `SimSteps` batches, buffered and sent in
 columns every `RecorderOptions.flush_every_s` of wall time, so that a live viewer follows
@@ -422,8 +428,9 @@ class _RobotTransforms:
 
     A 1-dof joint's motion is a rotation about, or a translation along, a fixed axis of its
     placement (found with pinocchio once), so the columns of every sample are a few numpy
-    operations per joint, and the viewer composes the tree: 25x faster than pinocchio's
-    forward kinematics sample by sample, which remains for any other kind of joint.
+    operations per joint, and the viewer composes the tree: 1.8 ms for 500 samples of the
+    Nextage against 23 ms for pinocchio's forward kinematics sample by sample (measured),
+    which remains for any other kind of joint.
     """
 
     def __init__(self, model: pin.Model):
@@ -529,12 +536,13 @@ class Recorder:
         self._final: Path | None = None
         self._rec = rr.RecordingStream(options.application_id, recording_id=self.recording_id)
         sinks = []
-        if options.save:
-            self._final = _unique_path(self._target_path())
-            self._final.parent.mkdir(parents=True, exist_ok=True)
+        if not self._rec.is_enabled():
+            self._warnings.append("rerun is disabled (RERUN=off): nothing is recorded")
+        elif options.save:
+            self._final = _reserve_path(self._target_path())
             self._partial = self._final.with_name(self._final.name + ".part")
             sinks.append(rr.FileSink(self._partial))
-        viewer = self._viewer_url()
+        viewer = self._viewer_url() if self._rec.is_enabled() else None
         if viewer:
             sinks.append(rr.GrpcSink(viewer))
         self.enabled = bool(sinks)
@@ -1381,13 +1389,21 @@ def _quaternion_angle(quaternions: np.ndarray, reference: np.ndarray) -> np.ndar
     return 2.0 * np.arccos(np.clip(cosine, 0.0, 1.0))
 
 
-def _unique_path(path: Path) -> Path:
-    """`path`, or `<stem>_2<suffix>`, `_3`... when it (or its partial file) exists."""
+def _reserve_path(path: Path) -> Path:
+    """`path`, or `<stem>_2<suffix>`, `_3`... when it is taken; its partial file
+    (`<name>.part`) is created here, exclusively, so that two recorders started in the same
+    second (threads or processes) never write to the same file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     candidate, number = path, 1
-    while candidate.exists() or candidate.with_name(candidate.name + ".part").exists():
+    while True:
+        if not candidate.exists():
+            try:
+                with open(candidate.with_name(candidate.name + ".part"), "x"):
+                    return candidate
+            except FileExistsError:
+                pass
         number += 1
         candidate = path.with_name(f"{path.stem}_{number}{path.suffix}")
-    return candidate
 
 
 def _write_atomically(path: Path, text: str):
