@@ -379,7 +379,7 @@ def build_blueprint(groups: Sequence[str], look_target=(0.4, 0.0, 1.0)) -> rrb.B
             rrb.Tabs(positions, torques, errors, grasp, planning),
             column_shares=[1, 1],
         ),
-        rrb.TimePanel(timeline=SIM_TIMELINE),
+        rrb.TimePanel(timeline=SIM_TIMELINE, state="collapsed"),  # a slim scrubber: room for views
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
     )
