@@ -10,11 +10,15 @@ thread plus closing (flushing the file, renaming, the sidecar). The target: unde
 the simulation's wall time (the simulator runs 5-10x faster than real time: 1-2 s for 10 s).
 `--real` runs the default scenario's stages and simulates the carry twice, without and with
 the recorder, so the figures also include rerun's background threads on this machine.
+
+Wall times swing with whatever else runs on the machine (the synthetic simulator's share is
+fixed, the recorder's is not); the calling thread's CPU time does not, so both are shown.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -152,13 +156,13 @@ def real_run(scene: Scene, visuals, directory: Path) -> dict:
         return {"problem": f"trajectory failed: {timed.message}"}
 
     def simulate(on_event):
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.thread_time()
         result = simulate_transport(
             scene, lambda: SimWorld.for_scene(scene), timed.trajectory, on_event=on_event
         )
-        return result, time.perf_counter() - started
+        return result, time.perf_counter() - started, time.thread_time() - cpu
 
-    bare, bare_wall = simulate(None)
+    bare, bare_wall, bare_cpu = simulate(None)
     if not len(bare.steps):
         return {"problem": f"nothing simulated: {bare.reason}: {bare.message}"}
     recorder = Recorder(
@@ -166,17 +170,20 @@ def real_run(scene: Scene, visuals, directory: Path) -> dict:
     )
     sink = TimedSink(recorder)
     sink(StageStarted("control"))
-    recorded, recorded_wall = simulate(sink)
-    during = sink.seconds
+    recorded, recorded_wall, _ = simulate(sink)
+    during, during_cpu = sink.seconds, sink.cpu_seconds
     sink(StageFinished("control", recorded))
     return {
         "sim_s": bare.metrics.duration_s,
         "steps": len(bare.steps),
         "control_ok": bare.ok,
         "wall_without_recorder_s": bare_wall,
+        "cpu_without_recorder_s": bare_cpu,
         "wall_with_recorder_s": recorded_wall,
         "recorder_during_sim_s": during,
         "recorder_finish_and_close_s": sink.seconds - during,
+        "recorder_cpu_s": sink.cpu_seconds,
+        "recorder_cpu_during_sim_s": during_cpu,
         "file_mb": recorder.path.stat().st_size / 1e6,
         "errors": list(recorder.errors),
     }
@@ -192,6 +199,8 @@ def main():
     scene = Scene(scenario, ensure_assets().package_dir)
     visuals = load_robot_visuals(scene)
 
+    # Other processes inflate wall times (not thread CPU times): say how busy the machine is.
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"synthetic run: {args.seconds:g} s at 1 kHz, 15 joints, every series, 100-step batches")
     for speed in (10.0, 5.0):
         wall = args.seconds / speed
@@ -242,6 +251,8 @@ def main():
             f"  final result + close         {figures['recorder_finish_and_close_s'] * 1e3:7.1f} ms"
         )
         print(f"  recorder / simulation        {100 * recorder_total / bare:7.1f} %")
+        cpu_share = 100 * figures["recorder_cpu_s"] / figures["cpu_without_recorder_s"]
+        print(f"  thread CPU: recorder / sim   {cpu_share:7.1f} %")
         print(f"  wall difference              {100 * (with_recorder - bare) / bare:7.1f} %")
         print(f"  file                         {figures['file_mb']:7.1f} MB")
 
