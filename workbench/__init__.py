@@ -1,1 +1,107 @@
-"""Nextage Workbench: plan and control coordinated dual-arm manipulation."""
+"""Nextage Workbench: plan and control coordinated dual-arm manipulation.
+
+The Nextage grasps a cube with both hands and carries it from a start to a goal placement
+on a table, around obstacles. Each stage is a function from inputs to a frozen result that
+says whether it worked and, when not, why; each has a `verify_*` function that checks its
+result independently::
+
+    import numpy as np
+    import workbench as wb
+
+    scenario = wb.load_scenario("assets/scenarios/default.toml")
+    scene = wb.Scene(scenario, wb.ensure_assets().package_dir)
+    start = wb.solve_grasp(scene, scenario.cube_start)
+    goal = wb.solve_grasp(scene, scenario.cube_goal)
+    plan = wb.plan_transport(scene, scenario.cube_start, scenario.cube_goal, start.q, goal.q,
+                             rng=np.random.default_rng(0))
+    timed = wb.build_trajectory(scene, plan.path)
+    run = wb.simulate_transport(scene, lambda: wb.SimWorld.for_scene(scene), timed.trajectory)
+    print(run.ok, run.message)
+
+or all of it at once: `wb.run_pipeline(scene)`. The recorder (rerun) is in
+`workbench.record`, imported on its own (rerun takes a while to import).
+"""
+
+from workbench.assets import Assets, AssetsNotFound, ensure_assets, fetch_assets, find_assets
+from workbench.control import (
+    ControlOptions,
+    ControlResult,
+    DeliveryVerdict,
+    simulate_transport,
+    verify_delivery,
+)
+from workbench.grasp import (
+    GraspOptions,
+    GraspResult,
+    GraspTolerances,
+    GraspVerdict,
+    solve_grasp,
+    verify_grasp,
+)
+from workbench.path import Path
+from workbench.pipeline import STAGES, PipelineOptions, RunReport, run_pipeline
+from workbench.planner import PathVerdict, PlanOptions, PlanResult, plan_transport, verify_path
+from workbench.scenario import (
+    Obstacle,
+    Placement,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    save_scenario,
+)
+from workbench.scene import Scene
+from workbench.sim import SimOptions, SimWorld
+from workbench.trajectory import (
+    Bezier,
+    Trajectory,
+    TrajectoryOptions,
+    TrajectoryResult,
+    build_trajectory,
+    joint_motion,
+    verify_trajectory,
+)
+
+__all__ = [
+    "Assets",
+    "AssetsNotFound",
+    "Bezier",
+    "ControlOptions",
+    "ControlResult",
+    "DeliveryVerdict",
+    "GraspOptions",
+    "GraspResult",
+    "GraspTolerances",
+    "GraspVerdict",
+    "Obstacle",
+    "Path",
+    "PathVerdict",
+    "PipelineOptions",
+    "PlanOptions",
+    "PlanResult",
+    "Placement",
+    "RunReport",
+    "STAGES",
+    "Scenario",
+    "ScenarioError",
+    "Scene",
+    "SimOptions",
+    "SimWorld",
+    "Trajectory",
+    "TrajectoryOptions",
+    "TrajectoryResult",
+    "build_trajectory",
+    "ensure_assets",
+    "fetch_assets",
+    "find_assets",
+    "joint_motion",
+    "load_scenario",
+    "plan_transport",
+    "run_pipeline",
+    "save_scenario",
+    "simulate_transport",
+    "solve_grasp",
+    "verify_delivery",
+    "verify_grasp",
+    "verify_path",
+    "verify_trajectory",
+]
