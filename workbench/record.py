@@ -175,10 +175,10 @@ class RecorderOptions:
     """Rate of the robot's and the cube's poses in the 3D view (the scalars keep every step)."""
     trajectory_rate_hz: float = 100.0
     """Rate at which the timed trajectory is sampled."""
-    flush_every_s: float = 0.5
+    flush_every_s: float = 1.0
     """Send the buffered simulation steps at most this often (wall clock), and at the end:
-    a live viewer follows the run, and the calls stay few (each costs ~0.2 ms per entity,
-    ~45 entities)."""
+    a live viewer follows the run, and the calls stay few (a send costs ~0.25 ms of CPU per
+    entity whatever its rows, ~45 entities: ~12 ms a flush, measured)."""
     viewer_timeout_s: float = 0.5
     """How long to wait for a viewer to accept a connection before streaming without it."""
 
