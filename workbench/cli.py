@@ -104,6 +104,19 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
     run.add_argument("--json", metavar="OUT", help="write the run's report as JSON")
+    run.add_argument(
+        "--record",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="write a rerun recording of the run (default: on)",
+    )
+    run.add_argument(
+        "--recordings-dir", metavar="DIR", help="where recordings go (default: recordings/)"
+    )
+    run.add_argument(
+        "--rerun-connect", metavar="ADDR", help="also stream to a running rerun viewer"
+    )
+    run.add_argument("--rerun-spawn", action="store_true", help="also start a rerun viewer")
     with_settings(run)
     with_assets(run)
     run.set_defaults(handler=_run)
@@ -200,6 +213,7 @@ def _scenario(reference: str):
 
 def _run(args, console: Console) -> int:
     from workbench.bench import pipeline_options
+    from workbench.events import StageFinished
     from workbench.pipeline import run_pipeline
     from workbench.scene import Scene
 
@@ -212,13 +226,23 @@ def _run(args, console: Console) -> int:
         f"scenario [bold]{scenario.name}[/bold] ({scenario.source}), stages {', '.join(stages)}"
     )
 
-    def on_event(event):
-        from workbench.events import StageFinished
+    recorder = _recorder(args, scene, stages)
 
+    def on_event(event):
+        if recorder is not None:
+            recorder(event)
         if isinstance(event, StageFinished):
             _print_stage(console, event.name, event.result)
 
-    report = run_pipeline(scene, stages, options, seed=args.seed, on_event=on_event)
+    try:
+        report = run_pipeline(scene, stages, options, seed=args.seed, on_event=on_event)
+    finally:
+        recording = recorder.close() if recorder is not None else None
+    if recorder is not None:
+        for problem in (*recorder.warnings, *recorder.errors):
+            console.print(f"[yellow]recording[/yellow]: {problem}")
+    if recording is not None:
+        console.print(f"recording written to {recording} (open it with: rerun {recording})")
     verdict = (
         "[green]ok[/green]"
         if report.ok
@@ -229,6 +253,22 @@ def _run(args, console: Console) -> int:
         _write_json(args.json, _report_json(scene, report))
         console.print(f"report written to {args.json}")
     return 0 if report.ok else EXIT_FAILED
+
+
+def _recorder(args, scene, stages):
+    """The rerun recorder the run's options ask for, or None."""
+    if not (args.record or args.rerun_connect or args.rerun_spawn):
+        return None
+    from workbench.record import Recorder, RecorderOptions
+
+    options = RecorderOptions(
+        directory=args.recordings_dir,
+        save=args.record,
+        connect=args.rerun_connect,
+        spawn=args.rerun_spawn,
+    )
+    seed = scene.scenario.seed if args.seed is None else args.seed
+    return Recorder(scene, seed=seed, stages=stages, options=options)
 
 
 def _print_stage(console: Console, name: str, result) -> None:
@@ -267,14 +307,14 @@ def _print_stage(console: Console, name: str, result) -> None:
     elif name == "control" and len(result.steps):
         m = result.metrics
         console.print(
-            f"  cube {m.final_position_error_m * 1e3:.1f} mm / {m.final_yaw_error_rad:.3f} rad from "
-            f"the goal, lifted {m.lifted_m * 100:.1f} cm, slipped {m.max_slip_m * 1e3:.1f} mm, "
-            f"{m.obstacle_contacts} steps touching an obstacle"
+            f"  cube {m.final_position_error_m * 1e3:.1f} mm / {m.final_yaw_error_rad:.3f} rad "
+            f"from the goal, lifted {m.lifted_m * 100:.1f} cm, slipped "
+            f"{m.max_slip_m * 1e3:.1f} mm, {m.obstacle_contacts} steps touching an obstacle"
         )
         console.print(
-            f"  tracking RMS {m.tracking_rms_rad * 1e3:.2f} mrad, max {m.tracking_max_rad * 1e3:.2f} "
-            f"mrad; {m.duration_s:.1f} s simulated in {m.wall_s:.1f} s "
-            f"({m.real_time_factor:.1f}x real time)"
+            f"  tracking RMS {m.tracking_rms_rad * 1e3:.2f} mrad, max "
+            f"{m.tracking_max_rad * 1e3:.2f} mrad; {m.duration_s:.1f} s simulated in "
+            f"{m.wall_s:.1f} s ({m.real_time_factor:.1f}x real time)"
         )
 
 
@@ -453,8 +493,10 @@ def _assets_check(args, console: Console) -> int:
 
 
 def _recordings(args, console: Console) -> int:
-    console.print("recordings are not available yet")
-    return EXIT_FAILED
+    from workbench.record import format_recordings, list_recordings
+
+    console.print(format_recordings(list_recordings(args.dir)), markup=False)
+    return 0
 
 
 def _cases(args, console: Console) -> int:

@@ -23,6 +23,7 @@ one pybullet call each (plus the step).
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import sys
 from collections.abc import Sequence
@@ -36,21 +37,31 @@ from workbench.scenario import Placement, Scenario
 
 
 @contextlib.contextmanager
-def _stdout_to_stderr():
-    """Send what C code prints on stdout (file descriptor 1) to stderr meanwhile: pybullet
-    prints its banner and URDF warnings there, where the CLI writes its results (JSON)."""
+def _quiet():
+    """Silence what C code prints meanwhile (file descriptors 1 and 2): pybullet prints its
+    banner and, loading the URDFs, warnings about the massless frame links that SimWorld
+    then fixes. Its real failures raise `pybullet.error`, which this leaves alone."""
     with contextlib.suppress(AttributeError, OSError, ValueError):
         sys.stdout.flush()
-    saved = os.dup(1)
+        sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    null = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(2, 1)
+        os.dup2(null, 1)
+        os.dup2(null, 2)
         yield
     finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+        _LIBC.fflush(None)  # C's buffered output, or it would reach the restored descriptors
+        for fd, copy in zip((1, 2), saved):
+            os.dup2(copy, fd)
+            os.close(copy)
+        os.close(null)
 
 
-with _stdout_to_stderr():
+_LIBC = ctypes.CDLL(None)
+
+
+with _quiet():
     import pybullet
 
 DT = 1e-3
@@ -112,7 +123,7 @@ class SimWorld:
         self.options = options
         self.dt = options.dt
         self.time = 0.0
-        with _stdout_to_stderr():
+        with _quiet():
             self._client = pybullet.connect(pybullet.GUI if options.gui else pybullet.DIRECT)
         if self._client < 0:
             raise RuntimeError("pybullet could not connect (a GUI is already open?)")
@@ -124,7 +135,7 @@ class SimWorld:
             numSolverIterations=options.solver_iterations,
             physicsClientId=client,
         )
-        with _stdout_to_stderr():
+        with _quiet():
             self.robot = pybullet.loadURDF(
                 str(robot_urdf),
                 *_position_orientation(scenario.robot_base),
