@@ -279,6 +279,9 @@ def summarize(entries: list[dict], stages: Sequence[str]) -> dict:
             row = _rates(ends, len(entries) * 2)
             row.update(_percentiles("seconds", [g["seconds"] for g in ends]))
             row.update(
+                _percentiles("verified_seconds", [g["seconds"] for g in ends if g["verified"]])
+            )
+            row.update(
                 _percentiles(
                     "warm_seconds", [g["warm_seconds"] for g in ends if "warm_seconds" in g]
                 )

@@ -408,6 +408,8 @@ def _print_bench(console: Console, result: dict, title: str) -> None:
     for stage in stages:
         row = result["summary"].get(stage, {})
         notes = []
+        if "verified_seconds_median" in row:
+            notes.append(f"verified cold median {row['verified_seconds_median'] * 1e3:.3f} ms")
         if "warm_seconds_median" in row:
             notes.append(f"warm median {row['warm_seconds_median'] * 1e3:.3f} ms")
         if "verified_of_reachable" in row and row["verified_of_reachable"] is not None:

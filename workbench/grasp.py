@@ -51,12 +51,14 @@ class GraspOptions:
     Newton step (measured: 2-3.5e-4 after it), a cold start lands far below it."""
     stall_window: int = 8
     """Give up when the error has not dropped by 1% over this many iterations."""
-    restarts: int = 4
-    """Further attempts from random postures near the rest posture when the first lands in
-    a collision, at a limit or stalls. The planner sets 0: it wants the grasp nearest its
-    warm start, not any grasp."""
-    restart_spread: float = 0.6
-    """Standard deviation (rad) of the random postures of the restarts."""
+    restarts: int = 16
+    """Further attempts from random postures around the rest posture when the first lands
+    in a collision, at a limit or stalls: on 400 random placements, 4 restarts grasp 85% of
+    those that 60 restarts can reach, 16 grasp 99%. The planner sets 0: it wants the grasp
+    nearest its warm start, not any grasp."""
+    restart_spread: float = 1.0
+    """Standard deviation (rad) of the random postures of the restarts (0.6 finds 93% of
+    the reachable placements with 8 restarts, 1.0 finds 97%, 1.5 fewer again)."""
     check_collisions: bool = True
     explain: bool = True
     """Name the colliding pairs (a full pass over every pair: ~1 ms). Off in hot loops."""
