@@ -78,8 +78,8 @@ class WorkbenchApp:
 
         self.server = viser.ViserServer(host=host, port=port, label="Nextage Workbench")
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
-        self.server.initial_camera.position = (2.1, -1.5, 1.9)
-        self.server.initial_camera.look_at = (0.35, -0.05, 0.95)
+        self.server.initial_camera.position = (1.5, -1.15, 1.6)
+        self.server.initial_camera.look_at = (0.36, -0.06, 0.98)
         self.notifier = Notifier(self.server)
         self.jobs = JobRunner(on_change=self._jobs_changed, name="workbench-jobs")
         self.scene_panel = ScenePanel(self)

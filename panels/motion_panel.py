@@ -230,7 +230,7 @@ class MotionPanel:
         try:
             result = self.simulate_transport(
                 scene,
-                lambda: self.sim_world(scene.scenario, scene.package_dir, scene.joint_names),
+                lambda: self.sim_world.for_scene(scene),
                 snapshot.trajectory.trajectory,
                 on_event=sink,
                 cancel=cancel,

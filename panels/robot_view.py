@@ -40,13 +40,17 @@ class _TintedVisualizer(ViserVisualizer):
         )
 
 
-def robot_only(scene: Scene, geometry_model: pin.GeometryModel) -> pin.GeometryModel:
-    """A copy of `geometry_model` without the table, obstacle and cube boxes of the scene."""
+def robot_only(
+    scene: Scene, geometry_model: pin.GeometryModel, moving_only: bool = False
+) -> pin.GeometryModel:
+    """A copy of `geometry_model` without the table, obstacle and cube boxes of the scene
+    (and, with `moving_only`, without the robot's fixed base and waist either)."""
     environment = {"table", "cube", *(f"obstacle:{o.name}" for o in scene.scenario.obstacles)}
     robot = pin.GeometryModel()
     for geometry in geometry_model.geometryObjects:
-        if geometry.name not in environment:
-            robot.addGeometryObject(geometry)
+        if geometry.name in environment or (moving_only and geometry.parentJoint == 0):
+            continue
+        robot.addGeometryObject(geometry)
     return robot
 
 
@@ -59,13 +63,13 @@ class RobotView:
         scene: Scene,
         name: str = "robot",
         tint: tuple[float, float, float, float] | None = None,
-        with_collisions: bool = True,
+        moving_only: bool = False,
     ):
         self.name = name
         self.model = scene.model
         self._lock = threading.Lock()
-        visual = robot_only(scene, scene.visual_model)
-        collision = robot_only(scene, scene.collision_model) if with_collisions else None
+        visual = robot_only(scene, scene.visual_model, moving_only)
+        collision = robot_only(scene, scene.collision_model, moving_only)
         visualizer_class = _TintedVisualizer if tint is not None else ViserVisualizer
         self._visualizer = visualizer_class(scene.model, collision, visual)
         self._visualizer.initViewer(viewer=server)

@@ -85,9 +85,14 @@ class ScenePanel:
             self.collisions_checkbox = server.gui.add_checkbox("Collision geometry", False)
             self.frames_checkbox = server.gui.add_checkbox("Hand and hook frames", False)
             self.ghost_checkbox = server.gui.add_checkbox("Goal grasp (ghost)", True)
+            self.shadows_checkbox = server.gui.add_checkbox(
+                "Shadows", False, hint="Off by default: software-rendered pages run 2x faster"
+            )
         self.collisions_checkbox.on_update(lambda _: self._apply_toggles())
         self.frames_checkbox.on_update(lambda _: self._apply_toggles())
         self.ghost_checkbox.on_update(lambda _: self._apply_toggles())
+        self.shadows_checkbox.on_update(lambda _: self._apply_shadows())
+        self._apply_shadows()
         server.scene.add_grid("/floor", width=4.0, height=4.0, cell_size=0.25, position=(0, 0, 0))
         self._robot_base = None
         self.robot: RobotView | None = None
@@ -113,7 +118,7 @@ class ScenePanel:
                 if view is not None:
                     view.remove()
             self.robot = RobotView(server, scene, "robot")
-            self.ghost = RobotView(server, scene, "ghost", tint=GHOST_TINT)
+            self.ghost = RobotView(server, scene, "ghost", tint=GHOST_TINT, moving_only=True)
             self._robot_base = scenario.robot_base
             self._warm_q = {"start": None, "goal": None}
         for handle in self._environment:
@@ -180,6 +185,9 @@ class ScenePanel:
     def _keep(self, handle):
         self._environment.append(handle)
         return handle
+
+    def _apply_shadows(self):
+        self.app.server.scene.configure_default_lights(cast_shadow=self.shadows_checkbox.value)
 
     def _apply_toggles(self):
         collisions, frames = self.collisions_checkbox.value, self.frames_checkbox.value

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -65,18 +66,27 @@ def scene_for(scene: Scene, scenario: Scenario) -> Scene:
 
 class WorkbenchState:
     def __init__(self, scenario: Scenario, scene: Scene):
-        self._lock = threading.Lock()
+        self._changed = threading.Condition()
         self._snapshot = Snapshot(scenario=scenario, scene=scene)
 
     def snapshot(self) -> Snapshot:
-        with self._lock:
+        with self._changed:
             return self._snapshot
 
     def update(self, **changes) -> Snapshot:
         """Replace some fields at once; returns the new snapshot."""
-        with self._lock:
+        with self._changed:
             self._snapshot = dataclasses.replace(self._snapshot, **changes)
+            self._changed.notify_all()
             return self._snapshot
+
+    def wait_for(self, predicate: Callable[[Snapshot], bool], timeout: float) -> Snapshot | None:
+        """The first snapshot (the current one included) for which `predicate` holds, or
+        None after `timeout` seconds (scripts and tests wait on results this way)."""
+        with self._changed:
+            if self._changed.wait_for(lambda: predicate(self._snapshot), timeout):
+                return self._snapshot
+            return None
 
     def clear_results(self) -> Snapshot:
         """Forget the plan and what followed from it (the cubes or the scene moved)."""

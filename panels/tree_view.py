@@ -43,7 +43,7 @@ class TreeBuffer:
     from another."""
 
     def __init__(self, tree_count: int = 2):
-        self._lock = threading.Lock()
+        self._condition = threading.Condition()
         self._tree_count = tree_count
         self._trees = [_Edges() for _ in range(tree_count)]
         self._nodes = 0
@@ -51,22 +51,23 @@ class TreeBuffer:
         self._version = 0
 
     def reset(self) -> None:
-        with self._lock:
+        with self._condition:
             self._trees = [_Edges() for _ in range(self._tree_count)]
             self._nodes = 0
             self._iteration = 0
             self._version += 1
 
     def add(self, tree: int, parent: int, node: int, position, iteration: int = 0) -> None:
-        with self._lock:
+        with self._condition:
             self._trees[tree].add(parent, node, position)
             self._nodes += 1
             self._iteration = iteration
             self._version += 1
+            self._condition.notify_all()
 
     def set_segments(self, segments_per_tree) -> None:
         """Replace everything with final trees: (n, 2, 3) segment arrays, one per tree."""
-        with self._lock:
+        with self._condition:
             self._trees = [_Edges(max(1, len(s))) for s in segments_per_tree]
             for edges, segments in zip(self._trees, segments_per_tree):
                 edges.segments[: len(segments)] = segments
@@ -76,18 +77,23 @@ class TreeBuffer:
 
     @property
     def node_count(self) -> int:
-        with self._lock:
+        with self._condition:
             return self._nodes
+
+    def wait_for_nodes(self, count: int, timeout: float) -> bool:
+        """Block until the trees hold `count` nodes (scripts, tests); False on timeout."""
+        with self._condition:
+            return self._condition.wait_for(lambda: self._nodes >= count, timeout)
 
     @property
     def iteration(self) -> int:
         """The planner iteration of the latest node."""
-        with self._lock:
+        with self._condition:
             return self._iteration
 
     def changed_since(self, version: int) -> tuple[int, list[np.ndarray]] | None:
         """(version, a copy of each tree's segments) if anything changed since `version`."""
-        with self._lock:
+        with self._condition:
             if self._version == version:
                 return None
             return self._version, [t.segments[: t.edge_count].copy() for t in self._trees]
