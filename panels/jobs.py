@@ -14,7 +14,6 @@ so that what a job shows is always in step with the order the jobs ran in.
 from __future__ import annotations
 
 import logging
-import os
 import threading
 import time
 from collections import OrderedDict
@@ -149,7 +148,6 @@ class JobRunner:
     # ------------------------------------------------------------------ worker
 
     def _loop(self):
-        _lower_priority()
         while True:
             with self._condition:
                 while not self._pending and not self._stopping:
@@ -198,17 +196,3 @@ class JobRunner:
         except Exception:
             log.exception("job runner on_change callback failed")
 
-
-WORKER_NICENESS = 10
-"""How much the worker thread yields the CPU to everything else (Linux niceness). A
-planner at full speed on one core otherwise starves a browser on the same machine (with
-software WebGL, measured: 26 frames/s idle, 2 while planning), and viser's own threads."""
-
-
-def _lower_priority():
-    """Make the calling thread nicer (Linux applies niceness per thread); a no-op where
-    that is not possible."""
-    try:
-        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), WORKER_NICENESS)
-    except (AttributeError, OSError):
-        log.debug("could not lower the job worker's priority", exc_info=True)

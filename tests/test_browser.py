@@ -84,12 +84,11 @@ def open_page(browser, app):
     page = context.new_page()
     page.goto(app.url)
     expect(page.get_by_text("Start cube")).to_be_visible(timeout=WAIT * 1000)
-    deadline = time.monotonic() + WAIT
-    while time.monotonic() < deadline:
+    deadline, quick = time.monotonic() + WAIT, 0
+    while quick < 3 and time.monotonic() < deadline:
         started = time.monotonic()
         page.evaluate("1")
-        if time.monotonic() - started < 0.05:
-            break
+        quick = quick + 1 if time.monotonic() - started < 0.3 else 0
     return context, page
 
 
@@ -174,6 +173,32 @@ def changed_fraction(a: np.ndarray, b: np.ndarray, region) -> float:
 
 
 # ---------------------------------------------------------------------------- tests
+
+
+def test_a_page_closed_mid_plan_leaves_the_server_serving(fresh, browser):
+    """First in the module: no other tab renders meanwhile (software WebGL on two cores)."""
+    app = fresh
+    context, page = open_page(browser, app)
+    set_plan_options(app, LONG_PLAN)
+    page.get_by_role("button", name="Plan", exact=True).click()
+    assert app.planner_panel.buffer.wait_for_nodes(150, WAIT), "the tree does not grow"
+    assert app.jobs.running == "plan"
+    app.planner_panel.tick(time.monotonic() + 1.0)  # draw now, not at the next tick
+    frame = screenshot(page)
+    Image.fromarray(frame.astype(np.uint8)).save(ARTIFACTS / "workbench-planning.png")
+    context.close()  # the tab goes away mid-plan
+
+    grown = app.planner_panel.buffer.node_count
+    assert app.planner_panel.buffer.wait_for_nodes(grown + 20, WAIT), "planning stopped"
+    context, again = open_page(browser, app)
+    try:
+        again.get_by_role("button", name="Cancel", exact=True).click()
+        snapshot = app.state.wait_for(lambda s: s.plan is not None, WAIT)
+        assert snapshot is not None and snapshot.plan.reason == "cancelled"
+        expect(again.get_by_text("cancelled").first).to_be_visible(timeout=WAIT * 1000)
+        assert len(app.server.get_clients()) >= 1
+    finally:
+        context.close()
 
 
 def test_the_page_draws_the_robot(app, page):
@@ -287,28 +312,3 @@ def test_simulate_from_the_page_then_scrub_the_simulated_run(app, page):
     Image.fromarray(frame.astype(np.uint8)).save(ARTIFACTS / "workbench-simulated.png")
     if result.ok:
         shutil.copyfile(ARTIFACTS / "workbench-simulated.png", ARTIFACTS / "workbench.png")
-
-
-def test_a_page_closed_mid_plan_leaves_the_server_serving(fresh, browser):
-    app = fresh
-    context, page = open_page(browser, app)
-    set_plan_options(app, LONG_PLAN)
-    page.get_by_role("button", name="Plan", exact=True).click()
-    assert app.planner_panel.buffer.wait_for_nodes(150, WAIT), "the tree does not grow"
-    assert app.jobs.running == "plan"
-    app.planner_panel.tick(time.monotonic() + 1.0)  # draw now, not at the next tick
-    frame = screenshot(page)
-    Image.fromarray(frame.astype(np.uint8)).save(ARTIFACTS / "workbench-planning.png")
-    context.close()  # the tab goes away mid-plan
-
-    grown = app.planner_panel.buffer.node_count
-    assert app.planner_panel.buffer.wait_for_nodes(grown + 20, WAIT), "planning stopped"
-    context, again = open_page(browser, app)
-    try:
-        again.get_by_role("button", name="Cancel", exact=True).click()
-        snapshot = app.state.wait_for(lambda s: s.plan is not None, WAIT)
-        assert snapshot is not None and snapshot.plan.reason == "cancelled"
-        expect(again.get_by_text("cancelled").first).to_be_visible(timeout=WAIT * 1000)
-        assert len(app.server.get_clients()) >= 1
-    finally:
-        context.close()
