@@ -69,9 +69,7 @@ def robot_drawn(app, png: bytes) -> bool:
     focal = (camera.image_height / 2) / np.tan(camera.fov / 2)
     u = focal * local[:, 0] / local[:, 2] + camera.image_width / 2
     v = focal * local[:, 1] / local[:, 2] + camera.image_height / 2
-    region = image[
-        max(int(v.min()), 0) : int(v.max()) + 1, max(int(u.min()), 0) : int(u.max()) + 1
-    ]
+    region = image[max(int(v.min()), 0) : int(v.max()) + 1, max(int(u.min()), 0) : int(u.max()) + 1]
     background = np.median(image[:40, 350:850].reshape(-1, 3), axis=0)
     return float(np.mean(np.abs(region - background).max(axis=2) > 30)) > 0.15
 

@@ -195,4 +195,3 @@ class JobRunner:
             self._on_change(key)
         except Exception:
             log.exception("job runner on_change callback failed")
-
