@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import io
+import os
 import threading
 import time
 from pathlib import Path
@@ -122,32 +123,31 @@ def measure_preview_rate(app, seconds: float = 3.0, input_hz: float = 120.0):
     assert app.wait_idle(30)
 
 
+def thread_cpu_seconds(native_id: int) -> float:
+    """User + system CPU time of one thread of this process (Linux /proc)."""
+    fields = Path(f"/proc/self/task/{native_id}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def measure_tree(app, nodes: int = 10_000):
     panel = app.planner_panel
     for name, (handle, _) in panel.option_inputs.items():
         if name in LONG_PLAN:
             handle.value = LONG_PLAN[name]
-    redraw_cpu = [0.0]
-    original_tick = panel.tick
-
-    def timed_tick(now):
-        clock = time.thread_time()
-        original_tick(now)
-        redraw_cpu[0] += time.thread_time() - clock
-
-    panel.tick = timed_tick
     redraws_before = panel.trees.redraws
+    redraw_cpu = thread_cpu_seconds(app.ticker.native_id)
     cpu, wall = time.process_time(), time.perf_counter()
     job = panel.plan()
     reached = panel.buffer.wait_for_nodes(nodes, 600)
     cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+    redraw_cpu = thread_cpu_seconds(app.ticker.native_id) - redraw_cpu
     app.jobs.cancel()
     job.wait(60)
-    panel.tick = original_tick
     redraws = panel.trees.redraws - redraws_before
     print(
         f"planning {nodes} nodes{'' if reached else ' (not reached)'}: {wall:.1f} s, "
-        f"{redraws / wall:.1f} tree redraws/s, redraw loop CPU {100 * redraw_cpu[0] / wall:.1f} %, "
+        f"{redraws / wall:.1f} tree redraws/s (last at {panel.trees.edges_drawn} edges), "
+        f"redraw loop CPU {100 * redraw_cpu / wall:.1f} %, "
         f"server process CPU {100 * cpu / wall:.0f} % of one core (planner included)"
     )
     defaults = panel.planner.PlanOptions()

@@ -23,6 +23,11 @@ class Ticker:
         self._thread = threading.Thread(target=self._loop, name="redraw", daemon=True)
         self._thread.start()
 
+    @property
+    def native_id(self) -> int | None:
+        """The redraw thread's OS id (for measuring its CPU time)."""
+        return self._thread.native_id
+
     def stop(self, timeout: float = 2.0) -> None:
         self._stop.set()
         self._thread.join(timeout)

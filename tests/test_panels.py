@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import threading
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -28,7 +29,8 @@ WAIT = 30.0
 @pytest.fixture(scope="module")
 def app(scene, tmp_path_factory):
     folder = tmp_path_factory.mktemp("scenarios")
-    workbench = WorkbenchApp(scene, port=0, scenario_dirs=[folder])
+    recordings = tmp_path_factory.mktemp("recordings")
+    workbench = WorkbenchApp(scene, port=0, scenario_dirs=[folder], recordings_dir=recordings)
     assert workbench.wait_idle(WAIT)
     yield workbench
     workbench.stop()
@@ -349,3 +351,32 @@ def test_plan_finds_a_verified_path_and_draws_it(fresh):
 def test_placement_wxyz_is_a_unit_yaw_quaternion():
     wxyz = placement_wxyz(Placement((0, 0, 0), np.pi / 2))
     np.testing.assert_allclose(wxyz, [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)])
+
+
+def test_run_all_runs_every_stage_draws_each_result_and_records_the_run(fresh):
+    panel = fresh.run_panel
+    if panel.pipeline is None or panel.record is None:
+        pytest.fail("workbench.pipeline or workbench.record is missing")
+    panel.record_checkbox.value = True
+    try:
+        job = panel.run_all()
+        outcome = job.wait(600)
+    finally:
+        panel.record_checkbox.value = False
+    assert outcome.state == "done", outcome.error
+    report = outcome.result
+    assert tuple(report.results) == report.stages[: len(report.results)]
+    snapshot = fresh.state.snapshot()
+    assert snapshot.plan is report.results["plan"]
+    assert sum(fresh.planner_panel.trees.edges_drawn) > 0
+    if report.ok:
+        assert "Run ok" in panel.run_status.content
+    else:
+        assert report.failed_stage in panel.run_status.content
+    if "control" in report.results:
+        assert snapshot.control is report.results["control"]
+        assert "simulation" in fresh.motion_panel.source.options
+    recording = Path(snapshot.recording)
+    assert recording.is_file() and recording.suffix == ".rrd"
+    assert recording.parent == fresh.recordings_dir
+    assert recording.name in panel.recording.content
