@@ -122,13 +122,13 @@ class RobotView:
     def remove(self) -> None:
         """Take the robot out of the scene (when a new scenario moves its base)."""
         with self._lock:
-            for root in (
+            for handle in (  # viser removes each node's children with it
                 self._visualizer.visualRootFrame,
                 self._visualizer.collisionRootFrame,
                 self._visualizer.framesRootFrame,
                 *self._hand_frames,
             ):
-                root.remove()
+                handle.remove()
 
     def _place_hands(self):
         data = self._visualizer.data

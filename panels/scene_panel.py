@@ -138,7 +138,7 @@ class ScenePanel:
         self.obstacle_gizmos, self.obstacle_boxes = [], []
         for index, obstacle in enumerate(scenario.obstacles):
             gizmo = self._gizmo(f"/env/obstacles/{index}", obstacle.placement, 0.15)
-            box = server.scene.add_box(
+            box = server.scene.add_box(  # a child of the gizmo: removed with it
                 f"/env/obstacles/{index}/box", dimensions=obstacle.size, color=COLORS["obstacle"]
             )
             gizmo.on_update(self._obstacle_callback(index))
@@ -147,8 +147,8 @@ class ScenePanel:
         for which in CUBES:
             placement = scenario.cube_start if which == "start" else scenario.cube_goal
             gizmo = self._gizmo(f"/cubes/{which}", placement, 0.2)
-            self.cube_boxes[which] = server.scene.add_box(
-                f"/cubes/{which}/box",
+            self.cube_boxes[which] = server.scene.add_box(  # children of the gizmo, like
+                f"/cubes/{which}/box",  # the hook frames: removed with it
                 dimensions=(CUBE_SIZE,) * 3,
                 color=COLORS[which],
                 opacity=GOAL_OPACITY if which == "goal" else None,

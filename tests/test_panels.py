@@ -380,3 +380,20 @@ def test_run_all_runs_every_stage_draws_each_result_and_records_the_run(fresh):
     assert recording.is_file() and recording.suffix == ".rrd"
     assert recording.parent == fresh.recordings_dir
     assert recording.name in panel.recording.content
+
+
+def test_loading_a_scenario_redraws_its_obstacles_and_checks_its_cubes(fresh):
+    panel = fresh.run_panel
+    try:
+        assert panel.load("two_obstacles").wait(WAIT).state == "done"
+        assert fresh.wait_idle(WAIT)
+        snapshot = fresh.state.snapshot()
+        assert snapshot.scenario.name == "two_obstacles"
+        assert snapshot.scene.scenario == snapshot.scenario
+        assert len(fresh.scene_panel.obstacle_boxes) == len(snapshot.scenario.obstacles) == 2
+        assert snapshot.start is not None and snapshot.goal is not None
+        assert snapshot.start.placement == snapshot.scenario.cube_start
+    finally:
+        assert panel.load("default").wait(WAIT).state == "done"
+        assert fresh.wait_idle(WAIT)
+    assert len(fresh.scene_panel.obstacle_boxes) == 1
