@@ -123,6 +123,14 @@ def _parser() -> argparse.ArgumentParser:
 
     bench = commands.add_parser("bench", help="benchmark a case file")
     bench.add_argument("--cases", required=True, metavar="FILE", help="case file (TOML)")
+    bench.add_argument(
+        "--case",
+        dest="only",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="run only this case of the file (repeatable)",
+    )
     bench.add_argument("--stages", default="grasp", help="comma-separated stages (default: grasp)")
     bench.add_argument("--seeds", type=int, default=1, help="run each case with seeds 0..N-1")
     bench.add_argument("--json", metavar="OUT", help="write the results as JSON")
@@ -336,6 +344,12 @@ def _bench(args, console: Console) -> int:
     from workbench.cases import load_cases
 
     case_file = load_cases(args.cases)
+    cases = case_file.cases
+    if args.only:
+        unknown = sorted(set(args.only) - {case.name for case in cases})
+        if unknown:
+            raise ValueError(f"no case named {', '.join(unknown)} in {args.cases}")
+        cases = tuple(case for case in cases if case.name in args.only)
     stages = _stages(args.stages)
     settings = _settings(args.settings)
     found = _assets(args, console)
@@ -356,12 +370,12 @@ def _bench(args, console: Console) -> int:
         )
         label = f"{sweep_key}={value}" if sweep_key else Path(args.cases).name
         with _progress(console) as progress:
-            task = progress.add_task(label, total=len(case_file.cases) * args.seeds)
+            task = progress.add_task(label, total=len(cases) * args.seeds)
 
             def on_progress(done, total, name, task=task, progress=progress, label=label):
                 progress.update(task, completed=done, description=f"{label}: {name}")
 
-            runs.append(run_bench(case_file.cases, found.package_dir, options, on_progress))
+            runs.append(run_bench(cases, found.package_dir, options, on_progress))
         _print_bench(console, runs[-1], label)
     result = (
         runs[0]

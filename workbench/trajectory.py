@@ -64,6 +64,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from threadpoolctl import threadpool_limits
 
 from workbench.path import Path
 from workbench.scene import Scene
@@ -455,49 +456,67 @@ _BSPLINE_TO_BEZIER = (
 control points."""
 
 
+class SplineFit:
+    """The penalised least-squares fit of a uniform cubic B-spline with `segments` spans on
+    [0, times[-1]] to samples q(times), set up once so that fits with other smoothing
+    weights cost one small linear solve (the normal equations are assembled once: their
+    data and penalty parts are kept apart and mixed by the weight).
+
+    Minimises mean_i |q(times[i]) - q[i]|^2 + smoothing * integral |q''(t)|^2 dt (the
+    integral as the control points' second differences / span^3), with the first three and
+    last three control points fixed at q[0] and q[-1], so that the curve starts and ends
+    there at rest."""
+
+    def __init__(self, times: np.ndarray, q: np.ndarray, segments: int):
+        times = np.asarray(times, dtype=float)
+        q = np.asarray(q, dtype=float)
+        m = max(int(segments), 3)
+        self.m, self.q, self.times = m, q, times
+        self.span = times[-1] / m
+        index = np.minimum((times / self.span).astype(int), m - 1)
+        rows = bernstein(3, times / self.span - index) @ _BSPLINE_TO_BEZIER
+        design = np.zeros((len(times), m + 3))
+        design[np.arange(len(times))[:, None], index[:, None] + np.arange(4)] = rows
+        design /= math.sqrt(len(times))
+        fixed = np.r_[0:3, m : m + 3]
+        self.free = np.arange(3, m)
+        self.control = np.empty((m + 3, q.shape[1]))
+        self.control[:3] = q[0]
+        self.control[m:] = q[-1]
+        penalty = np.diff(np.eye(m + 3), n=2, axis=0) / math.sqrt(self.span**3)
+        target = q / math.sqrt(len(times)) - design[:, fixed] @ self.control[fixed]
+        free_design, free_penalty = design[:, self.free], penalty[:, self.free]
+        self.data_normal = free_design.T @ free_design
+        self.penalty_normal = free_penalty.T @ free_penalty
+        self.data_rhs = free_design.T @ target
+        self.penalty_rhs = -free_penalty.T @ (penalty[:, fixed] @ self.control[fixed])
+
+    def curve(self, smoothing: float = 1e-12) -> PiecewiseBezier:
+        """The fitted spline for this smoothing weight, as cubic Bezier segments."""
+        m, control = self.m, self.control.copy()
+        if m > 3:
+            # Normal equations: the B-spline basis is well conditioned (banded, a partition
+            # of unity) and the penalty keeps empty spans determined.
+            control[self.free] = np.linalg.solve(
+                self.data_normal + smoothing * self.penalty_normal,
+                self.data_rhs + smoothing * self.penalty_rhs,
+            )
+        windows = np.lib.stride_tricks.sliding_window_view(control, 4, axis=0)  # (m, nq, 4)
+        points = np.einsum("bc,mjc->mbj", _BSPLINE_TO_BEZIER, windows)
+        # Equal in exact arithmetic; set exactly so that dq and ddq are exactly zero at the ends.
+        points[0, :3] = self.q[0]
+        points[-1, 1:] = self.q[-1]
+        return PiecewiseBezier(np.linspace(0.0, self.times[-1], m + 1), points)
+
+
 def fit_spline(
     times: np.ndarray,
     q: np.ndarray,
     segments: int,
     smoothing: float = 1e-12,
 ) -> PiecewiseBezier:
-    """The uniform cubic B-spline with `segments` spans on [0, times[-1]] that minimises
-    mean_i |q(times[i]) - q[i]|^2 + smoothing * integral |q''(t)|^2 dt (penalised least
-    squares; the integral as the control points' second differences / span^3), its first
-    three and last three control points fixed at q[0] and q[-1] (so that it starts and ends
-    there at rest). Returned as cubic Bezier segments."""
-    times = np.asarray(times, dtype=float)
-    q = np.asarray(q, dtype=float)
-    m = max(int(segments), 3)
-    span = times[-1] / m
-    index = np.minimum((times / span).astype(int), m - 1)
-    rows = bernstein(3, times / span - index) @ _BSPLINE_TO_BEZIER
-    design = np.zeros((len(times), m + 3))
-    design[np.arange(len(times))[:, None], index[:, None] + np.arange(4)] = rows
-    design /= math.sqrt(len(times))
-    control = np.empty((m + 3, q.shape[1]))
-    control[:3] = q[0]
-    control[m:] = q[-1]
-    if m > 3:
-        fixed = np.r_[0:3, m : m + 3]
-        free = np.arange(3, m)
-        penalty = math.sqrt(smoothing / span**3) * np.diff(np.eye(m + 3), n=2, axis=0)
-        lhs = np.vstack([design[:, free], penalty[:, free]])
-        rhs = np.vstack(
-            [
-                q / math.sqrt(len(times)) - design[:, fixed] @ control[fixed],
-                -penalty[:, fixed] @ control[fixed],
-            ]
-        )
-        # Normal equations: the B-spline basis is well conditioned (banded, a partition of
-        # unity) and the penalty keeps empty spans determined; 20x faster than lstsq here.
-        control[free] = np.linalg.solve(lhs.T @ lhs, lhs.T @ rhs)
-    windows = np.lib.stride_tricks.sliding_window_view(control, 4, axis=0)  # (m, nq, 4)
-    points = np.einsum("bc,mjc->mbj", _BSPLINE_TO_BEZIER, windows)
-    # Equal in exact arithmetic; set exactly so that dq and ddq are exactly zero at the ends.
-    points[0, :3] = q[0]
-    points[-1, 1:] = q[-1]
-    return PiecewiseBezier(np.linspace(0.0, times[-1], m + 1), points)
+    """The uniform cubic B-spline with `segments` spans fitted to q(times) (`SplineFit`)."""
+    return SplineFit(times, q, segments).curve(smoothing)
 
 
 def _smoothest_fit(
@@ -519,10 +538,15 @@ def _smoothest_fit(
     data_times = _waypoint_samples(times, options.fit_samples)
     data_q = np.stack([np.interp(data_times, times, joint) for joint in path.q.T], axis=1)
 
+    fit = SplineFit(data_times, data_q, segments)
+    cube = CubeMotion(times, path.placements)
+    samples = _waypoint_samples(times, options.deviation_samples)
+    hooks = _hooks(scene, cube.placements_at(samples))
+
     def attempt(log_smoothing: float) -> tuple[Trajectory, float]:
-        curve = fit_spline(data_times, data_q, segments, 10.0**log_smoothing)
-        trajectory = Trajectory(curve, CubeMotion(times, path.placements))
-        return trajectory, _builder_deviation(scene, trajectory, options.deviation_samples)
+        trajectory = Trajectory(fit.curve(10.0**log_smoothing), cube)
+        q = trajectory.evaluate(samples)[0]
+        return trajectory, float(_hand_deviations(scene, q, hooks).max())
 
     # The deviation is not monotonic in the smoothing: almost none lets the spline ring
     # between waypoints. So scan the decades from the smoothest down, then bisect below the
@@ -638,13 +662,17 @@ def _profiled_times(
 # ---------------------------------------------------------------------------- hands and checks
 
 
-def _hand_deviations(scene: Scene, q: np.ndarray, cubes: Sequence[pin.SE3]) -> np.ndarray:
-    """(k,) distance (m) of the farther hand from its hook, for each (q, cube placement)."""
-    hands = np.array([[h.translation for h in scene.hand_placements(c)] for c in q])
+def _hooks(scene: Scene, cubes: Sequence[pin.SE3]) -> np.ndarray:
+    """(k, 2, 3) positions of the left and right hooks of each cube placement."""
     rotations = np.array([c.rotation for c in cubes])
     centres = np.array([c.translation for c in cubes])
     offsets = np.array([o.translation for o in scene.hook_offsets])  # in the cube's frame
-    hooks = centres[:, None, :] + np.einsum("kab,hb->kha", rotations, offsets)
+    return centres[:, None, :] + np.einsum("kab,hb->kha", rotations, offsets)
+
+
+def _hand_deviations(scene: Scene, q: np.ndarray, hooks: np.ndarray) -> np.ndarray:
+    """(k,) distance (m) of the farther hand from its hook, for each q and (2, 3) hooks."""
+    hands = np.array([[h.translation for h in scene.hand_placements(c)] for c in q])
     return np.linalg.norm(hands - hooks, axis=2).max(axis=1).reshape(len(q))
 
 
@@ -653,12 +681,6 @@ def _waypoint_samples(times: np.ndarray, per_interval: int) -> np.ndarray:
     fractions = np.arange(per_interval) / per_interval
     inner = times[:-1, None] + fractions * np.diff(times)[:, None]
     return np.concatenate([inner.reshape(-1), times[-1:]])
-
-
-def _builder_deviation(scene: Scene, trajectory: Trajectory, per_interval: int) -> float:
-    samples = _waypoint_samples(trajectory.cube.times, per_interval)
-    q = trajectory.evaluate(samples)[0]
-    return float(_hand_deviations(scene, q, trajectory.cube.placements_at(samples)).max())
 
 
 def _path_problem(scene: Scene, path: Path) -> str | None:
@@ -681,6 +703,13 @@ def build_trajectory(
 ) -> TrajectoryResult:
     """A timed C2 trajectory through the path's waypoints, as fast as the limits allow,
     checked by `verify_trajectory` (see the module's docstring for the method)."""
+    # One BLAS thread: on two cores OpenBLAS's threads make these few-hundred-unknown
+    # solves 10x slower (measured: a 300x300 Cholesky 115 ms with 2 threads, 1.2 ms with 1).
+    with threadpool_limits(1, "blas"):
+        return _build_trajectory(scene, path, options)
+
+
+def _build_trajectory(scene: Scene, path: Path, options: TrajectoryOptions) -> TrajectoryResult:
     started = time.perf_counter()
     problem = _path_problem(scene, path)
     if problem is not None:
@@ -876,7 +905,7 @@ def verify_trajectory(
             **ratios,
         )
     cubes = [pin.XYZQUATToSE3(pose) for pose in trajectory.cube_poses(times)]
-    deviations = _hand_deviations(scene, q, cubes)
+    deviations = _hand_deviations(scene, q, _hooks(scene, cubes))
     deviation = float(deviations.max())
     figures = dict(ratios, max_hand_deviation_m=deviation)
     if deviation > options.max_deviation_m:
