@@ -22,6 +22,9 @@ from workbench.scene import Scene
 
 REASONS = ("ok", "unreachable", "joint_limits", "collision", "not_converged")
 
+CHEST_OFFSETS = (0.3, -0.3, 0.6, -0.6, 0.9, -0.9)
+"""Chest turns (rad) that the first restarts try, from the first attempt's solution."""
+
 
 @dataclass(frozen=True)
 class GraspTolerances:
@@ -51,11 +54,12 @@ class GraspOptions:
     Newton step (measured: 2-3.5e-4 after it), a cold start lands far below it."""
     stall_window: int = 8
     """Give up when the error has not dropped by 1% over this many iterations."""
-    restarts: int = 16
-    """Further attempts from random postures around the rest posture when the first lands
-    in a collision, at a limit or stalls: on 400 random placements, 4 restarts grasp 85% of
-    those that 60 restarts can reach, 16 grasp 99%. The planner sets 0: it wants the grasp
-    nearest its warm start, not any grasp."""
+    restarts: int = 20
+    """Further attempts when the first lands in a collision, at a limit or stalls: first
+    with the chest turned (CHEST_OFFSETS), then from random postures around the rest
+    posture. On the 400 placements of assets/cases/random.toml, 4 random restarts grasp
+    85% of those that 60 restarts can reach, 16 grasp 97%, these 20 grasp 98%. The planner
+    sets 0: it wants the grasp nearest its warm start, not any grasp."""
     restart_spread: float = 1.0
     """Standard deviation (rad) of the random postures of the restarts (0.6 finds 93% of
     the reachable placements with 8 restarts, 1.0 finds 97%, 1.5 fewer again)."""
@@ -136,14 +140,19 @@ def solve_grasp(
             0,
             time.perf_counter() - started,
         )
-    starts = [scene.q_rest if q_init is None else np.asarray(q_init, dtype=float)]
+    start = scene.q_rest if q_init is None else np.asarray(q_init, dtype=float)
     first = None
     total_iterations = 0
     for attempt in range(options.restarts + 1):
-        if attempt > 0:
+        if 0 < attempt <= len(CHEST_OFFSETS):
+            # The grasp's one redundant joint is the chest: turning it is what most often
+            # clears a collision, so the first restarts turn it, from the first solution.
+            start = first[0].copy()
+            start[scene.chest_index] += CHEST_OFFSETS[attempt - 1]
+        elif attempt > len(CHEST_OFFSETS):
             rng = rng if rng is not None else np.random.default_rng(0)
-            starts.append(scene.q_rest + rng.normal(0.0, options.restart_spread, scene.model.nq))
-        q, iterations, error_norm, stalled = _iterate(scene, cube, starts[attempt], options)
+            start = scene.q_rest + rng.normal(0.0, options.restart_spread, scene.model.nq)
+        q, iterations, error_norm, stalled = _iterate(scene, cube, start, options)
         total_iterations += iterations
         verdict = verify_grasp(
             scene,

@@ -115,6 +115,7 @@ class Scene:
         self.right_hand_id = model.getFrameId(RIGHT_HAND)
         self.hook_offsets = _hook_offsets(cube_urdf)
         self.q_rest = self.configuration(REST_POSTURE)
+        self.chest_index = model.joints[model.getJointId("CHEST_JOINT0")].idx_q
         self._reach = [_arm_reach(model, arm) for arm in ("LARM", "RARM")]
 
         self.table_id = self._add_box("table", TABLE_TOP_SIZE, _table_top(scenario.table))
