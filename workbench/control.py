@@ -46,8 +46,9 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.events import PHASES, EventSink, Progress, SimSteps
+from workbench.planner import JointPlanOptions, plan_joint_path
 from workbench.scenario import CUBE_REST_TOLERANCE, CUBE_SIZE, Placement, Scenario
-from workbench.scene import HAND_LINKS, Scene
+from workbench.scene import HAND_LINKS, HEAD_JOINTS, Scene
 from workbench.sim import GRAVITY, SimWorld
 from workbench.trajectory import Trajectory, TrajectoryOptions, fit_spline, joint_motion
 
@@ -308,7 +309,7 @@ class _Plan:
     schedule: _Schedule | None = None
 
 
-def _plan_phases(scene: Scene, carry: Reference, options: ControlOptions) -> _Plan:
+def _plan_phases(scene: Scene, carry: Reference, options: ControlOptions, rng) -> _Plan:
     """The segments of a run around the carry trajectory (see the module docstring)."""
     q_grasp_start = carry.evaluate(np.zeros(1))[0][0]
     q_grasp_goal = carry.evaluate(np.array([carry.duration]))[0][0]
@@ -339,15 +340,15 @@ def _plan_phases(scene: Scene, carry: Reference, options: ControlOptions) -> _Pl
         where = "start" if opening_start is None else "goal"
         return _Plan(False, "no_pregrasp", f"no collision-free pre-grasp at the cube's {where}")
     q_pre_start, q_pre_goal = opening_start[-1], opening_goal[-1]
-    approach = _free_motion(scene, q_pre_start, rest_start, options)
-    retreat = _free_motion(scene, q_pre_goal, rest_goal, options)
+    approach = _free_motion(scene, q_pre_start, rest_start, options, rng)
+    retreat = _free_motion(scene, q_pre_goal, rest_goal, options, rng)
     if approach is None or retreat is None:
         which = "approach" if approach is None else "retreat"
         return _Plan(
             False,
             "approach_blocked",
             f"no collision-free {which} between the rest posture and the pre-grasp "
-            "(straight or with the hands raised)",
+            "(straight, with the hands raised, or planned)",
         )
 
     force, motion = options.squeeze_force, options.motion
@@ -418,14 +419,14 @@ class _HeldCube:
 def _way_there(scene: Scene, way, options: TrajectoryOptions) -> list[Reference]:
     """The motions from the rest posture to the pre-grasp along `way` (`_free_motion`)."""
     line, rise = way
-    motions = [joint_motion(scene, line[0], line[1], options)]
+    motions = [joint_motion(scene, line[0], line[-1], options, via=line[1:-1])]
     return motions if rise is None else [*motions, _along(scene, rise[::-1], options)]
 
 
 def _way_back(scene: Scene, way, options: TrajectoryOptions) -> list[Reference]:
     """The motions from the pre-grasp back to the rest posture along `way`."""
     line, rise = way
-    motions = [joint_motion(scene, line[1], line[0], options)]
+    motions = [joint_motion(scene, line[-1], line[0], options, via=line[-2:0:-1])]
     return motions if rise is None else [_along(scene, rise, options), *motions]
 
 
@@ -536,12 +537,13 @@ def _hands_ik(scene: Scene, targets, q_init, iterations: int = 50, tolerance: fl
     return None
 
 
-def _free_motion(scene: Scene, q_pre: np.ndarray, cube, options: ControlOptions):
+def _free_motion(scene: Scene, q_pre: np.ndarray, cube, options: ControlOptions, rng):
     """A collision-free way between the rest posture and the pre-grasp q_pre, as
-    (line, rise): `line` the two ends of a straight joint-space motion from the rest
-    posture, `rise` None when that line ends at q_pre, else the dense path that raises
-    both hands vertically from q_pre to line[1] (by `raise_height`, else 2x or 3x that).
-    None when every way collides."""
+    (line, rise): `line` the vertices of a joint-space polyline from the rest posture,
+    `rise` None when that line ends at q_pre, else the dense path that raises both hands
+    vertically from q_pre to line[-1]. Tried in turn: the straight line; the hands raised
+    by `raise_height` (else 2x or 3x that) and a straight line from there; a joint-space
+    RRT-Connect (`planner.plan_joint_path`). None when every way collides."""
     step = options.collision_step
     if _line_is_free(scene, scene.q_rest, q_pre, cube, step, options.clearance):
         return [scene.q_rest, q_pre], None
@@ -562,7 +564,25 @@ def _free_motion(scene: Scene, q_pre: np.ndarray, cube, options: ControlOptions)
             scene, scene.q_rest, rise[-1], cube, step, options.clearance
         ):
             return [scene.q_rest, rise[-1]], rise
-    return None
+    hands = _HandsAgainstCube(scene)
+
+    def is_free(q: np.ndarray) -> bool:
+        return not scene.collides(q, placement, options.clearance) and not hands.touch(q, placement)
+
+    head = [scene.model.joints[scene.model.getJointId(n)].idx_q for n in HEAD_JOINTS]
+    moving = np.ones(scene.model.nq, dtype=bool)
+    moving[head] = False  # the head moves nothing that could collide: keep it still
+    line = plan_joint_path(
+        is_free,
+        scene.q_rest,
+        q_pre,
+        scene.lower,
+        scene.upper,
+        rng,
+        JointPlanOptions(step=step),
+        moving,
+    )
+    return None if line is None else (line, None)
 
 
 def _line_is_free(scene: Scene, q_from, q_to, cube, step: float, clearance: float) -> bool:
@@ -626,8 +646,11 @@ def simulate_transport(
     options: ControlOptions = ControlOptions(),
     on_event: EventSink | None = None,
     cancel: threading.Event | None = None,
+    rng: np.random.Generator | None = None,
 ) -> ControlResult:
     """Simulate the whole transport (approach, close, carry, release, retreat) and verify it.
+
+    `rng` drives the joint-space planner of the approach and retreat when they need one.
 
     `sim_or_factory` is a SimWorld (reset here: robot at rest, cube at the scenario's
     start; the caller closes it) or a callable that makes one (closed here). Emits a
@@ -635,7 +658,9 @@ def simulate_transport(
     `cancel` as often. `ok` only when `verify_delivery` passes.
     """
     started = time.perf_counter()
-    plan = _plan_phases(scene, carry_trajectory, options)
+    plan = _plan_phases(
+        scene, carry_trajectory, options, rng if rng is not None else np.random.default_rng(0)
+    )
     if not plan.ok:
         return _failed(scene, plan.reason, plan.message, started)
     owned = not isinstance(sim_or_factory, SimWorld)

@@ -187,6 +187,7 @@ def _run_control(scene: Scene, results, options: PipelineOptions, rng, emit, can
         options.control,
         emit,
         cancel,
+        rng,
     )
 
 

@@ -672,3 +672,109 @@ def _length(poses, yaw_weight: float) -> float:
     difference = np.diff(poses, axis=0)
     difference[:, 3] *= yaw_weight
     return float(np.sum(np.linalg.norm(difference, axis=1)))
+
+
+# ---------------------------------------------------------------------------- joint space
+
+
+@dataclass(frozen=True)
+class JointPlanOptions:
+    """A joint-space RRT-Connect for free motions (no cube held): the approach and the
+    retreat of a run, between the rest posture and a pre-grasp."""
+
+    step: float = 0.01
+    """Largest joint change (rad) between the collision checks along an edge."""
+    extend: float = 0.3
+    """Largest joint change (rad, any joint) of one extension."""
+    goal_bias: float = 0.2
+    max_iterations: int = 3000
+    time_limit: float = 3.0
+
+
+def plan_joint_path(
+    is_free: Callable[[np.ndarray], bool],
+    q_from: np.ndarray,
+    q_to: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    rng: np.random.Generator,
+    options: JointPlanOptions = JointPlanOptions(),
+    moving: np.ndarray | None = None,
+) -> list[np.ndarray] | None:
+    """Vertices of a collision-free joint-space polyline from q_from to q_to, shortcut
+    greedily, every edge checked by `is_free` every `options.step` rad; None when the
+    search runs out of iterations or time. Only the joints flagged in `moving` (default:
+    all) are sampled; the others stay at their q_from values."""
+    q_from, q_to = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
+    moving = np.ones(len(q_from), dtype=bool) if moving is None else np.asarray(moving, bool)
+
+    def edge_is_free(a, b) -> bool:
+        count = max(1, math.ceil(np.abs(b - a).max() / options.step))
+        return all(is_free(a + (b - a) * (i / count)) for i in range(1, count + 1))
+
+    if not is_free(q_from) or not is_free(q_to):
+        return None
+    if edge_is_free(q_from, q_to):
+        return [q_from, q_to]
+    trees = [([q_from], [-1]), ([q_to], [-1])]
+    deadline = time.perf_counter() + options.time_limit
+    for iteration in range(options.max_iterations):
+        if time.perf_counter() > deadline:
+            return None
+        growing, other = trees[iteration % 2], trees[1 - iteration % 2]
+        if rng.random() < options.goal_bias:
+            sample = other[0][0]
+        else:
+            sample = np.where(moving, rng.uniform(lower, upper), q_from)
+        new = _joint_extend(growing, sample, options.extend, edge_is_free)
+        if new is None:
+            continue
+        # Connect: the other tree walks toward the new node until it reaches it or stops.
+        target = growing[0][new]
+        while True:
+            reached = _joint_extend(other, target, options.extend, edge_is_free)
+            if reached is None:
+                break
+            if np.array_equal(other[0][reached], target):
+                start_tree, goal_tree = (growing, other) if iteration % 2 == 0 else (other, growing)
+                start_index, goal_index = (new, reached) if iteration % 2 == 0 else (reached, new)
+                path = _branch(start_tree, start_index)[::-1] + _branch(goal_tree, goal_index)[1:]
+                return _shortcut_joint_path(path, edge_is_free)
+    return None
+
+
+def _joint_extend(tree, target: np.ndarray, extend: float, edge_is_free) -> int | None:
+    nodes, parents = tree
+    distances = np.abs(np.array(nodes) - target).max(axis=1)
+    nearest = int(np.argmin(distances))
+    start = nodes[nearest]
+    if distances[nearest] > extend:
+        target = start + (target - start) * (extend / distances[nearest])
+    if not edge_is_free(start, target):
+        return None
+    nodes.append(np.array(target))
+    parents.append(nearest)
+    return len(nodes) - 1
+
+
+def _branch(tree, index: int) -> list[np.ndarray]:
+    """Nodes from `index` back to the root."""
+    nodes, parents = tree
+    chain = []
+    while index >= 0:
+        chain.append(nodes[index])
+        index = parents[index]
+    return chain
+
+
+def _shortcut_joint_path(path: list[np.ndarray], edge_is_free) -> list[np.ndarray]:
+    """Greedy shortcut: from each kept vertex, jump to the farthest one a free edge reaches."""
+    kept = [path[0]]
+    index = 0
+    while index < len(path) - 1:
+        for farther in range(len(path) - 1, index, -1):
+            if farther == index + 1 or edge_is_free(path[index], path[farther]):
+                kept.append(path[farther])
+                index = farther
+                break
+    return kept

@@ -33,6 +33,7 @@ RIGHT_HAND = "RARM_EFF"
 LEFT_HOOK = "LARM_HOOK"
 RIGHT_HOOK = "RARM_HOOK"
 HAND_LINKS = ("LARM_JOINT5_Link", "RARM_JOINT5_Link")
+HEAD_JOINTS = ("HEAD_JOINT0", "HEAD_JOINT1")
 """Links that hold the cube: they may touch it."""
 
 CLEARANCE = 0.002
