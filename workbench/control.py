@@ -41,11 +41,11 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import coal
-import eigenpy
 import numpy as np
 import pinocchio as pin
 
 from workbench.events import PHASES, EventSink, Progress, SimSteps
+from workbench.grasp import solve_hands
 from workbench.planner import JointPlanOptions, plan_joint_path
 from workbench.scenario import CUBE_REST_TOLERANCE, CUBE_SIZE, Placement, Scenario
 from workbench.scene import HAND_LINKS, HEAD_JOINTS, Scene
@@ -390,7 +390,7 @@ def _regrasp(scene: Scene, cube: np.ndarray, q_near: np.ndarray, clearance: floa
     """The grasp of the cube at `cube` nearest q_near (warm-started IK), or q_near itself
     when that is out of reach, beyond the limits or in collision."""
     placement = pin.XYZQUATToSE3(cube)
-    q = _hands_ik(scene, scene.hook_placements(placement), q_near)
+    q = solve_hands(scene, scene.hook_placements(placement), q_near)
     if q is None or not scene.within_limits(q) or scene.collides(q, placement, clearance):
         return np.asarray(q_near, dtype=float)
     return q
@@ -484,7 +484,7 @@ def _hands_path(
     hands = _HandsAgainstCube(scene) if hands_too else None
     path = [np.asarray(q_from, dtype=float)]
     for index in range(1, samples + 1):
-        q = _hands_ik(scene, targets(index / samples), path[-1])
+        q = solve_hands(scene, targets(index / samples), path[-1])
         if (
             q is None
             or not scene.within_limits(q)
@@ -512,29 +512,6 @@ def _along(scene: Scene, path: np.ndarray, options: TrajectoryOptions) -> Trajec
         low, high = np.where(below, middle, low), np.where(below, high, middle)
     times = duration * (low + high) / 2
     return Trajectory(fit_spline(times, path, count))
-
-
-def _hands_ik(scene: Scene, targets, q_init, iterations: int = 50, tolerance: float = 1e-5):
-    """Damped least squares on both hands' 6D errors toward `targets`, from q_init (the
-    grasp's own iteration, without its postural bias: the pre-grasp should stay near the
-    grasp). None when it does not converge."""
-    model = scene.model
-    data = model.createData()
-    q = np.array(q_init, dtype=float)
-    frames = (scene.left_hand_id, scene.right_hand_id)
-    error = np.empty(12)
-    jacobian = np.empty((12, model.nv))
-    for _ in range(iterations):
-        pin.computeJointJacobians(model, data, q)
-        for row, (frame, target) in enumerate(zip(frames, targets)):
-            hand = pin.updateFramePlacement(model, data, frame)
-            error[6 * row : 6 * row + 6] = pin.log6(hand.actInv(target)).vector
-            jacobian[6 * row : 6 * row + 6] = pin.getFrameJacobian(model, data, frame, pin.LOCAL)
-        if math.sqrt(error @ error) < tolerance:
-            return q
-        step = jacobian.T @ eigenpy.LLT(jacobian @ jacobian.T + 1e-6 * np.eye(12)).solve(error)
-        q = np.clip(q + step, model.lowerPositionLimit, model.upperPositionLimit)
-    return None
 
 
 def _free_motion(scene: Scene, q_pre: np.ndarray, cube, options: ControlOptions, rng):

@@ -152,7 +152,9 @@ def solve_grasp(
         elif attempt > len(CHEST_OFFSETS):
             rng = rng if rng is not None else np.random.default_rng(0)
             start = scene.q_rest + rng.normal(0.0, options.restart_spread, scene.model.nq)
-        q, iterations, error_norm, stalled = _iterate(scene, cube, start, options)
+        q, iterations, error_norm, stalled = _iterate(
+            scene, scene.hook_placements(cube), start, options
+        )
         total_iterations += iterations
         verdict = verify_grasp(
             scene,
@@ -184,12 +186,27 @@ def solve_grasp(
     )
 
 
-def _iterate(scene: Scene, cube: pin.SE3, q_init, options: GraspOptions):
-    """The damped least-squares iterations; returns (q, iterations, last error norm, stalled)."""
+def solve_hands(
+    scene: Scene,
+    targets: tuple[pin.SE3, pin.SE3],
+    q_init: np.ndarray,
+    options: GraspOptions = GraspOptions(posture_gain=0.0),
+) -> np.ndarray | None:
+    """q with the left and right hand frames at `targets`, by the grasp's iterations from
+    q_init (default options: no postural bias, so q stays near q_init), or None when they
+    do not converge. Limits are kept; collisions are the caller's to check. The controller
+    moves the hands on and off the cube with it."""
+    q, _, error_norm, _ = _iterate(scene, targets, q_init, options)
+    return q if error_norm < options.convergence else None
+
+
+def _iterate(scene: Scene, targets, q_init, options: GraspOptions):
+    """The damped least-squares iterations toward the hands' (left, right) targets;
+    returns (q, iterations, last error norm, stalled)."""
     model = scene.model
     data = scene.data().model
     lower, upper, q_rest = scene.lower, scene.upper, scene.q_rest
-    hook_left, hook_right = scene.hook_placements(cube)
+    hook_left, hook_right = targets
     left, right = scene.left_hand_id, scene.right_hand_id
     q = np.asarray(q_rest if q_init is None else q_init, dtype=float)
     q = np.minimum(np.maximum(q, lower), upper)
