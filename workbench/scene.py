@@ -43,6 +43,11 @@ for the trajectory's rounding and the controller's tracking errors (which are ch
 against actual contact, `clearance=0`). Small, because the lab's own goal grasp passes
 the wall with its right wrist 2.5 mm away."""
 
+CUBE_SAG = 0.004
+"""Extra clearance (m) of the cube from the obstacles when planning: in the simulator the
+cube rests 4 mm lower than the lab's resting height (its 5 mm gap above the table), and
+where a hand beside an obstacle cannot take it lower it is carried that much low."""
+
 # A natural posture: elbows bent, hands 10 cm apart in front of the chest, 20 cm above the
 # table, palms facing (the grasp of a cube at (0.35, 0, 1.05) in the lab's scene), head forward.
 # The postural bias of the grasp IK pulls toward it; the simulation starts from it.
@@ -198,11 +203,14 @@ class Scene:
         for index, request in enumerate(geometry.collisionRequests):
             request.num_max_contacts = 1
             request.enable_contact = False
-            pair = self.collision_model.collisionPairs[index]
-            cube_table = {pair.first, pair.second} == {self.cube_id, self.table_id}
-            # The cube rests 5 mm above the table: no margin between those two.
-            if self._environment_pair[index] and not cube_table:
+            pair = {self.collision_model.collisionPairs[index].first}
+            pair.add(self.collision_model.collisionPairs[index].second)
+            if pair == {self.cube_id, self.table_id}:
+                continue  # the cube rests 5 mm above the table: no margin between those two
+            if self._environment_pair[index]:
                 request.security_margin = clearance
+            if self.cube_id in pair and pair & set(self.obstacle_ids) and clearance > 0:
+                request.security_margin = clearance + CUBE_SAG
         broad_phase = pin.BroadPhaseManager_NaiveCollisionManager(
             self.model, self.collision_model, geometry
         )
