@@ -57,6 +57,7 @@ form. `verify_trajectory` checks any `Trajectory` against a path by sampling alo
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 import time
 from collections.abc import Sequence
@@ -491,8 +492,11 @@ class SplineFit:
         self.data_rhs = free_design.T @ target
         self.penalty_rhs = -free_penalty.T @ (penalty[:, fixed] @ self.control[fixed])
 
-    def curve(self, smoothing: float = 1e-12) -> PiecewiseBezier:
-        """The fitted spline for this smoothing weight, as cubic Bezier segments."""
+    def curve(self, smoothing: float = 1e-12, lower=None, upper=None) -> PiecewiseBezier:
+        """The fitted spline for this smoothing weight, as cubic Bezier segments. With
+        `lower` and `upper`, its control points are clamped to them, which keeps the whole
+        curve within them (a B-spline lies in the convex hull of its control points) where
+        a fit to a path that runs along a limit would overshoot it."""
         m, control = self.m, self.control.copy()
         if m > 3:
             # Normal equations: the B-spline basis is well conditioned (banded, a partition
@@ -501,6 +505,8 @@ class SplineFit:
                 self.data_normal + smoothing * self.penalty_normal,
                 self.data_rhs + smoothing * self.penalty_rhs,
             )
+        if lower is not None:
+            control = np.minimum(np.maximum(control, lower), upper)
         windows = np.lib.stride_tricks.sliding_window_view(control, 4, axis=0)  # (m, nq, 4)
         points = np.einsum("bc,mjc->mbj", _BSPLINE_TO_BEZIER, windows)
         # Equal in exact arithmetic; set exactly so that dq and ddq are exactly zero at the ends.
@@ -544,7 +550,7 @@ def _smoothest_fit(
     hooks = _hooks(scene, cube.placements_at(samples))
 
     def attempt(log_smoothing: float) -> tuple[Trajectory, float]:
-        trajectory = Trajectory(fit.curve(10.0**log_smoothing), cube)
+        trajectory = Trajectory(fit.curve(10.0**log_smoothing, scene.lower, scene.upper), cube)
         q = trajectory.evaluate(samples)[0]
         return trajectory, float(_hand_deviations(scene, q, hooks).max())
 
@@ -719,10 +725,19 @@ def _build_trajectory(scene: Scene, path: Path, options: TrajectoryOptions) -> T
     eased = _eased_times(q, velocity, acceleration)
     parameters = eased / eased[-1]
 
-    trajectory, uniform_duration = _fastest_fit(
-        scene, path, parameters, velocity, acceleration, options
-    )
-    verdict = verify_trajectory(scene, trajectory, path, options)
+    # Where the path runs along a joint limit or close by an obstacle, the rounding that
+    # the target deviation allows can cross it: fit closer to the path and check again.
+    fit_options = options
+    for _ in range(3):
+        trajectory, uniform_duration = _fastest_fit(
+            scene, path, parameters, velocity, acceleration, fit_options
+        )
+        verdict = verify_trajectory(scene, trajectory, path, options)
+        if verdict.reason not in ("joint_limits", "collision"):
+            break
+        fit_options = dataclasses.replace(
+            fit_options, target_deviation_m=fit_options.target_deviation_m / 3
+        )
     return TrajectoryResult(
         ok=verdict.ok,
         reason=verdict.reason,
