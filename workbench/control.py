@@ -122,8 +122,10 @@ class ControlOptions:
     """Clearance (m) that the phase motions keep from the table and obstacles. Less than
     the planner's: the hands leave the cube beside the wall, where the lab's goal grasp
     leaves the right wrist 2.5 mm from it."""
-    collision_step: float = 0.01
-    """Largest joint change (rad) between collision checks of a phase motion."""
+    collision_step: float = 0.003
+    """Largest joint change (rad) between collision checks of a phase motion: a link tip
+    half a metre out moves 1.5 mm per check, about the clearance (0.01 rad let a wrist
+    graze the wall between two checks)."""
     batch_steps: int = 100
     """Steps per SimSteps event (and between cancel checks): 0.1 s at 1 kHz."""
     contact_every: int = 1

@@ -710,7 +710,9 @@ def plan_joint_path(
 
     def edge_is_free(a, b) -> bool:
         count = max(1, math.ceil(np.abs(b - a).max() / options.step))
-        return all(is_free(a + (b - a) * (i / count)) for i in range(1, count + 1))
+        # Coarse to fine (bit-reversed order): a colliding edge usually fails in a few checks.
+        order = sorted(range(1, count + 1), key=lambda i: _bit_reversed(i, count))
+        return all(is_free(a + (b - a) * (i / count)) for i in order)
 
     if not is_free(q_from) or not is_free(q_to):
         return None
@@ -741,6 +743,11 @@ def plan_joint_path(
                 path = _branch(start_tree, start_index)[::-1] + _branch(goal_tree, goal_index)[1:]
                 return _shortcut_joint_path(path, edge_is_free)
     return None
+
+
+def _bit_reversed(index: int, count: int) -> int:
+    bits = max(1, count.bit_length())
+    return int(format(index, f"0{bits}b")[::-1], 2)
 
 
 def _joint_extend(tree, target: np.ndarray, extend: float, edge_is_free) -> int | None:
