@@ -263,6 +263,7 @@ def _control_summary(scene: Scene, result) -> dict:
         "tracking_max_rad": metrics.tracking_max_rad,
         "duration_s": metrics.duration_s,
         "wall_s": metrics.wall_s,
+        "simulation_wall_s": metrics.simulation_wall_s,
         "real_time_factor": metrics.real_time_factor,
     }
 

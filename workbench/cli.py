@@ -322,7 +322,8 @@ def _print_stage(console: Console, name: str, result) -> None:
         console.print(
             f"  tracking RMS {m.tracking_rms_rad * 1e3:.2f} mrad, max "
             f"{m.tracking_max_rad * 1e3:.2f} mrad; {m.duration_s:.1f} s simulated in "
-            f"{m.wall_s:.1f} s ({m.real_time_factor:.1f}x real time)"
+            f"{m.simulation_wall_s:.1f} s ({m.real_time_factor:.1f}x real time; the stage "
+            f"{m.wall_s:.1f} s)"
         )
 
 

@@ -172,10 +172,15 @@ class ControlMetrics:
     duration_s: float
     """Simulated time."""
     wall_s: float
+    """Wall time of the whole stage: planning the phases, simulating, verifying."""
+    simulation_wall_s: float = math.nan
+    """Wall time of the 1 kHz loop alone."""
 
     @property
     def real_time_factor(self) -> float:
-        return self.duration_s / self.wall_s if self.wall_s > 0 else math.inf
+        """Simulated seconds per second of the 1 kHz loop."""
+        wall = self.simulation_wall_s
+        return self.duration_s / wall if wall > 0 else math.inf
 
 
 @dataclass(frozen=True)
@@ -645,7 +650,9 @@ def simulate_transport(
     owned = not isinstance(sim_or_factory, SimWorld)
     sim = sim_or_factory() if owned else sim_or_factory
     try:
+        loop_started = time.perf_counter()
         steps, stopped = _run(scene, sim, plan.schedule, options, on_event, cancel)
+        loop_wall = time.perf_counter() - loop_started
     finally:
         if owned:
             sim.close()
@@ -664,6 +671,7 @@ def simulate_transport(
         tracking_max_rad=float(np.max(np.abs(error))) if error.size else math.nan,
         duration_s=duration,
         wall_s=wall,
+        simulation_wall_s=loop_wall,
     )
     if stopped is not None:
         reason, message = stopped
