@@ -6,8 +6,9 @@ from the start and one from the goal, take turns to extend toward a random place
 connect to the new node. Every edge is walked in small steps (`translation_step`,
 `rotation_step`), and at each step the grasp is projected by warm-started IK from the
 previous step's configuration and checked (hands on hooks, limits, robot and cube free of
-collision). Each verified step becomes a tree node, so the trees, and any path through
-them, are dense sequences of verified grasps. Steps whose IK jumps (a joint moving more
+collision, and the motion from the previous step free halfway). Each verified step becomes
+a tree node, so the trees, and any path through them, are dense sequences of verified
+grasps. Steps whose IK jumps (a joint moving more
 than `joint_step`) are halved a few times before the edge gives up.
 
 Once the trees meet, the path is shortcut (random pairs of waypoints joined by a direct
@@ -17,6 +18,9 @@ passes.
 
 Nearest neighbours are found by one vectorised numpy distance computation over the
 tree's node array (no Python loop over nodes): ~20 us for 10,000 nodes.
+
+`plan_joint_path` is a plain joint-space RRT-Connect for free motions (no cube held),
+which the controller uses for the approach and the retreat when simpler moves collide.
 """
 
 from __future__ import annotations
@@ -318,8 +322,8 @@ class _Planner:
     def project(self, pose_from, q_from, pose, q_guess=None) -> np.ndarray | None:
         """The verified grasp of the cube at `pose`, warm-started from `q_guess` (default
         `q_from`), or None. None too when it is more than a joint step from `q_from`, or
-        when the motion from (pose_from, q_from) collides halfway: waypoints 1 mm clear of
-        a surface can dip into it between them, and the trajectory passes there."""
+        when the motion from (pose_from, q_from) collides halfway: waypoints just clear of a
+        surface can dip into it between them, and the trajectory passes there."""
         self.ik_calls += 1
         guess = q_from if q_guess is None else q_guess
         result = solve_grasp(self.scene, _pose_se3(pose), guess, _STEP_GRASP)
