@@ -75,10 +75,11 @@ class PlanOptions:
     """Probability of extending toward the other tree's root rather than a random sample."""
     bidirectional: bool = True
     """RRT-Connect (two trees); False grows a single tree from the start, as the report did."""
-    lift: float = 0.5
+    lift: float = 0.25
     """Sampling bounds: heights from the resting height of the cube up to this much above.
-    High enough to leave room over obstacles: on the lab's task, 0.5 m plans in 0.30 s
-    (median of 20 seeds) against 0.34 s with 0.25 m; 0.1 m cannot clear the wall."""
+    0.1 m cannot clear the lab's wall; 0.5 m plans the lab's task faster (0.30 s median
+    against 0.34 s) but its higher carries fold the arms so far that the fitted trajectory
+    grazes a forearm against its own upper arm (6 of 30 obstacle runs, against 0)."""
     margin_xy: float = 0.15
     """Sampling bounds: the box spanned by start and goal, grown by this much (m) in x, y."""
     margin_yaw: float = 0.6
