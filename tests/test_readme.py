@@ -1,0 +1,32 @@
+"""The README's quick start is what CI runs, and the commands it quotes exist."""
+
+from __future__ import annotations
+
+import re
+
+from workbench.cases import PROJECT_DIR as PROJECT
+from workbench.cli import _parser
+
+README = (PROJECT / "README.md").read_text(encoding="utf-8")
+
+
+def quick_start() -> list[str]:
+    section = README.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    return re.findall(r"```sh\n(.+?)\n```", section)
+
+
+def test_quick_start_is_two_commands_and_ci_runs_the_test_one():
+    commands = quick_start()
+    assert len(commands) == 2
+    install_and_serve, install_and_test = commands
+    assert install_and_serve.endswith("workbench serve")
+    ci = (PROJECT / ".ci" / "run").read_text(encoding="utf-8")
+    assert install_and_test in ci.splitlines()
+
+
+def test_every_workbench_command_quoted_exists():
+    parser = _parser()
+    commands = parser._subparsers._group_actions[0].choices
+    quoted = set(re.findall(r"^workbench (\w+)", README, flags=re.MULTILINE))
+    quoted |= set(re.findall(r"`workbench (\w+)", README))
+    assert quoted and quoted <= set(commands), quoted - set(commands)
