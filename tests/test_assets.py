@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import functools
 import http.server
-import os
 import shutil
 import threading
 from collections.abc import Callable, Iterator
@@ -19,27 +18,20 @@ import pytest
 
 from workbench import assets as wa
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
-FALLBACK_SHARED = Path("/work/shared/assets")
 UNREACHABLE = "http://127.0.0.1:9"  # discard port: nothing listens, a fetch would fail fast
 MANIFEST = wa.load_manifest()
 
 
 @pytest.fixture(scope="session")
-def shared() -> Path:
-    """The verified shared copy; a missing or damaged one fails loudly rather than skipping."""
-    named = os.environ.get(wa.ENV_VAR)
-    # CI gives the folder relative to the project root, whatever the working directory.
-    root = PROJECT_ROOT / named if named else FALLBACK_SHARED
-    if not root.is_dir():
-        how = f"{wa.ENV_VAR}={named}" if named else f"{wa.ENV_VAR} unset, fallback"
-        pytest.fail(f"the shared model files are needed: {root} ({how}) is not a folder")
-    check = wa.check_assets(root)
+def shared(assets_dir) -> Path:
+    """The model files the suite runs on (tests/conftest.py), checked: a damaged copy fails
+    loudly rather than skipping."""
+    check = wa.check_assets(assets_dir)
     if not check.ok:
         pytest.fail(
-            f"{root} is not a verified copy: missing {check.missing}, corrupt {check.corrupt}"
+            f"{assets_dir} is not a verified copy: missing {check.missing}, corrupt {check.corrupt}"
         )
-    return root
+    return assets_dir
 
 
 @pytest.fixture(autouse=True)
