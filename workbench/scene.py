@@ -74,7 +74,8 @@ REST_POSTURE = {
 class CollisionChecker:
     """Coal's per-pair state for one set of margins, and its broad phase: an AABB pre-check
     of every pair before the exact test, 10x faster than testing every pair exactly
-    (measured 18 us against 186 us per query), with the same verdicts, margins included."""
+    (measured on a free grasp: 21 us against 207 us for the 742 pairs), with the same
+    verdicts, margins included."""
 
     geometry: pin.GeometryData
     broad_phase: pin.BroadPhaseManager_NaiveCollisionManager
