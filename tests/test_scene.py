@@ -128,3 +128,13 @@ def test_missing_model_file_is_named(tmp_path, default_scenario):
 
     with pytest.raises(FileNotFoundError, match="NextageaOpen.urdf"):
         Scene(default_scenario, tmp_path)
+
+
+def test_hands_against_the_cube_only_when_asked(scene, default_scenario):
+    cube = default_scenario.cube_start
+    q = solve_grasp(scene, cube).q
+    assert not scene.collides(q, cube)  # holding it: the hands overlap its faces by design
+    assert scene.collides(q, cube, hands_clearance=0.003)
+    pairs = scene.collision_pairs(q, cube, hands_clearance=0.003)
+    assert ("LARM_JOINT5_Link", "cube") in pairs and ("RARM_JOINT5_Link", "cube") in pairs
+    assert not scene.collides(scene.q_rest, cube, hands_clearance=0.003)

@@ -40,15 +40,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
-import coal
 import numpy as np
 import pinocchio as pin
 
 from workbench.events import PHASES, EventSink, Progress, SimSteps
 from workbench.grasp import solve_hands
-from workbench.planner import JointPlanOptions, plan_joint_path
+from workbench.planner import JointPlanOptions, plan_joint_path, segment_is_free
 from workbench.scenario import CUBE_REST_TOLERANCE, CUBE_SIZE, Placement, Scenario
-from workbench.scene import HAND_LINKS, HEAD_JOINTS, Scene
+from workbench.scene import HEAD_JOINTS, Scene
 from workbench.sim import GRAVITY, SimWorld
 from workbench.trajectory import Trajectory, TrajectoryOptions, fit_spline, joint_motion
 
@@ -70,6 +69,8 @@ APPROACH, CLOSE, CARRY, RELEASE, RETREAT = range(len(PHASES))
 RESTING_MARGIN = 0.001
 """Height (m) of pybullet's resting cube above the table top (its collision margins;
 measured 0.99 mm), which also keeps the Scene's cube-table pair apart."""
+HANDS_OFF_CUBE = 0.003
+"""How far (m) the hands keep from the cube when they are not holding it."""
 RISE_STEP = 0.01
 """Spacing (m) of the IK samples when the hands rise above the pre-grasp."""
 START_TOLERANCE = 0.01
@@ -488,15 +489,14 @@ def _hands_path(
     hands against the cube too, when `hands_too`); None otherwise. The hands move on the
     Cartesian lines asked for: a straight joint-space line between the ends would bend
     the wrists into an obstacle a few mm away, or the hands into the cube."""
-    hands = _HandsAgainstCube(scene) if hands_too else None
+    hands_clearance = HANDS_OFF_CUBE if hands_too else None
     path = [np.asarray(q_from, dtype=float)]
     for index in range(1, samples + 1):
         q = solve_hands(scene, targets(index / samples), path[-1])
         if (
             q is None
             or not scene.within_limits(q)
-            or scene.collides(q, cube, clearance)
-            or (hands is not None and hands.touch(q, cube))
+            or scene.collides(q, cube, clearance, hands_clearance)
         ):
             return None
         path.append(q)
@@ -548,10 +548,9 @@ def _free_motion(scene: Scene, q_pre: np.ndarray, cube, options: ControlOptions,
             scene, scene.q_rest, rise[-1], cube, step, options.clearance
         ):
             return [scene.q_rest, rise[-1]], rise
-    hands = _HandsAgainstCube(scene)
 
     def is_free(q: np.ndarray) -> bool:
-        return not scene.collides(q, placement, options.clearance) and not hands.touch(q, placement)
+        return not scene.collides(q, placement, options.clearance, HANDS_OFF_CUBE)
 
     head = [scene.model.joints[scene.model.getJointId(n)].idx_q for n in HEAD_JOINTS]
     moving = np.ones(scene.model.nq, dtype=bool)
@@ -572,52 +571,13 @@ def _free_motion(scene: Scene, q_pre: np.ndarray, cube, options: ControlOptions,
 def _line_is_free(scene: Scene, q_from, q_to, cube, step: float, clearance: float) -> bool:
     """Whether the straight joint-space line is free of collisions at steps of `step` rad,
     the hands against the cube included (the Scene lets them touch it)."""
-    q_from, q_to = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
     placement = pin.XYZQUATToSE3(cube)
-    count = max(1, int(math.ceil(np.max(np.abs(q_to - q_from)) / step)))
-    hands = _HandsAgainstCube(scene)
-    for index in range(count + 1):
-        q = q_from + (q_to - q_from) * (index / count)
-        if scene.collides(q, placement, clearance) or hands.touch(q, placement):
-            return False
-    return True
 
+    def is_free(q: np.ndarray) -> bool:
+        return not scene.collides(q, placement, clearance, HANDS_OFF_CUBE)
 
-class _HandsAgainstCube:
-    """The hand links' collision shapes against the cube (the pairs the Scene leaves out)."""
-
-    def __init__(self, scene: Scene, margin: float = 0.003):
-        self.scene = scene
-        geometry = scene.collision_model
-        self.hand_ids = [
-            i
-            for i, g in enumerate(geometry.geometryObjects[: scene.robot_geometry_count])
-            if scene.model.frames[g.parentFrame].name in HAND_LINKS
-        ]
-        self.cube = coal.Box(*(CUBE_SIZE,) * 3)
-        self.data = scene.model.createData()
-        self.geometry_data = pin.GeometryData(geometry)
-        self.request = coal.CollisionRequest()
-        self.request.security_margin = margin
-
-    def touch(self, q, cube: pin.SE3) -> bool:
-        model, geometry = self.scene.model, self.scene.collision_model
-        pin.forwardKinematics(model, self.data, q)
-        pin.updateGeometryPlacements(model, self.data, geometry, self.geometry_data)
-        cube_transform = coal.Transform3s(cube.rotation, cube.translation)
-        for index in self.hand_ids:
-            placement = self.geometry_data.oMg[index]
-            result = coal.CollisionResult()
-            if coal.collide(
-                geometry.geometryObjects[index].geometry,
-                coal.Transform3s(placement.rotation, placement.translation),
-                self.cube,
-                cube_transform,
-                self.request,
-                result,
-            ):
-                return True
-        return False
+    q_from = np.asarray(q_from, dtype=float)
+    return is_free(q_from) and segment_is_free(is_free, q_from, np.asarray(q_to, float), step)
 
 
 # ---------------------------------------------------------------------------- the run

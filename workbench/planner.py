@@ -716,10 +716,7 @@ def plan_joint_path(
     moving = np.ones(len(q_from), dtype=bool) if moving is None else np.asarray(moving, bool)
 
     def edge_is_free(a, b) -> bool:
-        count = max(1, math.ceil(np.abs(b - a).max() / options.step))
-        # Coarse to fine (bit-reversed order): a colliding edge usually fails in a few checks.
-        order = sorted(range(1, count + 1), key=lambda i: _bit_reversed(i, count))
-        return all(is_free(a + (b - a) * (i / count)) for i in order)
+        return segment_is_free(is_free, a, b, options.step)
 
     if not is_free(q_from) or not is_free(q_to):
         return None
@@ -750,6 +747,17 @@ def plan_joint_path(
                 path = _branch(start_tree, start_index)[::-1] + _branch(goal_tree, goal_index)[1:]
                 return _shortcut_joint_path(path, edge_is_free)
     return None
+
+
+def segment_is_free(
+    is_free: Callable[[np.ndarray], bool], a: np.ndarray, b: np.ndarray, step: float
+) -> bool:
+    """Whether `is_free` holds along the straight joint-space line from a (not checked)
+    to b, at most `step` rad apart, checked coarse to fine (bit-reversed order): a colliding
+    line usually fails in a few checks."""
+    count = max(1, math.ceil(np.abs(b - a).max() / step))
+    order = sorted(range(1, count + 1), key=lambda i: _bit_reversed(i, count))
+    return all(is_free(a + (b - a) * (i / count)) for i in order)
 
 
 def _bit_reversed(index: int, count: int) -> int:

@@ -173,14 +173,19 @@ class Scene:
         pairs += [pin.CollisionPair(r, self.cube_id) for r in moving if r not in hands]
         # Copies: the pair list hands out references that removeAllCollisionPairs recycles.
         self_pairs = [pin.CollisionPair(p.first, p.second) for p in collision.collisionPairs]
+        # Last, the hands against the cube: checked only when asked (`hands_clearance`).
+        hand_pairs = [pin.CollisionPair(h, self.cube_id) for h in sorted(hands)]
         collision.removeAllCollisionPairs()
-        for pair in pairs + self_pairs:
+        for pair in pairs + self_pairs + hand_pairs:
             collision.addCollisionPair(pair)
         self._environment_pair = np.array(
             [
                 p.first >= self.robot_geometry_count or p.second >= self.robot_geometry_count
                 for p in collision.collisionPairs
             ]
+        )
+        self._hand_cube_pair = np.arange(len(collision.collisionPairs)) >= (
+            len(pairs) + len(self_pairs)
         )
 
     # ------------------------------------------------------------------ data
@@ -193,17 +198,24 @@ class Scene:
             self._local.data = data
         return data
 
-    def _checker(self, clearance: float) -> CollisionChecker:
+    def _checker(self, clearance: float, hands_clearance: float | None) -> CollisionChecker:
         checkers = self.data().checkers
-        if clearance not in checkers:
-            checkers[clearance] = self._new_checker(clearance)
-        return checkers[clearance]
+        key = (clearance, hands_clearance)
+        if key not in checkers:
+            checkers[key] = self._new_checker(clearance, hands_clearance)
+        return checkers[key]
 
-    def _new_checker(self, clearance: float) -> CollisionChecker:
+    def _new_checker(self, clearance: float, hands_clearance: float | None) -> CollisionChecker:
         geometry = pin.GeometryData(self.collision_model)
         for index, request in enumerate(geometry.collisionRequests):
             request.num_max_contacts = 1
             request.enable_contact = False
+            if self._hand_cube_pair[index]:
+                if hands_clearance is None:
+                    geometry.deactivateCollisionPair(index)
+                else:
+                    request.security_margin = hands_clearance
+                continue
             pair = {self.collision_model.collisionPairs[index].first}
             pair.add(self.collision_model.collisionPairs[index].second)
             if pair == {self.cube_id, self.table_id}:
@@ -270,19 +282,29 @@ class Scene:
         return [name for name, bad in zip(self.joint_names, low | high) if bad]
 
     def collides(
-        self, q: np.ndarray, cube: pin.SE3 | Placement, clearance: float = CLEARANCE
+        self,
+        q: np.ndarray,
+        cube: pin.SE3 | Placement,
+        clearance: float = CLEARANCE,
+        hands_clearance: float | None = None,
     ) -> bool:
         """Whether the robot at q holding the cube at `cube` comes closer than `clearance`
-        to the table or an obstacle, or touches itself or the cube (except with the
-        hands). `clearance=0` asks for actual contact. Stops at the first colliding pair."""
-        return self._check(q, cube, self._checker(clearance))
+        to the table or an obstacle, or touches itself or the cube. `clearance=0` asks for
+        actual contact. The hands may touch the cube (they hold it) unless
+        `hands_clearance` is given: then they must keep that far from it (moving on or off
+        it). Stops at the first colliding pair."""
+        return self._check(q, cube, self._checker(clearance, hands_clearance))
 
     def collision_pairs(
-        self, q: np.ndarray, cube: pin.SE3 | Placement, clearance: float = CLEARANCE
+        self,
+        q: np.ndarray,
+        cube: pin.SE3 | Placement,
+        clearance: float = CLEARANCE,
+        hands_clearance: float | None = None,
     ) -> list[tuple[str, str]]:
         """Every pair that `collides` would find, as (link or object, link or object)
         names, for diagnostics."""
-        geometry = self._place(q, cube, self._checker(clearance))
+        geometry = self._place(q, cube, self._checker(clearance, hands_clearance))
         pin.computeCollisions(self.collision_model, geometry, False)
         names = []
         for index, result in enumerate(geometry.collisionResults):
