@@ -21,7 +21,7 @@ from pathlib import Path
 import viser
 
 from panels.jobs import JobRunner
-from panels.library import PROJECT_SCENARIOS, ScenarioLibrary
+from panels.library import ScenarioLibrary
 from panels.motion_panel import MotionPanel
 from panels.notify import Notifier
 from panels.planner_panel import PlannerPanel
@@ -29,6 +29,8 @@ from panels.run_panel import RunPanel
 from panels.scene_panel import ScenePanel
 from panels.state import WorkbenchState
 from panels.ticker import Ticker
+from workbench.cases import SCENARIOS_DIR
+from workbench.record import default_recordings_dir
 from workbench.scenario import Scenario, load_scenario
 from workbench.scene import Scene
 
@@ -37,7 +39,6 @@ log = logging.getLogger("panels")
 LONG_JOBS = ("plan", "trajectory", "simulate", "run", "load")
 """Jobs during which the buttons that start another are disabled (grasp previews and
 scene rebuilds are short and do not count)."""
-DEFAULT_RECORDINGS = Path(__file__).resolve().parent.parent / "recordings"
 
 
 class WorkbenchApp:
@@ -72,8 +73,8 @@ class WorkbenchApp:
                 assets_dir = find_assets().package_dir
             scene = Scene(scenario, assets_dir)
         self.assets_dir = Path(assets_dir)
-        self.recordings_dir = Path(recordings_dir or DEFAULT_RECORDINGS)
-        self.library = ScenarioLibrary([*scenario_dirs, PROJECT_SCENARIOS])
+        self.recordings_dir = Path(recordings_dir or default_recordings_dir())
+        self.library = ScenarioLibrary([*scenario_dirs, SCENARIOS_DIR])
         self.state = WorkbenchState(scenario, scene)
 
         self.server = viser.ViserServer(host=host, port=port, label="Nextage Workbench")

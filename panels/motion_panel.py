@@ -6,14 +6,10 @@ the simulation with a progress bar and the robot drawn live at the redraw rate. 
 slider with play/pause and speed then scrubs the path, the trajectory or the simulation
 (the simulated cube, not the planned one). Plots (uPlot) show the tracking error, the
 torques and the hand-to-hook error of the simulated run, and the delivery verdict.
-
-Stages that are not there yet (their module or function is missing) leave their button
-disabled with a note.
 """
 
 from __future__ import annotations
 
-import importlib
 import threading
 from typing import TYPE_CHECKING
 
@@ -23,8 +19,11 @@ from panels import timeline as timelines
 from panels.jobs import Job
 from panels.timeline import Timeline
 from panels.widgets import failure, fan_out, set_disabled
+from workbench.control import simulate_transport
 from workbench.events import Event, Progress, SimSteps
 from workbench.scenario import CUBE_SIZE
+from workbench.sim import SimWorld
+from workbench.trajectory import build_trajectory
 
 if TYPE_CHECKING:
     from panels.app import WorkbenchApp
@@ -34,13 +33,6 @@ SPEEDS = {"0.25x": 0.25, "0.5x": 0.5, "1x": 1.0, "2x": 2.0, "4x": 4.0}
 PLOT_POINTS = 1500
 """Samples per plotted series: enough for the eye, small enough for the page."""
 LIVE_REDRAW_HZ = 20.0
-
-
-def _function(module_name: str, name: str):
-    try:
-        return getattr(importlib.import_module(module_name), name)
-    except (ImportError, AttributeError):
-        return None
 
 
 class _LiveRun:
@@ -79,9 +71,6 @@ class MotionPanel:
     def __init__(self, app: WorkbenchApp):
         self.app = app
         server = app.server
-        self.build_trajectory = _function("workbench.trajectory", "build_trajectory")
-        self.simulate_transport = _function("workbench.control", "simulate_transport")
-        self.sim_world = _function("workbench.sim", "SimWorld")
         self.timelines: dict[str, Timeline] = {}
         self._long_job: str | None = None
         self._live = _LiveRun()
@@ -91,16 +80,6 @@ class MotionPanel:
         self._playing = threading.Event()
         self._clock: float | None = None
         with server.gui.add_folder("Trajectory and simulation"):
-            missing = [
-                name
-                for name, found in (
-                    ("workbench.trajectory.build_trajectory", self.build_trajectory),
-                    ("workbench.control.simulate_transport", self.simulate_transport),
-                )
-                if found is None
-            ]
-            if missing:
-                server.gui.add_markdown(f"*Not installed yet: {', '.join(missing)}.*")
             self.trajectory_button = server.gui.add_button("Build trajectory", disabled=True)
             self.simulate_button = server.gui.add_button("Simulate", disabled=True)
             self.progress = server.gui.add_progress_bar(0.0, visible=False)
@@ -147,13 +126,8 @@ class MotionPanel:
         idle = self._long_job is None
         plan_ok = snapshot.plan is not None and snapshot.plan.ok
         trajectory_ok = snapshot.trajectory is not None and snapshot.trajectory.ok
-        set_disabled(
-            self.trajectory_button, not (idle and plan_ok and self.build_trajectory is not None)
-        )
-        set_disabled(
-            self.simulate_button,
-            not (idle and trajectory_ok and self.simulate_transport is not None),
-        )
+        set_disabled(self.trajectory_button, not (idle and plan_ok))
+        set_disabled(self.simulate_button, not (idle and trajectory_ok))
 
     def clear(self) -> None:
         """Forget the timelines and plots (the cubes or the scene moved)."""
@@ -193,7 +167,7 @@ class MotionPanel:
         snapshot = self.app.state.snapshot()
         if snapshot.plan is None or not snapshot.plan.ok:
             raise RuntimeError("plan a path first")
-        result = self.build_trajectory(snapshot.scene, snapshot.plan.path)
+        result = build_trajectory(snapshot.scene, snapshot.plan.path)
         self.app.state.update(trajectory=result, control=None)
         return result
 
@@ -228,9 +202,9 @@ class MotionPanel:
         self.begin_simulation()
         sink = fan_out(self.on_event, on_event)
         try:
-            result = self.simulate_transport(
+            result = simulate_transport(
                 scene,
-                lambda: self.sim_world.for_scene(scene),
+                lambda: SimWorld.for_scene(scene),
                 snapshot.trajectory.trajectory,
                 on_event=sink,
                 cancel=cancel,

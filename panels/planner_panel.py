@@ -12,7 +12,6 @@ are shown.
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import math
 import time
 from typing import TYPE_CHECKING, Any
@@ -24,6 +23,7 @@ import trimesh
 from panels.jobs import Job
 from panels.tree_view import TreeBuffer, TreeView
 from panels.widgets import failure, fan_out, set_disabled
+from workbench import planner
 from workbench.events import Event, TreeExtended
 from workbench.scenario import CUBE_SIZE
 
@@ -41,19 +41,11 @@ TRAIL_CUBES = 24
 _LABELS = {"max_iterations": "Iteration cap", "time_limit": "Time limit (s)"}
 
 
-def planner_module():
-    """workbench.planner, or None while it is not there (the panel then says so)."""
-    try:
-        return importlib.import_module("workbench.planner")
-    except ImportError:
-        return None
-
-
 class PlannerPanel:
     def __init__(self, app: WorkbenchApp):
         self.app = app
         server = app.server
-        self.planner = planner_module()
+        self.planner = planner  # the module: tests swap in a stand-in that blocks
         self.buffer = TreeBuffer()
         self.trees = TreeView(server, self.buffer)
         self._last_redraw = 0.0
@@ -61,14 +53,11 @@ class PlannerPanel:
         self._run_options: Any = None
         self.option_inputs: dict[str, Any] = {}
         with server.gui.add_folder("Planner"):
-            if self.planner is None:
-                server.gui.add_markdown("*The planner (workbench.planner) is not installed yet.*")
-            else:
-                self._add_option_inputs(server)
+            self._add_option_inputs(server)
             self.seed_input = server.gui.add_number(
                 "Seed", int(app.state.snapshot().scenario.seed), min=0, step=1
             )
-            self.plan_button = server.gui.add_button("Plan", disabled=self.planner is None)
+            self.plan_button = server.gui.add_button("Plan")
             self.cancel_button = server.gui.add_button("Cancel", disabled=True)
             self.progress = server.gui.add_progress_bar(0.0, visible=False)
             self.stats = server.gui.add_markdown("")
@@ -102,8 +91,7 @@ class PlannerPanel:
         return self.planner.PlanOptions(**values)
 
     def set_busy(self, long_job: str | None) -> None:
-        available = self.planner is not None
-        set_disabled(self.plan_button, not available or long_job is not None)
+        set_disabled(self.plan_button, long_job is not None)
         set_disabled(self.cancel_button, long_job is None)
 
     def clear(self) -> None:
@@ -117,9 +105,6 @@ class PlannerPanel:
 
     def plan(self, **overrides) -> Job | None:
         """Plan from the start to the goal with the panel's options (in the worker)."""
-        if self.planner is None:
-            self.app.notifier.error("Plan", "the planner is not installed yet")
-            return None
         options = self.options(**overrides)
         seed = int(self.seed_input.value)
         return self.app.jobs.submit(

@@ -10,7 +10,6 @@ module is there, and shows the file it wrote.
 
 from __future__ import annotations
 
-import importlib
 import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -20,6 +19,8 @@ from panels.library import ScenarioAccessError
 from panels.state import GraspPreview, Snapshot
 from panels.widgets import failure, fan_out, set_disabled
 from workbench.events import Event, StageFinished, StageStarted, TreeExtended
+from workbench.pipeline import STAGES, PipelineOptions, run_pipeline
+from workbench.record import Recorder, RecorderOptions
 from workbench.scenario import ScenarioError
 from workbench.scene import Scene
 
@@ -27,32 +28,19 @@ if TYPE_CHECKING:
     from panels.app import WorkbenchApp
 
 
-def _module(name: str):
-    try:
-        return importlib.import_module(name)
-    except ImportError:
-        return None
-
-
 class RunPanel:
     def __init__(self, app: WorkbenchApp):
         self.app = app
         server = app.server
-        self.pipeline = _module("workbench.pipeline")
-        self.record = _module("workbench.record")
         self._long_job: str | None = None
         names = app.library.names()
         current = app.state.snapshot().scenario.name
         with server.gui.add_folder("Run"):
-            stages = ", ".join(self.pipeline.STAGES) if self.pipeline else "nothing yet"
-            self.run_button = server.gui.add_button(
-                "Run all", disabled=self.pipeline is None, hint=f"Runs: {stages}"
-            )
+            self.run_button = server.gui.add_button("Run all", hint=f"Runs: {', '.join(STAGES)}")
             self.run_status = server.gui.add_markdown("")
             self.record_checkbox = server.gui.add_checkbox(
                 "Record runs (.rrd)",
                 False,
-                disabled=self.record is None,
                 hint=f"Run all writes a rerun recording into {app.recordings_dir}",
             )
             self.recording = server.gui.add_markdown("")
@@ -74,20 +62,17 @@ class RunPanel:
     def set_busy(self, long_job: str | None) -> None:
         self._long_job = long_job
         busy = long_job is not None
-        set_disabled(self.run_button, busy or self.pipeline is None)
+        set_disabled(self.run_button, busy)
         set_disabled(self.load_button, busy or not self.app.library.names())
         set_disabled(self.save_button, busy)
 
     # ------------------------------------------------------------------ run all
 
     def run_all(self) -> Job | None:
-        if self.pipeline is None:
-            self.app.notifier.error("Run all", "the pipeline (workbench.pipeline) is not there yet")
-            return None
         planner = self.app.planner_panel
-        options = self.pipeline.PipelineOptions(plan=planner.options())
+        options = PipelineOptions(plan=planner.options())
         seed = int(planner.seed_input.value)
-        record = bool(self.record_checkbox.value) and self.record is not None
+        record = bool(self.record_checkbox.value)
         return self.app.jobs.submit(
             "run",
             lambda cancel: self.run_pipeline(options, seed, cancel, record),
@@ -103,9 +88,9 @@ class RunPanel:
         router = _Router(self.app, options)
         recorder = self._recorder(snapshot, seed) if record else None
         try:
-            report = self.pipeline.run_pipeline(
+            report = run_pipeline(
                 snapshot.scene,
-                self.pipeline.STAGES,
+                STAGES,
                 options,
                 seed,
                 on_event=fan_out(router, recorder),
@@ -118,8 +103,8 @@ class RunPanel:
         return report
 
     def _recorder(self, snapshot: Snapshot, seed: int):
-        options = self.record.RecorderOptions(directory=self.app.recordings_dir)
-        return self.record.Recorder(snapshot.scene, seed=seed, options=options)
+        options = RecorderOptions(directory=self.app.recordings_dir)
+        return Recorder(snapshot.scene, seed=seed, options=options)
 
     def show_report(self, report) -> None:
         if report.ok:

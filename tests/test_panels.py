@@ -326,8 +326,6 @@ def test_the_tree_buffer_grows_past_its_capacity_and_reports_changes():
 
 def test_plan_finds_a_verified_path_and_draws_it(fresh):
     panel = fresh.planner_panel
-    if panel.planner is None:
-        pytest.fail("workbench.planner is missing")
     job = panel.plan()
     outcome = job.wait(120)
     assert outcome.state == "done", outcome.error
@@ -355,8 +353,6 @@ def test_placement_wxyz_is_a_unit_yaw_quaternion():
 
 def test_run_all_runs_every_stage_draws_each_result_and_records_the_run(fresh):
     panel = fresh.run_panel
-    if panel.pipeline is None or panel.record is None:
-        pytest.fail("workbench.pipeline or workbench.record is missing")
     panel.record_checkbox.value = True
     try:
         job = panel.run_all()
