@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.files import write_text_atomically
 from workbench.scenario import (
     Placement,
     Scenario,
@@ -47,6 +48,8 @@ from workbench.scenario import (
     cube_placement_problem,
     load_scenario,
     placement_from_dict,
+    placement_to_toml,
+    toml_string,
 )
 
 if sys.version_info >= (3, 11):
@@ -265,27 +268,25 @@ def cases_to_toml(cases: Sequence[Case], path: str | Path, header: str = "") -> 
     common = collections.Counter(references).most_common(1)[0][0]
     lines = [f"# {line}".rstrip() for line in header.splitlines()]
     lines += [""] if lines else []
-    lines += [f"scenario = {_toml_string(common)}"]
+    lines += [f"scenario = {toml_string(common)}"]
     for case, reference in zip(cases, references):
-        lines += ["", "[[case]]", f"name = {_toml_string(case.name)}"]
+        lines += ["", "[[case]]", f"name = {toml_string(case.name)}"]
         if reference != common:
-            lines.append(f"scenario = {_toml_string(reference)}")
-        lines += [f"start = {_placement(case.start)}", f"goal = {_placement(case.goal)}"]
+            lines.append(f"scenario = {toml_string(reference)}")
+        lines += [
+            f"start = {placement_to_toml(case.start)}",
+            f"goal = {placement_to_toml(case.goal)}",
+        ]
         if case.expect is not None:
-            lines.append(f"expect = {_toml_string(case.expect)}")
+            lines.append(f"expect = {toml_string(case.expect)}")
         if case.note is not None:
-            lines.append(f"note = {_toml_string(case.note)}")
+            lines.append(f"note = {toml_string(case.note)}")
     return "\n".join(lines) + "\n"
 
 
 def save_cases(cases: Sequence[Case], path: str | Path, header: str = "") -> Path:
     """Write a case file (atomically: a crash never leaves half a file)."""
-    path = Path(path)
-    text = cases_to_toml(cases, path, header)
-    temporary = path.with_name(path.name + ".part")
-    temporary.write_text(text, encoding="utf-8")
-    temporary.replace(path)
-    return path
+    return write_text_atomically(path, cases_to_toml(cases, Path(path), header))
 
 
 def _reference(case: Case, directory: Path, files: dict[str, Scenario]) -> str:
@@ -307,19 +308,6 @@ def _reference(case: Case, directory: Path, files: dict[str, Scenario]) -> str:
     if scenario_path(reference, directory).resolve() == source:
         return reference
     return f"./{reference}"  # a bare file name would read as a scenario name
-
-
-def _placement(placement: Placement) -> str:
-    xyz = ", ".join(repr(float(v)) for v in placement.xyz)
-    return f"{{ xyz = [{xyz}], yaw = {float(placement.yaw)!r} }}"
-
-
-def _toml_string(text: str) -> str:
-    # JSON's escapes are all valid in TOML basic strings; TOML also forbids a raw DEL.
-    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")
-
-
-# ---------------------------------------------------------------------------- random cases
 
 
 def random_placement(

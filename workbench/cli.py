@@ -23,6 +23,7 @@ from rich.table import Table
 
 from workbench import assets as model_files
 from workbench.cases import scenario_path
+from workbench.files import write_text_atomically
 from workbench.scenario import ScenarioError, load_scenario
 
 EXIT_FAILED = 1
@@ -523,10 +524,7 @@ def _cases(args, console: Console) -> int:
 
 
 def _write_json(path: str, data: dict) -> None:
-    target = Path(path)
-    temporary = target.with_name(target.name + ".part")
-    temporary.write_text(json.dumps(data, indent=2, default=_json_default) + "\n")
-    temporary.replace(target)
+    write_text_atomically(path, json.dumps(data, indent=2, default=_json_default) + "\n")
 
 
 def _json_default(value):

@@ -107,6 +107,7 @@ from workbench.events import (
     StageStarted,
     TreeExtended,
 )
+from workbench.files import write_text_atomically
 from workbench.scenario import CUBE_SIZE
 from workbench.scene import Scene
 
@@ -652,7 +653,7 @@ class Recorder:
             if self._partial is not None:
                 self._partial.replace(self._final)
                 self.path = self._final
-                _write_atomically(self.sidecar_path, json.dumps(self.sidecar(), indent=2))
+                write_text_atomically(self.sidecar_path, json.dumps(self.sidecar(), indent=2))
             return self.path
 
     def __enter__(self) -> Recorder:
@@ -1404,12 +1405,6 @@ def _reserve_path(path: Path) -> Path:
                 pass
         number += 1
         candidate = path.with_name(f"{path.stem}_{number}{path.suffix}")
-
-
-def _write_atomically(path: Path, text: str):
-    partial = path.with_name(path.name + ".part")
-    partial.write_text(text, encoding="utf-8")
-    partial.replace(path)
 
 
 def _reachable(url: str, timeout_s: float) -> bool:

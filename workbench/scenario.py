@@ -39,6 +39,8 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from workbench.files import write_text_atomically
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -340,30 +342,27 @@ def _field_name(attribute: str) -> str:
 def scenario_to_toml(scenario: Scenario) -> str:
     """The TOML text of a scenario; `scenario_from_dict(tomllib.loads(text))` gives it back."""
 
-    def placement(p: Placement) -> str:
-        return f"{{ xyz = [{', '.join(repr(float(v)) for v in p.xyz)}], yaw = {float(p.yaw)!r} }}"
-
     lines = [
-        f"name = {_toml_string(scenario.name)}",
+        f"name = {toml_string(scenario.name)}",
         f"seed = {scenario.seed}",
         "",
         "[robot]",
-        f"base = {placement(scenario.robot_base)}",
+        f"base = {placement_to_toml(scenario.robot_base)}",
         "",
         "[table]",
-        f"placement = {placement(scenario.table)}",
+        f"placement = {placement_to_toml(scenario.table)}",
         "",
         "[cube]",
-        f"start = {placement(scenario.cube_start)}",
-        f"goal = {placement(scenario.cube_goal)}",
+        f"start = {placement_to_toml(scenario.cube_start)}",
+        f"goal = {placement_to_toml(scenario.cube_goal)}",
     ]
     for obstacle in scenario.obstacles:
         lines += [
             "",
             "[[obstacle]]",
-            f"name = {_toml_string(obstacle.name)}",
+            f"name = {toml_string(obstacle.name)}",
             f"size = [{', '.join(repr(float(v)) for v in obstacle.size)}]",
-            f"placement = {placement(obstacle.placement)}",
+            f"placement = {placement_to_toml(obstacle.placement)}",
         ]
     return "\n".join(lines) + "\n"
 
@@ -371,13 +370,16 @@ def scenario_to_toml(scenario: Scenario) -> str:
 def save_scenario(scenario: Scenario, path: str | Path) -> Path:
     """Validate and write a scenario file (atomically: a crash never leaves half a file)."""
     validate_scenario(scenario)
-    path = Path(path)
-    temporary = path.with_name(path.name + ".part")
-    temporary.write_text(scenario_to_toml(scenario), encoding="utf-8")
-    temporary.replace(path)
-    return path
+    return write_text_atomically(path, scenario_to_toml(scenario))
 
 
-def _toml_string(text: str) -> str:
+def placement_to_toml(placement: Placement) -> str:
+    """A placement as the inline TOML table the files use (exact floats)."""
+    xyz = ", ".join(repr(float(v)) for v in placement.xyz)
+    return f"{{ xyz = [{xyz}], yaw = {float(placement.yaw)!r} }}"
+
+
+def toml_string(text: str) -> str:
+    """A TOML basic string holding `text`."""
     # A JSON string is a valid TOML basic string, once DEL is escaped too.
     return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")
