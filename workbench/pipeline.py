@@ -134,16 +134,14 @@ def run_pipeline(
         token = _Deadline(cancel, options.stage_time_limit)
         result = _STAGE_RUNNERS[name](scene, results, options, rng, emit, token)
         if not result.ok and result.reason == "cancelled" and token.expired():
-            result = _replace_reason(result, "timeout", f"over {options.stage_time_limit:g} s")
+            result = dataclasses.replace(
+                result, reason="timeout", message=f"over {options.stage_time_limit:g} s"
+            )
         results[name] = result
         emit(StageFinished(name, result))
         if not result.ok:
             break
     return RunReport(scene.scenario.name, seed, stages, results, time.perf_counter() - started)
-
-
-def _replace_reason(result, reason: str, message: str):
-    return dataclasses.replace(result, reason=reason, message=message)
 
 
 def _run_grasp(scene: Scene, results, options: PipelineOptions, rng, emit, cancel):

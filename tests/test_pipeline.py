@@ -1,0 +1,44 @@
+"""The pipeline: stages in order, implied stages, stops at the first failure, time limits."""
+
+from __future__ import annotations
+
+import pytest
+
+from workbench.events import StageFinished, StageStarted
+from workbench.pipeline import STAGES, PipelineOptions, run_pipeline, stages_through
+from workbench.scenario import Placement
+
+
+def test_a_stage_implies_the_ones_before_it():
+    assert stages_through("plan") == ("grasp", "plan")
+    assert stages_through(["trajectory", "grasp"]) == STAGES[:3]
+    with pytest.raises(ValueError, match="unknown stage"):
+        stages_through("dance")
+
+
+def test_stages_run_in_order_with_events(scene):
+    events = []
+    report = run_pipeline(scene, "plan", seed=0, on_event=events.append)
+    assert report.ok and report.reason == "ok" and report.failed_stage is None
+    marks = [
+        (type(e).__name__, e.name) for e in events if isinstance(e, (StageStarted, StageFinished))
+    ]
+    assert marks == [
+        ("StageStarted", "grasp"),
+        ("StageFinished", "grasp"),
+        ("StageStarted", "plan"),
+        ("StageFinished", "plan"),
+    ]
+
+
+def test_the_run_stops_at_the_first_failure(scene, default_scenario):
+    far = default_scenario.replace(cube_goal=Placement((1.2, 0.3, 0.93)))
+    report = run_pipeline(scene, "control", scenario=far)
+    assert not report.ok
+    assert report.failed_stage == "grasp" and report.reason == "goal_unreachable"
+    assert list(report.results) == ["grasp"]
+
+
+def test_a_stage_over_its_time_limit_fails_with_timeout(scene):
+    report = run_pipeline(scene, "plan", PipelineOptions(stage_time_limit=0.0))
+    assert report.failed_stage == "plan" and report.reason == "timeout"
