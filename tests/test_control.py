@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import threading
 
 import numpy as np
@@ -15,16 +14,15 @@ from workbench.control import (
     ControlLaw,
     ControlOptions,
     ControlResult,
-    simulate_transport,
+    simulate_task,
     verify_delivery,
 )
-from workbench.events import PHASES, Progress, SimSteps
-from workbench.grasp import GraspOptions, solve_grasp
-from workbench.path import Path
-from workbench.scenario import Obstacle, Placement
+from workbench.events import Progress, SimSteps
+from workbench.scenario import Placement
 from workbench.scene import Scene
 from workbench.sim import SimWorld
-from workbench.trajectory import build_trajectory
+from workbench.task import HELD_PHASES, PHASES, plan_task
+from workbench.task_trajectory import TaskSegment, TaskTrajectory, build_task_trajectory, hold
 
 
 class Hold:
@@ -38,12 +36,9 @@ class Hold:
         zero = np.zeros((len(t), len(self.q)))
         return np.tile(self.q, (len(t), 1)), zero, zero.copy()
 
-    def cube_poses(self, t):
-        return None
-
 
 GOAL_SHIFT = np.array([0.1, 0.0, 0.0])
-"""The test carry's goal: 10 cm from the default start, away from the wall."""
+"""The test task's goal: 10 cm from the default start, away from the wall."""
 
 
 @pytest.fixture(scope="module")
@@ -53,42 +48,24 @@ def carry_scene(default_scenario, assets_dir) -> Scene:
     return Scene(default_scenario.replace(cube_goal=goal), assets_dir)
 
 
-def _test_carry(scene: Scene):
-    """The timed carry (workbench.trajectory) of warm-started grasps every 5 mm along
-    start -> up 8 cm -> across 10 cm -> down to the goal."""
-    start = np.array(scene.scenario.cube_start.xyz)
-    goal = np.array(scene.scenario.cube_goal.xyz)
-    up = np.array([0.0, 0.0, 0.08])
-    corners = [start, start + up, goal + up, goal]
-    rotation = scene.scenario.cube_start.se3().rotation
-    points = [
-        a + (b - a) * i / count
-        for a, b in zip(corners[:-1], corners[1:])
-        for count in [int(math.ceil(np.linalg.norm(b - a) / 0.005))]
-        for i in range(count)
-    ] + [goal]
-    q, waypoints = None, []
-    for point in points:
-        placement = pin.SE3(rotation, point)
-        grasp = solve_grasp(scene, placement, q, GraspOptions(restarts=4 if q is None else 0))
-        assert grasp.ok, grasp.message
-        q = grasp.q
-        waypoints.append((placement, q))
-    built = build_trajectory(scene, Path.from_waypoints(waypoints))
+@pytest.fixture(scope="module")
+def carry(carry_scene):
+    """The timed task (plan and trajectory, both verified) of the carry scene."""
+    scenario = carry_scene.scenario
+    plan = plan_task(
+        carry_scene, scenario.cube_start, scenario.cube_goal, rng=np.random.default_rng(0)
+    )
+    assert plan.ok, plan.message
+    built = build_task_trajectory(carry_scene, plan)
     assert built.ok, built.message
     return built.trajectory
 
 
 @pytest.fixture(scope="module")
-def carry(carry_scene):
-    return _test_carry(carry_scene)
-
-
-@pytest.fixture(scope="module")
 def carried(carry_scene, carry):
-    """One whole transport in pybullet, with its events."""
+    """One whole task in pybullet, with its events."""
     events = []
-    result = simulate_transport(
+    result = simulate_task(
         carry_scene, lambda: SimWorld.for_scene(carry_scene), carry, on_event=events.append
     )
     return result, events
@@ -182,7 +159,7 @@ def test_torques_are_clipped_to_the_effort_limits(scene):
     assert np.any(np.isclose(np.abs(tau), scene.model.effortLimit))
 
 
-# ---------------------------------------------------------------------------- a whole carry
+# ---------------------------------------------------------------------------- a whole task
 
 
 def test_carry_delivers_the_cube(carried):
@@ -192,7 +169,7 @@ def test_carry_delivers_the_cube(carried):
     metrics = result.metrics
     assert metrics.final_position_error_m < 0.02
     assert metrics.final_yaw_error_rad < 0.1
-    assert metrics.lifted_m > 0.05  # the path goes 8 cm up
+    assert metrics.lifted_m > 0.02  # the task lifts it 3 cm before carrying
     assert metrics.max_slip_m < 0.005
     assert metrics.obstacle_contacts == 0
     assert metrics.tracking_rms_rad < 0.002
@@ -206,10 +183,14 @@ def test_carry_goes_through_every_phase_in_order(carried):
     assert np.all(np.diff(steps.phase) >= 0)
     assert np.allclose(np.diff(steps.t), 1e-3)
     carrying = steps.phase == CARRY
-    assert np.all(steps.force[carrying] == pytest.approx(ControlOptions().squeeze_force))
-    assert steps.force[0] == 0.0 and steps.force[-1] == 0.0
-    # Both hands touch the cube while carrying it, and nothing else is touched then.
-    assert np.all(steps.contacts[carrying, 2] == 2)
+    held = np.isin(steps.phase, [PHASES.index(name) for name in HELD_PHASES])
+    free = np.isin(steps.phase, [PHASES.index("approach"), PHASES.index("retreat")])
+    assert np.all(steps.force[held] == pytest.approx(ControlOptions().squeeze_force))
+    assert np.all(steps.force[free] == 0.0)
+    # Both hands touch the cube while holding it, none while moving free, and nothing
+    # touches an obstacle.
+    assert np.all(steps.contacts[held, 2] == 2)
+    assert np.all(steps.contacts[free, 2] == 0)
     assert np.all(steps.contacts[:, 0] == 0)
     # The hands stay on the simulated cube's hooks while carrying (a few mm: the squeeze).
     assert np.max(steps.hand_errors[carrying][:, [0, 2]]) < 0.01
@@ -239,7 +220,7 @@ def test_cancel_stops_the_run(carry_scene, carry):
             cancel.set()
 
     options = ControlOptions(batch_steps=50)
-    result = simulate_transport(
+    result = simulate_task(
         carry_scene,
         lambda: SimWorld.for_scene(carry_scene),
         carry,
@@ -278,7 +259,7 @@ def test_verify_rejects_a_dropped_cube(carried, carry_scene):
 def test_verify_rejects_a_cube_far_from_the_goal(carried, carry_scene):
     steps = carried[0].steps
     cube = steps.cube.copy()
-    after = steps.phase > CARRY
+    after = steps.phase >= PHASES.index("release")
     cube[after, 0] += 0.05  # pushed 5 cm once let go
     verdict = verify_delivery(carry_scene.scenario, _changed(steps, cube=cube), carry_scene)
     assert not verdict.ok and verdict.reason == "missed_goal"
@@ -296,11 +277,12 @@ def test_verify_rejects_an_obstacle_touch_and_a_cube_never_lifted(carried, carry
     contacts[len(contacts) // 3, 0] = 1
     verdict = verify_delivery(carry_scene.scenario, _changed(steps, contacts=contacts), carry_scene)
     assert not verdict.ok and verdict.reason == "hit_obstacle"
-    # A "carry" in which the hands (and so the cube) stayed on the table.
+    # A "carry" in which the hands (and so the cube) stayed on the table, as before the lift.
     carrying = steps.phase == CARRY
+    on_table = np.flatnonzero(steps.phase == PHASES.index("lift"))[0]
     cube, q = steps.cube.copy(), steps.q.copy()
-    cube[carrying] = steps.cube[np.flatnonzero(carrying)[0]]
-    q[carrying] = steps.q[np.flatnonzero(carrying)[0]]
+    cube[carrying] = steps.cube[on_table]
+    q[carrying] = steps.q[on_table]
     verdict = verify_delivery(carry_scene.scenario, _changed(steps, cube=cube, q=q), carry_scene)
     assert not verdict.ok and verdict.reason == "not_lifted"
 
@@ -311,20 +293,12 @@ def test_result_is_frozen(carried):
     assert isinstance(carried[0], ControlResult)
 
 
-def test_a_carry_that_does_not_start_at_the_cube_is_refused(scene):
-    """A reference without cube poses: the cube is the one its hands would hold (here, at
-    the rest posture, 12 cm above the table and 30 cm from the cube's start)."""
-    result = simulate_transport(scene, lambda: SimWorld.for_scene(scene), Hold(scene.q_rest))
+def test_a_reference_that_does_not_start_at_the_cube_is_refused(scene):
+    """The cube of a reference that holds still at the rest posture is 30 cm from the
+    scenario's start: the controller refuses it before simulating anything."""
+    elsewhere = np.array([0.5, 0.2, 0.93, 0.0, 0.0, 0.0, 1.0])
+    still = TaskTrajectory((TaskSegment("approach", hold(scene.q_rest, 1.0), (0, 0), elsewhere),))
+    result = simulate_task(scene, lambda: SimWorld.for_scene(scene), still)
     assert not result.ok and result.reason == "wrong_start"
     assert "from the scenario's start" in result.message
     assert len(result.steps) == 0
-
-
-def test_a_rest_posture_in_collision_is_refused(scene, default_scenario, assets_dir, carry):
-    """An obstacle where the right hand rests: the run would start inside it."""
-    _, right = scene.hand_placements(scene.q_rest)
-    post = Obstacle("post", (0.04, 0.04, 0.04), Placement(tuple(right.translation)))
-    blocked = Scene(default_scenario.replace(obstacles=(post,)), assets_dir)
-    result = simulate_transport(blocked, lambda: SimWorld.for_scene(blocked), carry)
-    assert not result.ok and result.reason == "rest_in_collision"
-    assert "RARM_JOINT5_Link-obstacle:post" in result.message

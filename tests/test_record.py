@@ -20,7 +20,6 @@ from rerun.chunk import RrdReader
 
 from workbench.control import ControlMetrics, ControlResult
 from workbench.events import (
-    PHASES,
     PathFound,
     PathImproved,
     SimSteps,
@@ -40,6 +39,7 @@ from workbench.record import (
     load_robot_visuals,
     recording_name,
 )
+from workbench.task import PHASES, Phase, TaskPlan
 from workbench.trajectory import Bezier, CubeMotion, PiecewiseBezier, Trajectory, TrajectoryResult
 
 STARTED = datetime(2026, 1, 31, 12, 0, 0, tzinfo=timezone.utc)
@@ -62,7 +62,7 @@ def xyzquat(placement: pin.SE3) -> np.ndarray:
 
 
 def sim_steps(scene, count=STEPS) -> SimSteps:
-    """A known run: q = q_rest + 0.1 sin(t + joint), q_ref = q + 0.01, phases in fifths."""
+    """A known run: q = q_rest + 0.1 sin(t + joint), q_ref = q + 0.01, phases in sevenths."""
     t = np.arange(count) * DT
     nq = scene.model.nq
     offsets = np.arange(nq)
@@ -73,7 +73,7 @@ def sim_steps(scene, count=STEPS) -> SimSteps:
     cube = start + s * (goal - start)
     return SimSteps(
         t=t,
-        phase=np.minimum(5 * np.arange(count) // count, len(PHASES) - 1),
+        phase=len(PHASES) * np.arange(count) // count,
         q=q,
         dq=0.1 * np.cos(t[:, None] + offsets),
         tau=np.tile(offsets.astype(float), (count, 1)),
@@ -94,6 +94,8 @@ class Run:
     events: tuple
     steps: SimSteps
     path: Path
+    """The carry's."""
+    plan: TaskPlan
 
 
 @pytest.fixture(scope="module")
@@ -142,7 +144,9 @@ def run(scene, grasps) -> Run:
     events.append(PathFound(path, iteration=TREE_NODES - 1, seconds=0.1))
     events.append(PathImproved(path, seconds=0.2))
     stats = PlanStats(iterations=TREE_NODES, nodes=2 * TREE_NODES, ik_calls=100)
-    events.append(StageFinished("plan", PlanResult(True, "ok", "found", path, trees, stats)))
+    carry = PlanResult(True, "ok", "found", path, trees, stats)
+    plan = TaskPlan(True, "ok", "planned", task_phases(scene, path), carry)
+    events.append(StageFinished("plan", plan))
     # q and the cube move linearly from the start to the goal in CARRY_S.
     trajectory = Trajectory(
         PiecewiseBezier.from_segments([Bezier(np.stack([start.q, goal.q]), CARRY_S)]),
@@ -156,7 +160,29 @@ def run(scene, grasps) -> Run:
         events.append(_take(steps, slice(first, first + BATCH)))
     metrics = ControlMetrics(0.004, 0.01, 0.1, 0.002, 0, 0.01, 0.01, STEPS * DT, 0.3)
     events.append(StageFinished("control", ControlResult(True, "ok", "delivered", steps, metrics)))
-    return Run(tuple(events), steps, path)
+    return Run(tuple(events), steps, path, plan)
+
+
+def task_phases(scene, carry: Path) -> tuple[Phase, ...]:
+    """The carry, and the other phases as two waypoints each: rest -> start grasp before
+    it, goal grasp -> rest after it, the cube resting at its ends."""
+    start, goal = carry.placements[0], carry.placements[-1]
+    q_rest, q_start, q_goal = scene.q_rest, carry.q[0], carry.q[-1]
+    phases = []
+    for name in PHASES:
+        if name == "carry":
+            phases.append(Phase(name, carry, True, 0.1))
+            continue
+        before = PHASES.index(name) < PHASES.index("carry")
+        ends = (q_rest, q_start) if before else (q_goal, q_rest)
+        cube = start if before else goal
+        q = (
+            np.array([ends[0], ends[1]])
+            if name in ("approach", "retreat")
+            else np.array([ends[1 if before else 0]] * 2)
+        )
+        phases.append(Phase(name, Path((cube, cube), q), name in ("lift", "set_down"), 0.01))
+    return tuple(phases)
 
 
 def _take(steps: SimSteps, rows) -> SimSteps:
@@ -329,10 +355,12 @@ def test_robot_and_cube_are_posed_at_the_transform_rate(recorded, run, scene):
     times, cube = recording.column("world/cube", "Transform3D:translation", "sim_time")
     np.testing.assert_allclose(cube[-1][0], run.steps.cube[-1, :3], atol=1e-6)
     _, along_path = recording.column("world/cube", "Transform3D:translation", "path_waypoint")
-    assert len(along_path) == len(run.path) + 1  # the start placement at index 0, then the path
+    # The start placement at index 0, then the task's waypoints (each phase's first one is
+    # the one before's last).
+    assert len(along_path) == run.plan.waypoints - (len(PHASES) - 1) + 1
 
 
-def test_planner_trees_are_snapshots_every_n_iterations(recorded):
+def test_planner_trees_are_snapshots_every_n_iterations(recorded, run):
     _, recording, _ = recorded
     iterations, strips = recording.column(
         "world/plan/trees/0", "LineStrips3D:strips", "plan_iteration"
@@ -344,19 +372,21 @@ def test_planner_trees_are_snapshots_every_n_iterations(recorded):
     iterations, _ = recording.column("world/plan/path", "LineStrips3D:strips", "path_waypoint")
     assert iterations == [0]
     _, q = recording.column("plan/path/joints/right_arm/q", "Scalars:scalars", "path_waypoint")
-    assert len(q) == 11 and len(q[0]) == 6
+    assert len(q) == run.plan.waypoints - (len(PHASES) - 1) and len(q[0]) == 6
+    starts, names = recording.column("plan/phase", "TextLog:text", "path_waypoint")
+    assert names == [[p] for p in PHASES]
+    assert starts[PHASES.index("carry")] == 3  # approach 0-1, close 1-2, lift 2-3
 
 
-def test_trajectory_starts_with_the_carry_phase(recorded, run):
+def test_trajectory_starts_with_the_run(recorded, run):
     _, recording, _ = recorded
     times, q = recording.column("trajectory/joints/left_arm/q", "Scalars:scalars", "sim_time")
-    carry_start = run.steps.t[np.argmax(run.steps.phase == PHASES.index("carry"))]
-    assert times[0].total_seconds() == pytest.approx(carry_start)
-    assert times[-1].total_seconds() == pytest.approx(carry_start + CARRY_S)
+    assert times[0].total_seconds() == pytest.approx(0.0)
+    assert times[-1].total_seconds() == pytest.approx(CARRY_S)
     assert len(times) == 81  # 0.8 s at 100 Hz, both ends
 
 
-def test_sidecar_and_report(recorded):
+def test_sidecar_and_report(recorded, run):
     recorder, recording, _ = recorded
     sidecar = json.loads(recorder.sidecar_path.read_text())
     assert sidecar["scenario"] == "default"
@@ -370,8 +400,10 @@ def test_sidecar_and_report(recorded):
         "reason": "ok",
         "message": "delivered",
     }
-    assert sidecar["metrics"]["plan"]["stats"]["ik_calls"] == 100
-    assert sidecar["metrics"]["plan"]["waypoints"] == 11
+    assert sidecar["metrics"]["plan"]["carry"]["stats"]["ik_calls"] == 100
+    assert sidecar["metrics"]["plan"]["carry_waypoints"] == 11
+    assert sidecar["metrics"]["plan"]["waypoints"] == run.plan.waypoints
+    assert list(sidecar["metrics"]["plan"]["phases"]) == list(PHASES)
     assert sidecar["metrics"]["trajectory"]["duration_s"] == CARRY_S
     assert sidecar["metrics"]["control"]["metrics"]["final_position_error_m"] == 0.004
     recorded_sim = sidecar["metrics"]["control"]["recorded"]
@@ -383,7 +415,7 @@ def test_sidecar_and_report(recorded):
     assert sidecar["duration_s"] >= 0
     report = recording.static("report", "TextDocument:text")
     assert "| control | yes | ok | delivered |" in report
-    assert "plan.stats.ik_calls: 100" in report
+    assert "plan.carry.stats.ik_calls: 100" in report
 
 
 def test_list_recordings_reads_sidecars_and_survives_bad_ones(recorded, tmp_path):

@@ -10,12 +10,10 @@ result independently::
 
     scenario = wb.load_scenario("assets/scenarios/default.toml")
     scene = wb.Scene(scenario, wb.ensure_assets().package_dir)
-    start = wb.solve_grasp(scene, scenario.cube_start)
-    goal = wb.solve_grasp(scene, scenario.cube_goal)
-    plan = wb.plan_transport(scene, scenario.cube_start, scenario.cube_goal, start.q, goal.q,
-                             rng=np.random.default_rng(0))
-    timed = wb.build_trajectory(scene, plan.path)
-    run = wb.simulate_transport(scene, lambda: wb.SimWorld.for_scene(scene), timed.trajectory)
+    plan = wb.plan_task(scene, scenario.cube_start, scenario.cube_goal,
+                        rng=np.random.default_rng(0))
+    timed = wb.build_task_trajectory(scene, plan)
+    run = wb.simulate_task(scene, lambda: wb.SimWorld.for_scene(scene), timed.trajectory)
     print(run.ok, run.message)
 
 or all of it at once: `wb.run_pipeline(scene)`. The recorder (rerun) is in
@@ -26,8 +24,9 @@ from workbench.assets import Assets, AssetsNotFound, ensure_assets, fetch_assets
 from workbench.control import (
     ControlOptions,
     ControlResult,
+    DeliveryTolerances,
     DeliveryVerdict,
-    simulate_transport,
+    simulate_task,
     verify_delivery,
 )
 from workbench.grasp import (
@@ -38,9 +37,17 @@ from workbench.grasp import (
     solve_grasp,
     verify_grasp,
 )
+from workbench.joint_path import JointPathOptions, JointPathResult, plan_joint_path
 from workbench.path import Path
 from workbench.pipeline import STAGES, PipelineOptions, RunReport, run_pipeline
-from workbench.planner import PathVerdict, PlanOptions, PlanResult, plan_transport, verify_path
+from workbench.planner import (
+    PathVerdict,
+    PlanOptions,
+    PlanResult,
+    plan_straight,
+    plan_transport,
+    verify_path,
+)
 from workbench.scenario import (
     Obstacle,
     Placement,
@@ -51,6 +58,21 @@ from workbench.scenario import (
 )
 from workbench.scene import Scene
 from workbench.sim import SimOptions, SimWorld
+from workbench.task import (
+    PHASES,
+    Phase,
+    TaskOptions,
+    TaskPlan,
+    TaskVerdict,
+    plan_task,
+    verify_task_plan,
+)
+from workbench.task_trajectory import (
+    TaskTrajectory,
+    TaskTrajectoryResult,
+    build_task_trajectory,
+    verify_task_trajectory,
+)
 from workbench.trajectory import (
     Bezier,
     Trajectory,
@@ -67,18 +89,23 @@ __all__ = [
     "Bezier",
     "ControlOptions",
     "ControlResult",
+    "DeliveryTolerances",
     "DeliveryVerdict",
     "GraspOptions",
     "GraspResult",
     "GraspTolerances",
     "GraspVerdict",
+    "JointPathOptions",
+    "JointPathResult",
     "Obstacle",
+    "PHASES",
     "Path",
     "PathVerdict",
+    "Phase",
     "PipelineOptions",
+    "Placement",
     "PlanOptions",
     "PlanResult",
-    "Placement",
     "RunReport",
     "STAGES",
     "Scenario",
@@ -86,22 +113,33 @@ __all__ = [
     "Scene",
     "SimOptions",
     "SimWorld",
+    "TaskOptions",
+    "TaskPlan",
+    "TaskTrajectory",
+    "TaskTrajectoryResult",
+    "TaskVerdict",
     "Trajectory",
     "TrajectoryOptions",
     "TrajectoryResult",
+    "build_task_trajectory",
     "build_trajectory",
     "ensure_assets",
     "fetch_assets",
     "find_assets",
     "joint_motion",
     "load_scenario",
+    "plan_joint_path",
+    "plan_straight",
+    "plan_task",
     "plan_transport",
     "run_pipeline",
     "save_scenario",
-    "simulate_transport",
+    "simulate_task",
     "solve_grasp",
     "verify_delivery",
     "verify_grasp",
     "verify_path",
+    "verify_task_plan",
+    "verify_task_trajectory",
     "verify_trajectory",
 ]

@@ -25,12 +25,13 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.cases import Case
-from workbench.control import verify_delivery
+from workbench.control import DeliveryTolerances, verify_delivery
 from workbench.grasp import GraspOptions, solve_grasp, verify_grasp
 from workbench.pipeline import PipelineOptions, RunReport, run_pipeline, stages_through
-from workbench.planner import verify_path
+from workbench.planner import PlanStats
 from workbench.scene import Scene
-from workbench.trajectory import verify_trajectory
+from workbench.task import verify_task_plan
+from workbench.task_trajectory import verify_task_trajectory
 
 
 @dataclass(frozen=True)
@@ -148,11 +149,11 @@ def stage_summaries(
         elif name == "grasp":
             summaries[name] = _grasp_summary(scene, result, options, seed)
         elif name == "plan":
-            summaries[name] = _plan_summary(scene, result)
+            summaries[name] = _plan_summary(scene, result, report)
         elif name == "trajectory":
             summaries[name] = _trajectory_summary(scene, result, report)
         elif name == "control":
-            summaries[name] = _control_summary(scene, result)
+            summaries[name] = _control_summary(scene, result, report)
     return summaries
 
 
@@ -203,33 +204,53 @@ def _reachable(scene: Scene, placement, options: BenchOptions, seed: int) -> boo
     ).ok
 
 
-def _plan_summary(scene: Scene, result) -> dict:
+def _plan_summary(scene: Scene, result, report: RunReport) -> dict:
+    """The task plan's figures; the carry's search figures (iterations, first path, ...)
+    under their old names, and each phase's time and waypoints."""
     scenario = scene.scenario
-    verified = (
-        result.path is not None
-        and verify_path(scene, result.path, scenario.cube_start, scenario.cube_goal).ok
+    verified = result.ok and (
+        verify_task_plan(scene, result, scenario.cube_start, scenario.cube_goal).ok
     )
-    stats = result.stats
+    carry = result.carry
+    stats = carry.stats if carry is not None else PlanStats()
+    carry_path = carry.path if carry is not None else None
+    candidates = {}
+    for candidate in result.candidates:
+        candidates[candidate.reason] = candidates.get(candidate.reason, 0) + 1
     return {
         "ok": result.ok,
         "verified": verified,
         "reason": result.reason,
         "message": result.message,
-        "seconds": stats.seconds,
+        "seconds": result.seconds,
+        "carry_ok": carry is not None and carry.ok,
+        "carry_seconds": stats.seconds,
         "first_path_seconds": stats.first_path_seconds,
         "iterations": stats.iterations,
-        "waypoints": len(result.path) if result.path is not None else 0,
-        "path_length_m": result.path.length_m if result.path is not None else None,
+        "waypoints": result.waypoints,
+        "carry_waypoints": len(carry_path) if carry_path is not None else 0,
+        "path_length_m": carry_path.length_m if carry_path is not None else None,
         "nodes": stats.nodes,
         "ik_calls": stats.ik_calls,
         "collision_checks": stats.collision_checks,
+        "phases": {
+            phase.name: {
+                "seconds": phase.seconds,
+                "waypoints": len(phase.path),
+                "message": phase.message,
+            }
+            for phase in result.phases
+        },
+        "pregrasp_candidates": candidates,
     }
 
 
 def _trajectory_summary(scene: Scene, result, report: RunReport) -> dict:
-    path = report.results["plan"].path
+    plan = report.results["plan"]
+    options = report.options.trajectory
     verified = (
-        result.trajectory is not None and verify_trajectory(scene, result.trajectory, path).ok
+        result.trajectory is not None
+        and verify_task_trajectory(scene, result.trajectory, plan, options).ok
     )
     return {
         "ok": result.ok,
@@ -238,6 +259,7 @@ def _trajectory_summary(scene: Scene, result, report: RunReport) -> dict:
         "message": result.message,
         "seconds": result.seconds,
         "duration_s": result.duration_s,
+        "phase_durations_s": result.phase_durations,
         "uniform_duration_s": result.uniform_duration_s,
         "max_hand_deviation_m": result.max_hand_deviation_m,
         "max_velocity_ratio": result.max_velocity_ratio,
@@ -245,8 +267,11 @@ def _trajectory_summary(scene: Scene, result, report: RunReport) -> dict:
     }
 
 
-def _control_summary(scene: Scene, result) -> dict:
-    verified = len(result.steps) > 0 and verify_delivery(scene.scenario, result, scene).ok
+def _control_summary(scene: Scene, result, report: RunReport) -> dict:
+    tolerances = DeliveryTolerances.for_task(report.options.task)
+    verified = (
+        len(result.steps) > 0 and verify_delivery(scene.scenario, result, scene, tolerances).ok
+    )
     metrics = result.metrics
     return {
         "ok": result.ok,
@@ -311,22 +336,20 @@ def summarize(entries: list[dict], stages: Sequence[str]) -> dict:
                 planned = sum(bool(e.get("plan", {}).get("verified")) for e in entries)
                 row["planned"] = planned
                 row["verified_of_planned"] = _fraction(row["verified"], planned)
+                carried = sum(bool(e.get("plan", {}).get("carry_ok")) for e in entries)
+                row["carry_planned"] = carried
+                row["verified_of_carry_planned"] = _fraction(row["verified"], carried)
             if stage in ("plan", "trajectory", "control"):
                 reasons = {}
                 for r in runs:
                     reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
                 row["reasons"] = reasons
             if stage == "plan":
-                row.update(
-                    _percentiles(
-                        "first_path_seconds",
-                        [
-                            r["first_path_seconds"]
-                            for r in runs
-                            if r.get("first_path_seconds") is not None
-                        ],
-                    )
-                )
+                for name in ("first_path_seconds", "carry_seconds"):
+                    values = [
+                        r[name] for r in runs if r.get("carry_ok") and r.get(name) is not None
+                    ]
+                    row.update(_percentiles(name, values))
             summary[stage] = row
     summary["errors"] = sum("error" in e for e in entries)
     return summary

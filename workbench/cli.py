@@ -294,21 +294,25 @@ def _print_stage(console: Console, name: str, result) -> None:
                 f"{errors.worst_rotation * 1e3:.3f} mrad"
             )
     elif name == "plan":
-        stats = result.stats
-        first = "-" if stats.first_path_seconds is None else f"{stats.first_path_seconds:.3f} s"
-        console.print(
-            f"  {stats.iterations} iterations, {stats.nodes} nodes, {stats.ik_calls} IK calls, "
-            f"{stats.collision_checks} collision checks"
-        )
-        console.print(
-            f"  first path {first}; search {stats.search_seconds:.3f} s, shortcut "
-            f"{stats.shortcut_seconds:.3f} s, densify {stats.densify_seconds:.3f} s, verify "
-            f"{stats.verify_seconds:.3f} s"
-        )
+        for phase in result.phases:
+            console.print(
+                f"  {phase.name:9s} {len(phase.path):4d} waypoints {phase.seconds:7.3f} s  "
+                f"{phase.message}"
+            )
+        if result.carry is not None:
+            stats = result.carry.stats
+            first = "-" if stats.first_path_seconds is None else f"{stats.first_path_seconds:.3f} s"
+            console.print(
+                f"  carry: {stats.iterations} iterations, {stats.nodes} nodes, "
+                f"{stats.ik_calls} IK calls, {stats.collision_checks} collision checks; first "
+                f"path {first}, search {stats.search_seconds:.3f} s, shortcut "
+                f"{stats.shortcut_seconds:.3f} s, densify {stats.densify_seconds:.3f} s"
+            )
+        console.print(f"  task planned in {result.seconds:.3f} s")
     elif name == "trajectory" and result.trajectory is not None:
+        phases = ", ".join(f"{k} {v:.2f}" for k, v in result.phase_durations.items())
         console.print(
-            f"  {result.duration_s:.2f} s long (uniform time scaling: "
-            f"{result.uniform_duration_s:.2f} s), hands within "
+            f"  {result.duration_s:.2f} s long ({phases} s), hands within "
             f"{result.max_hand_deviation_m * 1e3:.2f} mm of the grasp, peak velocity "
             f"{result.max_velocity_ratio:.0%} and acceleration {result.max_acceleration_ratio:.0%} "
             f"of the limits; built in {result.seconds:.2f} s"
@@ -434,6 +438,8 @@ def _print_bench(console: Console, result: dict, title: str) -> None:
             )
         if row.get("verified_of_planned") is not None:
             notes.append(f"{row['verified_of_planned']:.0%} of {row['planned']} planned delivered")
+        if "carry_seconds_median" in row:
+            notes.append(f"carry median {row['carry_seconds_median']:.3f} s")
         if "final_position_error_m_median" in row:
             notes.append(f"final error median {row['final_position_error_m_median'] * 1e3:.1f} mm")
         if "real_time_factor_min" in row:

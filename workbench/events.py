@@ -51,12 +51,22 @@ class TreeExtended:
 
 
 @dataclass(frozen=True)
+class PhaseStarted:
+    """The task planner starts on one phase of the task (`task.PHASES`)."""
+
+    name: str
+
+
+@dataclass(frozen=True)
 class PathFound:
-    """The trees met: a first verified path (before shortcutting)."""
+    """A path for one phase of the task. For the carry, the first verified path, when the
+    trees meet (before shortcutting; `PathImproved` follows); for the other phases, the
+    one the task keeps."""
 
     path: Path
     iteration: int
     seconds: float
+    phase: str = "carry"
 
 
 @dataclass(frozen=True)
@@ -65,10 +75,6 @@ class PathImproved:
 
     path: Path
     seconds: float
-
-
-PHASES = ("approach", "close", "carry", "release", "retreat")
-"""Phases of a simulated run, in order; `SimSteps.phase` indexes this tuple."""
 
 
 @dataclass(frozen=True)
@@ -82,7 +88,7 @@ class SimSteps:
     t: np.ndarray
     """(k,) simulated time (s)."""
     phase: np.ndarray
-    """(k,) int index into PHASES."""
+    """(k,) int index into `task.PHASES`."""
     q: np.ndarray
     """(k, nq) measured joint positions."""
     dq: np.ndarray
@@ -113,5 +119,14 @@ class SimSteps:
         return SimSteps(**{n: np.concatenate([getattr(b, n) for b in batches]) for n in names})
 
 
-Event = StageStarted | StageFinished | Progress | TreeExtended | PathFound | PathImproved | SimSteps
+Event = (
+    StageStarted
+    | StageFinished
+    | Progress
+    | PhaseStarted
+    | TreeExtended
+    | PathFound
+    | PathImproved
+    | SimSteps
+)
 EventSink = Callable[[Event], None]

@@ -186,18 +186,35 @@ def solve_grasp(
     )
 
 
+@dataclass(frozen=True)
+class HandsResult:
+    """The outcome of `solve_hands`."""
+
+    q: np.ndarray = field(repr=False)
+    """The last iterate (within the limits), whether or not it converged."""
+    ok: bool
+    reason: str
+    """"ok", "joint_limits" (stalled with joints at their limits) or "not_converged"."""
+    message: str
+
+
 def solve_hands(
     scene: Scene,
     targets: tuple[pin.SE3, pin.SE3],
     q_init: np.ndarray,
     options: GraspOptions = GraspOptions(posture_gain=0.0),
-) -> np.ndarray | None:
+) -> HandsResult:
     """q with the left and right hand frames at `targets`, by the grasp's iterations from
-    q_init (default options: no postural bias, so q stays near q_init), or None when they
-    do not converge. Limits are kept; collisions are the caller's to check. The controller
-    moves the hands on and off the cube with it."""
-    q, _, error_norm, _ = _iterate(scene, targets, q_init, options)
-    return q if error_norm < options.convergence else None
+    q_init (default options: no postural bias, so q stays near q_init). Limits are kept;
+    collisions are the caller's to check. The task planner moves the hands on and off the
+    cube with it."""
+    q, iterations, error_norm, stalled = _iterate(scene, targets, q_init, options)
+    if error_norm < options.convergence:
+        return HandsResult(q, True, "ok", "the hands are on their targets")
+    reason, message = _why_not_converged(scene, q, error_norm, stalled, iterations)
+    return HandsResult(
+        q, False, "joint_limits" if reason == "joint_limits" else "not_converged", message
+    )
 
 
 def _iterate(scene: Scene, targets, q_init, options: GraspOptions):

@@ -1,4 +1,4 @@
-"""The pipeline: grasp, plan, trajectory, control, in order, on one scene.
+"""The pipeline: grasp, plan (the whole task), trajectory, control, in order, on one scene.
 
 `run_pipeline` runs the stages up to the last one asked for (a stage implies the stages
 before it), stops at the first that fails, and returns a `RunReport` holding every
@@ -16,14 +16,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.control import ControlOptions, simulate_transport
+from workbench.control import ControlOptions, DeliveryTolerances, simulate_task
 from workbench.events import EventSink, StageFinished, StageStarted
 from workbench.grasp import GraspOptions, GraspResult, solve_grasp
-from workbench.planner import PlanOptions, plan_transport
+from workbench.planner import PlanOptions
 from workbench.scenario import Scenario
 from workbench.scene import Scene
 from workbench.sim import SimOptions, SimWorld
-from workbench.trajectory import TrajectoryOptions, build_trajectory
+from workbench.task import TaskOptions, plan_task
+from workbench.task_trajectory import build_task_trajectory
+from workbench.trajectory import TrajectoryOptions
 
 STAGES = ("grasp", "plan", "trajectory", "control")
 """Every stage, in the order they run."""
@@ -33,6 +35,9 @@ STAGES = ("grasp", "plan", "trajectory", "control")
 class PipelineOptions:
     grasp: GraspOptions = GraspOptions()
     plan: PlanOptions = PlanOptions()
+    """The carry's planner."""
+    task: TaskOptions = TaskOptions()
+    """The phases around the carry (lift height, pre-grasps, approach and retreat)."""
     trajectory: TrajectoryOptions = TrajectoryOptions()
     control: ControlOptions = ControlOptions()
     sim: SimOptions = SimOptions()
@@ -62,6 +67,8 @@ class RunReport:
     """The stages asked for (with the ones they imply)."""
     results: dict[str, object] = field(default_factory=dict)
     seconds: float = 0.0
+    options: PipelineOptions = PipelineOptions()
+    """The options the stages ran with (their verifiers need the same)."""
 
     @property
     def ok(self) -> bool:
@@ -141,7 +148,9 @@ def run_pipeline(
         emit(StageFinished(name, result))
         if not result.ok:
             break
-    return RunReport(scene.scenario.name, seed, stages, results, time.perf_counter() - started)
+    return RunReport(
+        scene.scenario.name, seed, stages, results, time.perf_counter() - started, options
+    )
 
 
 def _run_grasp(scene: Scene, results, options: PipelineOptions, rng, emit, cancel):
@@ -160,32 +169,33 @@ def _run_grasp(scene: Scene, results, options: PipelineOptions, rng, emit, cance
 
 def _run_plan(scene: Scene, results, options: PipelineOptions, rng, emit, cancel):
     grasps = results["grasp"]
-    return plan_transport(
+    return plan_task(
         scene,
         scene.scenario.cube_start,
         scene.scenario.cube_goal,
-        grasps.start.q,
-        grasps.goal.q,
-        options.plan,
+        scene.q_rest,
+        options.task,
         rng,
         emit,
         cancel,
+        carry=options.plan,
+        grasp_hints=(grasps.start.q, grasps.goal.q),
     )
 
 
 def _run_trajectory(scene: Scene, results, options: PipelineOptions, rng, emit, cancel):
-    return build_trajectory(scene, results["plan"].path, options.trajectory)
+    return build_task_trajectory(scene, results["plan"], options.trajectory)
 
 
 def _run_control(scene: Scene, results, options: PipelineOptions, rng, emit, cancel):
-    return simulate_transport(
+    return simulate_task(
         scene,
         lambda: SimWorld.for_scene(scene, options.sim),
         results["trajectory"].trajectory,
         options.control,
         emit,
         cancel,
-        rng,
+        DeliveryTolerances.for_task(options.task),
     )
 
 

@@ -19,12 +19,15 @@ passes.
 Nearest neighbours are found by one vectorised numpy distance computation over the
 tree's node array (no Python loop over nodes): ~20 us for 10,000 nodes.
 
-`plan_joint_path` is a plain joint-space RRT-Connect for free motions (no cube held),
-which the controller uses for the approach and the retreat when simpler moves collide.
+Yaw is an angle: the start's yaw is taken in (-pi, pi] and the goal's as the turn nearest
+to it, so a goal at yaw + 2 pi k plans exactly as the goal at yaw does. `plan_straight`
+walks the cube on one straight line (the task's lift and set-down). The free motions of a
+task (no cube held) are planned in joint space by `workbench.joint_path`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -43,6 +46,7 @@ from workbench.scene import Scene
 REASONS = (
     "ok",
     "start_invalid",
+    "blocked",
     "goal_invalid",
     "timeout",
     "max_iterations",
@@ -250,6 +254,30 @@ def plan_transport(
     )
 
 
+def plan_straight(
+    scene: Scene,
+    start: pin.SE3 | Placement,
+    goal: pin.SE3 | Placement,
+    q_start: np.ndarray,
+    options: PlanOptions = PlanOptions(),
+    cancel: threading.Event | None = None,
+) -> PlanResult:
+    """The cube carried on the straight line from `start` to `goal` (position and yaw
+    interpolated), walked in verified grasp steps from the grasp `q_start`, as the
+    planner's edges are: the task's lift and set-down. `ok` only when `verify_path`
+    accepts the path; `blocked` when a step fails (the message says where)."""
+    # Steps just under the limits, as the carry's densified waypoints are: whole steps of
+    # exactly the limit would round to a hair above it.
+    within = dataclasses.replace(
+        options,
+        translation_step=0.95 * options.translation_step,
+        rotation_step=0.95 * options.rotation_step,
+    )
+    return _Planner(scene, within, np.random.default_rng(0), None, cancel).straight(
+        start, goal, q_start
+    )
+
+
 class _TreeBuilder:
     """A growing tree: preallocated arrays, doubled when full."""
 
@@ -403,10 +431,47 @@ class _Planner:
 
     # -------------------------------------------------------------- the search
 
+    def straight(self, start, goal, q_start) -> PlanResult:
+        started = time.perf_counter()
+        start_pose, goal_pose = _end_poses(start, goal)
+
+        def finish(ok, reason, message, path=None) -> PlanResult:
+            stats = PlanStats(
+                ik_calls=self.ik_calls,
+                collision_checks=self.collision_checks,
+                search_seconds=time.perf_counter() - started,
+            )
+            return PlanResult(ok, reason, message, path, (), stats)
+
+        q_start = np.asarray(q_start, dtype=float)
+        check = verify_grasp(self.scene, q_start, _pose_se3(start_pose))
+        if not check.ok:
+            return finish(False, "start_invalid", f"the first grasp is not valid: {check.message}")
+        waypoints = [(start_pose, q_start)]
+        try:
+            pose, _, reached = self.walk(
+                start_pose, q_start, goal_pose, on_step=lambda p, q: waypoints.append((p, q))
+            )
+        except _Cancelled:
+            return finish(False, "cancelled", "cancelled")
+        if not reached:
+            done = np.linalg.norm(pose[:3] - start_pose[:3]) * 100
+            return finish(
+                False,
+                "blocked",
+                f"no verified grasp {done:.1f} cm along the line "
+                f"(collision, joint limit or out of reach)",
+            )
+        path = Path.from_waypoints((_pose_se3(p), q) for p, q in waypoints)
+        verdict = verify_path(self.scene, path, _pose_se3(start_pose), _pose_se3(goal_pose))
+        if not verdict.ok:
+            return finish(False, "not_verified", f"the path failed its check: {verdict.message}")
+        return finish(True, "ok", f"{len(path)} waypoints, {path.length_m * 100:.1f} cm", path)
+
     def run(self, start, goal, q_start, q_goal) -> PlanResult:
         started = time.perf_counter()
         scene, options = self.scene, self.options
-        start_pose, goal_pose = _pose(start), _pose(goal)
+        start_pose, goal_pose = _end_poses(start, goal)
         trees = [_TreeBuilder(scene.model.nq, self.yaw_weight)]
         if options.bidirectional:
             trees.append(_TreeBuilder(scene.model.nq, self.yaw_weight))
@@ -467,7 +532,7 @@ class _Planner:
                 if self.iteration % 20 == 0:
                     self.emit(Progress("plan", None, f"{self.iteration} iterations"))
             stats["search_seconds"] = time.perf_counter() - started
-            path = self._path(trees, meeting)
+            path = self._path(trees, meeting, ends)
             stats["first_path_seconds"] = stats["search_seconds"]
             stats["first_path_waypoints"] = len(path)
             self.emit(PathFound(path, self.iteration, stats["search_seconds"]))
@@ -536,9 +601,14 @@ class _Planner:
             return None
         tree = trees[growing]
         if other is None:
-            # Single tree: try to walk straight to the goal from the new node.
+            # Single tree: try to walk straight to the goal from the new node, and there turn
+            # the grasp into the goal's (the path ends at q_goal, as RRT-Connect's does).
             reached = self._extend(trees, 0, goal_pose, math.inf, from_index=new)
-            if reached is not None and np.allclose(tree.pose(reached), goal_pose, atol=1e-12):
+            if (
+                reached is not None
+                and np.allclose(tree.pose(reached), goal_pose, atol=1e-12)
+                and self.join(tree.q[reached], ends[1], goal_pose)
+            ):
                 return (reached, None)
             return None
         # RRT-Connect: the other tree walks toward the new node as far as it can.
@@ -564,11 +634,13 @@ class _Planner:
         self.walk(tree.pose(index), tree.q[index], pose_to, max_distance, on_step)
         return last[0] if last[0] is not None else (index if from_index is not None else None)
 
-    def _path(self, trees, meeting) -> Path:
+    def _path(self, trees, meeting, ends) -> Path:
         start_tree = trees[0]
         start_index, goal_index = meeting
         waypoints = [(start_tree.pose(i), start_tree.q[i]) for i in start_tree.branch(start_index)]
-        if goal_index is not None:
+        if goal_index is None:
+            self._join_into(waypoints, ends[1], waypoints[-1][0])
+        else:
             goal_tree = trees[1]
             branch = goal_tree.branch(goal_index)[::-1]
             joint_pose = goal_tree.pose(branch[0])
@@ -663,6 +735,15 @@ def _pose(placement: pin.SE3 | Placement) -> np.ndarray:
     return np.array([*placement.xyz, placement.yaw], dtype=float)
 
 
+def _end_poses(start, goal) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y, z, yaw) of the start and goal, the start's yaw in [-pi, pi] and the goal's
+    the turn nearest to it: yaw is an angle, and the search interpolates it."""
+    start_pose, goal_pose = _pose(start), _pose(goal)
+    start_pose[3] = math.remainder(start_pose[3], 2 * math.pi)
+    goal_pose[3] = start_pose[3] + math.remainder(goal_pose[3] - start_pose[3], 2 * math.pi)
+    return start_pose, goal_pose
+
+
 def _pose_se3(pose: np.ndarray) -> pin.SE3:
     c, s = math.cos(pose[3]), math.sin(pose[3])
     return pin.SE3(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), pose[:3].copy())
@@ -679,124 +760,3 @@ def _length(poses, yaw_weight: float) -> float:
     difference = np.diff(poses, axis=0)
     difference[:, 3] *= yaw_weight
     return float(np.sum(np.linalg.norm(difference, axis=1)))
-
-
-# ---------------------------------------------------------------------------- joint space
-
-
-@dataclass(frozen=True)
-class JointPlanOptions:
-    """A joint-space RRT-Connect for free motions (no cube held): the approach and the
-    retreat of a run, between the rest posture and a pre-grasp."""
-
-    step: float = 0.01
-    """Largest joint change (rad) between the collision checks along an edge."""
-    extend: float = 0.3
-    """Largest joint change (rad, any joint) of one extension."""
-    goal_bias: float = 0.2
-    max_iterations: int = 3000
-    time_limit: float = 3.0
-
-
-def plan_joint_path(
-    is_free: Callable[[np.ndarray], bool],
-    q_from: np.ndarray,
-    q_to: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    rng: np.random.Generator,
-    options: JointPlanOptions = JointPlanOptions(),
-    moving: np.ndarray | None = None,
-) -> list[np.ndarray] | None:
-    """Vertices of a collision-free joint-space polyline from q_from to q_to, shortcut
-    greedily, every edge checked by `is_free` every `options.step` rad; None when the
-    search runs out of iterations or time. Only the joints flagged in `moving` (default:
-    all) are sampled; the others stay at their q_from values."""
-    q_from, q_to = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
-    moving = np.ones(len(q_from), dtype=bool) if moving is None else np.asarray(moving, bool)
-
-    def edge_is_free(a, b) -> bool:
-        return segment_is_free(is_free, a, b, options.step)
-
-    if not is_free(q_from) or not is_free(q_to):
-        return None
-    if edge_is_free(q_from, q_to):
-        return [q_from, q_to]
-    trees = [([q_from], [-1]), ([q_to], [-1])]
-    deadline = time.perf_counter() + options.time_limit
-    for iteration in range(options.max_iterations):
-        if time.perf_counter() > deadline:
-            return None
-        growing, other = trees[iteration % 2], trees[1 - iteration % 2]
-        if rng.random() < options.goal_bias:
-            sample = other[0][0]
-        else:
-            sample = np.where(moving, rng.uniform(lower, upper), q_from)
-        new = _joint_extend(growing, sample, options.extend, edge_is_free)
-        if new is None:
-            continue
-        # Connect: the other tree walks toward the new node until it reaches it or stops.
-        target = growing[0][new]
-        while True:
-            reached = _joint_extend(other, target, options.extend, edge_is_free)
-            if reached is None:
-                break
-            if np.array_equal(other[0][reached], target):
-                start_tree, goal_tree = (growing, other) if iteration % 2 == 0 else (other, growing)
-                start_index, goal_index = (new, reached) if iteration % 2 == 0 else (reached, new)
-                path = _branch(start_tree, start_index)[::-1] + _branch(goal_tree, goal_index)[1:]
-                return _shortcut_joint_path(path, edge_is_free)
-    return None
-
-
-def segment_is_free(
-    is_free: Callable[[np.ndarray], bool], a: np.ndarray, b: np.ndarray, step: float
-) -> bool:
-    """Whether `is_free` holds along the straight joint-space line from a (not checked)
-    to b, at most `step` rad apart, checked coarse to fine (bit-reversed order): a colliding
-    line usually fails in a few checks."""
-    count = max(1, math.ceil(np.abs(b - a).max() / step))
-    order = sorted(range(1, count + 1), key=lambda i: _bit_reversed(i, count))
-    return all(is_free(a + (b - a) * (i / count)) for i in order)
-
-
-def _bit_reversed(index: int, count: int) -> int:
-    bits = max(1, count.bit_length())
-    return int(format(index, f"0{bits}b")[::-1], 2)
-
-
-def _joint_extend(tree, target: np.ndarray, extend: float, edge_is_free) -> int | None:
-    nodes, parents = tree
-    distances = np.abs(np.array(nodes) - target).max(axis=1)
-    nearest = int(np.argmin(distances))
-    start = nodes[nearest]
-    if distances[nearest] > extend:
-        target = start + (target - start) * (extend / distances[nearest])
-    if not edge_is_free(start, target):
-        return None
-    nodes.append(np.array(target))
-    parents.append(nearest)
-    return len(nodes) - 1
-
-
-def _branch(tree, index: int) -> list[np.ndarray]:
-    """Nodes from `index` back to the root."""
-    nodes, parents = tree
-    chain = []
-    while index >= 0:
-        chain.append(nodes[index])
-        index = parents[index]
-    return chain
-
-
-def _shortcut_joint_path(path: list[np.ndarray], edge_is_free) -> list[np.ndarray]:
-    """Greedy shortcut: from each kept vertex, jump to the farthest one a free edge reaches."""
-    kept = [path[0]]
-    index = 0
-    while index < len(path) - 1:
-        for farther in range(len(path) - 1, index, -1):
-            if farther == index + 1 or edge_is_free(path[index], path[farther]):
-                kept.append(path[farther])
-                index = farther
-                break
-    return kept

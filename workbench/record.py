@@ -14,10 +14,10 @@ leaves a file that looks whole. `list_recordings` reads the sidecars.
 Timelines:
 
 - ``plan_iteration`` (sequence): the planner's trees and paths as the planner grows them;
-- ``path_waypoint`` (sequence): the robot and the cube along the final path, q per waypoint;
-- ``sim_time`` (duration, s): the trajectory and the simulated run. The trajectory's time 0
-  is placed at the first simulated step of the ``carry`` phase (at 0 when nothing was
-  simulated), so that it lines up with the references the controller tracked.
+- ``path_waypoint`` (sequence): the robot and the cube along the whole task plan, phase
+  after phase (approach, close, lift, carry, set down, release, retreat), q per waypoint;
+- ``sim_time`` (duration, s): the task's trajectory and the simulated run (the controller
+  tracks the trajectory from its time 0).
 
 The robot and the cube are posed at index 0 of every timeline from the start (the rest
 posture, the cube on its start placement), so no timeline shows an empty scene.
@@ -42,10 +42,13 @@ Entity tree (all lengths m, angles rad, torques N m, forces N):
 ``world/plan/trees/<k>``                    planner tree k (0 grows from the start, 1 from
                                             the goal): LineStrips3D of its edges, plan_iteration
 ``world/plan/path_found``                   the first path found (cube centres)
-``world/plan/path``                         the final path (cube centres), on every timeline
+``world/plan/path``                         the final carry path (cube centres), on every timeline
+``world/plan/hands/<phase>``                the hands' paths (left, right) of the task's
+                                            other phases, on every timeline
 ``world/trajectory/cube``                   the cube centre along the trajectory (sim_time)
 ``plan/tree_nodes``                         nodes per tree (plan_iteration)
 ``plan/path/joints/<group>/q``              q per waypoint (path_waypoint)
+``plan/phase``                              TextLog at each phase's first waypoint (path_waypoint)
 ``trajectory/joints/<group>/{q,dq,ddq}``    the timed trajectory (sim_time)
 ``sim/joints/<group>/{q,q_ref,dq,dq_ref,tau,tracking_error}``
                                             measured, reference, velocities, commanded
@@ -99,7 +102,6 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from workbench.events import (
-    PHASES,
     PathFound,
     PathImproved,
     SimSteps,
@@ -110,6 +112,7 @@ from workbench.events import (
 from workbench.files import write_text_atomically
 from workbench.scenario import CUBE_SIZE
 from workbench.scene import Scene
+from workbench.task import PHASES
 
 APPLICATION_ID = "nextage_workbench"
 STAGES = ("grasp", "plan", "trajectory", "control")
@@ -142,6 +145,15 @@ _PALETTE = (
 )
 """One color per joint (in the model's order), so a joint keeps its color in every plot."""
 _TREE_COLORS = ((60, 170, 90), (150, 90, 200), (90, 140, 220), (220, 160, 40))
+_PHASE_COLORS = {
+    "approach": (40, 160, 200),
+    "close": (40, 200, 160),
+    "set_down": (230, 120, 40),
+    "lift": (230, 120, 40),
+    "release": (200, 160, 40),
+    "retreat": (160, 100, 200),
+}
+"""Colours of the hands' paths of each phase but the carry (whose cube path is red)."""
 
 
 def default_recordings_dir() -> Path:
@@ -561,7 +573,6 @@ class Recorder:
         self._sim_last_step: SimSteps | None = None
         self._frame_last = -1
         self._phase_last = -1
-        self._carry_start: float | None = None
         self._sim_stats = _SimStats()
         self._trajectory_result = None
         self._sim_frame_logged_t: float | None = None
@@ -848,10 +859,12 @@ class Recorder:
             self._log_text(f"{event.name}: started")
         elif isinstance(event, StageFinished):
             self._on_stage_finished(event)
+        elif isinstance(event, PathFound) and event.phase != "carry":
+            self._log_text(f"plan: {event.phase} found ({len(event.path)} waypoints)")
         elif isinstance(event, PathFound):
             self._plan_iteration = max(self._plan_iteration, int(event.iteration))
             self._log_path("world/plan/path_found", event.path, _indexes(plan=[event.iteration]))
-            self._log_text(f"plan: first path found at iteration {event.iteration}")
+            self._log_text(f"plan: first carry path found at iteration {event.iteration}")
         elif isinstance(event, PathImproved):
             self._log_path("world/plan/path", event.path, _indexes(plan=[self._plan_iteration]))
 
@@ -905,22 +918,33 @@ class Recorder:
             self._log_robot(_indexes(plan=[0], path=[0]), np.asarray(start.q)[None])
 
     def _on_plan(self, result):
-        stats = getattr(result, "stats", None)
+        carry = getattr(result, "carry", None)
+        stats = getattr(carry, "stats", None)
         iterations = int(getattr(stats, "iterations", 0) or 0)
         final = max(self._plan_iteration, iterations)
         self._plan_iteration = final
-        trees = getattr(result, "trees", None)
+        trees = getattr(carry, "trees", None)
         if trees:
             self._trees = {}
             for index, tree in enumerate(trees):
                 self._trees[index] = _tree_from_arrays(tree.positions, tree.parents)
         self._log_trees(final)
-        path = getattr(result, "path", None)
-        if path is not None and len(path):
-            self._metrics["plan"].update(waypoints=len(path), path_length_m=path.length_m)
+        phases = getattr(result, "phases", ())
+        self._metrics["plan"]["waypoints"] = sum(len(phase.path) for phase in phases)
+        self._metrics["plan"]["phases"] = {
+            phase.name: {"waypoints": len(phase.path), "seconds": phase.seconds} for phase in phases
+        }
+        everywhere = _indexes(plan=[final], path=[0], sim=[0.0])
+        for phase in phases:
             # On every timeline: seen as the planner's result, along the path, and in the sim.
-            self._log_path("world/plan/path", path, _indexes(plan=[final], path=[0], sim=[0.0]))
-            self._log_along_path(path)
+            if phase.name == "carry":
+                path = phase.path
+                self._metrics["plan"].update(carry_waypoints=len(path), path_length_m=path.length_m)
+                self._log_path("world/plan/path", path, everywhere)
+            else:
+                self._log_hands(f"world/plan/hands/{phase.name}", phase, everywhere)
+        if phases:
+            self._log_along_path(result)
 
     def _on_trajectory(self, result):
         trajectory = getattr(result, "trajectory", None)
@@ -964,14 +988,33 @@ class Recorder:
         strip = rr.LineStrips3D.columns(strips=[positions], radii=[0.004], colors=[color])
         self._rec.send_columns(entity, indexes=indexes, columns=strip.partition([1]))
 
-    def _log_along_path(self, path):
-        waypoints = np.arange(len(path))
-        indexes = _indexes(path=waypoints)
+    def _log_hands(self, entity: str, phase, indexes):
+        """The two hands' paths of one phase, as two line strips."""
+        hands = np.array(
+            [[h.translation for h in self.scene.hand_placements(q)] for q in phase.path.q]
+        )
+        color = _PHASE_COLORS.get(phase.name, (120, 120, 120))
+        strips = rr.LineStrips3D.columns(
+            strips=[hands[:, 0], hands[:, 1]], radii=[0.003, 0.003], colors=[color, color]
+        )
+        self._rec.send_columns(entity, indexes=indexes, columns=strips.partition([2]))
+
+    def _log_along_path(self, plan):
+        """The robot and the cube along the task's waypoints, phase after phase, and the
+        phases' names where they start."""
+        path = plan.path
+        indexes = _indexes(path=np.arange(len(path)))
         q = np.asarray(path.q, dtype=float)
         for group in self._groups:
             self._send_scalars(f"plan/path/joints/{group.name}/q", indexes, q[:, group.iq])
         self._log_robot(indexes, q)
         self._log_cubes("world/cube", indexes, [_xyzquat(p) for p in path.placements])
+        names = [p.name for p in plan.phases]
+        self._rec.send_columns(
+            "plan/phase",
+            indexes=_indexes(path=plan.phase_starts()),
+            columns=rr.TextLog.columns(text=names, level=["INFO"] * len(names)),
+        )
 
     # ------------------------------------------------------------------ simulation
 
@@ -1030,9 +1073,6 @@ class Recorder:
         self._phase_last = int(phase[-1])
         if not len(changes):
             return
-        carry = PHASES.index("carry")
-        if self._carry_start is None and np.any(phase == carry):
-            self._carry_start = float(steps.t[np.argmax(phase == carry)])
         names = [PHASES[p] if 0 <= p < len(PHASES) else f"phase {p}" for p in phase[changes]]
         self._rec.send_columns(
             "sim/phase",
@@ -1061,8 +1101,7 @@ class Recorder:
         count = max(2, int(math.ceil(duration * self.options.trajectory_rate_hz)) + 1)
         times = np.linspace(0.0, duration, count)
         q, dq, ddq = (np.asarray(a, dtype=float) for a in trajectory.evaluate(times))
-        offset = self._carry_start if self._carry_start is not None else 0.0
-        indexes = _indexes(sim=times + offset)
+        indexes = _indexes(sim=times)
         for group in self._groups:
             prefix = f"trajectory/joints/{group.name}"
             self._send_scalars(f"{prefix}/q", indexes, q[:, group.iq])

@@ -33,8 +33,9 @@ RIGHT_HAND = "RARM_EFF"
 LEFT_HOOK = "LARM_HOOK"
 RIGHT_HOOK = "RARM_HOOK"
 HAND_LINKS = ("LARM_JOINT5_Link", "RARM_JOINT5_Link")
-HEAD_JOINTS = ("HEAD_JOINT0", "HEAD_JOINT1")
 """Links that hold the cube: they may touch it."""
+HEAD_JOINTS = ("HEAD_JOINT0", "HEAD_JOINT1")
+"""Joints that move nothing that could collide: the free motions keep them still."""
 
 CLEARANCE = 0.002
 """Security margin (m) between the robot or the cube and the table or obstacles: a grasp

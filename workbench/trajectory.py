@@ -396,10 +396,18 @@ class TrajectoryOptions:
     collision_step_s: float = 0.01
     """Time step of the collision checks."""
     check_collisions: bool = True
+    clearance: float = 0.001
+    """Clearance (m) the trajectory keeps from the table and obstacles: half the planner's
+    (the fit's rounding may take the rest), and room for the controller's tracking error
+    (~2 mrad, a millimetre at the hands), which pybullet would count as a touch."""
     path_tolerance_m: float = 1e-3
     """How far the cube's interpolated centre may stray from the path's polyline (m)."""
     end_tolerance: float = 1e-8
     """Endpoint position (rad), velocity and acceleration tolerance."""
+    grip_ramp_s: float = 0.3
+    """Time for the grip to ramp up (after closing) or down (before releasing) in a task."""
+    settle_s: float = 0.2
+    """Hold, squeezing, before lifting and before releasing, for the contacts to settle."""
 
 
 @dataclass(frozen=True)
@@ -436,7 +444,8 @@ class TrajectoryResult:
     """The duration that uniform time scaling of the first timing would have needed."""
 
 
-def _limits(scene: Scene, options: TrajectoryOptions) -> tuple[np.ndarray, np.ndarray]:
+def limits(scene: Scene, options: TrajectoryOptions) -> tuple[np.ndarray, np.ndarray]:
+    """The joint velocity and acceleration limits in force (rad/s, rad/s^2)."""
     velocity = np.asarray(scene.model.velocityLimit, dtype=float) * options.velocity_scale
     acceleration = np.full(scene.model.nv, float(options.acceleration_limit))
     if not (np.all(velocity > 0) and np.all(acceleration > 0)):
@@ -720,7 +729,7 @@ def _build_trajectory(scene: Scene, path: Path, options: TrajectoryOptions) -> T
     problem = _path_problem(scene, path)
     if problem is not None:
         return TrajectoryResult(False, "bad_path", problem, None, seconds=_since(started))
-    velocity, acceleration = _limits(scene, options)
+    velocity, acceleration = limits(scene, options)
     q = path.q
     eased = _eased_times(q, velocity, acceleration)
     parameters = eased / eased[-1]
@@ -767,7 +776,7 @@ def _fastest_fit(
     unit, shape_deviation = _smoothest_fit(scene, parameters, path, segments, options)
     shape = unit.positions
     # Uniform time scaling t = T s: dq scales by 1/T, ddq by 1/T^2.
-    uniform_duration = _scale_for(*segment_demand(shape, velocity, acceleration))
+    uniform_duration = time_scale_for(*segment_demand(shape, velocity, acceleration))
     candidates = [(shape_deviation, unit.time_scaled(uniform_duration))]
     if options.profiled_timing:
         times = _profiled_times(shape, parameters, velocity, acceleration, options.turning_share)
@@ -775,7 +784,7 @@ def _fastest_fit(
             max(segments, math.ceil(times[-1] / options.knot_spacing_s)), options.max_segments
         )
         timed, deviation = _smoothest_fit(scene, times, path, spans, options)
-        scale = _scale_for(*segment_demand(timed.positions, velocity, acceleration))
+        scale = time_scale_for(*segment_demand(timed.positions, velocity, acceleration))
         candidates.append((deviation, timed.time_scaled(scale)))
     within = [c for c in candidates if c[0] <= options.target_deviation_m]
     _, trajectory = (
@@ -784,8 +793,8 @@ def _fastest_fit(
     return trajectory, uniform_duration
 
 
-def _scale_for(peak_velocity: np.ndarray, peak_acceleration: np.ndarray) -> float:
-    """The time scale that brings the peaks of a unit-time curve exactly to the limits
+def time_scale_for(peak_velocity: np.ndarray, peak_acceleration: np.ndarray) -> float:
+    """The time scale that brings the peaks (`segment_demand`) of a curve exactly to the limits
     (a hair slower, so that rounding never lands above them)."""
     return (1.0 + 1e-9) * max(float(peak_velocity.max()), math.sqrt(float(peak_acceleration.max())))
 
@@ -816,7 +825,7 @@ def joint_motion(
     duration the shortest within the limits: T = max_j max(15/8 |dq_j| / v_j,
     sqrt(10/sqrt(3) |dq_j| / a_j)). Legs that do not move are dropped; a motion that does
     not move at all holds q_from for one controller step (`sample_step_s`)."""
-    velocity, acceleration = _limits(scene, options)
+    velocity, acceleration = limits(scene, options)
     stops = [np.asarray(c, dtype=float).reshape(-1) for c in (q_from, *via, q_to)]
     legs = []
     for start, end in zip(stops, stops[1:]):
@@ -851,13 +860,13 @@ def verify_trajectory(
       (URDF velocity limits times `velocity_scale`, `acceleration_limit`), both hands within
       `max_deviation_m` of the hooks of the trajectory's cube;
     - every `collision_step_s`: the cube within `path_tolerance_m` of the path's polyline of
-      cube positions, and no actual contact (`scene.collides(q(t), cube(t), clearance=0)`: the
-      planner's clearance is the room the trajectory's rounding may use).
+      cube positions, and nothing within `clearance` (`scene.collides(q(t), cube(t),
+      clearance)`: the rest of the planner's clearance is the room the fit's rounding may use).
 
     `reason` is one of "ok", "endpoints", "joint_limits", "velocity", "acceleration",
     "off_path", "off_grasp", "collision".
     """
-    velocity, acceleration = _limits(scene, options)
+    velocity, acceleration = limits(scene, options)
     duration = trajectory.duration
     tolerance = options.end_tolerance
     ends = trajectory.evaluate(np.array([0.0, duration]))
@@ -935,8 +944,8 @@ def verify_trajectory(
         q_coarse = trajectory.evaluate(coarse)[0]
         for t, configuration, pose in zip(coarse, q_coarse, cube_coarse):
             cube = pin.XYZQUATToSE3(pose)
-            if scene.collides(configuration, cube, clearance=0.0):
-                pairs = scene.collision_pairs(configuration, cube, clearance=0.0)
+            if scene.collides(configuration, cube, options.clearance):
+                pairs = scene.collision_pairs(configuration, cube, options.clearance)
                 pairs = ", ".join(f"{a}-{b}" for a, b in pairs)
                 return TrajectoryVerdict(
                     False,

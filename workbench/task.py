@@ -1,0 +1,791 @@
+"""The pick-and-place task as one plan: approach, close, lift, carry, set down, release, retreat.
+
+`plan_task` plans every motion of the robot before anything moves, so what the page and
+the recording show is what the simulated robot does (the controller only tracks it):
+
+- approach (rest posture -> pre-grasp at the start): free, in joint space
+  (`joint_path.plan_joint_path`: the straight line when it is free, else RRT-Connect);
+- close (pre-grasp -> grasp): both hands on straight lines onto their hooks;
+- lift: the cube straight up by `lift_height` (verified grasps every step, like the carry);
+- carry: the grasp-constrained RRT-Connect (`planner.plan_transport`) between the lifted
+  start and the lifted goal;
+- set_down, release, retreat: the goal's lift, close and approach, run backwards.
+
+The cube is picked and placed where it lies on the table: at the scenario's placement,
+`RESTING_MARGIN` above the table top (the simulator's resting height), not the lab's 5 mm
+gap. The planner works out both ends first (they are small and can fail for simple
+reasons), then the carry between them.
+
+Pre-grasps are candidates, not one guess. For each grasp of the cube (the IK's first, then
+the chest turned: the grasp's one redundant joint), the hands open from their hooks along
+several directions (outward along the line between the hooks, raised, tilted toward or away
+from the robot) and standoffs; a candidate is kept when the hands reach it on straight lines
+free of collisions (and of the cube once off it). The approach planner is tried on the kept
+candidates in order of cost (the straight line from rest on all of them first, the search on
+the best few). When every candidate fails, the reason says, for each, what failed.
+
+Yaw is an angle: the goal's yaw is taken as the turn nearest the start's, so a goal at
+yaw + 2 pi k plans exactly as at yaw. The cube is symmetric under a half turn, but its hooks
+are not interchangeable here: an end graspable only with the hands swapped is reported as
+`swapped_hands`.
+
+`verify_task_plan` checks a plan independently, phase by phase; `plan_task` reports `ok`
+only when it passes.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import itertools
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from workbench.events import EventSink, PathFound, PhaseStarted
+from workbench.grasp import GraspOptions, solve_grasp, solve_hands, verify_grasp
+from workbench.joint_path import JointPathOptions, plan_joint_path, segment_is_free
+from workbench.path import Path
+from workbench.planner import (
+    PathTolerances,
+    PlanOptions,
+    PlanResult,
+    plan_straight,
+    plan_transport,
+    verify_path,
+)
+from workbench.scenario import CUBE_SIZE, Placement, Scenario
+from workbench.scene import HEAD_JOINTS, Scene
+
+PHASES = ("approach", "close", "lift", "carry", "set_down", "release", "retreat")
+"""The phases of a task, in order."""
+HELD_PHASES = frozenset({"lift", "carry", "set_down"})
+"""The phases during which the hands hold the cube."""
+
+REASONS = (
+    "ok",
+    "rest_in_collision",
+    "unreachable",
+    "joint_limits",
+    "collision",
+    "not_converged",
+    "swapped_hands",
+    "lift_blocked",
+    "set_down_blocked",
+    "no_pregrasp",
+    "approach_blocked",
+    "retreat_blocked",
+    "timeout",
+    "max_iterations",
+    "cancelled",
+    "not_verified",
+)
+"""Why a task plan fails: the grasp's own words at either end (the message says which),
+the phases around the carry, the carry planner's own reasons, or the final check."""
+
+RESTING_MARGIN = 0.001
+"""Height (m) of a resting cube's bottom above the table top in the simulator (pybullet's
+collision margins; measured 0.99 mm): where the hands take and leave it."""
+
+_STEP_GRASP = GraspOptions(restarts=0, explain=False)
+
+
+@dataclass(frozen=True)
+class TaskOptions:
+    """The phases around the carry (the carry's own options are `planner.PlanOptions`)."""
+
+    lift_height: float = 0.03
+    """How far (m) the cube is lifted straight up after the grasp (and lowered before the
+    release): the carry runs between the lifted start and the lifted goal."""
+    standoffs: tuple[float, ...] = (0.03, 0.05, 0.02)
+    """Distances (m) of the pre-grasp from the hooks, in order of preference."""
+    raise_angles: tuple[float, ...] = tuple(math.radians(a) for a in (0.0, 30.0, 60.0, 85.0))
+    """Elevations (rad) of the opening direction above the horizontal line between the
+    hooks: an obstacle beside a hand can leave room above it (the lab's goal leaves the
+    right wrist 2.5 mm above the wall: its hands can only slide up the cube's faces)."""
+    tilt_angles: tuple[float, ...] = (0.0, math.radians(30.0), math.radians(-30.0))
+    """Turns (rad) of the opening direction toward the robot (positive) or away from it."""
+    chest_turns: tuple[float, ...] = (0.3, -0.3, 0.6, -0.6)
+    """Chest turns (rad) that give the other grasps of the same placement, tried when the
+    first grasp has no pre-grasp (a wrist at its limit cannot open)."""
+    clearance: float = 0.001
+    """Clearance (m) that the free phases keep from the table and obstacles. Less than the
+    carry's: the hands leave the cube beside the wall, where the lab's goal grasp leaves
+    the right wrist 2.5 mm from it."""
+    hands_clearance: float = 0.003
+    """How far (m) the hands keep from the cube when they are not holding it."""
+    hand_step: float = 0.005
+    """Spacing (m) of the IK samples on the hands' straight lines (close, release)."""
+    approach: JointPathOptions = JointPathOptions()
+    """The joint-space search of the approach and retreat (its `step` is also the spacing of
+    the collision checks of every free motion)."""
+    searched_candidates: int = 3
+    """How many pre-grasps the joint-space search is tried on when no straight line from
+    the rest posture reaches any."""
+
+
+@dataclass(frozen=True)
+class TaskTolerances:
+    """What `verify_task_plan` accepts."""
+
+    path: PathTolerances = PathTolerances()
+    """The held phases (lift, carry, set down), as `planner.verify_path` checks paths."""
+    clearance: float = 0.001
+    hands_clearance: float = 0.003
+    collision_step: float = 0.003
+    """Largest joint change (rad) between the checks of the free motions."""
+    line: float = 0.001
+    """Largest distance (m) of a hand from its straight line while closing or releasing."""
+    continuity: float = 1e-9
+    """Largest jump (rad, m) between the end of a phase and the start of the next."""
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One phase of a task plan: waypoints of the robot (`path.q`) and of the cube
+    (`path.placements`, the resting placement when it is not held). Consecutive waypoints
+    are joined by straight joint-space lines (free phases) or are dense grasps (held)."""
+
+    name: str
+    path: Path
+    held: bool
+    seconds: float
+    """Planning time."""
+    message: str = ""
+    """How it was found (e.g. "straight line", "4 vertices after 31 iterations")."""
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A pre-grasp tried at one end of the task, and what became of it."""
+
+    end: str
+    """"start" or "goal"."""
+    grasp: int
+    """Which grasp of the placement (0: the IK's first; then the chest turns)."""
+    standoff: float
+    raise_angle: float
+    tilt_angle: float
+    reason: str
+    """"ok" (used), "collision", "joint_limits", "ik" (the hands cannot follow the line),
+    "approach_blocked", "not_tried"."""
+    message: str = ""
+    """What failed, in words (collision pairs, joints at their limits); filled in when
+    every candidate of the end failed."""
+    q: np.ndarray | None = field(default=None, repr=False, compare=False)
+    """Where the opening failed."""
+    hands_clearance: float | None = field(default=None, repr=False, compare=False)
+
+    def describe(self) -> str:
+        return (
+            f"grasp {self.grasp}, {self.standoff * 100:.0f} cm out, raised "
+            f"{math.degrees(self.raise_angle):.0f} deg, "
+            f"tilted {math.degrees(self.tilt_angle):.0f} deg"
+        )
+
+
+@dataclass(frozen=True)
+class TaskVerdict:
+    ok: bool
+    reason: str
+    """"ok", "phases" (missing or out of order), "discontinuous", "wrong_end", "held"
+    (a held phase fails `verify_path`), "limits", "collision", "hands_on_cube",
+    "off_line", "not_grasped"."""
+    message: str
+    phase: str | None = None
+    index: int | None = None
+    """The offending waypoint of that phase."""
+
+
+@dataclass(frozen=True)
+class TaskPlan:
+    """The outcome of `plan_task`: `ok` only when `verify_task_plan` accepted the phases."""
+
+    ok: bool
+    reason: str
+    """One of REASONS."""
+    message: str
+    phases: tuple[Phase, ...] = ()
+    """In task order; all of PHASES when ok, those planned so far otherwise."""
+    carry: PlanResult | None = field(default=None, repr=False)
+    """The carry planner's result (its trees and statistics), when it ran."""
+    candidates: tuple[Candidate, ...] = field(default=(), repr=False)
+    seconds: float = 0.0
+
+    def phase(self, name: str) -> Phase | None:
+        return next((p for p in self.phases if p.name == name), None)
+
+    @property
+    def waypoints(self) -> int:
+        """Waypoints of all the phases (each phase's first is the previous one's last)."""
+        return sum(len(p.path) for p in self.phases)
+
+    @property
+    def path(self) -> Path | None:
+        """Every waypoint of the task, phase after phase, each once (a phase's first
+        waypoint is the one before's last): the whole motion, for display."""
+        if not self.phases:
+            return None
+        return Path(
+            tuple(x for i, p in enumerate(self.phases) for x in p.path.placements[(i > 0) :]),
+            np.concatenate([p.path.q[(i > 0) :] for i, p in enumerate(self.phases)]),
+        )
+
+    def phase_starts(self) -> list[int]:
+        """Index in `path` of each phase's first waypoint."""
+        return np.cumsum([0] + [len(p.path) - 1 for p in self.phases[:-1]]).tolist()
+
+
+def resting_placement(scenario: Scenario, placement: Placement) -> pin.SE3:
+    """The cube at `placement`'s position and yaw, lying on the table top (`RESTING_MARGIN`)."""
+    x, y, _ = placement.xyz
+    z = scenario.table_surface_z + CUBE_SIZE / 2 + RESTING_MARGIN
+    return Placement((x, y, z), placement.yaw).se3()
+
+
+def raised(placement: pin.SE3, height: float) -> pin.SE3:
+    return pin.SE3(placement.rotation, placement.translation + np.array([0.0, 0.0, height]))
+
+
+def plan_task(
+    scene: Scene,
+    start: Placement,
+    goal: Placement,
+    q_rest: np.ndarray | None = None,
+    options: TaskOptions = TaskOptions(),
+    rng: np.random.Generator | None = None,
+    on_event: EventSink | None = None,
+    cancel: threading.Event | None = None,
+    carry: PlanOptions = PlanOptions(),
+    grasp_hints: tuple[np.ndarray | None, np.ndarray | None] = (None, None),
+) -> TaskPlan:
+    """Plan the whole task (see the module docstring), from the rest posture `q_rest`
+    (default the scene's) back to it. `grasp_hints` are grasps near the start and goal
+    (the grasp stage's) to start the IK from; `carry` tunes the carry planner."""
+    planner = _TaskPlanner(
+        scene,
+        options,
+        carry,
+        rng if rng is not None else np.random.default_rng(0),
+        on_event,
+        cancel,
+    )
+    q_rest = scene.q_rest if q_rest is None else np.asarray(q_rest, dtype=float)
+    return planner.run(start, goal, q_rest, grasp_hints)
+
+
+class _Failed(Exception):
+    """A phase cannot be planned: the task's reason and message."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason, self.message = reason, message
+
+
+@dataclass
+class _End:
+    """One end of the task as planned, in the pick's direction (rest -> pre-grasp ->
+    grasp -> lifted); the goal's end is run backwards."""
+
+    free: Phase
+    close: Phase
+    lift: Phase
+
+
+class _TaskPlanner:
+    def __init__(self, scene, options: TaskOptions, carry: PlanOptions, rng, on_event, cancel):
+        self.scene, self.options, self.carry_options = scene, options, carry
+        self.rng, self.cancel = rng, cancel
+        self.emit = on_event or (lambda event: None)
+        self.candidates: list[Candidate] = []
+        head = [scene.model.joints[scene.model.getJointId(n)].idx_q for n in HEAD_JOINTS]
+        self.moving = np.ones(scene.model.nq, dtype=bool)
+        self.moving[head] = False  # the head moves nothing that could collide: keep it still
+
+    def run(self, start: Placement, goal: Placement, q_rest, hints) -> TaskPlan:
+        started = time.perf_counter()
+        scene, options = self.scene, self.options
+        scenario = scene.scenario
+        start_yaw = math.remainder(start.yaw, 2 * math.pi)
+        goal_yaw = start_yaw + math.remainder(goal.yaw - start_yaw, 2 * math.pi)
+        pick = resting_placement(scenario, Placement(start.xyz, start_yaw))
+        place = resting_placement(scenario, Placement(goal.xyz, goal_yaw))
+        phases: dict[str, Phase] = {}
+        carry_result = None
+
+        def finish(reason: str, message: str) -> TaskPlan:
+            ordered = tuple(phases[name] for name in PHASES if name in phases)
+            return TaskPlan(
+                reason == "ok",
+                reason,
+                message,
+                ordered,
+                carry_result,
+                tuple(self.candidates),
+                time.perf_counter() - started,
+            )
+
+        try:
+            if scene.collides(q_rest, pick, options.clearance, options.hands_clearance):
+                pairs = _pairs(scene.collision_pairs(q_rest, pick, options.clearance))
+                raise _Failed("rest_in_collision", f"the rest posture collides: {pairs}")
+            start_end = self.end("start", pick, q_rest, hints[0])
+            phases.update(approach=start_end.free, close=start_end.close, lift=start_end.lift)
+            goal_end = self.end("goal", place, q_rest, hints[1])
+            phases.update(
+                set_down=_reversed(goal_end.lift, "set_down"),
+                release=_reversed(goal_end.close, "release"),
+                retreat=_reversed(goal_end.free, "retreat"),
+            )
+            self.emit(PhaseStarted("carry"))
+            lifted_start, lifted_goal = start_end.lift.path, goal_end.lift.path
+            carry_result = plan_transport(
+                scene,
+                lifted_start.placements[-1],
+                lifted_goal.placements[-1],
+                lifted_start.q[-1],
+                lifted_goal.q[-1],
+                self.carry_options,
+                self.rng,
+                self.emit,
+                self.cancel,
+            )
+            if not carry_result.ok:
+                raise _Failed(carry_result.reason, f"carry: {carry_result.message}")
+            phases["carry"] = Phase(
+                "carry",
+                carry_result.path,
+                True,
+                carry_result.stats.seconds,
+                carry_result.message,
+            )
+        except _Failed as failure:
+            return finish(failure.reason, failure.message)
+
+        plan = finish("ok", "")
+        verdict = verify_task_plan(scene, plan.phases, start, goal, q_rest)
+        if not verdict.ok:
+            return finish("not_verified", f"the task plan failed its check: {verdict.message}")
+        summary = ", ".join(f"{p.name} {len(p.path)}" for p in plan.phases)
+        return finish("ok", f"{plan.waypoints} waypoints ({summary})")
+
+    # ------------------------------------------------------------------ one end
+
+    def end(self, end: str, resting: pin.SE3, q_rest, hint) -> _End:
+        """Grasp, lift, pre-grasp and free motion at one end (see `_End`): for each grasp
+        in turn, the lift, then its pre-grasps by cost, then the free motion to one."""
+        scene, options = self.scene, self.options
+        names = (
+            ("lift", "close", "approach") if end == "start" else ("set_down", "release", "retreat")
+        )
+        lift_name, close_name, free_name = names
+        self.emit(PhaseStarted(lift_name))
+        lifted = raised(resting, options.lift_height)
+        lift_failures, search_failures, started_phases = [], [], set()
+        for index, q_grasp in enumerate(self.grasps(end, resting, hint)):
+            clock = time.perf_counter()
+            lift = plan_straight(scene, resting, lifted, q_grasp, self.carry_options, self.cancel)
+            if lift.reason == "cancelled":
+                raise _Failed("cancelled", "cancelled")
+            lift_seconds = time.perf_counter() - clock
+            if not lift.ok:
+                lift_failures.append(f"grasp {index}: {lift.message}")
+                continue
+            for name in (close_name, free_name):
+                if name not in started_phases:
+                    started_phases.add(name)
+                    self.emit(PhaseStarted(name))
+            clock = time.perf_counter()
+            kept, straight = self.pregrasps(end, index, resting, q_grasp, q_rest)
+            close_seconds = time.perf_counter() - clock
+            if not kept:
+                continue
+            clock = time.perf_counter()
+            if straight is not None:
+                found = (straight, np.array([q_rest, kept[straight][1][-1]]), "straight line")
+                self.settle(kept, straight)
+            else:
+                found = self.searched_motion(resting, q_rest, kept, search_failures)
+            if found is None:
+                continue
+            chosen, free_path, free_message = found
+            candidate, opening = kept[chosen]
+            phases = _End(
+                free=Phase(
+                    free_name,
+                    Path((resting,) * len(free_path), free_path),
+                    False,
+                    time.perf_counter() - clock,
+                    free_message,
+                ),
+                close=Phase(
+                    close_name,
+                    Path((resting,) * len(opening), opening[::-1]),
+                    False,
+                    close_seconds,
+                    f"hands {candidate.describe()}",
+                ),
+                lift=Phase(lift_name, lift.path, True, lift_seconds, lift.message),
+            )
+            for phase in (phases.lift, phases.close, phases.free):
+                path = phase.path if end == "start" else _reversed_path(phase.path)
+                self.emit(PathFound(path, 0, phase.seconds, phase.name))
+            return phases
+        if not started_phases:
+            reason = "lift_blocked" if end == "start" else "set_down_blocked"
+            raise _Failed(
+                reason,
+                f"the cube cannot be lifted {options.lift_height * 100:.0f} cm at the {end}: "
+                + "; ".join(lift_failures),
+            )
+        tried = [c for c in self.candidates if c.end == end]
+        if not any(c.reason in ("ok", "approach_blocked", "not_tried") for c in tried):
+            raise _Failed("no_pregrasp", self.no_pregrasp_message(end, resting, tried))
+        which = "approach" if end == "start" else "retreat"
+        raise _Failed(
+            f"{which}_blocked",
+            f"no free {which} between the rest posture and a pre-grasp at the {end}: no "
+            f"straight line reaches any, and the search failed ({'; '.join(search_failures)})",
+        )
+
+    def pregrasps(self, end, grasp, resting, q_grasp, q_rest):
+        """The pre-grasps of one grasp whose opening is free, by cost, as (kept, straight):
+        kept a list of (candidate, opening path from the grasp), up to the first that the
+        straight line from the rest posture reaches (its index: straight), else all."""
+        kept = []
+        for standoff, raise_angle, tilt in _openings(self.options):
+            self.check_cancel()
+            path, reason, q_failed, hands = self.opening(
+                resting, q_grasp, standoff, raise_angle, tilt
+            )
+            candidate = Candidate(end, grasp, standoff, raise_angle, tilt, reason)
+            if path is None:
+                self.candidates.append(
+                    dataclasses.replace(candidate, q=q_failed, hands_clearance=hands)
+                )
+                continue
+            kept.append((candidate, path))
+            if self.line_is_free(resting, q_rest, path[-1]):
+                return kept, len(kept) - 1
+        return kept, None
+
+    def grasps(self, end: str, resting: pin.SE3, hint):
+        """The grasps of the resting cube to try, the IK's first and then the ones with the
+        chest turned (distinct ones only)."""
+        scene = self.scene
+        first = solve_grasp(scene, resting, hint, rng=self.rng)
+        if not first.ok:
+            message = f"no grasp at the {end}: {first.message}"
+            turned = resting * pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, math.pi), np.zeros(3))
+            if solve_grasp(scene, turned, hint, GraspOptions(explain=False), rng=self.rng).ok:
+                raise _Failed(
+                    "swapped_hands",
+                    f"{message}; turned by half a turn, with the hands swapped, it would be "
+                    "graspable (the hooks are not interchangeable)",
+                )
+            raise _Failed(first.reason, message)
+        grasps = [first.q]
+        for turn in self.options.chest_turns:
+            q_init = first.q.copy()
+            q_init[scene.chest_index] += turn
+            other = solve_grasp(scene, resting, q_init, _STEP_GRASP)
+            if other.ok and all(np.abs(other.q - q).max() > 0.05 for q in grasps):
+                grasps.append(other.q)
+        return grasps
+
+    def opening(self, resting, q_grasp, standoff, raise_angle, tilt):
+        """The hands' straight lines from the grasp out to one pre-grasp: (path from the
+        grasp, "ok", None, None), or (None, reason, the failing q, the hands' clearance
+        checked there) so that a failure can be explained later."""
+        scene, options = self.scene, self.options
+        hooks = scene.hook_placements(resting)
+        toward_robot = np.array(scene.scenario.robot_base.xyz) - resting.translation
+        toward_robot[2] = 0.0
+        toward_robot /= max(np.linalg.norm(toward_robot), 1e-9)
+        offsets = []
+        for hook in hooks:
+            outward = hook.rotation[:, 1].copy()  # the hooks' +y axes point out of the faces
+            outward[2] = 0.0
+            outward /= np.linalg.norm(outward)
+            horizontal = math.cos(tilt) * outward + math.sin(tilt) * toward_robot
+            up = np.array([0.0, 0.0, math.sin(raise_angle)])
+            offsets.append(standoff * (math.cos(raise_angle) * horizontal + up))
+        count = max(1, math.ceil(standoff / options.hand_step))
+        path = [np.asarray(q_grasp, dtype=float)]
+
+        def is_free(q) -> bool:
+            return not scene.collides(q, resting, options.clearance)
+
+        for index in range(1, count + 1):
+            s = index / count
+            targets = [
+                pin.SE3(hook.rotation, hook.translation + s * offset)
+                for hook, offset in zip(hooks, offsets)
+            ]
+            hands = solve_hands(scene, targets, path[-1])
+            if not hands.ok:
+                reason = "joint_limits" if hands.reason == "joint_limits" else "ik"
+                return None, reason, hands.q, None
+            q = hands.q
+            # Off the hooks the hands must not touch the cube; the pre-grasp keeps clear of it.
+            off_cube = options.hands_clearance if index == count else 0.0
+            if scene.collides(q, resting, options.clearance, off_cube) or not segment_is_free(
+                is_free, path[-1], q, options.approach.step
+            ):
+                return None, "collision", q, off_cube
+            path.append(q)
+        return np.array(path), "ok", None, None
+
+    def is_free(self, resting: pin.SE3):
+        """The free phases' check: no collision, the hands kept off the resting cube."""
+        scene, options = self.scene, self.options
+        return lambda q: not scene.collides(q, resting, options.clearance, options.hands_clearance)
+
+    def line_is_free(self, resting, q_from, q_to) -> bool:
+        return segment_is_free(self.is_free(resting), q_from, q_to, self.options.approach.step)
+
+    def searched_motion(self, resting, q_rest, kept, failures: list[str]):
+        """(index into kept, joint path rest -> pre-grasp, message) by the joint-space search
+        on the best few pre-grasps, or None (the searches' messages added to failures)."""
+        scene, options = self.scene, self.options
+        for index, (candidate, opening) in enumerate(kept[: options.searched_candidates]):
+            result = plan_joint_path(
+                self.is_free(resting),
+                q_rest,
+                opening[-1],
+                scene.lower,
+                scene.upper,
+                self.rng,
+                options.approach,
+                self.moving,
+                self.cancel,
+            )
+            if result.reason == "cancelled":
+                raise _Failed("cancelled", "cancelled")
+            if result.ok:
+                self.settle(kept, index)
+                return index, result.waypoints, f"searched: {result.message}"
+            failures.append(f"{candidate.describe()}: {result.message}")
+        self.settle(kept, None)
+        return None
+
+    def settle(self, kept, chosen: int | None):
+        """Record the fate of the kept candidates: the chosen one ok, the ones before it
+        (or all, when none is chosen) approach_blocked, the rest not tried."""
+        for index, (candidate, _) in enumerate(kept):
+            if chosen is None or index < chosen:
+                reason = "approach_blocked"
+            else:
+                reason = "ok" if index == chosen else "not_tried"
+            self.candidates.append(dataclasses.replace(candidate, reason=reason))
+
+    def no_pregrasp_message(self, end, resting, tried: list[Candidate]) -> str:
+        """What failed for each pre-grasp candidate of one end, grouped: the colliding pairs,
+        the joints at their limits, or the hands unable to follow their line."""
+        scene, options = self.scene, self.options
+        explained = []
+        for candidate in tried:
+            if candidate.reason == "collision":
+                pairs = scene.collision_pairs(
+                    candidate.q, resting, options.clearance, candidate.hands_clearance
+                )
+                text = f"collision: {_pairs(pairs) or 'between two samples'}"
+            elif candidate.reason == "joint_limits":
+                text = f"joint_limits: {', '.join(_at_limits(scene, candidate.q))}"
+            else:
+                text = "the hands cannot follow the line"
+            explained.append(dataclasses.replace(candidate, message=text))
+        self.candidates = [c for c in self.candidates if c.end != end] + explained
+        counts = collections.Counter(c.message for c in explained)
+        grasps = len({c.grasp for c in explained})
+        details = "; ".join(f"{text} ({n}x)" for text, n in counts.most_common(4))
+        more = len(counts) - 4
+        return (
+            f"no collision-free pre-grasp at the {end}: {len(explained)} openings of {grasps} "
+            f"grasp{'s' if grasps != 1 else ''} tried: {details}"
+            + (f"; {more} more" if more > 0 else "")
+        )
+
+    def check_cancel(self):
+        if self.cancel is not None and self.cancel.is_set():
+            raise _Failed("cancelled", "cancelled")
+
+
+def _openings(options: TaskOptions):
+    """(standoff, raise, tilt) in order of cost: the sum of the preference ranks."""
+    ranked = itertools.product(
+        enumerate(options.standoffs),
+        enumerate(options.raise_angles),
+        enumerate(options.tilt_angles),
+    )
+    ordered = sorted(ranked, key=lambda c: (c[0][0] + c[1][0] + c[2][0], c[1][0], c[2][0]))
+    return [(s, r, t) for (_, s), (_, r), (_, t) in ordered]
+
+
+def _pairs(pairs) -> str:
+    return ", ".join(f"{a}-{b}" for a, b in pairs)
+
+
+def _at_limits(scene: Scene, q: np.ndarray, margin: float = 1e-6) -> list[str]:
+    return [
+        name
+        for name, value, low, high in zip(scene.joint_names, q, scene.lower, scene.upper)
+        if value <= low + margin or value >= high - margin
+    ]
+
+
+def _reversed_path(path: Path) -> Path:
+    return Path(path.placements[::-1], path.q[::-1].copy())
+
+
+def _reversed(phase: Phase, name: str) -> Phase:
+    return Phase(name, _reversed_path(phase.path), phase.held, phase.seconds, phase.message)
+
+
+# ---------------------------------------------------------------------------- verification
+
+
+def verify_task_plan(
+    scene: Scene,
+    phases: tuple[Phase, ...] | TaskPlan,
+    start: Placement,
+    goal: Placement,
+    q_rest: np.ndarray | None = None,
+    tolerances: TaskTolerances = TaskTolerances(),
+) -> TaskVerdict:
+    """Check a task plan independently of how it was made, phase by phase:
+
+    - the phases are PHASES, in order, the held ones holding the cube and the others not;
+    - the robot starts and ends at `q_rest`; each phase starts where the last ended;
+    - the cube rests on the table at the start until the lift and at the goal after the
+      set-down (`resting_placement`);
+    - held phases (lift, carry, set down) pass `verify_path` (dense verified grasps);
+    - free phases: every waypoint within limits, and every straight line between two
+      checked every `collision_step` rad, free of the table, the obstacles and the robot
+      itself; the hands keep `hands_clearance` off the cube in the approach and retreat,
+      and touch it only at the grasp while closing or releasing, moving on straight lines.
+    """
+    if isinstance(phases, TaskPlan):
+        phases = phases.phases
+    q_rest = scene.q_rest if q_rest is None else np.asarray(q_rest, dtype=float)
+    names = tuple(p.name for p in phases)
+    if names != PHASES:
+        return TaskVerdict(False, "phases", f"phases {names}, expected {PHASES}")
+    for phase in phases:
+        if phase.held != (phase.name in HELD_PHASES) or len(phase.path) < 2:
+            return TaskVerdict(False, "phases", f"{phase.name}: malformed", phase.name)
+
+    scenario = scene.scenario
+    pick, place = resting_placement(scenario, start), resting_placement(scenario, goal)
+    ends = [("approach", 0, q_rest), ("retreat", -1, q_rest)]
+    for name, row, q in ends:
+        phase = phases[PHASES.index(name)]
+        if np.abs(phase.path.q[row] - q).max() > tolerances.continuity:
+            return TaskVerdict(False, "wrong_end", f"{name} does not meet the rest posture", name)
+    for before, after in zip(phases, phases[1:]):
+        q_jump = np.abs(after.path.q[0] - before.path.q[-1]).max()
+        cube_jump = np.abs(
+            pin.log6(before.path.placements[-1].actInv(after.path.placements[0])).vector
+        ).max()
+        if max(q_jump, cube_jump) > tolerances.continuity:
+            return TaskVerdict(
+                False,
+                "discontinuous",
+                f"{after.name} starts {q_jump:.3g} rad / {cube_jump:.3g} from where "
+                f"{before.name} ended",
+                after.name,
+                0,
+            )
+
+    for phase in phases:
+        resting = pick if PHASES.index(phase.name) < PHASES.index("carry") else place
+        if phase.held:
+            first, last = phase.path.placements[0], phase.path.placements[-1]
+            if phase.name == "lift" and not _same(first, pick):
+                return TaskVerdict(
+                    False, "wrong_end", "the lift does not start at the start", "lift"
+                )
+            if phase.name == "set_down" and not _same(last, place):
+                return TaskVerdict(
+                    False, "wrong_end", "the set-down does not end at the goal", "set_down"
+                )
+            verdict = verify_path(scene, phase.path, first, last, tolerances.path)
+            if not verdict.ok:
+                return TaskVerdict(
+                    False, "held", f"{phase.name}: {verdict.message}", phase.name, verdict.index
+                )
+            continue
+        verdict = _verify_free(scene, phase, resting, tolerances)
+        if not verdict.ok:
+            return verdict
+    return TaskVerdict(True, "ok", "every phase verified")
+
+
+def _verify_free(scene: Scene, phase: Phase, resting: pin.SE3, tolerances: TaskTolerances):
+    name, q = phase.name, phase.path.q
+    if not all(_same(p, resting) for p in phase.path.placements):
+        return TaskVerdict(False, "wrong_end", f"{name}: the cube is not at rest", name)
+    # Closing and releasing, the hands touch the cube at the grasp only, and keep clear of
+    # it at the pre-grasp; the approach and the retreat keep them clear all the way.
+    hands_on = name in ("close", "release")
+    grasp_row = len(q) - 1 if name == "close" else 0
+    pregrasp_row = len(q) - 1 - grasp_row
+    for index, configuration in enumerate(q):
+        if not scene.within_limits(configuration):
+            joints = ", ".join(scene.limit_violations(configuration))
+            return TaskVerdict(False, "limits", f"{name} {index}: outside {joints}", name, index)
+        if hands_on and index == grasp_row:
+            grasp = verify_grasp(scene, configuration, resting, tolerances.path.grasp)
+            if not grasp.ok:
+                return TaskVerdict(False, "not_grasped", f"{name}: {grasp.message}", name, index)
+            continue
+        hands = 0.0 if hands_on and index != pregrasp_row else tolerances.hands_clearance
+        if scene.collides(configuration, resting, tolerances.clearance, hands):
+            pairs = _pairs(
+                scene.collision_pairs(configuration, resting, tolerances.clearance, hands)
+            )
+            reason = "hands_on_cube" if "cube" in pairs else "collision"
+            return TaskVerdict(False, reason, f"{name} waypoint {index}: {pairs}", name, index)
+
+    def is_free(c) -> bool:
+        hands = None if hands_on else tolerances.hands_clearance
+        return not scene.collides(c, resting, tolerances.clearance, hands)
+
+    for index in range(1, len(q)):
+        if not segment_is_free(is_free, q[index - 1], q[index], tolerances.collision_step):
+            return TaskVerdict(
+                False,
+                "collision",
+                f"{name}: collides between waypoints {index - 1} and {index}",
+                name,
+                index,
+            )
+    if hands_on:
+        hands = np.array([[h.translation for h in scene.hand_placements(c)] for c in q])
+        for side in range(2):
+            line = _distance_to_line(hands[:, side], hands[0, side], hands[-1, side])
+            if line.max() > tolerances.line:
+                index = int(np.argmax(line))
+                return TaskVerdict(
+                    False,
+                    "off_line",
+                    f"{name}: a hand {line.max() * 1e3:.1f} mm off its straight line",
+                    name,
+                    index,
+                )
+    return TaskVerdict(True, "ok", f"{name} verified", name)
+
+
+def _distance_to_line(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    direction = b - a
+    length2 = max(float(direction @ direction), 1e-30)
+    along = np.clip((points - a) @ direction / length2, 0.0, 1.0)
+    return np.linalg.norm(points - (a + along[:, None] * direction), axis=1)
+
+
+def _same(a: pin.SE3, b: pin.SE3, tolerance: float = 1e-6) -> bool:
+    return bool(np.abs(pin.log6(a.actInv(b)).vector).max() <= tolerance)
