@@ -186,6 +186,27 @@ def test_single_tree_also_finds_a_path(scene, default_scenario, grasps):
     )
     assert result.ok, result.message
     assert len(result.trees) == 1
+    # Like RRT-Connect's, the path ends at the goal's grasp (the task's set-down starts there).
+    np.testing.assert_array_equal(result.path.q[-1], grasps[1])
+    np.testing.assert_array_equal(result.path.q[0], grasps[0])
+
+
+def test_yaw_is_an_angle(scene, default_scenario, grasps, planned):
+    """A goal at yaw + 2 pi k is the goal at yaw: the same search, the same path."""
+    goal = default_scenario.cube_goal
+    turned = Placement(goal.xyz, goal.yaw + 2 * np.pi)
+    start = default_scenario.cube_start
+    result = plan_transport(
+        scene,
+        Placement(start.xyz, start.yaw - 4 * np.pi),
+        turned,
+        *grasps,
+        rng=np.random.default_rng(3),
+    )
+    assert result.ok, result.message
+    assert result.stats.iterations == planned[0].stats.iterations
+    np.testing.assert_allclose(result.path.q, planned[0].path.q, atol=1e-9)
+    assert verify_path(scene, result.path, start, turned).ok
 
 
 def test_same_seed_same_path(scene, default_scenario, grasps):

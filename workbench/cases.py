@@ -338,14 +338,18 @@ def random_cases(
     rng: np.random.Generator,
     region: PlacementRegion = PlacementRegion(),
     prefix: str = "random",
+    goal_region: PlacementRegion | None = None,
 ) -> list[Case]:
     """`count` cases named ``{prefix}-000``...: start and goal drawn independently by
-    `random_placement`. The same scenario, count, region and seed give the same cases."""
+    `random_placement`, the start in `region`, the goal in `goal_region` (default the same:
+    another, e.g. across an obstacle, makes every case cross it). The same scenario, count,
+    regions and seed give the same cases."""
     width = max(3, len(str(count - 1)))
+    goal_region = region if goal_region is None else goal_region
     cases = []
     for index in range(count):
         start = random_placement(scenario, rng, region)
-        goal = random_placement(scenario, rng, region)
+        goal = random_placement(scenario, rng, goal_region)
         cases.append(
             Case(f"{prefix}-{index:0{width}d}", scenario.replace(cube_start=start, cube_goal=goal))
         )
@@ -377,16 +381,31 @@ def main(argv: Sequence[str] | None = None) -> int:
             default=getattr(default, name),
             help=f"range of {name} (default: {getattr(default, name)})",
         )
+    random_command.add_argument(
+        "--goal-y",
+        type=float,
+        nargs=2,
+        metavar=("LOW", "HIGH"),
+        help="range of the goal's y, when it differs from the start's (--y)",
+    )
     args = parser.parse_args(argv)
     try:
         region = PlacementRegion(tuple(args.x), tuple(args.y), tuple(args.yaw))
+        goal_region = (
+            region if args.goal_y is None else dataclasses.replace(region, y=tuple(args.goal_y))
+        )
         scenario = load_scenario(scenario_path(args.scenario, Path.cwd()))
         if args.count < 1:
             raise ValueError("--count must be at least 1")
         cases = random_cases(
-            scenario, args.count, np.random.default_rng(args.seed), region, args.prefix
+            scenario,
+            args.count,
+            np.random.default_rng(args.seed),
+            region,
+            args.prefix,
+            goal_region,
         )
-        save_cases(cases, args.out, _random_header(args, region))
+        save_cases(cases, args.out, _random_header(args, region, goal_region))
     except (ScenarioError, ValueError, OSError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -394,7 +413,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def _random_header(args: argparse.Namespace, region: PlacementRegion) -> str:
+def _random_header(
+    args: argparse.Namespace, region: PlacementRegion, goal_region: PlacementRegion
+) -> str:
     """The comment of a random case file: what it holds and the command that rewrites it."""
     command = ["python -m workbench.cases random", f"--scenario {_shown(args.scenario)}"]
     command += [f"--count {args.count}", f"--seed {args.seed}", f"--out {_shown(args.out)}"]
@@ -404,10 +425,16 @@ def _random_header(args: argparse.Namespace, region: PlacementRegion) -> str:
         if getattr(region, name) != getattr(PlacementRegion(), name):
             low, high = getattr(region, name)
             command.append(f"--{name} {low!r} {high!r}")
+    where = f"x in {list(region.x)}, y in {list(region.y)}"
+    if goal_region != region:
+        command.append(f"--goal-y {goal_region.y[0]!r} {goal_region.y[1]!r}")
+        where = (
+            f"x in {list(region.x)}, start y in {list(region.y)}, goal y in {list(goal_region.y)}"
+        )
     return "\n".join(
         [
             f"{args.count} random cube placements (start and goal drawn independently), resting",
-            f"on the table clear of the obstacles: x in {list(region.x)}, y in {list(region.y)},",
+            f"on the table clear of the obstacles: {where},",
             f"yaw in {list(region.yaw)}. Grasps are not checked. Generated, do not edit; from the",
             "project root:",
             "  " + " ".join(command),

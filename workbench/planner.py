@@ -57,6 +57,10 @@ REASONS = (
 # The planner's own IK: no random restarts (they would jump away from the warm start),
 # no pair names (a full pass over every collision pair) in the hot loop.
 _STEP_GRASP = GraspOptions(restarts=0, explain=False)
+_LINE_GRASP = dataclasses.replace(_STEP_GRASP, posture_gain=0.0)
+"""A straight walk's IK (`plan_straight`): no pull toward the rest posture either, which
+moves a grasp far from it by ~0.04 rad per call however short the step (the lift of a cube
+the arms reach at full stretch would exceed the joint step at every step)."""
 
 
 @dataclass(frozen=True)
@@ -273,9 +277,8 @@ def plan_straight(
         translation_step=0.95 * options.translation_step,
         rotation_step=0.95 * options.rotation_step,
     )
-    return _Planner(scene, within, np.random.default_rng(0), None, cancel).straight(
-        start, goal, q_start
-    )
+    planner = _Planner(scene, within, np.random.default_rng(0), None, cancel, _LINE_GRASP)
+    return planner.straight(start, goal, q_start)
 
 
 class _TreeBuilder:
@@ -335,8 +338,9 @@ class _Cancelled(Exception):
 class _Planner:
     """One planning query: holds the counters and the event sink of a single run."""
 
-    def __init__(self, scene, options: PlanOptions, rng, on_event, cancel):
+    def __init__(self, scene, options: PlanOptions, rng, on_event, cancel, step_grasp=_STEP_GRASP):
         self.scene = scene
+        self.step_grasp = step_grasp
         self.options = options
         self.rng = rng
         self.emit: Callable = on_event or (lambda event: None)
@@ -355,7 +359,7 @@ class _Planner:
         surface can dip into it between them, and the trajectory passes there."""
         self.ik_calls += 1
         guess = q_from if q_guess is None else q_guess
-        result = solve_grasp(self.scene, _pose_se3(pose), guess, _STEP_GRASP)
+        result = solve_grasp(self.scene, _pose_se3(pose), guess, self.step_grasp)
         if result.reason in ("ok", "collision"):
             self.collision_checks += 1
         if not result.ok or not self.close(pose_from, q_from, pose, result.q):

@@ -111,7 +111,12 @@ class TaskOptions:
     """Turns (rad) of the opening direction toward the robot (positive) or away from it."""
     chest_turns: tuple[float, ...] = (0.3, -0.3, 0.6, -0.6)
     """Chest turns (rad) that give the other grasps of the same placement, tried when the
-    first grasp has no pre-grasp (a wrist at its limit cannot open)."""
+    first grasp cannot be lifted or opened (a wrist at its limit cannot open)."""
+    grasp_restarts: int = 64
+    """Random postures (the grasp IK's restarts) tried after the chest turns, lazily: the
+    chest turns back toward the first grasp's, a random start finds the other families
+    (the wall-to-chest goal lifts only with the chest turned by a radian: one random start
+    in 30 to 60 finds such a grasp)."""
     clearance: float = 0.001
     """Clearance (m) that the free phases keep from the table and obstacles. Less than the
     carry's: the hands leave the cube beside the wall, where the lab's goal grasp leaves
@@ -124,8 +129,8 @@ class TaskOptions:
     """The joint-space search of the approach and retreat (its `step` is also the spacing of
     the collision checks of every free motion)."""
     searched_candidates: int = 3
-    """How many pre-grasps the joint-space search is tried on when no straight line from
-    the rest posture reaches any."""
+    """How many pre-grasps of each end the joint-space search is tried on (in all, over
+    the grasps) when no straight line from the rest posture reaches them."""
 
 
 @dataclass(frozen=True)
@@ -409,7 +414,8 @@ class _TaskPlanner:
                 found = (straight, np.array([q_rest, kept[straight][1][-1]]), "straight line")
                 self.settle(kept, straight)
             else:
-                found = self.searched_motion(resting, q_rest, kept, search_failures)
+                budget = options.searched_candidates - len(search_failures)
+                found = self.searched_motion(resting, q_rest, kept, budget, search_failures)
             if found is None:
                 continue
             chosen, free_path, free_message = found
@@ -474,9 +480,9 @@ class _TaskPlanner:
         return kept, None
 
     def grasps(self, end: str, resting: pin.SE3, hint):
-        """The grasps of the resting cube to try, the IK's first and then the ones with the
-        chest turned (distinct ones only)."""
-        scene = self.scene
+        """The grasps of the resting cube to try, lazily: the IK's first, then the ones
+        with the chest turned, then from random postures (distinct ones only)."""
+        scene, options = self.scene, self.options
         first = solve_grasp(scene, resting, hint, rng=self.rng)
         if not first.ok:
             message = f"no grasp at the {end}: {first.message}"
@@ -488,14 +494,21 @@ class _TaskPlanner:
                     "graspable (the hooks are not interchangeable)",
                 )
             raise _Failed(first.reason, message)
-        grasps = [first.q]
-        for turn in self.options.chest_turns:
-            q_init = first.q.copy()
-            q_init[scene.chest_index] += turn
-            other = solve_grasp(scene, resting, q_init, _STEP_GRASP)
-            if other.ok and all(np.abs(other.q - q).max() > 0.05 for q in grasps):
-                grasps.append(other.q)
-        return grasps
+        found = [first.q]
+        yield first.q
+        starts = []
+        for turn in options.chest_turns:
+            start = first.q.copy()
+            start[scene.chest_index] += turn
+            starts.append(start)
+        spread = GraspOptions().restart_spread
+        for _ in range(options.grasp_restarts):
+            starts.append(scene.q_rest + self.rng.normal(0.0, spread, scene.model.nq))
+        for start in starts:
+            other = solve_grasp(scene, resting, start, _STEP_GRASP)
+            if other.ok and all(np.abs(other.q - q).max() > 0.05 for q in found):
+                found.append(other.q)
+                yield other.q
 
     def opening(self, resting, q_grasp, standoff, raise_angle, tilt):
         """The hands' straight lines from the grasp out to one pre-grasp: (path from the
@@ -548,11 +561,12 @@ class _TaskPlanner:
     def line_is_free(self, resting, q_from, q_to) -> bool:
         return segment_is_free(self.is_free(resting), q_from, q_to, self.options.approach.step)
 
-    def searched_motion(self, resting, q_rest, kept, failures: list[str]):
+    def searched_motion(self, resting, q_rest, kept, budget: int, failures: list[str]):
         """(index into kept, joint path rest -> pre-grasp, message) by the joint-space search
-        on the best few pre-grasps, or None (the searches' messages added to failures)."""
+        on the first `budget` pre-grasps of kept, or None (the searches' messages added to
+        failures)."""
         scene, options = self.scene, self.options
-        for index, (candidate, opening) in enumerate(kept[: options.searched_candidates]):
+        for index, (candidate, opening) in enumerate(kept[: max(0, budget)]):
             result = plan_joint_path(
                 self.is_free(resting),
                 q_rest,
@@ -570,17 +584,19 @@ class _TaskPlanner:
                 self.settle(kept, index)
                 return index, result.waypoints, f"searched: {result.message}"
             failures.append(f"{candidate.describe()}: {result.message}")
-        self.settle(kept, None)
+        self.settle(kept, None, tried=max(0, budget))
         return None
 
-    def settle(self, kept, chosen: int | None):
-        """Record the fate of the kept candidates: the chosen one ok, the ones before it
-        (or all, when none is chosen) approach_blocked, the rest not tried."""
+    def settle(self, kept, chosen: int | None, tried: int = 0):
+        """Record the fate of the kept candidates: the chosen one ok, the ones tried before
+        it (or the first `tried`, when none is chosen) approach_blocked, the rest not tried."""
         for index, (candidate, _) in enumerate(kept):
-            if chosen is None or index < chosen:
+            if index == chosen:
+                reason = "ok"
+            elif index < (chosen if chosen is not None else tried):
                 reason = "approach_blocked"
             else:
-                reason = "ok" if index == chosen else "not_tried"
+                reason = "not_tried"
             self.candidates.append(dataclasses.replace(candidate, reason=reason))
 
     def no_pregrasp_message(self, end, resting, tried: list[Candidate]) -> str:

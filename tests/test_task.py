@@ -1,0 +1,244 @@
+"""The task plan: every phase planned and verified, planted defects caught, yaw as an angle,
+pre-grasp failures explained, a scenario without obstacles lifted."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from workbench.control import DeliveryTolerances, simulate_task
+from workbench.events import PathFound, PhaseStarted, TreeExtended
+from workbench.grasp import solve_hands
+from workbench.path import Path
+from workbench.scenario import Obstacle, Placement
+from workbench.scene import Scene
+from workbench.sim import SimWorld
+from workbench.task import (
+    HELD_PHASES,
+    PHASES,
+    TaskOptions,
+    plan_task,
+    resting_placement,
+    verify_task_plan,
+)
+from workbench.task_trajectory import build_task_trajectory
+
+
+@pytest.fixture(scope="module")
+def planned(scene, default_scenario):
+    events = []
+    plan = plan_task(
+        scene,
+        default_scenario.cube_start,
+        default_scenario.cube_goal,
+        rng=np.random.default_rng(0),
+        on_event=events.append,
+    )
+    assert plan.ok, plan.message
+    return plan, events
+
+
+def _with_phase(plan, name: str, q: np.ndarray):
+    """The plan's phases with one phase's configurations replaced."""
+    phases = list(plan.phases)
+    index = PHASES.index(name)
+    old = phases[index]
+    phases[index] = dataclasses.replace(old, path=Path(old.path.placements, q))
+    return tuple(phases)
+
+
+def test_the_lab_task_is_planned_phase_by_phase(scene, default_scenario, planned):
+    plan, _ = planned
+    assert [p.name for p in plan.phases] == list(PHASES)
+    assert [p.held for p in plan.phases] == [p in HELD_PHASES for p in PHASES]
+    verdict = verify_task_plan(scene, plan, default_scenario.cube_start, default_scenario.cube_goal)
+    assert verdict.ok, verdict.message
+    # From rest back to rest, each phase starting where the one before ended.
+    assert np.array_equal(plan.phases[0].path.q[0], scene.q_rest)
+    assert np.array_equal(plan.phases[-1].path.q[-1], scene.q_rest)
+    for before, after in zip(plan.phases, plan.phases[1:]):
+        assert np.array_equal(before.path.q[-1], after.path.q[0]), after.name
+    # The cube is taken where it lies and lifted by the lift height before the carry.
+    pick = resting_placement(default_scenario, default_scenario.cube_start)
+    lift = plan.phase("lift").path
+    assert np.allclose(lift.placements[0].translation, pick.translation)
+    rise = lift.placements[-1].translation - lift.placements[0].translation
+    assert np.allclose(rise, [0.0, 0.0, TaskOptions().lift_height])
+    assert min(p.translation[2] for p in plan.phase("carry").path.placements) >= (
+        pick.translation[2] + TaskOptions().lift_height - 1e-9
+    )
+    # The whole motion, for display, has each waypoint once.
+    assert len(plan.path) == plan.waypoints - (len(PHASES) - 1)
+    assert plan.phase_starts()[PHASES.index("lift")] == sum(
+        len(p.path) - 1 for p in plan.phases[:2]
+    )
+
+
+def test_phase_events_feed_the_display(planned):
+    _, events = planned
+    started = [e.name for e in events if isinstance(e, PhaseStarted)]
+    found = {e.phase for e in events if isinstance(e, PathFound)}
+    assert set(started) == set(PHASES)
+    assert found == set(PHASES)
+    # The carry's trees grow after both ends are planned.
+    first_tree = next(i for i, e in enumerate(events) if isinstance(e, TreeExtended))
+    assert events.index(PhaseStarted("carry")) < first_tree
+    assert started[-1] == "carry"
+
+
+def test_verify_catches_a_waypoint_moved_into_the_wall(scene, default_scenario, planned):
+    plan, _ = planned
+    approach = plan.phase("approach").path.q.copy()
+    assert len(approach) >= 3, "the test needs an inner vertex"
+    # An inner vertex moved so that the right hand is in the wall.
+    left, right = scene.hand_placements(approach[1])
+    wall = default_scenario.obstacles[0].placement.xyz
+    inside = solve_hands(scene, (left, pin.SE3(right.rotation, np.array(wall))), approach[1])
+    approach[1] = inside.q
+    phases = _with_phase(plan, "approach", approach)
+    verdict = verify_task_plan(
+        scene, phases, default_scenario.cube_start, default_scenario.cube_goal
+    )
+    assert not verdict.ok and verdict.reason == "collision"
+    assert verdict.phase == "approach" and "obstacle:wall" in verdict.message
+
+
+def test_verify_catches_a_jump_between_phases(scene, default_scenario, planned):
+    plan, _ = planned
+    lift = plan.phase("lift").path.q.copy()
+    lift[0] += 0.01
+    phases = _with_phase(plan, "lift", lift)
+    verdict = verify_task_plan(
+        scene, phases, default_scenario.cube_start, default_scenario.cube_goal
+    )
+    assert not verdict.ok and verdict.reason == "discontinuous" and verdict.phase == "lift"
+
+
+def test_verify_catches_a_hand_inside_the_cube_during_the_approach(
+    scene, default_scenario, planned
+):
+    plan, _ = planned
+    approach = plan.phase("approach").path.q.copy()
+    grasp = plan.phase("close").path.q[-1]  # the hands on the hooks, touching the cube
+    approach[-2] = grasp
+    phases = _with_phase(plan, "approach", approach)
+    verdict = verify_task_plan(
+        scene, phases, default_scenario.cube_start, default_scenario.cube_goal
+    )
+    assert not verdict.ok and verdict.reason == "hands_on_cube" and verdict.phase == "approach"
+
+
+def test_verify_catches_a_close_that_does_not_end_on_the_hooks(scene, default_scenario, planned):
+    plan, _ = planned
+    close = plan.phase("close").path.q.copy()
+    close[-1] = close[-2]
+    phases = _with_phase(plan, "close", close)
+    verdict = verify_task_plan(
+        scene, phases, default_scenario.cube_start, default_scenario.cube_goal
+    )
+    assert not verdict.ok and verdict.reason in ("discontinuous", "not_grasped")
+
+
+def test_verify_checks_the_phase_order(scene, default_scenario, planned):
+    plan, _ = planned
+    swapped = (plan.phases[1], plan.phases[0], *plan.phases[2:])
+    verdict = verify_task_plan(
+        scene, swapped, default_scenario.cube_start, default_scenario.cube_goal
+    )
+    assert not verdict.ok and verdict.reason == "phases"
+
+
+def test_yaw_is_an_angle(scene, default_scenario, planned):
+    """The start turned by a full turn is the same placement: the same plan, as fast."""
+    plan, _ = planned
+    start = default_scenario.cube_start
+    turned = Placement(start.xyz, start.yaw + 2 * math.pi)
+    goal = Placement(default_scenario.cube_goal.xyz, default_scenario.cube_goal.yaw - 4 * math.pi)
+    again = plan_task(scene, turned, goal, rng=np.random.default_rng(0))
+    assert again.ok, again.message
+    assert again.carry.stats.iterations == plan.carry.stats.iterations
+    assert len(again.phase("carry").path) == len(plan.phase("carry").path)
+    np.testing.assert_allclose(again.path.q, plan.path.q, atol=1e-9)
+    verdict = verify_task_plan(scene, again, turned, goal)
+    assert verdict.ok, verdict.message
+
+
+def test_a_goal_graspable_only_with_the_hands_swapped_says_so(scene, default_scenario):
+    goal = default_scenario.cube_goal
+    turned = Placement(goal.xyz, goal.yaw + math.pi)
+    plan = plan_task(scene, default_scenario.cube_start, turned, rng=np.random.default_rng(0))
+    assert not plan.ok and plan.reason == "swapped_hands"
+    assert "half a turn" in plan.message and "goal" in plan.message
+
+
+def test_a_pre_grasp_failure_names_its_candidates(default_scenario, assets_dir):
+    """No wall, but a post 8 to 10 cm outside the goal's right hook, at its height: the one
+    opening allowed (5 cm straight out) runs into it, the grasp itself does not."""
+    goal = resting_placement(default_scenario, default_scenario.cube_goal)
+    scene = Scene(default_scenario, assets_dir)
+    right_hook = scene.hook_placements(goal)[1]
+    outward = right_hook.rotation[:, 1]
+    post = Obstacle(
+        "post", (0.02, 0.02, 0.02), Placement(tuple(right_hook.translation + 0.09 * outward))
+    )
+    blocked = Scene(default_scenario.replace(obstacles=(post,)), assets_dir)
+    options = TaskOptions(
+        standoffs=(0.05,), raise_angles=(0.0,), tilt_angles=(0.0,), chest_turns=(0.3,)
+    )
+    plan = plan_task(
+        blocked,
+        default_scenario.cube_start,
+        default_scenario.cube_goal,
+        options=options,
+        rng=np.random.default_rng(0),
+    )
+    assert not plan.ok and plan.reason == "no_pregrasp", plan.message
+    assert "at the goal" in plan.message and "post" in plan.message
+    tried = [c for c in plan.candidates if c.end == "goal"]
+    assert tried and all(c.reason == "collision" for c in tried)
+    assert all("obstacle:post" in c.message for c in tried)
+    assert {c.grasp for c in tried} <= {0, 1}
+    # The start's end was planned: its candidate that was used is recorded.
+    assert any(c.end == "start" and c.reason == "ok" for c in plan.candidates)
+
+
+def test_a_rest_posture_in_collision_is_refused(scene, default_scenario, assets_dir):
+    """An obstacle where the right hand rests: the task would start inside it."""
+    _, right = scene.hand_placements(scene.q_rest)
+    post = Obstacle("post", (0.04, 0.04, 0.04), Placement(tuple(right.translation)))
+    blocked = Scene(default_scenario.replace(obstacles=(post,)), assets_dir)
+    plan = plan_task(blocked, default_scenario.cube_start, default_scenario.cube_goal)
+    assert not plan.ok and plan.reason == "rest_in_collision"
+    assert "RARM_JOINT5_Link-obstacle:post" in plan.message
+
+
+def test_cancel_stops_the_task_plan(scene, default_scenario):
+    cancel = threading.Event()
+    cancel.set()
+    plan = plan_task(scene, default_scenario.cube_start, default_scenario.cube_goal, cancel=cancel)
+    assert not plan.ok and plan.reason == "cancelled"
+
+
+def test_without_obstacles_the_cube_is_lifted_and_carried(default_scenario, assets_dir):
+    """With nothing in the way the carry could stay at table height: the lift takes the cube
+    up first, and the simulated delivery checks that it was."""
+    scene = Scene(default_scenario.replace(obstacles=()), assets_dir)
+    plan = plan_task(
+        scene, default_scenario.cube_start, default_scenario.cube_goal, rng=np.random.default_rng(0)
+    )
+    assert plan.ok, plan.message
+    built = build_task_trajectory(scene, plan)
+    assert built.ok, built.message
+    result = simulate_task(
+        scene,
+        lambda: SimWorld.for_scene(scene),
+        built.trajectory,
+        tolerances=DeliveryTolerances.for_task(TaskOptions()),
+    )
+    assert result.ok, result.message
+    assert result.metrics.lifted_m >= TaskOptions().lift_height - 0.01
