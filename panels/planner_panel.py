@@ -25,6 +25,7 @@ from panels.tree_view import TreeBuffer, TreeView
 from panels.widgets import failure, fan_out, set_disabled
 from workbench import planner
 from workbench.events import Event, TreeExtended
+from workbench.options import OptionError
 from workbench.scenario import CUBE_SIZE
 
 if TYPE_CHECKING:
@@ -105,7 +106,11 @@ class PlannerPanel:
 
     def plan(self, **overrides) -> Job | None:
         """Plan from the start to the goal with the panel's options (in the worker)."""
-        options = self.options(**overrides)
+        try:
+            options = self.options(**overrides)
+        except OptionError as error:  # out of its range: say which, plan nothing
+            self.app.notifier.error("Planner options", error, trace=False)
+            return None
         seed = int(self.seed_input.value)
         return self.app.jobs.submit(
             "plan",

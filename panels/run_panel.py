@@ -19,6 +19,7 @@ from panels.library import ScenarioAccessError
 from panels.state import GraspPreview, Snapshot
 from panels.widgets import failure, fan_out, set_disabled
 from workbench.events import Event, StageFinished, StageStarted, TreeExtended
+from workbench.options import OptionError
 from workbench.pipeline import STAGES, PipelineOptions, run_pipeline
 from workbench.record import Recorder, RecorderOptions
 from workbench.scenario import ScenarioError
@@ -70,7 +71,11 @@ class RunPanel:
 
     def run_all(self) -> Job | None:
         planner = self.app.planner_panel
-        options = PipelineOptions(plan=planner.options())
+        try:
+            options = PipelineOptions(plan=planner.options())
+        except OptionError as error:  # out of its range: say which, run nothing
+            self.app.notifier.error("Run all", error, trace=False)
+            return None
         seed = int(planner.seed_input.value)
         record = bool(self.record_checkbox.value)
         return self.app.jobs.submit(

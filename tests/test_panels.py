@@ -21,6 +21,7 @@ from panels.scene_panel import COLORS, placement_wxyz
 from panels.tree_view import TreeBuffer
 from workbench.events import TreeExtended
 from workbench.grasp import verify_grasp
+from workbench.planner import PlanOptions
 from workbench.scenario import Placement, load_scenario
 
 WAIT = 30.0
@@ -344,6 +345,19 @@ def test_plan_finds_a_verified_path_and_draws_it(fresh):
     np.testing.assert_allclose(fresh.scene_panel.robot.q, result.path.q[-1])
     assert fresh.wait_idle(WAIT)
     assert not fresh.motion_panel.trajectory_button.disabled
+
+
+def test_planner_options_out_of_range_are_refused_naming_the_option(fresh):
+    handle, _ = fresh.planner_panel.option_inputs["goal_bias"]
+    handle.value = 1.5
+    try:
+        assert fresh.planner_panel.plan() is None
+        status = fresh.notifier.status.content.replace("\\", "")  # unescape the markdown
+        assert "goal_bias: must be at least 0 and at most 1, not 1.5" in status
+        assert fresh.run_panel.run_all() is None
+        assert "Run all" in fresh.notifier.status.content
+    finally:
+        handle.value = PlanOptions().goal_bias
 
 
 def test_placement_wxyz_is_a_unit_yaw_quaternion():

@@ -40,5 +40,5 @@ def test_the_run_stops_at_the_first_failure(scene, default_scenario):
 
 
 def test_a_stage_over_its_time_limit_fails_with_timeout(scene):
-    report = run_pipeline(scene, "plan", PipelineOptions(stage_time_limit=0.0))
+    report = run_pipeline(scene, "plan", PipelineOptions(stage_time_limit=1e-9))
     assert report.failed_stage == "plan" and report.reason == "timeout"

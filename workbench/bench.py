@@ -27,6 +27,7 @@ import pinocchio as pin
 from workbench.cases import Case
 from workbench.control import verify_delivery
 from workbench.grasp import GraspOptions, solve_grasp, verify_grasp
+from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, OptionError, check_ranges
 from workbench.pipeline import PipelineOptions, RunReport, run_pipeline, stages_through
 from workbench.planner import verify_path
 from workbench.scene import Scene
@@ -46,6 +47,11 @@ class BenchOptions:
     """When > 0, also decide whether each grasp placement is reachable at all, by this many
     random restarts: the grasp success rate is then quoted over reachable placements."""
 
+    def __post_init__(self) -> None:
+        check_ranges(
+            self, seeds=AT_LEAST_ONE, time_limit=POSITIVE, reachability_restarts=NON_NEGATIVE
+        )
+
 
 ProgressCallback = Callable[[int, int, str], None]
 
@@ -63,18 +69,20 @@ def pipeline_options(settings: Sequence[tuple[str, str]], time_limit: float | No
 
 
 def apply_setting(options: PipelineOptions, key: str, text: str) -> PipelineOptions:
-    """Set `stage.field` of the pipeline options from text, converted to the field's type."""
+    """Set `stage.field` of the pipeline options from text, converted to the field's type
+    and checked by the stage's options themselves. Raises `OptionError` naming `key`."""
     stage, _, name = key.partition(".")
     group = getattr(options, stage, None)
     if not dataclasses.is_dataclass(group) or name not in {
         f.name for f in dataclasses.fields(group)
     }:
-        raise ValueError(
-            f"unknown setting {key!r} (expected stage.field, e.g. plan.max_iterations)"
-        )
-    current = getattr(group, name)
-    value = _convert(text, current, key)
-    return dataclasses.replace(options, **{stage: dataclasses.replace(group, **{name: value})})
+        raise OptionError(key, "unknown setting (expected stage.field, e.g. plan.max_iterations)")
+    value = _convert(text, getattr(group, name), key)
+    try:
+        changed = dataclasses.replace(group, **{name: value})
+    except OptionError as error:
+        raise OptionError(key, error.problem) from None
+    return dataclasses.replace(options, **{stage: changed})
 
 
 def _convert(text: str, current, key: str):
@@ -88,10 +96,8 @@ def _convert(text: str, current, key: str):
         if isinstance(current, float):
             return float(text)
     except ValueError:
-        raise ValueError(
-            f"setting {key!r}: cannot use {text!r} for a {type(current).__name__}"
-        ) from None
-    raise ValueError(f"setting {key!r} cannot be set from the command line")
+        raise OptionError(key, f"cannot use {text!r} for a {type(current).__name__}") from None
+    raise OptionError(key, "cannot be set from the command line")
 
 
 def run_bench(

@@ -45,6 +45,7 @@ import pinocchio as pin
 
 from workbench.events import PHASES, EventSink, Progress, SimSteps
 from workbench.grasp import solve_hands
+from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, check_ranges
 from workbench.planner import JointPlanOptions, plan_joint_path, segment_is_free
 from workbench.scenario import CUBE_REST_TOLERANCE, CUBE_SIZE, Placement, Scenario
 from workbench.scene import HEAD_JOINTS, Scene
@@ -131,6 +132,23 @@ class ControlOptions:
     """Steps per SimSteps event (and between cancel checks): 0.1 s at 1 kHz."""
     contact_every: int = 1
     """Query pybullet's contacts every this many steps (rows between repeat the last)."""
+
+    def __post_init__(self) -> None:
+        check_ranges(
+            self,
+            kp=NON_NEGATIVE,
+            kd=NON_NEGATIVE,
+            squeeze_force=NON_NEGATIVE,
+            cube_mass=NON_NEGATIVE,
+            force_ramp_s=NON_NEGATIVE,
+            settle_s=NON_NEGATIVE,
+            standoff=NON_NEGATIVE,
+            raise_height=NON_NEGATIVE,
+            clearance=NON_NEGATIVE,
+            collision_step=POSITIVE,
+            batch_steps=AT_LEAST_ONE,
+            contact_every=AT_LEAST_ONE,
+        )
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ import eigenpy
 import numpy as np
 import pinocchio as pin
 
+from workbench.options import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, check_ranges
 from workbench.scenario import Placement
 from workbench.scene import Scene
 
@@ -66,6 +67,19 @@ class GraspOptions:
     check_collisions: bool = True
     explain: bool = True
     """Name the colliding pairs (a full pass over every pair: ~1 ms). Off in hot loops."""
+
+    def __post_init__(self) -> None:
+        check_ranges(
+            self,
+            max_iterations=AT_LEAST_ONE,
+            damping=NON_NEGATIVE,
+            max_step=POSITIVE,
+            posture_gain=FRACTION,
+            convergence=POSITIVE,
+            stall_window=AT_LEAST_ONE,
+            restarts=NON_NEGATIVE,
+            restart_spread=NON_NEGATIVE,
+        )
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ import numpy as np
 from workbench.control import ControlOptions, simulate_transport
 from workbench.events import EventSink, StageFinished, StageStarted
 from workbench.grasp import GraspOptions, GraspResult, solve_grasp
+from workbench.options import POSITIVE, check_ranges
 from workbench.planner import PlanOptions, plan_transport
 from workbench.scenario import Scenario
 from workbench.scene import Scene
@@ -38,6 +39,9 @@ class PipelineOptions:
     sim: SimOptions = SimOptions()
     stage_time_limit: float | None = None
     """Wall-clock bound (s) on each stage; a stage that runs over fails with `timeout`."""
+
+    def __post_init__(self) -> None:
+        check_ranges(self, stage_time_limit=POSITIVE)
 
 
 @dataclass(frozen=True)

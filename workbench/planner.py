@@ -36,6 +36,7 @@ import pinocchio as pin
 
 from workbench.events import EventSink, PathFound, PathImproved, Progress, TreeExtended
 from workbench.grasp import GraspOptions, GraspTolerances, solve_grasp, verify_grasp
+from workbench.options import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, check_ranges
 from workbench.path import Path
 from workbench.scenario import Placement
 from workbench.scene import Scene
@@ -91,6 +92,22 @@ class PlanOptions:
     shortcut_attempts: int = 40
     """Direct edges tried between waypoints of the first path (the first joins its ends).
     A count, not a time budget, so that a seed gives the same path on any machine."""
+
+    def __post_init__(self) -> None:
+        check_ranges(
+            self,
+            max_iterations=AT_LEAST_ONE,
+            time_limit=POSITIVE,
+            translation_step=POSITIVE,
+            rotation_step=POSITIVE,
+            joint_step=POSITIVE,
+            extend_distance=POSITIVE,
+            goal_bias=FRACTION,
+            lift=NON_NEGATIVE,
+            margin_xy=NON_NEGATIVE,
+            margin_yaw=NON_NEGATIVE,
+            shortcut_attempts=NON_NEGATIVE,
+        )
 
 
 @dataclass(frozen=True)
@@ -696,6 +713,16 @@ class JointPlanOptions:
     goal_bias: float = 0.2
     max_iterations: int = 3000
     time_limit: float = 3.0
+
+    def __post_init__(self) -> None:
+        check_ranges(
+            self,
+            step=POSITIVE,
+            extend=POSITIVE,
+            goal_bias=FRACTION,
+            max_iterations=AT_LEAST_ONE,
+            time_limit=POSITIVE,
+        )
 
 
 def plan_joint_path(

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from workbench.options import AT_LEAST_ONE, POSITIVE, check_ranges
 from workbench.scenario import Placement, Scenario
 
 
@@ -82,6 +83,9 @@ class SimOptions:
     """Open pybullet's own window (one per process) instead of running headless."""
     solver_iterations: int = 50
     """Constraint solver iterations per step (pybullet's default)."""
+
+    def __post_init__(self) -> None:
+        check_ranges(self, dt=POSITIVE, solver_iterations=AT_LEAST_ONE)
 
 
 @dataclass(frozen=True)

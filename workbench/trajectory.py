@@ -67,6 +67,7 @@ import numpy as np
 import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
+from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, Range, check_ranges
 from workbench.path import Path
 from workbench.scene import Scene
 
@@ -400,6 +401,26 @@ class TrajectoryOptions:
     """How far the cube's interpolated centre may stray from the path's polyline (m)."""
     end_tolerance: float = 1e-8
     """Endpoint position (rad), velocity and acceleration tolerance."""
+
+    def __post_init__(self) -> None:
+        check_ranges(
+            self,
+            acceleration_limit=POSITIVE,
+            velocity_scale=Range(0.0, 1.0, low_open=True),
+            target_deviation_m=POSITIVE,
+            max_deviation_m=POSITIVE,
+            max_segments=Range(4),
+            turning_share=Range(0.0, 1.0, low_open=True, high_open=True),
+            knot_spacing_s=POSITIVE,
+            smoothing_steps=NON_NEGATIVE,
+            spans_per_waypoint=AT_LEAST_ONE,
+            fit_samples=AT_LEAST_ONE,
+            deviation_samples=AT_LEAST_ONE,
+            sample_step_s=POSITIVE,
+            collision_step_s=POSITIVE,
+            path_tolerance_m=POSITIVE,
+            end_tolerance=POSITIVE,
+        )
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,84 @@
+"""Options that check themselves (workbench/options.py) and the stages' declared ranges."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from workbench.bench import BenchOptions, apply_setting
+from workbench.control import ControlOptions
+from workbench.grasp import GraspOptions
+from workbench.options import OptionError, Range
+from workbench.pipeline import PipelineOptions
+from workbench.planner import JointPlanOptions, PlanOptions
+from workbench.sim import SimOptions
+from workbench.trajectory import TrajectoryOptions
+
+EVERY_OPTIONS_CLASS = (
+    GraspOptions,
+    PlanOptions,
+    JointPlanOptions,
+    TrajectoryOptions,
+    ControlOptions,
+    SimOptions,
+    PipelineOptions,
+    BenchOptions,
+)
+
+
+def test_ranges_say_what_they_accept():
+    assert str(Range(1)) == "at least 1"
+    assert str(Range(0.0, low_open=True)) == "more than 0"
+    assert str(Range(0.0, 1.0, low_open=True, high_open=True)) == "more than 0 and less than 1"
+    assert Range(0.0, 1.0).contains(1.0) and not Range(0.0, 1.0, high_open=True).contains(1.0)
+
+
+@pytest.mark.parametrize("options", EVERY_OPTIONS_CLASS, ids=lambda c: c.__name__)
+def test_the_defaults_are_in_range_and_nan_is_refused_everywhere(options):
+    options()  # the defaults pass their own checks
+    for field in dataclasses.fields(options):
+        default = field.default
+        if isinstance(default, (int, float)) and not isinstance(default, bool):
+            with pytest.raises(OptionError, match=f"{options.__name__}.{field.name}: .*finite"):
+                options(**{field.name: math.nan})
+
+
+@pytest.mark.parametrize(
+    ("options", "field", "value", "problem"),
+    [
+        (PlanOptions, "max_iterations", -5, "must be at least 1, not -5"),
+        (PlanOptions, "time_limit", -1.0, "must be more than 0, not -1.0"),
+        (PlanOptions, "goal_bias", 1.5, "must be at least 0 and at most 1, not 1.5"),
+        (GraspOptions, "restarts", -1, "must be at least 0, not -1"),
+        (TrajectoryOptions, "velocity_scale", 1.5, "more than 0 and at most 1"),
+        (ControlOptions, "batch_steps", 0, "must be at least 1, not 0"),
+        (SimOptions, "dt", 0.0, "must be more than 0, not 0.0"),
+        (PipelineOptions, "stage_time_limit", math.inf, "must be a finite number, not inf"),
+        (BenchOptions, "seeds", 0, "must be at least 1, not 0"),
+    ],
+)
+def test_a_value_out_of_range_is_refused_naming_the_field(options, field, value, problem):
+    with pytest.raises(OptionError) as error:
+        options(**{field: value})
+    assert error.value.name == f"{options.__name__}.{field}"
+    assert problem in error.value.problem
+
+
+def test_no_limit_stays_allowed():
+    assert PipelineOptions(stage_time_limit=None).stage_time_limit is None
+    assert BenchOptions(time_limit=None).time_limit is None
+
+
+def test_settings_go_through_the_same_checks_and_name_the_setting():
+    options = apply_setting(PipelineOptions(), "plan.max_iterations", "200")
+    assert options.plan.max_iterations == 200
+    with pytest.raises(OptionError) as error:
+        apply_setting(PipelineOptions(), "plan.max_iterations", "-5")
+    assert error.value.name == "plan.max_iterations"
+    assert error.value.problem == "must be at least 1, not -5"
+    with pytest.raises(OptionError, match="plan.time_limit: must be a finite number"):
+        apply_setting(PipelineOptions(), "plan.time_limit", "nan")
+    with pytest.raises(OptionError, match="plan.no_such: unknown setting"):
+        apply_setting(PipelineOptions(), "plan.no_such", "1")
