@@ -1,14 +1,17 @@
-"""Finding, checking and fetching the model files (workbench/assets.py).
+"""Finding, checking and fetching the model files (workbench/assets.py), and the first
+run on a fresh machine.
 
-The real files come from the verified shared copy (WORKBENCH_ASSETS, else
-/work/shared/assets); fetches go to a local HTTP server, never to the network, and the
-checkout and cache folders are redirected into tmp_path, never the real ones.
+The real files come from the verified copy the suite runs on (tests/conftest.py); fetches
+go to a local HTTP server laid out as the lab's repository is at the pinned commit (the
+licence at its root, everything else under models/), never to the network; the checkout
+and cache folders are redirected into tmp_path, never the real ones.
 """
 
 from __future__ import annotations
 
 import functools
 import http.server
+import re
 import shutil
 import threading
 from collections.abc import Callable, Iterator
@@ -67,18 +70,43 @@ class QuietHandler(http.server.SimpleHTTPRequestHandler):
     def log_message(self, format: str, *args: object) -> None:
         pass
 
+    def do_GET(self) -> None:
+        self.server.requested.append(self.path)  # type: ignore[attr-defined]
+        super().do_GET()
+
+
+def lay_out_as_the_lab(models: Path, root: Path) -> Path:
+    """The lab's repository at the pinned commit, as raw.githubusercontent.com serves it
+    under ``<owner>/<repo>``: ``<commit>/LICENSE`` at its root and ``<commit>/models/...``
+    for every other manifest file in `models` (files missing there stay missing), nothing
+    else."""
+    commit = root / wa.COMMIT
+    for entry in MANIFEST:
+        if (models / entry.path).is_file():
+            where = (
+                commit / entry.path if entry.path == "LICENSE" else commit / "models" / entry.path
+            )
+            where.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(models / entry.path, where)
+    return root
+
 
 @pytest.fixture
-def serve() -> Iterator[Callable[[Path], str]]:
-    """`serve(folder)` serves `folder` on 127.0.0.1 and returns its base URL."""
+def lab(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Callable[[Path], list[str]]]:
+    """`lab(models)` serves the files of `models` on 127.0.0.1, laid out as the lab's
+    repository, and points `wa.REPOSITORY_URL` at it (only the origin changes: the commit
+    and the paths are the code's own). Returns the list of paths requested so far."""
     servers: list[http.server.ThreadingHTTPServer] = []
 
-    def start(folder: Path) -> str:
-        handler = functools.partial(QuietHandler, directory=str(folder))
+    def start(models: Path) -> list[str]:
+        root = lay_out_as_the_lab(models, tmp_path / f"lab-{len(servers)}")
+        handler = functools.partial(QuietHandler, directory=str(root))
         server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+        server.requested = []  # type: ignore[attr-defined]
         threading.Thread(target=server.serve_forever, args=(0.01,), daemon=True).start()
         servers.append(server)
-        return f"http://127.0.0.1:{server.server_address[1]}"
+        monkeypatch.setattr(wa, "REPOSITORY_URL", f"http://127.0.0.1:{server.server_address[1]}")
+        return server.requested  # type: ignore[attr-defined]
 
     yield start
     for server in servers:
@@ -184,13 +212,32 @@ def test_check_reports_missing_and_corrupt(shared: Path, tmp_path: Path) -> None
 # -- fetch ----------------------------------------------------------------------------
 
 
-def test_fetch_downloads_and_verifies(
-    shared: Path, tmp_path: Path, serve: Callable[[Path], str]
-) -> None:
-    url = serve(shared)
+def test_the_test_server_is_laid_out_as_the_lab_repository(shared: Path, tmp_path: Path) -> None:
+    commit = lay_out_as_the_lab(shared, tmp_path / "lab") / wa.COMMIT
+    assert sorted(p.name for p in commit.iterdir()) == ["LICENSE", "models"]
+    assert not (commit / "models" / "LICENSE").exists()
+    served = sorted(
+        p.relative_to(commit / "models").as_posix()
+        for p in (commit / "models").rglob("*")
+        if p.is_file()
+    )
+    assert served == sorted(e.path for e in MANIFEST if e.path != "LICENSE")
+    assert len(served) == 29
+
+
+def test_fetch_asks_for_each_file_where_the_lab_keeps_it(shared: Path, tmp_path: Path, lab) -> None:
+    requested = lab(shared)
+    wa.fetch_assets(tmp_path / "models")
+    assert f"/{wa.COMMIT}/LICENSE" in requested
+    assert f"/{wa.COMMIT}/models/cubes/cube_small.urdf" in requested
+    assert len(requested) == len(MANIFEST)  # every file once, and no 404 on the way
+
+
+def test_fetch_downloads_and_verifies(shared: Path, tmp_path: Path, lab) -> None:
+    lab(shared)
     dest = tmp_path / "cache" / "models"
     progress: list[tuple[int, int, str]] = []
-    got = wa.fetch_assets(dest, base_url=url, on_progress=lambda *a: progress.append(a))
+    got = wa.fetch_assets(dest, on_progress=lambda *a: progress.append(a))
     assert got.root == dest and wa.check_assets(dest).ok
     assert [p[0] for p in progress] == list(range(1, len(MANIFEST) + 1))
     assert {p[1] for p in progress} == {len(MANIFEST)}
@@ -199,28 +246,26 @@ def test_fetch_downloads_and_verifies(
     assert leftovers(dest) == []
 
 
-def test_fetch_refuses_a_corrupt_file_and_leaves_nothing(
-    shared: Path, tmp_path: Path, serve: Callable[[Path], str]
-) -> None:
+def test_fetch_refuses_a_corrupt_file_and_leaves_nothing(shared: Path, tmp_path: Path, lab) -> None:
     served = copy_assets(shared, tmp_path / "served")
     flip_byte(served / "cubes" / "cube_small.urdf")
     expected = next(e.sha256 for e in MANIFEST if e.path == "cubes/cube_small.urdf")
     dest = tmp_path / "cache" / "models"
+    lab(served)
     with pytest.raises(wa.FetchError, match="cubes/cube_small.urdf") as err:
-        wa.fetch_assets(dest, base_url=serve(served))
+        wa.fetch_assets(dest)
     assert expected in str(err.value) and "got " in str(err.value)
     assert not dest.exists()
     assert leftovers(dest) == []
 
 
-def test_fetch_missing_file_is_a_clear_error(
-    shared: Path, tmp_path: Path, serve: Callable[[Path], str]
-) -> None:
+def test_fetch_missing_file_is_a_clear_error(shared: Path, tmp_path: Path, lab) -> None:
     served = copy_assets(shared, tmp_path / "served")
     (served / "table" / "table.mtl").unlink()
     dest = tmp_path / "cache" / "models"
+    lab(served)
     with pytest.raises(wa.FetchError, match="table/table.mtl") as err:
-        wa.fetch_assets(dest, base_url=serve(served))
+        wa.fetch_assets(dest)
     assert "404" in str(err.value)
     assert not dest.exists()
     assert leftovers(dest) == []
@@ -233,13 +278,12 @@ def test_fetch_leaves_a_complete_folder_alone(shared: Path, tmp_path: Path) -> N
     assert (dest / "LICENSE").stat().st_ino == before.st_ino
 
 
-def test_fetch_replaces_an_incomplete_folder(
-    shared: Path, tmp_path: Path, serve: Callable[[Path], str]
-) -> None:
+def test_fetch_replaces_an_incomplete_folder(shared: Path, tmp_path: Path, lab) -> None:
     dest = copy_assets(shared, tmp_path / "models")
     (dest / "LICENSE").unlink()
     flip_byte(dest / "cubes" / "obstacle.urdf")
-    wa.fetch_assets(dest, base_url=serve(shared))
+    lab(shared)
+    wa.fetch_assets(dest)
     assert wa.check_assets(dest).ok
     assert leftovers(dest) == []
 
@@ -265,11 +309,10 @@ def test_fetch_will_not_replace_a_folder_with_other_files(tmp_path: Path) -> Non
 # -- ensure ---------------------------------------------------------------------------
 
 
-def test_ensure_fetches_into_the_cache_on_first_run(
-    shared: Path, tmp_path: Path, serve: Callable[[Path], str]
-) -> None:
+def test_ensure_fetches_into_the_cache_on_first_run(shared: Path, tmp_path: Path, lab) -> None:
+    lab(shared)
     env = {"XDG_CACHE_HOME": str(tmp_path / "xdg")}
-    got = wa.ensure_assets(env=env, base_url=serve(shared))
+    got = wa.ensure_assets(env=env)
     assert got.root == wa.default_cache_dir(env) and wa.check_assets(got.root).ok
     assert wa.find_assets(env=env) == got  # the next run finds it without fetching
 
@@ -296,3 +339,38 @@ def test_ensure_never_fetches_over_an_asked_for_folder(tmp_path: Path) -> None:
     with pytest.raises(wa.AssetsNotFound, match="does not exist"):
         wa.ensure_assets(missing, env=env, base_url=UNREACHABLE)
     assert not missing.exists() and not (tmp_path / "xdg").exists()
+
+
+def test_ensure_refuses_a_changed_mesh_naming_it(shared: Path, tmp_path: Path) -> None:
+    folder = copy_assets(shared, tmp_path / "copy")
+    flip_byte(folder / "nextagea_description" / "urdf" / "meshes" / "LARM_JOINT3_Link_mesh.dae")
+    with pytest.raises(wa.AssetsCorrupt) as err:
+        wa.ensure_assets(folder, env={})
+    message = str(err.value)
+    assert "nextagea_description/urdf/meshes/LARM_JOINT3_Link_mesh.dae differs" in message
+    assert str(folder) in message and "workbench assets fetch" in message
+
+
+def test_ensure_refuses_an_edited_joint_limit(shared: Path, tmp_path: Path) -> None:
+    folder = copy_assets(shared, tmp_path / "copy")
+    urdf = folder / "nextagea_description" / "urdf" / "NextageaOpen.urdf"
+    text = urdf.read_text()
+    first_limit = re.search(r'<limit[^>]*upper="([-0-9.e]+)"', text)
+    edited = text[: first_limit.start(1)] + "3.0" + text[first_limit.end(1) :]
+    assert edited != text
+    urdf.write_text(edited)  # still a valid URDF, one joint allowed further
+    with pytest.raises(wa.AssetsCorrupt, match="NextageaOpen.urdf differs"):
+        wa.ensure_assets(env={wa.ENV_VAR: str(folder)})
+
+
+def test_a_malformed_urdf_names_the_file_and_points_at_the_check(
+    shared: Path, tmp_path: Path, default_scenario
+) -> None:
+    from workbench.scene import Scene
+
+    folder = copy_assets(shared, tmp_path / "copy")
+    srdf = folder / "nextagea_description" / "urdf" / "NextageAOpen.srdf"
+    srdf.write_text(srdf.read_text()[:200])  # cut short: not XML any more
+    with pytest.raises(wa.ModelFileError) as err:
+        Scene(default_scenario, folder)
+    assert str(srdf) in str(err.value) and "`workbench assets check`" in str(err.value)

@@ -13,9 +13,14 @@ A folder is looked for, in this order:
 3. ``assets/models/`` in the checkout;
 4. the user cache, ``$XDG_CACHE_HOME/nextage-workbench/models`` (``~/.cache/...``).
 
-A folder counts when every manifest file is in it (hashing every file is `check_assets`'s
-job, too slow to do on every start). A folder that was asked for (1 or 2) but does not hold
-the files is an error naming it, never a silent fall-through to the next candidate.
+A folder counts when every manifest file is in it. A folder that was asked for (1 or 2)
+but does not hold the files is an error naming it, never a silent fall-through to the next
+candidate. `ensure_assets`, which every command that needs the models calls at its start,
+then hashes every file (3 ms for the 30 files): a changed mesh or an edited joint limit is
+refused, naming the file, before anything runs on it.
+
+In the lab's repository the files sit under ``models/``, except the licence, which is at
+the repository's root; `fetch_assets` asks for each where it is.
 """
 
 from __future__ import annotations
@@ -34,11 +39,14 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path, PurePosixPath
 
-DEFAULT_BASE_URL = (
-    "https://raw.githubusercontent.com/ediadvancedrobotics/lab/"
-    "2f347a8a0d5441749995040cf00de783e6f77a11/models"
-)
-"""Where `fetch_assets` downloads from: the lab's `models/` folder at the pinned commit."""
+REPOSITORY_URL = "https://raw.githubusercontent.com/ediadvancedrobotics/lab"
+"""The lab's public repository, as raw files: ``<REPOSITORY_URL>/<commit>/<path>``."""
+COMMIT = "2f347a8a0d5441749995040cf00de783e6f77a11"
+"""The pinned commit of the lab's repository that the manifest's hashes are of."""
+MODELS_FOLDER = "models"
+"""The repository's folder that holds the model files (our asset root)."""
+ROOT_FILES = frozenset({"LICENSE"})
+"""Manifest files that sit at the repository's root rather than in `MODELS_FOLDER`."""
 ENV_VAR = "WORKBENCH_ASSETS"
 """Environment variable naming the asset folder."""
 CHECKOUT_DIR = Path(__file__).resolve().parent.parent / "assets" / "models"
@@ -54,8 +62,27 @@ class AssetsNotFound(RuntimeError):
     """No usable asset folder: the message says which folder failed and every way to fix it."""
 
 
+class AssetsCorrupt(AssetsNotFound):
+    """The asset folder found holds files that differ from the manifest (or lacks some)."""
+
+
+class ModelFileError(AssetsNotFound):
+    """A model file could not be loaded (a malformed URDF, SRDF or mesh)."""
+
+    def __init__(self, path: str | Path, error: BaseException):
+        super().__init__(
+            f"{path} could not be loaded ({type(error).__name__}: {error}). Compare the model "
+            "files with the manifest with `workbench assets check`; `workbench assets fetch` "
+            "downloads a verified copy."
+        )
+
+
 class FetchError(RuntimeError):
     """A fetch failed (network, HTTP error, wrong hash); nothing was left half-written."""
+
+
+class FetchRefused(FetchError):
+    """The destination cannot take a fetch (a file, or a folder holding other files)."""
 
 
 @dataclass(frozen=True)
@@ -167,26 +194,34 @@ def ensure_assets(
     offline: bool = False,
     on_progress: ProgressCallback | None = None,
     env: Mapping[str, str] | None = None,
-    base_url: str = DEFAULT_BASE_URL,
+    base_url: str | None = None,
 ) -> Assets:
-    """Find the assets; when none are found and not `offline`, fetch them into the user cache.
+    """Find the assets and verify every file; when none are found and not `offline`, fetch
+    them into the user cache.
 
-    This is what makes a first run on a fresh machine just work. A folder that was asked for
-    (`explicit` or `WORKBENCH_ASSETS`) is never replaced by a fetch: its problem is raised.
-    Raises `AssetsNotFound`, carrying the fetch error when a fetch was tried and failed.
+    This is what makes a first run on a fresh machine just work, and what every command
+    that needs the models calls first. A folder that was asked for (`explicit` or
+    `WORKBENCH_ASSETS`) is never replaced by a fetch: its problem is raised. Raises
+    `AssetsNotFound` (carrying the fetch error when a fetch was tried and failed), or
+    `AssetsCorrupt` naming the files that differ from the manifest.
     """
     env = os.environ if env is None else env
     try:
-        return find_assets(explicit, env)
+        found = find_assets(explicit, env)
     except AssetsNotFound as err:
         if offline or explicit is not None or env.get(ENV_VAR):
             raise
-        not_found = str(err)
-    cache = default_cache_dir(env)
-    try:
-        return fetch_assets(cache, base_url=base_url, on_progress=on_progress)
-    except (FetchError, OSError) as err:
-        raise AssetsNotFound(f"{not_found}\nFetching them into {cache} failed: {err}") from err
+        cache = default_cache_dir(env)
+        try:
+            return fetch_assets(cache, base_url=base_url, on_progress=on_progress)
+        except (FetchError, OSError) as fetch_error:
+            raise AssetsNotFound(
+                f"{err}\nFetching them into {cache} failed: {fetch_error}"
+            ) from fetch_error
+    check = check_assets(found.root)
+    if not check.ok:
+        raise AssetsCorrupt(f"{_check_problem(check)}. {_how_to(env)}")
+    return found
 
 
 def check_assets(root: str | Path) -> AssetCheck:
@@ -205,18 +240,22 @@ def check_assets(root: str | Path) -> AssetCheck:
 def fetch_assets(
     dest: str | Path | None = None,
     *,
-    base_url: str = DEFAULT_BASE_URL,
+    base_url: str | None = None,
     on_progress: ProgressCallback | None = None,
 ) -> Assets:
     """Download every manifest file into `dest` (default: the user cache), verified and atomic.
 
-    Each file comes from ``base_url + "/" + relative_path`` and must match its manifest hash.
+    `base_url` is the repository at the pinned commit (default
+    ``<REPOSITORY_URL>/<COMMIT>``); each file comes from where it is in the repository
+    (`repository_path`) and must match its manifest hash.
     Everything lands in a temporary sibling folder first, renamed into place only once every
     file verified, so a half-done fetch never looks complete: on failure `dest` is as it was
     (absent, or untouched) and the temporary folder is gone. A `dest` that already verifies is
     left alone; an incomplete one made only of model files is replaced; a folder holding other
-    files is refused, so a mistyped `dest` cannot wipe unrelated data. Raises `FetchError`.
+    files is refused, so a mistyped `dest` cannot wipe unrelated data (`FetchRefused`).
+    Raises `FetchError`.
     """
+    base_url = f"{REPOSITORY_URL}/{COMMIT}" if base_url is None else base_url
     dest = _absolute(default_cache_dir() if dest is None else dest)
     manifest = load_manifest()
     if dest.exists():
@@ -236,15 +275,36 @@ def fetch_assets(
     return Assets(dest)
 
 
+def repository_path(entry: ManifestEntry) -> str:
+    """Where a manifest file is in the lab's repository: under `MODELS_FOLDER`, or at the
+    root for the `ROOT_FILES` (the licence)."""
+    return entry.path if entry.path in ROOT_FILES else f"{MODELS_FOLDER}/{entry.path}"
+
+
+def _check_problem(check: AssetCheck) -> str:
+    """One sentence naming the files of a failed check (the first few of each kind)."""
+
+    def named(paths: tuple[str, ...]) -> str:
+        more = f" and {len(paths) - 3} more" if len(paths) > 3 else ""
+        return ", ".join(paths[:3]) + more
+
+    parts = []
+    if check.corrupt:
+        parts.append(f"{named(check.corrupt)} differ{'s' * (len(check.corrupt) == 1)} from it")
+    if check.missing:
+        parts.append(f"{named(check.missing)} {'is' if len(check.missing) == 1 else 'are'} missing")
+    return f"The model files in {check.root} do not match the manifest: " + "; ".join(parts)
+
+
 def _how_to(env: Mapping[str, str]) -> str:
     """The one paragraph that tells every way to provide the model files."""
     return (
         "The robot and scene model files (the Edinburgh Advanced Robotics lab's models/, BSD-3) "
         "are not part of the project. Provide them in any one of these ways: pass --assets DIR; "
         f"set {ENV_VAR}=DIR; copy them into {CHECKOUT_DIR}; or run `workbench assets fetch`, "
-        f"which downloads and verifies them into {default_cache_dir(env)} (needs access to "
-        "github.com). DIR is the folder that holds nextagea_description/, cubes/, table/ and "
-        "LICENSE."
+        f"which downloads and verifies them into {default_cache_dir(env)}, replacing a copy "
+        "there that does not verify (needs access to github.com). DIR is the folder that "
+        "holds nextagea_description/, cubes/, table/ and LICENSE."
     )
 
 
@@ -274,11 +334,11 @@ def _sha256_file(path: Path) -> str:
 def _refuse_foreign(dest: Path, manifest: tuple[ManifestEntry, ...]) -> None:
     """Raise unless every file under `dest` is a model file (so replacing it loses nothing)."""
     if not dest.is_dir():
-        raise FetchError(f"{dest} exists and is not a folder; not replacing it")
+        raise FetchRefused(f"{dest} exists and is not a folder; not replacing it")
     known = {e.path for e in manifest}
     for path in dest.rglob("*"):
         if not path.is_dir() and path.relative_to(dest).as_posix() not in known:
-            raise FetchError(
+            raise FetchRefused(
                 f"{dest} is incomplete but holds files that are not model files "
                 f"(e.g. {path}); not replacing it: remove it or choose another folder"
             )
@@ -286,7 +346,7 @@ def _refuse_foreign(dest: Path, manifest: tuple[ManifestEntry, ...]) -> None:
 
 def _download(base_url: str, entry: ManifestEntry, into: Path) -> None:
     """Fetch one file into `into`, hashing as it streams; raise `FetchError` naming the file."""
-    url = f"{base_url.rstrip('/')}/{urllib.parse.quote(entry.path)}"
+    url = f"{base_url.rstrip('/')}/{urllib.parse.quote(repository_path(entry))}"
     target = into / entry.path
     target.parent.mkdir(parents=True, exist_ok=True)
     digest = hashlib.sha256()

@@ -26,6 +26,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from workbench.assets import ModelFileError
 from workbench.scenario import CUBE_SIZE, TABLE_TOP_CENTER_Z, TABLE_TOP_SIZE, Placement, Scenario
 
 LEFT_HAND = "LARM_EFF"
@@ -104,12 +105,12 @@ class Scene:
         self.scenario = scenario
         self.package_dir = package_dir
 
-        model, collision, visual = pin.buildModelsFromUrdf(
-            str(urdf), package_dirs=[str(package_dir)]
+        model, collision, visual = _loaded(
+            urdf, lambda: pin.buildModelsFromUrdf(str(urdf), package_dirs=[str(package_dir)])
         )
         _place_base(model, (collision, visual), scenario.robot_base.se3())
         collision.addAllCollisionPairs()
-        pin.removeCollisionPairs(model, collision, str(srdf))
+        _loaded(srdf, lambda: pin.removeCollisionPairs(model, collision, str(srdf)))
         self.model: pin.Model = model
         # Copies: reading the model's limit properties converts them anew on every access.
         self.lower = model.lowerPositionLimit.copy()
@@ -120,7 +121,7 @@ class Scene:
 
         self.left_hand_id = model.getFrameId(LEFT_HAND)
         self.right_hand_id = model.getFrameId(RIGHT_HAND)
-        self.hook_offsets = _hook_offsets(cube_urdf)
+        self.hook_offsets = _loaded(cube_urdf, lambda: _hook_offsets(cube_urdf))
         self.q_rest = self.configuration(REST_POSTURE)
         self.chest_index = model.joints[model.getJointId("CHEST_JOINT0")].idx_q
         self._reach = [_arm_reach(model, arm) for arm in ("LARM", "RARM")]
@@ -384,6 +385,15 @@ def _arm_reach(model: pin.Model, arm: str) -> tuple[float, float, float, np.ndar
 
 def _table_top(table: Placement) -> pin.SE3:
     return table.se3() * pin.SE3(np.eye(3), np.array([0.0, 0.0, TABLE_TOP_CENTER_Z]))
+
+
+def _loaded(path: Path, load):
+    """`load()`; a failure (pinocchio's and coal's parsers raise ValueError, RuntimeError,
+    IndexError...) becomes a `ModelFileError` naming the file."""
+    try:
+        return load()
+    except Exception as error:
+        raise ModelFileError(path, error) from error
 
 
 def _hook_offsets(cube_urdf: Path) -> tuple[pin.SE3, pin.SE3]:
