@@ -460,6 +460,32 @@ def test_a_failed_stage_closes_the_recording_with_its_verdict(scene, grasps, vis
     assert list(sidecar["stages"]) == ["grasp", "plan"]
 
 
+def test_a_cancelled_run_is_kept_under_a_name_that_says_it_is_incomplete(
+    scene, grasps, visuals, tmp_path
+):
+    start, goal = grasps
+    recorder = Recorder(scene, options=options(tmp_path), visuals=visuals)
+    recorder(StageStarted("grasp"))
+    recorder(StageFinished("grasp", GraspStageResult(True, "ok", "", start, goal, 0.01)))
+    recorder(StageStarted("plan"))
+    cancelled = PlanResult(False, "cancelled", "cancelled", None, (), PlanStats(iterations=5))
+    recorder(StageFinished("plan", cancelled))
+    assert recorder.closed and not recorder.run_finished
+    assert recorder.path == tmp_path / f"{recorder.name}.incomplete.rrd"
+    assert recorder.path.is_file() and recorder.sidecar_path.is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        f"{recorder.name}.incomplete.json",
+        f"{recorder.name}.incomplete.rrd",
+    ]
+    (info,) = list_recordings(tmp_path)
+    assert info.incomplete and info.verdict == "incomplete (plan: cancelled)"
+    assert (info.scenario, info.seed) == (scene.scenario.name, recorder.seed)
+    assert json.loads(recorder.sidecar_path.read_text())["file"] == recorder.path.name
+    # The next recorder of that name in the same second does not take over the file.
+    again = Recorder(scene, options=options(tmp_path), visuals=visuals, started=recorder.started)
+    assert again.close() == tmp_path / f"{recorder.name}_2.incomplete.rrd"
+
+
 def test_close_without_events_and_twice(scene, visuals, tmp_path):
     with Recorder(scene, options=options(tmp_path), visuals=visuals) as recorder:
         partial = tmp_path / f"{recorder.name}.rrd.part"
@@ -482,7 +508,8 @@ def test_recorders_in_one_process_write_their_own_files(scene, visuals, tmp_path
     first(StageStarted("grasp"))
     first.close()
     second.close()
-    assert second.path.name == f"{first.path.stem}_2.rrd"
+    assert first.path.name == f"{first.name}.incomplete.rrd"  # closed before the run ended
+    assert second.path.name == f"{first.name}_2.incomplete.rrd"
     assert rr.get_global_data_recording() is None
     ids = {Recording(r.path).recordings[0].recording_id for r in (first, second)}
     assert ids == {first.recording_id, second.recording_id}
@@ -492,8 +519,9 @@ def test_recorders_in_one_process_write_their_own_files(scene, visuals, tmp_path
 def test_explicit_path_and_no_file(scene, visuals, tmp_path):
     target = tmp_path / "sub" / "mine.rrd"
     recorder = Recorder(scene, options=RecorderOptions(path=target), visuals=visuals)
-    assert recorder.close() == target and target.is_file()
-    assert (tmp_path / "sub" / "mine.json").is_file()
+    kept = tmp_path / "sub" / "mine.incomplete.rrd"  # closed before the run ended
+    assert recorder.close() == kept and kept.is_file()
+    assert (tmp_path / "sub" / "mine.incomplete.json").is_file()
     nothing = Recorder(scene, options=RecorderOptions(save=False), visuals=visuals)
     assert not nothing.enabled
     nothing(StageStarted("grasp"))

@@ -9,7 +9,10 @@ and errors.
 Files: ``<dir>/<scenario>-<UTC time>-<seed>.rrd`` (``_2``, ``_3``... appended when that name
 is taken), written as ``<name>.rrd.part`` and renamed when the recording is closed, then
 ``<name>.json`` beside it (written to ``.json.part`` and renamed too), so that a crash never
-leaves a file that looks whole. `list_recordings` reads the sidecars.
+leaves a file that looks whole. A run that did not get to its end (interrupted, cancelled,
+closed early) is kept as ``<name>.incomplete.rrd`` with ``<name>.incomplete.json``: what it
+recorded can still be opened, and its name says it is not the whole run.
+`list_recordings` reads the sidecars.
 
 Timelines:
 
@@ -121,7 +124,11 @@ PLAN_TIMELINE = "plan_iteration"
 PATH_TIMELINE = "path_waypoint"
 SIM_TIMELINE = "sim_time"
 
-_NAME = re.compile(r"^(?P<scenario>.+)-(?P<time>\d{8}T\d{6}Z)-(?P<seed>\d+)(?:_\d+)?$")
+_NAME = re.compile(
+    r"^(?P<scenario>.+)-(?P<time>\d{8}T\d{6}Z)-(?P<seed>\d+)(?:_\d+)?(?:\.incomplete)?$"
+)
+INCOMPLETE = ".incomplete"
+"""Marks the name of a recording whose run did not get to its end."""
 _TIME_FORMAT = "%Y%m%dT%H%M%SZ"
 _PALETTE = (
     (31, 119, 180),
@@ -159,7 +166,8 @@ class RecorderOptions:
     directory: Path | None = None
     """Folder of the .rrd and its sidecar; None: `default_recordings_dir()`."""
     path: Path | None = None
-    """Exact .rrd path (the sidecar goes beside it); overrides `directory` and the name."""
+    """Exact .rrd path (the sidecar goes beside it); overrides `directory` and the name
+    (``<stem>.incomplete.rrd`` when the run does not get to its end)."""
     save: bool = True
     """Write a file. False with `connect` or `spawn`: stream to the viewer only."""
     connect: str | None = None
@@ -220,11 +228,19 @@ class RecordingInfo:
         return all(done.get(name, False) for name in self.planned)
 
     @property
+    def incomplete(self) -> bool:
+        """The run did not get to its end (its file is named ``<name>.incomplete.rrd``)."""
+        return self.path.stem.endswith(INCOMPLETE)
+
+    @property
     def verdict(self) -> str:
-        """A short verdict: "ok", the first failing stage and its reason, or "incomplete"."""
-        for stage in self.stages:
-            if not stage.ok:
-                return f"{stage.name}: {stage.reason}"
+        """A short verdict: "ok", the first failing stage and its reason, or "incomplete"
+        (with the stage that was cut short, when one was)."""
+        failed = next((stage for stage in self.stages if not stage.ok), None)
+        if self.incomplete:
+            return "incomplete" + (f" ({failed.name}: {failed.reason})" if failed else "")
+        if failed is not None:
+            return f"{failed.name}: {failed.reason}"
         if self.ok:
             return "ok"
         return "unknown" if self.problem else "incomplete"
@@ -630,10 +646,22 @@ class Recorder:
         if close:
             self._guarded(self.close)
 
+    @property
+    def run_finished(self) -> bool:
+        """Whether the run got to its end: its last stage finished, or a stage failed (the
+        pipeline stops there) other than by being cancelled."""
+        if not self._verdicts:
+            return False
+        last = list(self._verdicts.values())[-1]
+        if last.reason == "cancelled":
+            return False
+        return last.name == self.stages[-1] or not last.ok
+
     def close(self) -> Path | None:
         """Finish the recording: send what is buffered, rename the file, write the sidecar.
 
-        Idempotent. Returns the .rrd path (None when nothing was saved)."""
+        Idempotent. Returns the .rrd path (None when nothing was saved): the reserved name,
+        or ``<name>.incomplete.rrd`` when the run did not get to its end."""
         with self._lock:
             if self._closed:
                 return self.path
@@ -641,6 +669,8 @@ class Recorder:
             self._finished_at = time.monotonic()
             if not self.enabled:
                 return None
+            if self._final is not None and not self.run_finished:
+                self._final = incomplete_path(self._final)
             self._guarded(self._flush_sim)
             self._guarded(self._log_final_frame)
             self._guarded(self._log_trajectory)
@@ -1390,14 +1420,19 @@ def _quaternion_angle(quaternions: np.ndarray, reference: np.ndarray) -> np.ndar
     return 2.0 * np.arccos(np.clip(cosine, 0.0, 1.0))
 
 
+def incomplete_path(path: Path) -> Path:
+    """Where the recording `path` is kept when its run did not get to its end."""
+    return path.with_name(f"{path.stem}{INCOMPLETE}{path.suffix}")
+
+
 def _reserve_path(path: Path) -> Path:
-    """`path`, or `<stem>_2<suffix>`, `_3`... when it is taken; its partial file
-    (`<name>.part`) is created here, exclusively, so that two recorders started in the same
-    second (threads or processes) never write to the same file."""
+    """`path`, or `<stem>_2<suffix>`, `_3`... when it (or its incomplete name) is taken;
+    its partial file (`<name>.part`) is created here, exclusively, so that two recorders
+    started in the same second (threads or processes) never write to the same file."""
     path.parent.mkdir(parents=True, exist_ok=True)
     candidate, number = path, 1
     while True:
-        if not candidate.exists():
+        if not candidate.exists() and not incomplete_path(candidate).exists():
             try:
                 with open(candidate.with_name(candidate.name + ".part"), "x"):
                     return candidate
