@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from workbench import assets as wa
+from workbench.cli import main
 
 UNREACHABLE = "http://127.0.0.1:9"  # discard port: nothing listens, a fetch would fail fast
 MANIFEST = wa.load_manifest()
@@ -374,3 +375,42 @@ def test_a_malformed_urdf_names_the_file_and_points_at_the_check(
     with pytest.raises(wa.ModelFileError) as err:
         Scene(default_scenario, folder)
     assert str(srdf) in str(err.value) and "`workbench assets check`" in str(err.value)
+
+
+# -- the command line on a fresh machine -----------------------------------------------
+
+
+def test_workbench_assets_fetch_from_the_lab_repository(
+    shared: Path, tmp_path: Path, lab, capsys
+) -> None:
+    requested = lab(shared)
+    dest = tmp_path / "models"
+    assert main(["assets", "fetch", "--dest", str(dest)]) == 0
+    captured = capsys.readouterr()
+    assert f"model files verified in {dest}" in captured.out and captured.err == ""
+    assert wa.check_assets(dest).ok and len(requested) == len(MANIFEST)
+    assert main(["assets", "check", "--assets", str(dest)]) == 0
+    assert "all files verify" in capsys.readouterr().out
+
+
+def test_first_run_in_a_fresh_home_fetches_verifies_and_runs(
+    shared: Path, tmp_path: Path, lab, capsys, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    home = tmp_path / "home"
+    home.mkdir()
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.delenv(wa.ENV_VAR, raising=False)
+    monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
+    requested = lab(shared)
+    recordings = tmp_path / "recordings"
+    run = ["run", "--stages", "grasp", "--recordings-dir", str(recordings)]
+    assert main(run) == 0
+    captured = capsys.readouterr()
+    cache = home / ".cache" / "nextage-workbench" / "models"
+    assert "fetching them into the user cache" in captured.err
+    assert f"model files fetched and verified in {cache}" in captured.err
+    assert captured.out.count("verified") >= 2 and "run ok" in captured.out
+    assert wa.check_assets(cache).ok and len(requested) == len(MANIFEST)
+    # The next run finds them there and fetches nothing.
+    assert main(run) == 0
+    assert "fetch" not in capsys.readouterr().err and len(requested) == len(MANIFEST)

@@ -1,12 +1,24 @@
-"""The command line: run, bench and their errors, in-process."""
+"""The command line: run, bench and their results; every error path's exit code and
+message, on stderr, without a traceback; an interrupted run."""
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
-from workbench.cli import EXIT_USAGE, main
+from workbench import assets as wa
+from workbench.cli import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE, main
+from workbench.record import list_recordings
+
+PROJECT = Path(__file__).resolve().parent.parent
+LAB_CASES = str(PROJECT / "assets" / "cases" / "lab.toml")
 
 
 @pytest.fixture()
@@ -14,42 +26,299 @@ def assets_args(assets_dir):
     return ["--assets", str(assets_dir), "--offline"]
 
 
-def test_run_grasp_prints_verified_grasps(capsys, assets_args):
-    assert main(["run", "--stages", "grasp", *assets_args]) == 0
-    out = capsys.readouterr().out
+def outputs(capsys) -> tuple[str, str]:
+    """stdout and stderr so far; neither may hold a traceback."""
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.out + captured.err
+    return captured.out, captured.err
+
+
+def test_run_grasp_prints_verified_grasps(tmp_path, capsys, assets_args):
+    recordings = tmp_path / "recordings"
+    assert (
+        main(["run", "--stages", "grasp", "--recordings-dir", str(recordings), *assets_args]) == 0
+    )
+    out, err = outputs(capsys)
     assert out.count("verified") >= 2
     assert "start" in out and "goal" in out
+    assert err == ""
+    (recording,) = list_recordings(recordings)
+    assert recording.verdict == "ok" and f"recording written to {recording.path}" in out
 
 
 def test_run_plan_writes_a_report(tmp_path, capsys, assets_args):
-    report = tmp_path / "run.json"
-    assert (
-        main(["run", "--stages", "plan", "--seed", "2", "--json", str(report), *assets_args]) == 0
+    report = tmp_path / "new" / "folder" / "run.json"  # folders are made as needed
+    code = main(
+        ["run", "--stages", "plan", "--seed", "2", "--json", str(report), "--no-record"]
+        + assets_args
     )
+    assert code == 0
     data = json.loads(report.read_text())
     assert data["ok"] and data["seed"] == 2
     assert data["stages"]["plan"]["verified"]
     assert data["stages"]["plan"]["waypoints"] > 10
-    assert "IK calls" in capsys.readouterr().out
+    assert "IK calls" in outputs(capsys)[0]
+
+
+def test_a_failed_stage_exits_with_1(tmp_path, capsys, assets_args):
+    scenario = tmp_path / "far.toml"
+    default = (PROJECT / "assets" / "scenarios" / "default.toml").read_text()
+    scenario.write_text(default.replace("[0.4, 0.11, 0.93]", "[1.2, 0.3, 0.93]"))
+    assert "[1.2, 0.3, 0.93]" in scenario.read_text()
+    code = main(["run", str(scenario), "--stages", "grasp", "--no-record", *assets_args])
+    assert code == EXIT_FAILED
+    out, _ = outputs(capsys)
+    assert "failed at grasp: goal_unreachable" in out
 
 
 def test_bad_scenario_is_named(tmp_path, capsys, assets_args):
     bad = tmp_path / "bad.toml"
     bad.write_text("name = 'x'\n")
     assert main(["run", str(bad), *assets_args]) == EXIT_USAGE
-    out = capsys.readouterr().out
-    assert "bad.toml" in out and "is missing" in out
+    out, err = outputs(capsys)
+    assert "bad.toml" in err and "is missing" in err and out == ""
 
 
 def test_missing_model_files_say_how_to_provide_them(tmp_path, capsys):
     assert main(["run", "--stages", "grasp", "--assets", str(tmp_path), "--offline"]) == EXIT_USAGE
-    out = capsys.readouterr().out
-    assert "WORKBENCH_ASSETS" in out and "workbench assets fetch" in out
+    out, err = outputs(capsys)
+    assert "WORKBENCH_ASSETS" in err and "workbench assets fetch" in err and out == ""
 
 
-def test_unknown_setting_is_refused(capsys, assets_args):
-    assert main(["run", "--set", "plan.no_such_option=1", *assets_args]) == EXIT_USAGE
-    assert "no_such_option" in capsys.readouterr().out
+# ---------------------------------------------------------------------------- bad input
+
+
+@pytest.fixture()
+def a_file(tmp_path) -> Path:
+    path = tmp_path / "a_file"
+    path.write_text("not a folder")
+    return path
+
+
+@pytest.fixture()
+def immutable_folder(tmp_path):
+    """A folder nobody may write in, root included (`chattr +i`: root ignores mode bits)."""
+    folder = tmp_path / "immutable"
+    folder.mkdir()
+    if shutil.which("chattr") is None:
+        pytest.skip("chattr is not installed")
+    made = subprocess.run(["chattr", "+i", str(folder)], capture_output=True)
+    if made.returncode != 0:
+        if os.geteuid() == 0:
+            pytest.skip(f"chattr +i failed here: {made.stderr.decode().strip()}")
+        folder.chmod(0o500)  # not root: the mode bits are enough
+    yield folder
+    subprocess.run(["chattr", "-i", str(folder)], capture_output=True)
+    folder.chmod(0o700)
+
+
+BAD_INPUT = [
+    # argv after the command's own model-file options, the fragment the message must hold
+    (["bench", "--cases", LAB_CASES, "--seeds", "0"], "argument --seeds: must be at least 1"),
+    (["bench", "--cases", LAB_CASES, "--seeds", "-3"], "argument --seeds: must be at least 1"),
+    (["bench", "--cases", LAB_CASES, "--reachability", "-1"], "argument --reachability"),
+    (["run", "--time-limit", "-1"], "argument --time-limit: must be more than 0, not -1.0"),
+    (["run", "--time-limit", "0"], "argument --time-limit: must be more than 0"),
+    (["run", "--time-limit", "nan"], "argument --time-limit: must be a finite number, not nan"),
+    (["bench", "--cases", LAB_CASES, "--time-limit", "inf"], "argument --time-limit"),
+    (["run", "--time-limit", "soon"], "argument --time-limit: expected a number, not 'soon'"),
+    (["run", "--seed", "-1"], "argument --seed: must be at least 0, not -1"),
+    (["run", "--seed", "1.5"], "argument --seed: expected an integer"),
+    (["serve", "--port", "70000"], "argument --port: must be at least 1 and at most 65535"),
+    (
+        ["run", "--set", "plan.max_iterations=-5"],
+        "--set plan.max_iterations=-5: must be at least 1",
+    ),
+    (["run", "--set", "plan.time_limit=nan"], "--set plan.time_limit=nan: must be a finite"),
+    (
+        ["run", "--set", "plan.goal_bias=2"],
+        "--set plan.goal_bias=2: must be at least 0 and at most 1",
+    ),
+    (["run", "--set", "control.squeeze_force=hard"], "cannot use 'hard' for a float"),
+    (["run", "--set", "plan.no_such_option=1"], "--set plan.no_such_option=1: unknown setting"),
+    (["run", "--set", "plan.max_iterations"], "--set plan.max_iterations: expected STAGE.FIELD"),
+    (
+        ["bench", "--cases", LAB_CASES, "--sweep", "plan.max_iterations=10,-5"],
+        "--sweep plan.max_iterations=10,-5: plan.max_iterations=-5: must be at least 1",
+    ),
+    (["run", "--stages", "grasp,nosuch"], "--stages grasp,nosuch: unknown stage"),
+    (["bench", "--cases", LAB_CASES, "--case", "nosuch"], "--case: no case named nosuch"),
+    (["bench", "--cases", "nosuch.toml"], "nosuch.toml: file: cannot be read"),
+    (["run", "nosuch"], "nosuch.toml: file: cannot be read"),
+]
+
+
+@pytest.mark.parametrize(("argv", "message"), BAD_INPUT, ids=lambda v: " ".join(v)[:60])
+def test_bad_input_exits_with_2_naming_the_option(argv, message, capsys, assets_args):
+    argv = [*argv, *assets_args] if argv[0] != "serve" else [*argv, "--offline"]
+    assert main(argv) == EXIT_USAGE
+    out, err = outputs(capsys)
+    assert message in err
+    assert out == ""  # refused before any work
+
+
+def test_output_paths_are_checked_before_any_work(
+    tmp_path, a_file, immutable_folder, capsys, assets_args
+):
+    cases = ["bench", "--cases", LAB_CASES, "--case", "lab-default"]
+    refused = [
+        ([*cases, "--json", f"{a_file}/x.json"], f"--json {a_file}/x.json: {a_file} is not a"),
+        (["run", "--json", f"{a_file}/x.json"], f"--json {a_file}/x.json: {a_file} is not a"),
+        (["run", "--json", str(tmp_path)], f"--json {tmp_path}: is a folder"),
+        (["run", "--json", f"{immutable_folder}/x.json"], f"cannot write in {immutable_folder}"),
+        (["run", "--recordings-dir", f"{a_file}/rec"], f"cannot write in {a_file}/rec"),
+        (["run", "--recordings-dir", str(immutable_folder)], f"cannot write in {immutable_folder}"),
+    ]
+    for argv, message in refused:
+        assert main([*argv, *assets_args]) == EXIT_USAGE, argv
+        out, err = outputs(capsys)
+        assert message in err, (argv, err)
+        assert out == "", argv
+    assert list(immutable_folder.iterdir()) == []
+
+
+def test_recordings_of_a_folder_that_is_not_there(tmp_path, a_file, capsys):
+    assert main(["recordings", "--dir", str(tmp_path / "nowhere")]) == EXIT_USAGE
+    assert f"--dir {tmp_path / 'nowhere'}: no such folder" in outputs(capsys)[1]
+    assert main(["recordings", "--dir", str(a_file)]) == EXIT_USAGE
+    assert "is not a folder" in outputs(capsys)[1]
+    assert main(["recordings", "--dir", str(tmp_path)]) == 0
+    assert outputs(capsys) == ("no recordings\n", "")
+
+
+def test_no_command_prints_the_help_and_exits_with_2(capsys):
+    assert main([]) == EXIT_USAGE
+    assert "workbench run" in outputs(capsys)[1]
+
+
+# ---------------------------------------------------------------------------- model files
+
+
+def damaged_copy(source: Path, into: Path, damage: str) -> Path:
+    """The model files copied into `into`, with one damaged: a byte of a mesh flipped, a
+    joint limit edited in the URDF (still valid XML)."""
+    for entry in wa.load_manifest():
+        (into / entry.path).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(source / entry.path, into / entry.path)
+    if damage == "mesh":
+        mesh = into / "nextagea_description" / "urdf" / "meshes" / "RARM_JOINT2_Link_mesh.dae"
+        data = bytearray(mesh.read_bytes())
+        data[100] ^= 0x01
+        mesh.write_bytes(bytes(data))
+    else:
+        urdf = into / "nextagea_description" / "urdf" / "NextageaOpen.urdf"
+        urdf.write_text(urdf.read_text().replace('upper="1.22173"', 'upper="1.5"', 1))
+    return into
+
+
+@pytest.mark.parametrize(
+    ("damage", "named"),
+    [
+        ("mesh", "nextagea_description/urdf/meshes/RARM_JOINT2_Link_mesh.dae"),
+        ("limit", "nextagea_description/urdf/NextageaOpen.urdf"),
+    ],
+)
+def test_damaged_model_files_are_refused_at_start(damage, named, tmp_path, capsys, assets_dir):
+    copy = damaged_copy(assets_dir, tmp_path / "models", damage)
+    model_args = ["--assets", str(copy), "--offline"]
+    for argv in (
+        ["run", "--stages", "grasp", "--no-record"],
+        ["bench", "--cases", LAB_CASES, "--case", "lab-default"],
+        ["serve"],
+    ):
+        assert main([*argv, *model_args]) == EXIT_USAGE, argv
+        out, err = outputs(capsys)
+        assert f"{named} differs" in err and "workbench assets fetch" in err, argv
+        assert out == "", argv
+    assert main(["assets", "check", "--assets", str(copy)]) == EXIT_FAILED
+    out, err = outputs(capsys)
+    assert f"corrupt {named}" in out and "check failed" in err
+
+
+def test_fetch_into_a_file_is_refused(a_file, capsys):
+    assert main(["assets", "fetch", "--dest", str(a_file)]) == EXIT_USAGE
+    assert "is not a folder; not replacing it" in outputs(capsys)[1]
+    assert a_file.read_text() == "not a folder"
+
+
+def test_the_installed_command_exits_with_2_and_no_traceback(tmp_path, assets_dir):
+    """The console script itself, in its own process: exit codes and streams as a shell sees
+    them."""
+    copy = damaged_copy(assets_dir, tmp_path / "models", "mesh")
+    for argv, message in (
+        (["bench", "--cases", LAB_CASES, "--seeds", "0"], "argument --seeds"),
+        (["run", "--assets", str(copy), "--no-record"], "RARM_JOINT2_Link_mesh.dae differs"),
+    ):
+        done = subprocess.run([workbench_command(), *argv], capture_output=True, text=True)
+        assert done.returncode == EXIT_USAGE, done.stderr
+        assert message in done.stderr and done.stdout == ""
+        assert "Traceback" not in done.stderr
+
+
+def workbench_command() -> str:
+    command = Path(sys.executable).with_name("workbench")
+    assert command.is_file(), f"{command}: the project is not installed in this environment"
+    return str(command)
+
+
+# ---------------------------------------------------------------------------- interrupted
+
+
+@pytest.mark.parametrize(
+    ("stages", "settings", "signal_after", "interrupted"),
+    [
+        # lift 0 cannot clear the wall: the planner searches until its (raised) limits.
+        (
+            "plan",
+            ["plan.lift=0", "plan.max_iterations=1000000", "plan.time_limit=120"],
+            "grasp ",
+            "plan",
+        ),
+        # Long holds: the simulation is still running when the signal comes.
+        ("control", ["control.settle_s=30"], "trajectory ", "control"),
+    ],
+)
+def test_an_interrupted_run_keeps_its_recording_under_an_incomplete_name(
+    stages, settings, signal_after, interrupted, tmp_path, assets_dir
+):
+    recordings = tmp_path / "recordings"
+    argv = [workbench_command(), "run", "--stages", stages, "--assets", str(assets_dir)]
+    argv += ["--recordings-dir", str(recordings), "--json", str(tmp_path / "report.json")]
+    for setting in settings:
+        argv += ["--set", setting]
+    run = subprocess.Popen(
+        argv,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    printed = []
+    for line in run.stdout:  # wait for the stage before the one to interrupt to finish
+        printed.append(line)
+        if line.startswith(signal_after):
+            run.send_signal(signal.SIGINT)
+            break
+    out, err = run.communicate(timeout=120)
+    assert run.returncode == EXIT_INTERRUPTED, "".join(printed) + out + err
+    assert "Traceback" not in err
+    (kept,) = recordings.glob("*.rrd")
+    assert kept.name.endswith(".incomplete.rrd")
+    assert f"interrupted during {interrupted}: the recording so far is kept as {kept}" in err
+    assert "(incomplete)" in err and "no report written" in err
+    assert not (tmp_path / "report.json").exists()
+    assert [p.name for p in recordings.iterdir() if p.name.endswith(".part")] == []
+    (info,) = list_recordings(recordings)
+    assert info.incomplete and info.verdict == f"incomplete ({interrupted}: cancelled)"
+    listed = subprocess.run(
+        [workbench_command(), "recordings", "--dir", str(recordings)],
+        capture_output=True,
+        text=True,
+    )
+    assert listed.returncode == 0 and f"incomplete ({interrupted}: cancelled)" in listed.stdout
+
+
+# ---------------------------------------------------------------------------- bench
 
 
 def test_bench_writes_json_per_case_and_seed(tmp_path, capsys, assets_args):
@@ -79,6 +348,8 @@ def test_bench_writes_json_per_case_and_seed(tmp_path, capsys, assets_args):
         ]
     )
     assert code == 0
+    printed, errors = outputs(capsys)
+    assert "summary" in printed and errors == ""
     data = json.loads(out.read_text())
     assert [(c["name"], c["seed"]) for c in data["cases"]] == [
         ("lab-default", 0),

@@ -13,46 +13,93 @@ SCENARIO is a name in assets/scenarios/ (default: "default") or a path to a .tom
 from __future__ import annotations
 
 import argparse
+import contextlib
+import importlib
 import json
+import signal
 import sys
+import tempfile
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from workbench import assets as model_files
 from workbench.cases import scenario_path
 from workbench.files import write_text_atomically
+from workbench.options import NON_NEGATIVE, OptionError, Range
 from workbench.scenario import ScenarioError, load_scenario
 
 EXIT_FAILED = 1
 """A stage or a check failed."""
 EXIT_USAGE = 2
-"""The input was wrong: a bad scenario, missing model files, an unknown option."""
+"""The input was wrong: a bad scenario or option, missing or damaged model files, an output
+path that cannot be written."""
+EXIT_INTERRUPTED = 130
+"""Stopped by Ctrl-C (128 + SIGINT, as shells report it)."""
+
+
+class UsageError(ValueError):
+    """Bad input that the command line finds itself (an output path, a folder to list)."""
+
+
+@dataclass(frozen=True)
+class Terminal:
+    """Where the commands write: results to `out` (stdout), errors, warnings and progress
+    to `err` (stderr), so that ``workbench bench ... > table.txt`` keeps the errors on the
+    terminal."""
+
+    out: Console
+    err: Console
+
+    def error(self, title: str, message: str) -> None:
+        self.err.print(f"[red]{title}[/red]: {escape(message)}")
+
+    def warn(self, title: str, message: str) -> None:
+        self.err.print(f"[yellow]{title}[/yellow]: {escape(message)}")
 
 
 def main(argv: list[str] | None = None) -> int:
+    terminal = Terminal(
+        out=Console(highlight=False, soft_wrap=True),
+        err=Console(stderr=True, highlight=False, soft_wrap=True),
+    )
     parser = _parser()
-    args = parser.parse_args(argv)
-    if not hasattr(args, "handler"):
-        parser.print_help()
-        return EXIT_USAGE
-    console = Console(highlight=False, soft_wrap=True)
     try:
-        return args.handler(args, console)
+        args = parser.parse_args(argv)
+    except SystemExit as exit:  # argparse printed the usage and the problem on stderr
+        return exit.code if isinstance(exit.code, int) else EXIT_USAGE
+    if not hasattr(args, "handler"):
+        parser.print_help(sys.stderr)
+        return EXIT_USAGE
+    try:
+        return args.handler(args, terminal)
     except ScenarioError as error:
-        console.print(f"[red]scenario error[/red]: {error}")
+        terminal.error("scenario error", str(error))
+        return EXIT_USAGE
+    except model_files.AssetsCorrupt as error:
+        terminal.error("model files do not verify", str(error))
+        return EXIT_USAGE
+    except model_files.ModelFileError as error:
+        terminal.error("model file error", str(error))
         return EXIT_USAGE
     except model_files.AssetsNotFound as error:
-        console.print(f"[red]model files not found[/red]: {error}")
+        terminal.error("model files not found", str(error))
         return EXIT_USAGE
-    except ValueError as error:
-        console.print(f"[red]error[/red]: {error}")
+    except ValueError as error:  # OptionError and UsageError among them
+        terminal.error("error", str(error))
         return EXIT_USAGE
+    except OSError as error:  # e.g. the disk filled up while writing a result
+        terminal.error("error", str(error))
+        return EXIT_FAILED
     except KeyboardInterrupt:
-        console.print("interrupted")
-        return 130
+        terminal.err.print("interrupted")
+        return EXIT_INTERRUPTED
 
 
 # ---------------------------------------------------------------------------- arguments
@@ -80,13 +127,18 @@ def _parser() -> argparse.ArgumentParser:
             help="override an option, e.g. plan.max_iterations=200 (repeatable)",
         )
         command.add_argument(
-            "--time-limit", type=float, metavar="S", help="wall-clock bound on each stage"
+            "--time-limit",
+            type=_number(float, _checked_by("workbench.pipeline:PipelineOptions.stage_time_limit")),
+            metavar="S",
+            help="wall-clock bound on each stage",
         )
 
     serve = commands.add_parser("serve", help="start the browser workbench")
     serve.add_argument("scenario", nargs="?", default="default")
     serve.add_argument("--host", default="127.0.0.1", help="address to bind (default: loopback)")
-    serve.add_argument("--port", type=int, default=8080)
+    serve.add_argument(
+        "--port", type=_number(int, _in_range(Range(1, 65535))), default=8080, help="TCP port"
+    )
     serve.add_argument(
         "--scenarios-dir",
         metavar="DIR",
@@ -103,7 +155,11 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="comma-separated stages; the last implies those before it (default: all)",
     )
-    run.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
+    run.add_argument(
+        "--seed",
+        type=_number(int, _in_range(NON_NEGATIVE)),
+        help="random seed (default: the scenario's)",
+    )
     run.add_argument("--json", metavar="OUT", help="write the run's report as JSON")
     run.add_argument(
         "--record",
@@ -133,7 +189,12 @@ def _parser() -> argparse.ArgumentParser:
         help="run only this case of the file (repeatable)",
     )
     bench.add_argument("--stages", default="grasp", help="comma-separated stages (default: grasp)")
-    bench.add_argument("--seeds", type=int, default=1, help="run each case with seeds 0..N-1")
+    bench.add_argument(
+        "--seeds",
+        type=_number(int, _checked_by("workbench.bench:BenchOptions.seeds")),
+        default=1,
+        help="run each case with seeds 0..N-1",
+    )
     bench.add_argument("--json", metavar="OUT", help="write the results as JSON")
     bench.add_argument(
         "--sweep",
@@ -142,7 +203,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     bench.add_argument(
         "--reachability",
-        type=int,
+        type=_number(int, _checked_by("workbench.bench:BenchOptions.reachability_restarts")),
         default=0,
         metavar="N",
         help="also decide each grasp placement's reachability by N random restarts",
@@ -172,44 +233,142 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _number(kind: type, check: Callable[[float], object]) -> Callable[[str], float]:
+    """An argparse type: `kind(text)`, then `check(value)`, which raises `OptionError` when
+    the value is out of range; argparse names the option in its message and exits with 2."""
+    expected = "an integer" if kind is int else "a number"
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}, not {text!r}") from None
+        try:
+            check(value)
+        except OptionError as error:
+            raise argparse.ArgumentTypeError(error.problem) from None
+        return value
+
+    return parse
+
+
+def _checked_by(option: str) -> Callable[[float], object]:
+    """A check by the options dataclass that holds the value (``module:Class.field``): the
+    value is checked by making that class with it, the same check the page and the API
+    get. Imported when used, so that `workbench --help` stays light."""
+    module, _, name = option.partition(":")
+    owner, _, field = name.partition(".")
+    return lambda value: getattr(importlib.import_module(module), owner)(**{field: value})
+
+
+def _in_range(allowed: Range) -> Callable[[float], object]:
+    return lambda value: allowed.check("value", value)
+
+
 def _settings(pairs: list[str]) -> tuple[tuple[str, str], ...]:
+    """``--set STAGE.FIELD=VALUE`` pairs, each applied to the options once here, so that a
+    bad one is refused before anything runs, naming it."""
+    from workbench.bench import apply_setting
+    from workbench.pipeline import PipelineOptions
+
     settings = []
     for pair in pairs:
-        key, equals, value = pair.partition("=")
+        key, equals, value = (part.strip() for part in pair.partition("="))
         if not equals or not key:
-            raise ValueError(f"--set {pair!r}: expected STAGE.FIELD=VALUE")
-        settings.append((key.strip(), value.strip()))
+            raise UsageError(f"--set {pair}: expected STAGE.FIELD=VALUE")
+        try:
+            apply_setting(PipelineOptions(), key, value)
+        except OptionError as error:
+            raise UsageError(f"--set {pair}: {error.problem}") from None
+        settings.append((key, value))
     return tuple(settings)
+
+
+def _sweep(text: str | None) -> tuple[str | None, list[str | None]]:
+    """``--sweep STAGE.FIELD=V1,V2,...``: the setting and its values, each checked."""
+    if text is None:
+        return None, [None]
+    from workbench.bench import apply_setting
+    from workbench.pipeline import PipelineOptions
+
+    key, equals, values = (part.strip() for part in text.partition("="))
+    swept = [value.strip() for value in values.split(",") if value.strip()]
+    if not equals or not key or not swept:
+        raise UsageError(f"--sweep {text}: expected STAGE.FIELD=V1,V2,...")
+    for value in swept:
+        try:
+            apply_setting(PipelineOptions(), key, value)
+        except OptionError as error:
+            raise UsageError(f"--sweep {text}: {key}={value}: {error.problem}") from None
+    return key, swept
+
+
+def _output_file(path: str, option: str) -> Path:
+    """Check, before any work, that a result can be written to `path`: its folder is made
+    when missing and must take a file."""
+    target = Path(path)
+    if target.is_dir():
+        raise UsageError(f"{option} {path}: is a folder; give a file name")
+    _writable_folder(target.parent, f"{option} {path}")
+    return target
+
+
+def _writable_folder(folder: Path, option: str) -> Path:
+    """Make `folder` if missing and check that a file can be created in it (by creating
+    one: permission bits say nothing to root, an immutable folder refuses root too)."""
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"{option}: {folder} is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".workbench-write-check-"):
+            pass
+    except OSError as error:
+        raise UsageError(
+            f"{option}: cannot write in {folder} ({error.strerror or error})"
+        ) from None
+    return folder
 
 
 def _stages(text: str | None):
     from workbench.pipeline import STAGES, stages_through
 
-    return STAGES if text is None else stages_through([s.strip() for s in text.split(",") if s])
+    if text is None:
+        return STAGES
+    try:
+        return stages_through([stage.strip() for stage in text.split(",") if stage.strip()])
+    except ValueError as error:
+        raise UsageError(f"--stages {text}: {error}") from None
 
 
-def _assets(args, console: Console) -> model_files.Assets:
-    with _progress(console) as progress:
+def _assets(args, terminal: Terminal) -> model_files.Assets:
+    """The model files, found (or fetched) and every file verified, before any work."""
+    with _progress(terminal) as progress:
         task = None
 
         def on_progress(done: int, total: int, name: str):
             nonlocal task
             if task is None:
-                console.print("model files not found: fetching them into the user cache")
+                terminal.err.print("model files not found: fetching them into the user cache")
                 task = progress.add_task("fetching model files", total=total)
             progress.update(task, completed=done, description=name)
 
-        return model_files.ensure_assets(args.assets, offline=args.offline, on_progress=on_progress)
+        found = model_files.ensure_assets(
+            args.assets, offline=args.offline, on_progress=on_progress
+        )
+    if task is not None:
+        terminal.err.print(f"model files fetched and verified in {found.root}")
+    return found
 
 
-def _progress(console: Console) -> Progress:
+def _progress(terminal: Terminal) -> Progress:
     return Progress(
         TextColumn("{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
-        console=console,
+        console=terminal.err,
         transient=True,
+        disable=not terminal.err.is_terminal,  # a log file gets no bar (nor blank lines)
     )
 
 
@@ -220,48 +379,103 @@ def _scenario(reference: str):
 # ---------------------------------------------------------------------------- commands
 
 
-def _run(args, console: Console) -> int:
+def _run(args, terminal: Terminal) -> int:
     from workbench.bench import pipeline_options
-    from workbench.events import StageFinished
+    from workbench.events import StageFinished, StageStarted
     from workbench.pipeline import run_pipeline
     from workbench.scene import Scene
 
     scenario = _scenario(args.scenario)
     stages = _stages(args.stages)
     options = pipeline_options(_settings(args.settings), args.time_limit)
-    found = _assets(args, console)
+    report_path = _output_file(args.json, "--json") if args.json else None
+    if args.record:
+        _writable_folder(_recordings_dir(args.recordings_dir), "--recordings-dir")
+    found = _assets(args, terminal)
     scene = Scene(scenario, found.package_dir)
-    console.print(
-        f"scenario [bold]{scenario.name}[/bold] ({scenario.source}), stages {', '.join(stages)}"
+    out = terminal.out
+    out.print(
+        f"scenario [bold]{escape(scenario.name)}[/bold] ({escape(str(scenario.source))}), "
+        f"stages {', '.join(stages)}"
     )
 
     recorder = _recorder(args, scene, stages)
+    running = [stages[0]]
 
     def on_event(event):
         if recorder is not None:
             recorder(event)
+        if isinstance(event, StageStarted):
+            running[0] = event.name
         if isinstance(event, StageFinished):
-            _print_stage(console, event.name, event.result)
+            _print_stage(out, event.name, event.result)
 
+    cancel = threading.Event()
+    report = None
     try:
-        report = run_pipeline(scene, stages, options, seed=args.seed, on_event=on_event)
+        with _first_interrupt_cancels(cancel, terminal):
+            report = run_pipeline(
+                scene, stages, options, seed=args.seed, on_event=on_event, cancel=cancel
+            )
+    except KeyboardInterrupt:  # the second Ctrl-C: stop at once
+        cancel.set()
     finally:
         recording = recorder.close() if recorder is not None else None
     if recorder is not None:
         for problem in (*recorder.warnings, *recorder.errors):
-            console.print(f"[yellow]recording[/yellow]: {problem}")
+            terminal.warn("recording", problem)
+    if report is None or (cancel.is_set() and not report.ok):
+        kept = (
+            f"the recording so far is kept as {recording} (incomplete)"
+            if recording is not None
+            else "nothing was recorded"
+        )
+        terminal.err.print(
+            f"[red]interrupted[/red] during {running[0]}: {escape(kept)}; no report written"
+        )
+        return EXIT_INTERRUPTED
     if recording is not None:
-        console.print(f"recording written to {recording} (open it with: rerun {recording})")
+        out.print(
+            f"recording written to {escape(str(recording))} (open it with: rerun {recording})"
+        )
     verdict = (
         "[green]ok[/green]"
         if report.ok
         else f"[red]failed[/red] at {report.failed_stage}: {report.reason}"
     )
-    console.print(f"run {verdict} in {report.seconds:.2f} s (seed {report.seed})")
-    if args.json:
-        _write_json(args.json, _report_json(scene, report))
-        console.print(f"report written to {args.json}")
+    out.print(f"run {verdict} in {report.seconds:.2f} s (seed {report.seed})")
+    if report_path is not None:
+        _write_json(report_path, _report_json(scene, report))
+        out.print(f"report written to {escape(str(report_path))}")
     return 0 if report.ok else EXIT_FAILED
+
+
+@contextlib.contextmanager
+def _first_interrupt_cancels(cancel: threading.Event, terminal: Terminal):
+    """While the block runs, the first Ctrl-C sets `cancel`: the running stage stops at its
+    next check, the pipeline returns, the recording is closed as incomplete. A second
+    Ctrl-C raises KeyboardInterrupt as usual. Only in the main thread (signals go there)."""
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(previous):
+        yield
+        return
+
+    def on_interrupt(signum, frame):
+        cancel.set()
+        signal.signal(signal.SIGINT, previous)
+        terminal.err.print("interrupted: stopping the run (Ctrl-C again to stop at once)")
+
+    signal.signal(signal.SIGINT, on_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _recordings_dir(directory: str | None) -> Path:
+    from workbench.record import default_recordings_dir
+
+    return Path(directory) if directory is not None else default_recordings_dir()
 
 
 def _recorder(args, scene, stages):
@@ -341,7 +555,7 @@ def _report_json(scene, report) -> dict:
     }
 
 
-def _bench(args, console: Console) -> int:
+def _bench(args, terminal: Terminal) -> int:
     from workbench.bench import BenchOptions, run_bench
     from workbench.cases import load_cases
 
@@ -350,17 +564,13 @@ def _bench(args, console: Console) -> int:
     if args.only:
         unknown = sorted(set(args.only) - {case.name for case in cases})
         if unknown:
-            raise ValueError(f"no case named {', '.join(unknown)} in {args.cases}")
+            raise UsageError(f"--case: no case named {', '.join(unknown)} in {args.cases}")
         cases = tuple(case for case in cases if case.name in args.only)
     stages = _stages(args.stages)
     settings = _settings(args.settings)
-    found = _assets(args, console)
-    sweep_key, sweep_values = None, [None]
-    if args.sweep:
-        sweep_key, equals, values = args.sweep.partition("=")
-        if not equals or not values:
-            raise ValueError(f"--sweep {args.sweep!r}: expected STAGE.FIELD=V1,V2,...")
-        sweep_values = [v.strip() for v in values.split(",") if v.strip()]
+    sweep_key, sweep_values = _sweep(args.sweep)
+    results_path = _output_file(args.json, "--json") if args.json else None
+    found = _assets(args, terminal)
     runs = []
     for value in sweep_values:
         options = BenchOptions(
@@ -371,14 +581,14 @@ def _bench(args, console: Console) -> int:
             reachability_restarts=args.reachability,
         )
         label = f"{sweep_key}={value}" if sweep_key else Path(args.cases).name
-        with _progress(console) as progress:
+        with _progress(terminal) as progress:
             task = progress.add_task(label, total=len(cases) * args.seeds)
 
             def on_progress(done, total, name, task=task, progress=progress, label=label):
                 progress.update(task, completed=done, description=f"{label}: {name}")
 
             runs.append(run_bench(cases, found.package_dir, options, on_progress))
-        _print_bench(console, runs[-1], label)
+        _print_bench(terminal, runs[-1], label)
     result = (
         runs[0]
         if not sweep_key
@@ -387,14 +597,37 @@ def _bench(args, console: Console) -> int:
             "runs": runs,
         }
     )
-    if args.json:
-        _write_json(args.json, result)
-        console.print(f"results written to {args.json}")
+    if results_path is not None:
+        _write_json(results_path, result)
+        terminal.out.print(f"results written to {escape(str(results_path))}")
     errors = sum(run["summary"]["errors"] for run in runs)
-    return EXIT_FAILED if errors else 0
+    unverified = [claim for run in runs for claim in _unverified(run)]
+    for claim in unverified:
+        terminal.error("check failed", f"{claim} said ok but did not pass its verify function")
+    return EXIT_FAILED if errors or unverified else 0
 
 
-def _print_bench(console: Console, result: dict, title: str) -> None:
+def _unverified(result: dict) -> list[str]:
+    """Every stage of a bench result that said ok and was not verified, as "case seed N
+    stage" (a failed stage is a result of the benchmark; a false ok is a failed check)."""
+    claims = []
+    for entry in result["cases"]:
+        where = f"{entry['name']} seed {entry['seed']}"
+        for stage in result["stages"]:
+            outcome = entry.get(stage)
+            if stage == "grasp" and outcome is not None:
+                claims += [
+                    f"{where} grasp at the {end}"
+                    for end in ("start", "goal")
+                    if outcome[end]["ok"] and not outcome[end]["verified"]
+                ]
+            elif outcome is not None and outcome.get("ok") and not outcome.get("verified"):
+                claims.append(f"{where} {stage}")
+    return claims
+
+
+def _print_bench(terminal: Terminal, result: dict, title: str) -> None:
+    console = terminal.out
     stages = result["stages"]
     table = Table(title=title, show_lines=False)
     table.add_column("case")
@@ -456,7 +689,10 @@ def _print_bench(console: Console, result: dict, title: str) -> None:
         )
     console.print(summary)
     if result["summary"].get("errors"):
-        console.print(f"[red]{result['summary']['errors']} case(s) raised an error[/red]")
+        terminal.error(
+            "error",
+            f"{result['summary']['errors']} case(s) raised an error (the JSON has each error)",
+        )
 
 
 def _verdict_cell(entry: dict) -> str:
@@ -465,10 +701,10 @@ def _verdict_cell(entry: dict) -> str:
     return f"[red]{entry.get('reason', 'failed')}[/red]"
 
 
-def _serve(args, console: Console) -> int:
+def _serve(args, terminal: Terminal) -> int:
     scenario_file = scenario_path(args.scenario, Path.cwd())
     load_scenario(scenario_file)  # a bad file fails here, with its message
-    found = _assets(args, console)
+    found = _assets(args, terminal)
     import panels  # the UI is only imported for `serve`: the core never needs viser
 
     panels.serve(
@@ -477,13 +713,13 @@ def _serve(args, console: Console) -> int:
         host=args.host,
         port=args.port,
         scenarios_dir=args.scenarios_dir,
-        console=console,
+        console=terminal.out,
     )
     return 0
 
 
-def _assets_fetch(args, console: Console) -> int:
-    with _progress(console) as progress:
+def _assets_fetch(args, terminal: Terminal) -> int:
+    with _progress(terminal) as progress:
         task = progress.add_task("fetching", total=None)
 
         def on_progress(done: int, total: int, name: str):
@@ -491,39 +727,50 @@ def _assets_fetch(args, console: Console) -> int:
 
         try:
             found = model_files.fetch_assets(args.dest, on_progress=on_progress)
+        except model_files.FetchRefused as error:
+            terminal.error("fetch refused", str(error))
+            return EXIT_USAGE
         except model_files.FetchError as error:
-            console.print(f"[red]fetch failed[/red]: {error}")
+            terminal.error("fetch failed", str(error))
             return EXIT_FAILED
-    console.print(f"model files verified in {found.root}")
+    terminal.out.print(f"model files verified in {escape(str(found.root))}")
     return 0
 
 
-def _assets_check(args, console: Console) -> int:
+def _assets_check(args, terminal: Terminal) -> int:
     root = model_files.find_assets(args.assets).root
     check = model_files.check_assets(root)
-    console.print(f"model files in {root}")
+    out = terminal.out
+    out.print(f"model files in {escape(str(root))}")
     for name in check.missing:
-        console.print(f"  [red]missing[/red] {name}")
+        out.print(f"  [red]missing[/red] {escape(name)}")
     for name in check.corrupt:
-        console.print(f"  [red]corrupt[/red] {name}")
-    console.print("[green]all files verify[/green]" if check.ok else "[red]check failed[/red]")
-    return 0 if check.ok else EXIT_FAILED
+        out.print(f"  [red]corrupt[/red] {escape(name)}")
+    if check.ok:
+        out.print("[green]all files verify[/green]")
+        return 0
+    terminal.error("check failed", f"{root} does not match the manifest")
+    return EXIT_FAILED
 
 
-def _recordings(args, console: Console) -> int:
+def _recordings(args, terminal: Terminal) -> int:
     from workbench.record import format_recordings, list_recordings
 
-    console.print(format_recordings(list_recordings(args.dir)), markup=False)
+    folder = _recordings_dir(args.dir)
+    if not folder.is_dir():
+        problem = "no such folder" if not folder.exists() else "is not a folder"
+        raise UsageError(f"--dir {folder}: {problem}")
+    terminal.out.print(format_recordings(list_recordings(folder)), markup=False)
     return 0
 
 
-def _cases(args, console: Console) -> int:
+def _cases(args, terminal: Terminal) -> int:
     from workbench.cases import main as cases_main
 
     return cases_main(args.arguments)
 
 
-def _write_json(path: str, data: dict) -> None:
+def _write_json(path: str | Path, data: dict) -> None:
     write_text_atomically(path, json.dumps(data, indent=2, default=_json_default) + "\n")
 
 
