@@ -30,3 +30,12 @@ def test_every_workbench_command_quoted_exists():
     quoted = set(re.findall(r"^workbench (\w+)", README, flags=re.MULTILINE))
     quoted |= set(re.findall(r"`workbench (\w+)", README))
     assert quoted and quoted <= set(commands), quoted - set(commands)
+
+
+def test_every_relative_link_stays_inside_the_repository():
+    links = re.findall(r"\]\(([^)#][^)]*)\)", README)
+    relative = [link for link in links if "://" not in link]
+    assert relative, "the README links files of the repository"
+    for link in relative:
+        target = (PROJECT / link).resolve()
+        assert target.is_relative_to(PROJECT) and target.exists(), link
