@@ -414,3 +414,16 @@ def test_first_run_in_a_fresh_home_fetches_verifies_and_runs(
     # The next run finds them there and fetches nothing.
     assert main(run) == 0
     assert "fetch" not in capsys.readouterr().err and len(requested) == len(MANIFEST)
+
+
+def test_workbench_assets_fetch_without_the_network_exits_with_1(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    monkeypatch.setattr(wa, "REPOSITORY_URL", UNREACHABLE)
+    dest = tmp_path / "models"
+    assert main(["assets", "fetch", "--dest", str(dest)]) == 1
+    captured = capsys.readouterr()
+    assert f"fetch failed: LICENSE: could not download {UNREACHABLE}/{wa.COMMIT}/LICENSE" in (
+        captured.err
+    )
+    assert captured.out == "" and not dest.exists() and leftovers(dest) == []

@@ -186,6 +186,13 @@ def test_recordings_of_a_folder_that_is_not_there(tmp_path, a_file, capsys):
     assert outputs(capsys) == ("no recordings\n", "")
 
 
+def test_cases_random_names_a_negative_seed(tmp_path, capsys):
+    out = tmp_path / "cases.toml"
+    argv = ["cases", "random", "--count", "2", "--seed", "-1", "--out", str(out)]
+    assert main(argv) == EXIT_USAGE
+    assert "--seed must be at least 0" in outputs(capsys)[1] and not out.exists()
+
+
 def test_no_command_prints_the_help_and_exits_with_2(capsys):
     assert main([]) == EXIT_USAGE
     assert "workbench run" in outputs(capsys)[1]

@@ -383,6 +383,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         scenario = load_scenario(scenario_path(args.scenario, Path.cwd()))
         if args.count < 1:
             raise ValueError("--count must be at least 1")
+        if args.seed < 0:
+            raise ValueError("--seed must be at least 0")
         cases = random_cases(
             scenario, args.count, np.random.default_rng(args.seed), region, args.prefix
         )
