@@ -442,15 +442,22 @@ def test_final_result_fills_in_steps_no_batch_carried(scene, run, visuals, tmp_p
     assert recorder.errors == ()
 
 
-def test_a_failed_stage_closes_the_recording_with_its_verdict(scene, grasps, visuals, tmp_path):
+def record_a_failed_plan(scene, grasps, visuals, directory, reason: str) -> Recorder:
+    """A recorder that saw both grasps verified, then the plan end with `reason`."""
     start, goal = grasps
-    recorder = Recorder(scene, options=options(tmp_path), visuals=visuals)
+    recorder = Recorder(scene, options=options(directory), visuals=visuals)
     recorder(StageStarted("grasp"))
     recorder(StageFinished("grasp", GraspStageResult(True, "ok", "", start, goal, 0.01)))
     recorder(StageStarted("plan"))
-    failed = PlanResult(False, "no_path", "gave up", None, (), PlanStats(iterations=500))
+    failed = PlanResult(False, reason, reason, None, (), PlanStats(iterations=500))
     recorder(StageFinished("plan", failed))
-    assert recorder.closed and recorder.path.is_file()
+    return recorder
+
+
+def test_a_failed_stage_closes_the_recording_with_its_verdict(scene, grasps, visuals, tmp_path):
+    recorder = record_a_failed_plan(scene, grasps, visuals, tmp_path, "no_path")
+    assert recorder.closed and recorder.path.is_file() and recorder.run_finished
+    assert recorder.path.name == f"{recorder.name}.rrd"  # failed, but the run ended there
     recorder(StageStarted("trajectory"))  # ignored: the recording is closed
     info = list_recordings(tmp_path)[0]
     assert info.verdict == "plan: no_path"
@@ -463,13 +470,7 @@ def test_a_failed_stage_closes_the_recording_with_its_verdict(scene, grasps, vis
 def test_a_cancelled_run_is_kept_under_a_name_that_says_it_is_incomplete(
     scene, grasps, visuals, tmp_path
 ):
-    start, goal = grasps
-    recorder = Recorder(scene, options=options(tmp_path), visuals=visuals)
-    recorder(StageStarted("grasp"))
-    recorder(StageFinished("grasp", GraspStageResult(True, "ok", "", start, goal, 0.01)))
-    recorder(StageStarted("plan"))
-    cancelled = PlanResult(False, "cancelled", "cancelled", None, (), PlanStats(iterations=5))
-    recorder(StageFinished("plan", cancelled))
+    recorder = record_a_failed_plan(scene, grasps, visuals, tmp_path, "cancelled")
     assert recorder.closed and not recorder.run_finished
     assert recorder.path == tmp_path / f"{recorder.name}.incomplete.rrd"
     assert recorder.path.is_file() and recorder.sidecar_path.is_file()
