@@ -72,8 +72,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     try:
         args = parser.parse_args(argv)
-    except SystemExit as exit:  # argparse printed the usage and the problem on stderr
-        return exit.code if isinstance(exit.code, int) else EXIT_USAGE
+    except SystemExit as stop:  # argparse printed the usage and the problem on stderr
+        return stop.code if isinstance(stop.code, int) else EXIT_USAGE
     if not hasattr(args, "handler"):
         parser.print_help(sys.stderr)
         return EXIT_USAGE
@@ -266,41 +266,40 @@ def _in_range(allowed: Range) -> Callable[[float], object]:
 
 
 def _settings(pairs: list[str]) -> tuple[tuple[str, str], ...]:
-    """``--set STAGE.FIELD=VALUE`` pairs, each applied to the options once here, so that a
-    bad one is refused before anything runs, naming it."""
-    from workbench.bench import apply_setting
-    from workbench.pipeline import PipelineOptions
-
+    """``--set STAGE.FIELD=VALUE`` pairs, each checked here, before anything runs."""
     settings = []
     for pair in pairs:
         key, equals, value = (part.strip() for part in pair.partition("="))
         if not equals or not key:
             raise UsageError(f"--set {pair}: expected STAGE.FIELD=VALUE")
-        try:
-            apply_setting(PipelineOptions(), key, value)
-        except OptionError as error:
-            raise UsageError(f"--set {pair}: {error.problem}") from None
+        _check_setting(key, value, f"--set {pair}")
         settings.append((key, value))
     return tuple(settings)
 
 
 def _sweep(text: str | None) -> tuple[str | None, list[str | None]]:
-    """``--sweep STAGE.FIELD=V1,V2,...``: the setting and its values, each checked."""
+    """``--sweep STAGE.FIELD=V1,V2,...``: the setting and its values, each checked here."""
     if text is None:
         return None, [None]
-    from workbench.bench import apply_setting
-    from workbench.pipeline import PipelineOptions
-
     key, equals, values = (part.strip() for part in text.partition("="))
     swept = [value.strip() for value in values.split(",") if value.strip()]
     if not equals or not key or not swept:
         raise UsageError(f"--sweep {text}: expected STAGE.FIELD=V1,V2,...")
     for value in swept:
-        try:
-            apply_setting(PipelineOptions(), key, value)
-        except OptionError as error:
-            raise UsageError(f"--sweep {text}: {key}={value}: {error.problem}") from None
+        _check_setting(key, value, f"--sweep {text}: {key}={value}")
     return key, swept
+
+
+def _check_setting(key: str, value: str, shown: str) -> None:
+    """Apply one setting to the default options, which check it: the same check as the
+    page's and the API's. Raises `UsageError` starting with `shown`."""
+    from workbench.bench import apply_setting
+    from workbench.pipeline import PipelineOptions
+
+    try:
+        apply_setting(PipelineOptions(), key, value)
+    except OptionError as error:
+        raise UsageError(f"{shown}: {error.problem}") from None
 
 
 def _output_file(path: str, option: str) -> Path:
@@ -435,9 +434,8 @@ def _run(args, terminal: Terminal) -> int:
         )
         return EXIT_INTERRUPTED
     if recording is not None:
-        out.print(
-            f"recording written to {escape(str(recording))} (open it with: rerun {recording})"
-        )
+        shown = escape(str(recording))
+        out.print(f"recording written to {shown} (open it with: rerun {shown})")
     verdict = (
         "[green]ok[/green]"
         if report.ok
