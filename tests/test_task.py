@@ -188,7 +188,11 @@ def test_a_pre_grasp_failure_names_its_candidates(default_scenario, assets_dir):
     )
     blocked = Scene(default_scenario.replace(obstacles=(post,)), assets_dir)
     options = TaskOptions(
-        standoffs=(0.05,), raise_angles=(0.0,), tilt_angles=(0.0,), chest_turns=(0.3,)
+        standoffs=(0.05,),
+        raise_angles=(0.0,),
+        tilt_angles=(0.0,),
+        chest_turns=(0.3,),
+        grasp_restarts=0,
     )
     plan = plan_task(
         blocked,

@@ -30,6 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.events import EventSink, Progress, SimSteps
+from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, check_ranges
 from workbench.scenario import CUBE_SIZE, Placement, Scenario
 from workbench.scene import Scene
 from workbench.sim import GRAVITY, SimWorld
@@ -77,6 +78,17 @@ class ControlOptions:
     """Steps per SimSteps event (and between cancel checks): 0.1 s at 1 kHz."""
     contact_every: int = 1
     """Query pybullet's contacts every this many steps (rows between repeat the last)."""
+
+    def __post_init__(self) -> None:
+        check_ranges(
+            self,
+            kp=NON_NEGATIVE,
+            kd=NON_NEGATIVE,
+            squeeze_force=NON_NEGATIVE,
+            cube_mass=NON_NEGATIVE,
+            batch_steps=AT_LEAST_ONE,
+            contact_every=AT_LEAST_ONE,
+        )
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from workbench.options import AT_LEAST_ONE, FRACTION, POSITIVE, check_ranges
+
 REASONS = ("ok", "start_blocked", "goal_blocked", "timeout", "max_iterations", "cancelled")
 
 
@@ -47,6 +49,17 @@ class JointPathOptions:
     max_iterations: int = 3000
     time_limit: float = 3.0
     """Seconds for the search."""
+
+    def __post_init__(self) -> None:
+        check_ranges(
+            self,
+            step=POSITIVE,
+            search_step=POSITIVE,
+            extend=POSITIVE,
+            goal_bias=FRACTION,
+            max_iterations=AT_LEAST_ONE,
+            time_limit=POSITIVE,
+        )
 
 
 @dataclass(frozen=True)

@@ -49,6 +49,7 @@ import pinocchio as pin
 from workbench.events import EventSink, PathFound, PhaseStarted
 from workbench.grasp import GraspOptions, solve_grasp, solve_hands, verify_grasp
 from workbench.joint_path import JointPathOptions, plan_joint_path, segment_is_free
+from workbench.options import NON_NEGATIVE, POSITIVE, OptionError, check_ranges
 from workbench.path import Path
 from workbench.planner import (
     PathTolerances,
@@ -131,6 +132,22 @@ class TaskOptions:
     searched_candidates: int = 3
     """How many pre-grasps of each end the joint-space search is tried on (in all, over
     the grasps) when no straight line from the rest posture reaches them."""
+
+    def __post_init__(self) -> None:
+        check_ranges(
+            self,
+            lift_height=NON_NEGATIVE,
+            grasp_restarts=NON_NEGATIVE,
+            clearance=NON_NEGATIVE,
+            hands_clearance=NON_NEGATIVE,
+            hand_step=POSITIVE,
+            searched_candidates=NON_NEGATIVE,
+        )
+        if not self.standoffs or min(self.standoffs) <= 0:
+            raise OptionError("TaskOptions.standoffs", "must be positive distances, at least one")
+        for name in ("raise_angles", "tilt_angles"):
+            if not getattr(self, name):
+                raise OptionError(f"TaskOptions.{name}", "must hold at least one angle")
 
 
 @dataclass(frozen=True)
