@@ -1,10 +1,11 @@
-"""Carry the cube in the lab's scene, stage by stage, and say how each stage went.
+"""Pick and place the cube in the lab's scene, stage by stage, and say how each went.
 
     python examples/carry_the_cube.py [--seed N]
 
-Grasp IK at the start and the goal, a grasp-constrained plan between them, a timed
-trajectory along it, then the torque-controlled carry in pybullet (headless). Each stage's
-result is checked by its own `verify_*` function before the stage reports it.
+Grasp IK at the start and the goal; the task plan (approach, close, lift, the
+grasp-constrained carry, set down, release, retreat); the timed trajectory of every phase;
+then the torque-controlled run in pybullet (headless). Each stage's result is checked by
+its own `verify_*` function before the stage reports it.
 """
 
 from __future__ import annotations
@@ -29,24 +30,25 @@ def main(seed: int) -> None:
     if not (start.ok and goal.ok):
         return
 
-    plan = wb.plan_transport(
+    plan = wb.plan_task(
         scene,
         scenario.cube_start,
         scenario.cube_goal,
-        start.q,
-        goal.q,
         rng=np.random.default_rng(seed),
+        grasp_hints=(start.q, goal.q),
     )
-    print(f"plan: {plan.reason}: {plan.message} in {plan.stats.seconds:.2f} s")
+    print(f"plan: {plan.reason}: {plan.message} in {plan.seconds:.2f} s")
+    for phase in plan.phases:
+        print(f"  {phase.name:9s} {len(phase.path):3d} waypoints  {phase.message}")
     if not plan.ok:
         return
 
-    timed = wb.build_trajectory(scene, plan.path)
+    timed = wb.build_task_trajectory(scene, plan)
     print(f"trajectory: {timed.reason}: {timed.duration_s:.2f} s long")
     if not timed.ok:
         return
 
-    run = wb.simulate_transport(scene, lambda: wb.SimWorld.for_scene(scene), timed.trajectory)
+    run = wb.simulate_task(scene, lambda: wb.SimWorld.for_scene(scene), timed.trajectory)
     metrics = run.metrics
     print(
         f"control: {run.reason}: {run.message}; {metrics.duration_s:.1f} s simulated in "

@@ -27,10 +27,11 @@ import numpy as np
 
 from workbench.assets import ensure_assets
 from workbench.control import ControlMetrics, ControlResult
-from workbench.events import PHASES, SimSteps, StageFinished, StageStarted
+from workbench.events import SimSteps, StageFinished, StageStarted
 from workbench.record import Recorder, RecorderOptions, load_robot_visuals
 from workbench.scenario import Placement, load_scenario
 from workbench.scene import Scene
+from workbench.task import PHASES
 
 PROJECT = Path(__file__).resolve().parent.parent
 
@@ -66,7 +67,7 @@ def synthetic_steps(scene: Scene, seconds: float, dt: float = 1e-3) -> SimSteps:
     cube = start + (t / t[-1])[:, None] * (goal - start)
     return SimSteps(
         t=t,
-        phase=np.minimum(5 * np.arange(count) // count, len(PHASES) - 1),
+        phase=len(PHASES) * np.arange(count) // count,
         q=q,
         dq=0.4 * np.cos(t[:, None] * 2.0 + np.arange(nq)),
         tau=5.0 * wave,
@@ -138,26 +139,23 @@ def bench_overhead(
 
 def real_run(scene: Scene, visuals, directory: Path) -> dict:
     """The scene's stages; the simulation run without and with the recorder."""
-    from workbench.control import simulate_transport
-    from workbench.grasp import solve_grasp
-    from workbench.planner import plan_transport
+    from workbench.control import simulate_task
     from workbench.sim import SimWorld
-    from workbench.trajectory import build_trajectory
+    from workbench.task import plan_task
+    from workbench.task_trajectory import build_task_trajectory
 
     scenario = scene.scenario
     rng = np.random.default_rng(scenario.seed)
-    start = solve_grasp(scene, scenario.cube_start, rng=rng)
-    goal = solve_grasp(scene, scenario.cube_goal, rng=rng)
-    plan = plan_transport(scene, scenario.cube_start, scenario.cube_goal, start.q, goal.q, rng=rng)
+    plan = plan_task(scene, scenario.cube_start, scenario.cube_goal, rng=rng)
     if not plan.ok:
         return {"problem": f"plan failed: {plan.message}"}
-    timed = build_trajectory(scene, plan.path)
+    timed = build_task_trajectory(scene, plan)
     if not timed.ok:
         return {"problem": f"trajectory failed: {timed.message}"}
 
     def simulate(on_event):
         started, cpu = time.perf_counter(), time.thread_time()
-        result = simulate_transport(
+        result = simulate_task(
             scene, lambda: SimWorld.for_scene(scene), timed.trajectory, on_event=on_event
         )
         return result, time.perf_counter() - started, time.thread_time() - cpu

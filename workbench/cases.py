@@ -34,7 +34,7 @@ import math
 import os
 import re
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -315,16 +315,20 @@ def random_placement(
     rng: np.random.Generator,
     region: PlacementRegion = PlacementRegion(),
     max_attempts: int = 10_000,
+    accept: Callable[[Placement], bool] | None = None,
 ) -> Placement:
     """A cube placement drawn uniformly in `region`, resting on the table top (at the
-    scenario's resting height) and clear of every obstacle; rounded to `RANDOM_DIGITS`."""
+    scenario's resting height), clear of every obstacle and, with `accept`, accepted by it
+    (e.g. graspable); rounded to `RANDOM_DIGITS`."""
     low = [region.x[0], region.y[0], region.yaw[0]]
     high = [region.x[1], region.y[1], region.yaw[1]]
     z = round(scenario.cube_rest_z, RANDOM_DIGITS)
     for _ in range(max_attempts):
         x, y, yaw = (round(float(v), RANDOM_DIGITS) for v in rng.uniform(low, high))
         placement = Placement((x, y, z), yaw)
-        if cube_placement_problem(scenario, placement) is None:
+        if cube_placement_problem(scenario, placement) is None and (
+            accept is None or accept(placement)
+        ):
             return placement
     raise ValueError(
         f"no valid cube placement found in {region} after {max_attempts} draws "
@@ -339,6 +343,7 @@ def random_cases(
     region: PlacementRegion = PlacementRegion(),
     prefix: str = "random",
     goal_region: PlacementRegion | None = None,
+    accept: Callable[[Placement], bool] | None = None,
 ) -> list[Case]:
     """`count` cases named ``{prefix}-000``...: start and goal drawn independently by
     `random_placement`, the start in `region`, the goal in `goal_region` (default the same:
@@ -348,8 +353,8 @@ def random_cases(
     goal_region = region if goal_region is None else goal_region
     cases = []
     for index in range(count):
-        start = random_placement(scenario, rng, region)
-        goal = random_placement(scenario, rng, goal_region)
+        start = random_placement(scenario, rng, region, accept=accept)
+        goal = random_placement(scenario, rng, goal_region, accept=accept)
         cases.append(
             Case(f"{prefix}-{index:0{width}d}", scenario.replace(cube_start=start, cube_goal=goal))
         )
@@ -388,6 +393,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar=("LOW", "HIGH"),
         help="range of the goal's y, when it differs from the start's (--y)",
     )
+    random_command.add_argument(
+        "--graspable",
+        action="store_true",
+        help="keep only placements with a verified grasp (needs the model files)",
+    )
     args = parser.parse_args(argv)
     try:
         region = PlacementRegion(tuple(args.x), tuple(args.y), tuple(args.yaw))
@@ -406,6 +416,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             region,
             args.prefix,
             goal_region,
+            _graspable(scenario) if args.graspable else None,
         )
         save_cases(cases, args.out, _random_header(args, region, goal_region))
     except (ScenarioError, ValueError, OSError) as error:
@@ -413,6 +424,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     print(f"wrote {len(cases)} cases to {args.out}")
     return 0
+
+
+def _graspable(scenario: Scenario) -> Callable[[Placement], bool]:
+    """Whether the grasp IK (default options, its restarts seeded alike every time) finds
+    a verified grasp of the cube at a placement."""
+    from workbench.assets import ensure_assets
+    from workbench.grasp import solve_grasp
+    from workbench.scene import Scene
+
+    scene = Scene(scenario, ensure_assets().package_dir)
+    return lambda placement: solve_grasp(scene, placement, rng=np.random.default_rng(0)).ok
 
 
 def _random_header(
@@ -430,6 +452,8 @@ def _random_header(
     where = f"x in {list(region.x)}, y in {list(region.y)}"
     if goal_region != region:
         command.append(f"--goal-y {goal_region.y[0]!r} {goal_region.y[1]!r}")
+    if args.graspable:
+        command.append("--graspable")
         where = (
             f"x in {list(region.x)}, start y in {list(region.y)}, goal y in {list(goal_region.y)}"
         )
@@ -437,7 +461,9 @@ def _random_header(
         [
             f"{args.count} random cube placements (start and goal drawn independently), resting",
             f"on the table clear of the obstacles: {where},",
-            f"yaw in {list(region.yaw)}. Grasps are not checked. Generated, do not edit; from the",
+            f"yaw in {list(region.yaw)}. "
+            + ("Each has a verified grasp. " if args.graspable else "Grasps are not checked. ")
+            + "Generated, do not edit; from the",
             "project root:",
             "  " + " ".join(command),
         ]
