@@ -6,10 +6,10 @@ from the start and one from the goal, take turns to extend toward a random place
 connect to the new node. Every edge is walked in small steps (`translation_step`,
 `rotation_step`), and at each step the grasp is projected by warm-started IK from the
 previous step's configuration and checked (hands on hooks, limits, robot and cube free of
-collision, and the motion from the previous step free halfway). Each verified step becomes
-a tree node, so the trees, and any path through them, are dense sequences of verified
-grasps. Steps whose IK jumps (a joint moving more
-than `joint_step`) are halved a few times before the edge gives up.
+collision, and the motion from the previous step free at a quarter, half and three
+quarters of the way). Each verified step becomes a tree node, so the trees, and any path
+through them, are dense sequences of verified grasps. Steps whose IK jumps (a joint moving
+more than `joint_step`) are halved a few times before the edge gives up.
 
 Once the trees meet, the path is shortcut (random pairs of waypoints joined by a direct
 walked edge when that verifies and is shorter), resampled evenly, and checked by
@@ -54,6 +54,11 @@ REASONS = (
     "cancelled",
     "not_verified",
 )
+
+BETWEEN = (0.5, 0.25, 0.75)
+"""Where the motion between two consecutive waypoints is checked for collisions (the
+planner's steps and `verify_path`): halfway alone let a wrist graze its own upper arm
+between two waypoints of a carry (0.6 to 0.8 of the way), where the trajectory follows."""
 
 # The planner's own IK: no random restarts (they would jump away from the warm start),
 # no pair names (a full pass over every collision pair) in the hot loop.
@@ -174,7 +179,7 @@ class PathVerdict:
     ok: bool
     reason: str
     """"ok", "empty", "wrong_start", "wrong_goal", "bad_waypoint", "gap" or
-    "collision_between" (the motion between two waypoints collides halfway)."""
+    "collision_between" (the motion between two waypoints collides: see `BETWEEN`)."""
     message: str
     index: int | None = None
     """The offending waypoint (for a gap, the second of the two)."""
@@ -204,7 +209,7 @@ def verify_path(
     """Check a path independently of how it was made: it starts at `start` and ends at
     `goal`; every waypoint is a verified grasp (hands on hooks, within limits, collision
     free); consecutive waypoints are close in cube translation, cube rotation and every
-    joint, and the motion between them is collision free halfway."""
+    joint, and the motion between them is collision free (at `BETWEEN`)."""
     if len(path) == 0:
         return PathVerdict(False, "empty", "the path has no waypoints")
     for index, target, name in ((0, start, "wrong_start"), (len(path) - 1, goal, "wrong_goal")):
@@ -239,14 +244,17 @@ def verify_path(
                 f"{rotation:.4f} rad and up to {joints:.4f} rad per joint apart",
                 index,
             )
-        middle = before * pin.exp6(0.5 * pin.log6(before.actInv(after)))
-        if scene.collides((path.q[index - 1] + path.q[index]) / 2, middle):
-            return PathVerdict(
-                False,
-                "collision_between",
-                f"the motion from waypoint {index - 1} to {index} collides halfway",
-                index,
-            )
+        twist = pin.log6(before.actInv(after))
+        for fraction in BETWEEN:
+            q = path.q[index - 1] + fraction * (path.q[index] - path.q[index - 1])
+            if scene.collides(q, before * pin.exp6(fraction * twist)):
+                return PathVerdict(
+                    False,
+                    "collision_between",
+                    f"the motion from waypoint {index - 1} to {index} collides "
+                    f"{fraction:.0%} of the way",
+                    index,
+                )
     return PathVerdict(True, "ok", f"{len(path)} verified, dense waypoints")
 
 
@@ -372,7 +380,7 @@ class _Planner:
     def project(self, pose_from, q_from, pose, q_guess=None) -> np.ndarray | None:
         """The verified grasp of the cube at `pose`, warm-started from `q_guess` (default
         `q_from`), or None. None too when it is more than a joint step from `q_from`, or
-        when the motion from (pose_from, q_from) collides halfway: waypoints just clear of a
+        when the motion from (pose_from, q_from) collides (`BETWEEN`): waypoints just clear of a
         surface can dip into it between them, and the trajectory passes there."""
         self.ik_calls += 1
         guess = q_from if q_guess is None else q_guess
@@ -385,11 +393,15 @@ class _Planner:
 
     def close(self, pose_a, q_a, pose_b, q_b) -> bool:
         """Whether two grasps may be consecutive waypoints: within a joint step, and the
-        motion between them clear of collision halfway."""
+        motion between them clear of collision at `BETWEEN` (halfway first)."""
         if np.abs(q_b - q_a).max() > self.options.joint_step:
             return False
-        self.collision_checks += 1
-        return not self.scene.collides((q_a + q_b) / 2, _pose_se3((pose_a + pose_b) / 2))
+        for fraction in BETWEEN:
+            self.collision_checks += 1
+            pose = pose_a + fraction * (pose_b - pose_a)
+            if self.scene.collides(q_a + fraction * (q_b - q_a), _pose_se3(pose)):
+                return False
+        return True
 
     def walk(self, pose_from, q_from, pose_to, max_distance=math.inf, on_step=None):
         """Walk from (pose_from, q_from) toward pose_to in steps, calling on_step(pose, q)

@@ -126,6 +126,9 @@ class TaskOptions:
     """How far (m) the hands keep from the cube when they are not holding it."""
     hand_step: float = 0.005
     """Spacing (m) of the IK samples on the hands' straight lines (close, release)."""
+    via_heights: tuple[float, ...] = (0.1, 0.2)
+    """Heights (m) above the pre-grasp of the hands' posture that a direct approach may go
+    through (from the rest posture up and over, then down), before any search."""
     approach: JointPathOptions = JointPathOptions()
     """The joint-space search of the approach and retreat (its `step` is also the spacing of
     the collision checks of every free motion)."""
@@ -324,6 +327,8 @@ class _TaskPlanner:
         self.rng, self.cancel = rng, cancel
         self.emit = on_event or (lambda event: None)
         self.candidates: list[Candidate] = []
+        self.direct_seconds = 0.0
+        """Time spent on the direct motions while choosing pre-grasps (the free phase's)."""
         head = [scene.model.joints[scene.model.getJointId(n)].idx_q for n in HEAD_JOINTS]
         self.moving = np.ones(scene.model.nq, dtype=bool)
         self.moving[head] = False  # the head moves nothing that could collide: keep it still
@@ -421,15 +426,20 @@ class _TaskPlanner:
                 if name not in started_phases:
                     started_phases.add(name)
                     self.emit(PhaseStarted(name))
-            clock = time.perf_counter()
-            kept, straight = self.pregrasps(end, index, resting, q_grasp, q_rest)
-            close_seconds = time.perf_counter() - clock
+            clock, self.direct_seconds = time.perf_counter(), 0.0
+            kept, direct = self.pregrasps(end, index, resting, q_grasp, q_rest)
+            close_seconds = time.perf_counter() - clock - self.direct_seconds
             if not kept:
                 continue
-            clock = time.perf_counter()
-            if straight is not None:
-                found = (straight, np.array([q_rest, kept[straight][1][-1]]), "straight line")
-                self.settle(kept, straight)
+            clock = time.perf_counter() - self.direct_seconds  # the direct motions' checks too
+            if direct is not None:
+                chosen, vertices = direct
+                found = (
+                    chosen,
+                    vertices,
+                    "straight line" if len(vertices) == 2 else "via the hands raised",
+                )
+                self.settle(kept, chosen)
             else:
                 budget = options.searched_candidates - len(search_failures)
                 found = self.searched_motion(resting, q_rest, kept, budget, search_failures)
@@ -476,9 +486,10 @@ class _TaskPlanner:
         )
 
     def pregrasps(self, end, grasp, resting, q_grasp, q_rest):
-        """The pre-grasps of one grasp whose opening is free, by cost, as (kept, straight):
-        kept a list of (candidate, opening path from the grasp), up to the first that the
-        straight line from the rest posture reaches (its index: straight), else all."""
+        """The pre-grasps of one grasp whose opening is free, by cost, as (kept, direct):
+        kept a list of (candidate, opening path from the grasp), up to the first that a
+        direct motion from the rest posture reaches (direct: its index and the motion's
+        vertices), else all (direct: None)."""
         kept = []
         for standoff, raise_angle, tilt in _openings(self.options):
             self.check_cancel()
@@ -492,8 +503,9 @@ class _TaskPlanner:
                 )
                 continue
             kept.append((candidate, path))
-            if self.line_is_free(resting, q_rest, path[-1]):
-                return kept, len(kept) - 1
+            lines = self.direct_motion(resting, q_rest, path[-1])
+            if lines is not None:
+                return kept, (len(kept) - 1, lines)
         return kept, None
 
     def grasps(self, end: str, resting: pin.SE3, hint):
@@ -575,8 +587,34 @@ class _TaskPlanner:
         scene, options = self.scene, self.options
         return lambda q: not scene.collides(q, resting, options.clearance, options.hands_clearance)
 
-    def line_is_free(self, resting, q_from, q_to) -> bool:
-        return segment_is_free(self.is_free(resting), q_from, q_to, self.options.approach.step)
+    def direct_motion(self, resting, q_rest, q_pre) -> np.ndarray | None:
+        """The vertices of a direct free motion from the rest posture to the pre-grasp q_pre:
+        the straight joint line, else through a posture with the hands `via_heights` above
+        the pre-grasp (up and over, then down: the usual way past an obstacle beside the
+        cube). None when neither is free."""
+        started = time.perf_counter()
+        try:
+            return self._direct_motion(resting, q_rest, q_pre)
+        finally:
+            self.direct_seconds += time.perf_counter() - started
+
+    def _direct_motion(self, resting, q_rest, q_pre) -> np.ndarray | None:
+        scene, step = self.scene, self.options.approach.step
+        is_free = self.is_free(resting)
+        if segment_is_free(is_free, q_rest, q_pre, step):
+            return np.array([q_rest, q_pre])
+        hands = scene.hand_placements(q_pre)
+        for height in self.options.via_heights:
+            up = [pin.SE3(h.rotation, h.translation + np.array([0.0, 0.0, height])) for h in hands]
+            via = solve_hands(scene, up, q_pre)
+            if (
+                via.ok
+                and is_free(via.q)
+                and segment_is_free(is_free, via.q, q_pre, step)
+                and segment_is_free(is_free, q_rest, via.q, step)
+            ):
+                return np.array([q_rest, via.q, q_pre])
+        return None
 
     def searched_motion(self, resting, q_rest, kept, budget: int, failures: list[str]):
         """(index into kept, joint path rest -> pre-grasp, message) by the joint-space search
