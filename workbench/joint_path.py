@@ -167,12 +167,13 @@ def segment_is_free(
     to b, at most `step` rad apart, checked coarse to fine (bit-reversed order): a colliding
     line usually fails in a few checks."""
     count = max(1, math.ceil(np.abs(b - a).max() / step))
-    return all(is_free(a + (b - a) * fraction) for fraction in _coarse_to_fine(count))
+    return all(is_free(a + (b - a) * fraction) for fraction in coarse_to_fine(count))
 
 
 @functools.lru_cache(maxsize=1024)
-def _coarse_to_fine(count: int) -> tuple[float, ...]:
-    """The fractions i / count, i = 1 .. count, in bit-reversed order of i."""
+def coarse_to_fine(count: int) -> tuple[float, ...]:
+    """The fractions i / count, i = 1 .. count, in bit-reversed order of i: the order in
+    which to check a segment so that a collision is usually found within a few checks."""
     bits = max(1, count.bit_length())
     order = sorted(range(1, count + 1), key=lambda i: int(format(i, f"0{bits}b")[::-1], 2))
     return tuple(i / count for i in order)

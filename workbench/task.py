@@ -48,8 +48,13 @@ import pinocchio as pin
 
 from workbench.events import EventSink, PathFound, PhaseStarted
 from workbench.grasp import GraspOptions, solve_grasp, solve_hands, verify_grasp
-from workbench.joint_path import JointPathOptions, plan_joint_path, segment_is_free
-from workbench.options import NON_NEGATIVE, POSITIVE, OptionError, check_ranges
+from workbench.joint_path import (
+    JointPathOptions,
+    coarse_to_fine,
+    plan_joint_path,
+    segment_is_free,
+)
+from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, OptionError, check_ranges
 from workbench.path import Path
 from workbench.planner import (
     PathTolerances,
@@ -135,6 +140,9 @@ class TaskOptions:
     searched_candidates: int = 3
     """How many pre-grasps of each end the joint-space search is tried on (in all, over
     the grasps) when no straight line from the rest posture reaches them."""
+    carry_attempts: int = 3
+    """Carries planned in turn while the path found touches something between two
+    waypoints (checked every `approach.step` rad; the planner checks a few points)."""
 
     def __post_init__(self) -> None:
         check_ranges(
@@ -145,6 +153,7 @@ class TaskOptions:
             hands_clearance=NON_NEGATIVE,
             hand_step=POSITIVE,
             searched_candidates=NON_NEGATIVE,
+            carry_attempts=AT_LEAST_ONE,
         )
         if not self.standoffs or min(self.standoffs) <= 0:
             raise OptionError("TaskOptions.standoffs", "must be positive distances, at least one")
@@ -327,6 +336,7 @@ class _TaskPlanner:
         self.rng, self.cancel = rng, cancel
         self.emit = on_event or (lambda event: None)
         self.candidates: list[Candidate] = []
+        self.carry_result: PlanResult | None = None
         self.direct_seconds = 0.0
         """Time spent on the direct motions while choosing pre-grasps (the free phase's)."""
         head = [scene.model.joints[scene.model.getJointId(n)].idx_q for n in HEAD_JOINTS]
@@ -342,7 +352,6 @@ class _TaskPlanner:
         pick = resting_placement(scenario, Placement(start.xyz, start_yaw))
         place = resting_placement(scenario, Placement(goal.xyz, goal_yaw))
         phases: dict[str, Phase] = {}
-        carry_result = None
 
         def finish(reason: str, message: str) -> TaskPlan:
             ordered = tuple(phases[name] for name in PHASES if name in phases)
@@ -351,7 +360,7 @@ class _TaskPlanner:
                 reason,
                 message,
                 ordered,
-                carry_result,
+                self.carry_result,
                 tuple(self.candidates),
                 time.perf_counter() - started,
             )
@@ -369,27 +378,8 @@ class _TaskPlanner:
                 retreat=_reversed(goal_end.free, "retreat"),
             )
             self.emit(PhaseStarted("carry"))
-            lifted_start, lifted_goal = start_end.lift.path, goal_end.lift.path
-            carry_result = plan_transport(
-                scene,
-                lifted_start.placements[-1],
-                lifted_goal.placements[-1],
-                lifted_start.q[-1],
-                lifted_goal.q[-1],
-                self.carry_options,
-                self.rng,
-                self.emit,
-                self.cancel,
-            )
-            if not carry_result.ok:
-                raise _Failed(carry_result.reason, f"carry: {carry_result.message}")
-            phases["carry"] = Phase(
-                "carry",
-                carry_result.path,
-                True,
-                carry_result.stats.seconds,
-                carry_result.message,
-            )
+            carry, carry_seconds = self.carry(start_end.lift.path, goal_end.lift.path)
+            phases["carry"] = Phase("carry", carry.path, True, carry_seconds, carry.message)
         except _Failed as failure:
             return finish(failure.reason, failure.message)
 
@@ -399,6 +389,39 @@ class _TaskPlanner:
             return finish("not_verified", f"the task plan failed its check: {verdict.message}")
         summary = ", ".join(f"{p.name} {len(p.path)}" for p in plan.phases)
         return finish("ok", f"{plan.waypoints} waypoints ({summary})")
+
+    def carry(self, lifted_start: Path, lifted_goal: Path) -> tuple[PlanResult, float]:
+        """The carry between the ends' lifted grasps, planned again (up to `carry_attempts`
+        times, the generator running on) while its path grazes something between two
+        waypoints: the planner checks each step at a few points, the task every
+        `collision_step` rad (`path_interpolation_is_free`). Returns the result and the
+        time of all the attempts."""
+        options = self.options
+        seconds = 0.0
+        for attempt in range(options.carry_attempts):
+            result = plan_transport(
+                self.scene,
+                lifted_start.placements[-1],
+                lifted_goal.placements[-1],
+                lifted_start.q[-1],
+                lifted_goal.q[-1],
+                self.carry_options,
+                self.rng,
+                self.emit,
+                self.cancel,
+            )
+            seconds += result.stats.seconds
+            self.carry_result = result  # kept on failure too: its trees
+            if not result.ok:
+                raise _Failed(result.reason, f"carry: {result.message}")
+            if path_interpolation_is_free(self.scene, result.path, options.approach.step):
+                note = f" (attempt {attempt + 1})" if attempt else ""
+                return dataclasses.replace(result, message=result.message + note), seconds
+        raise _Failed(
+            "not_verified",
+            f"carry: each of {options.carry_attempts} paths touches something between two of "
+            f"its waypoints (checked every {options.approach.step * 1e3:.0f} mrad)",
+        )
 
     # ------------------------------------------------------------------ one end
 
@@ -789,6 +812,13 @@ def verify_task_plan(
                 return TaskVerdict(
                     False, "held", f"{phase.name}: {verdict.message}", phase.name, verdict.index
                 )
+            if not path_interpolation_is_free(scene, phase.path, tolerances.collision_step):
+                return TaskVerdict(
+                    False,
+                    "collision",
+                    f"{phase.name}: touches something between two waypoints",
+                    phase.name,
+                )
             continue
         verdict = _verify_free(scene, phase, resting, tolerances)
         if not verdict.ok:
@@ -849,6 +879,24 @@ def _verify_free(scene: Scene, phase: Phase, resting: pin.SE3, tolerances: TaskT
                     index,
                 )
     return TaskVerdict(True, "ok", f"{name} verified", name)
+
+
+def path_interpolation_is_free(scene: Scene, path: Path, step: float) -> bool:
+    """Whether the motion between each two waypoints of a held path (joints and cube
+    interpolated) is free of actual contact, checked every `step` rad of the joint that
+    moves most, coarse to fine."""
+    for index in range(1, len(path)):
+        q_a, q_b = path.q[index - 1], path.q[index]
+        before = path.placements[index - 1]
+        twist = pin.log6(before.actInv(path.placements[index]))
+        count = max(1, math.ceil(np.abs(q_b - q_a).max() / step))
+        for fraction in coarse_to_fine(count):
+            if fraction == 1.0:
+                continue  # the waypoint itself is verified
+            q = q_a + fraction * (q_b - q_a)
+            if scene.collides(q, before * pin.exp6(fraction * twist), clearance=0.0):
+                return False
+    return True
 
 
 def _distance_to_line(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
