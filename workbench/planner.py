@@ -64,9 +64,10 @@ between two waypoints of a carry (0.6 to 0.8 of the way), where the trajectory f
 # no pair names (a full pass over every collision pair) in the hot loop.
 _STEP_GRASP = GraspOptions(restarts=0, explain=False)
 _LINE_GRASP = dataclasses.replace(_STEP_GRASP, posture_gain=0.0)
-"""A straight walk's IK (`plan_straight`): no pull toward the rest posture either, which
-moves a grasp far from it by ~0.04 rad per call however short the step (the lift of a cube
-the arms reach at full stretch would exceed the joint step at every step)."""
+"""A straight walk's first IK (`plan_straight`): no pull toward the rest posture either,
+which moves a grasp far from it by ~0.04 rad per call however short the step (the lift of
+a cube the arms reach at full stretch would exceed the joint step at every step). Where it
+fails (a joint at its limit that only the pull moves off) the walk tries the usual one."""
 
 
 @dataclass(frozen=True)
@@ -302,7 +303,9 @@ def plan_straight(
         translation_step=0.95 * options.translation_step,
         rotation_step=0.95 * options.rotation_step,
     )
-    planner = _Planner(scene, within, np.random.default_rng(0), None, cancel, _LINE_GRASP)
+    planner = _Planner(
+        scene, within, np.random.default_rng(0), None, cancel, (_LINE_GRASP, _STEP_GRASP)
+    )
     return planner.straight(start, goal, q_start)
 
 
@@ -363,9 +366,10 @@ class _Cancelled(Exception):
 class _Planner:
     """One planning query: holds the counters and the event sink of a single run."""
 
-    def __init__(self, scene, options: PlanOptions, rng, on_event, cancel, step_grasp=_STEP_GRASP):
+    def __init__(self, scene, options: PlanOptions, rng, on_event, cancel, step_grasps=None):
         self.scene = scene
-        self.step_grasp = step_grasp
+        self.step_grasps = (_STEP_GRASP,) if step_grasps is None else step_grasps
+        """The IK options of each step, tried in turn until one gives a step."""
         self.options = options
         self.rng = rng
         self.emit: Callable = on_event or (lambda event: None)
@@ -382,14 +386,15 @@ class _Planner:
         `q_from`), or None. None too when it is more than a joint step from `q_from`, or
         when the motion from (pose_from, q_from) collides (`BETWEEN`): waypoints just clear of a
         surface can dip into it between them, and the trajectory passes there."""
-        self.ik_calls += 1
         guess = q_from if q_guess is None else q_guess
-        result = solve_grasp(self.scene, _pose_se3(pose), guess, self.step_grasp)
-        if result.reason in ("ok", "collision"):
-            self.collision_checks += 1
-        if not result.ok or not self.close(pose_from, q_from, pose, result.q):
-            return None
-        return result.q
+        for options in self.step_grasps:
+            self.ik_calls += 1
+            result = solve_grasp(self.scene, _pose_se3(pose), guess, options)
+            if result.reason in ("ok", "collision"):
+                self.collision_checks += 1
+            if result.ok and self.close(pose_from, q_from, pose, result.q):
+                return result.q
+        return None
 
     def close(self, pose_a, q_a, pose_b, q_b) -> bool:
         """Whether two grasps may be consecutive waypoints: within a joint step, and the
@@ -482,7 +487,7 @@ class _Planner:
             return finish(False, "start_invalid", f"the first grasp is not valid: {check.message}")
         waypoints = [(start_pose, q_start)]
         try:
-            pose, _, reached = self.walk(
+            pose, q_last, reached = self.walk(
                 start_pose, q_start, goal_pose, on_step=lambda p, q: waypoints.append((p, q))
             )
         except _Cancelled:
@@ -492,14 +497,38 @@ class _Planner:
             return finish(
                 False,
                 "blocked",
-                f"no verified grasp {done:.1f} cm along the line "
-                f"(collision, joint limit or out of reach)",
+                f"stopped {done:.1f} cm along the line: "
+                f"{self.why_blocked(pose, q_last, goal_pose)}",
             )
         path = Path.from_waypoints((_pose_se3(p), q) for p, q in waypoints)
         verdict = verify_path(self.scene, path, _pose_se3(start_pose), _pose_se3(goal_pose))
         if not verdict.ok:
             return finish(False, "not_verified", f"the path failed its check: {verdict.message}")
         return finish(True, "ok", f"{len(path)} waypoints, {path.length_m * 100:.1f} cm", path)
+
+    def why_blocked(self, pose, q, pose_to) -> str:
+        """Why a walk from (pose, q) toward pose_to cannot take its next small step: the
+        grasp there (its reason: the colliding pairs, the joints at their limits) or the
+        joints' jump to it."""
+        difference = pose_to - pose
+        length = math.hypot(*difference[:3], self.yaw_weight * difference[3])
+        target = pose + difference * min(1.0, 0.25 * self.options.translation_step / length)
+        grasp = solve_grasp(self.scene, _pose_se3(target), q, GraspOptions(restarts=0))
+        if not grasp.ok:
+            return grasp.message
+        jump = float(np.abs(grasp.q - q).max())
+        if jump > self.options.joint_step:
+            return f"the grasp there is {jump:.2f} rad away (a joint would jump)"
+        for fraction in BETWEEN:
+            between = q + fraction * (grasp.q - q)
+            pairs = self.scene.collision_pairs(
+                between, _pose_se3(pose + fraction * (target - pose))
+            )
+            if pairs:
+                return "the motion to the next step collides: " + ", ".join(
+                    f"{a}-{b}" for a, b in pairs
+                )
+        return "no verified grasp a step on"
 
     def run(self, start, goal, q_start, q_goal) -> PlanResult:
         started = time.perf_counter()

@@ -443,7 +443,7 @@ class _TaskPlanner:
                 raise _Failed("cancelled", "cancelled")
             lift_seconds = time.perf_counter() - clock
             if not lift.ok:
-                lift_failures.append(f"grasp {index}: {lift.message}")
+                lift_failures.append(lift.message)
                 continue
             for name in (close_name, free_name):
                 if name not in started_phases:
@@ -493,10 +493,12 @@ class _TaskPlanner:
             return phases
         if not started_phases:
             reason = "lift_blocked" if end == "start" else "set_down_blocked"
+            counts = collections.Counter(lift_failures)
             raise _Failed(
                 reason,
-                f"the cube cannot be lifted {options.lift_height * 100:.0f} cm at the {end}: "
-                + "; ".join(lift_failures),
+                f"the cube cannot be lifted {options.lift_height * 100:.0f} cm at the {end} by "
+                f"any of {len(lift_failures)} grasps: "
+                + "; ".join(f"{text} ({n}x)" for text, n in counts.most_common(3)),
             )
         tried = [c for c in self.candidates if c.end == end]
         if not any(c.reason in ("ok", "approach_blocked", "not_tried") for c in tried):
