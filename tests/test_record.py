@@ -306,6 +306,22 @@ def test_recording_has_the_documented_entities_and_a_blueprint(recorded):
     assert recording.static(f"{LEFT_CHAIN[-1]}/LARM_JOINT5_Link_0", "Mesh3D:vertex_positions")
 
 
+def test_the_joint_limits_are_in_the_file(recorded, scene):
+    _, recording, _ = recorded
+    model = scene.model
+    for group, prefix in (("left_arm", "LARM"), ("right_arm", "RARM")):
+        batch = recording.chunks[f"robot/limits/{group}"][0].to_record_batch()
+        joints = batch.column("joint").to_pylist()[0]
+        assert joints == [f"{prefix}_JOINT{i}" for i in range(6)]
+        ids = [model.getJointId(name) for name in joints]
+        v = [model.joints[i].idx_v for i in ids]
+        q = [model.joints[i].idx_q for i in ids]
+        np.testing.assert_allclose(batch.column("effort").to_pylist()[0], model.effortLimit[v])
+        np.testing.assert_allclose(
+            batch.column("upper").to_pylist()[0], model.upperPositionLimit[q]
+        )
+
+
 def test_every_simulated_step_is_logged_once_per_joint(recorded, run, scene):
     _, recording, _ = recorded
     times, values = recording.column("sim/joints/left_arm/q", "Scalars:scalars", "sim_time")

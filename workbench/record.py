@@ -63,6 +63,10 @@ Entity tree (all lengths m, angles rad, torques N m, forces N):
 ``sim/contacts``                            contact counts: robot-obstacle, robot-table,
                                             cube-hands
 ``sim/phase``                               TextLog at each phase change
+``robot/limits/<group>``                    the model's joint limits (AnyValues, static):
+                                            joint names, lower, upper (rad), velocity
+                                            (rad/s), effort (N m), for plots read back
+                                            from the file (workbench/readback.py)
 ``log``                                     TextLog: stage starts, verdicts, recorder problems
 ``report``                                  the run's report (markdown TextDocument, static)
 
@@ -822,11 +826,27 @@ class Recorder:
             static=True,
         )
         self._log_series_styles()
+        self._log_joint_limits()
         # Index 0 of every timeline: the rest posture, the cube at its start.
         zero = _indexes(plan=[0], path=[0], sim=[0.0])
         self._log_robot(zero, scene.q_rest[None])
         self._log_cubes("world/cube", zero, [_xyzquat(scenario.cube_start.se3())])
         self._log_report()
+
+    def _log_joint_limits(self):
+        model = self.scene.model
+        for group in self._groups:
+            self._rec.log(
+                f"robot/limits/{group.name}",
+                rr.AnyValues(
+                    joint=list(group.joints),
+                    lower=model.lowerPositionLimit[group.iq],
+                    upper=model.upperPositionLimit[group.iq],
+                    velocity=model.velocityLimit[group.iv],
+                    effort=model.effortLimit[group.iv],
+                ),
+                static=True,
+            )
 
     def _log_series_styles(self):
         rec = self._rec
