@@ -404,7 +404,8 @@ def time_figure(file: BenchFile, out: Path, *, formats=FORMATS) -> list[Path]:
     ax.plot([], [], "o", color="C0", ms=3, label="verified (box: quartiles, whiskers 1.5 IQR)")
     ax.plot([], [], "x", color="C3", ms=3, label="not verified")
     turned = len(labels) > 5  # long lists of parts: labels at an angle
-    ax.set_xticks(positions, labels, rotation=30 if turned else 0, ha="right" if turned else None)
+    alignment = "right" if turned else "center"
+    ax.set_xticks(positions, labels, rotation=30 if turned else 0, ha=alignment)
     ax.set_yscale("log")
     ax.set_ylabel("wall time (s), log scale")
     ax.set_xlabel("stage (and timed parts within it)")

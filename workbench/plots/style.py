@@ -9,6 +9,7 @@ the plot and in the files' metadata (PNG text chunk, SVG <metadata>).
 
 from __future__ import annotations
 
+import io
 import math
 import textwrap
 from collections.abc import Sequence
@@ -98,18 +99,37 @@ def save(
     """Write `out/name.<format>` for each format; returns the paths written."""
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "workbench"}):
-        for extension in formats:
-            path = out / f"{name}.{extension}"
-            metadata = {"Title": title, "Description": caption(source)}
-            options = {}
-            if extension == "svg":
-                metadata["Date"] = None  # the same data gives the same file
-            if extension == "png":
-                options["pil_kwargs"] = {"optimize": True}
-            figure.savefig(path, format=extension, metadata=metadata, **options)
-            written.append(path)
+    metadata = {"Title": title, "Description": caption(source)}
+    for extension in formats:
+        path = out / f"{name}.{extension}"
+        if extension == "png":
+            _save_png(figure, path, metadata)
+        else:
+            settings = {"svg.fonttype": "none", "svg.hashsalt": "workbench"}  # text as text
+            with matplotlib.rc_context(settings):
+                # Date None: the same data gives the same file.
+                figure.savefig(path, format="svg", metadata={**metadata, "Date": None})
+        written.append(path)
     return written
+
+
+def _save_png(figure: Figure, path: Path, metadata: dict[str, str]) -> None:
+    """A 256-colour PNG: a third of the size of matplotlib's RGBA one for line plots (the
+    README's figures stay small), the metadata in text chunks. Pillow comes with
+    matplotlib."""
+    from PIL import Image, PngImagePlugin
+
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    buffer.seek(0)
+    with Image.open(buffer) as image:
+        palette = image.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+    info = PngImagePlugin.PngInfo()
+    for key, value in {**metadata, "Software": f"matplotlib {matplotlib.__version__}"}.items():
+        info.add_itxt(key, value)
+    partial = path.with_name(path.name + ".part")
+    palette.save(partial, format="PNG", pnginfo=info)
+    partial.replace(path)
 
 
 def caption(source: str) -> str:
