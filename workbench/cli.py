@@ -3,6 +3,7 @@
     workbench serve [SCENARIO]          the browser workbench (viser)
     workbench run [SCENARIO]            run the pipeline headless, print what each stage did
     workbench bench --cases FILE        benchmark a case file, write JSON
+    workbench plot FILE... --out DIR    figures of bench JSON files and recordings
     workbench assets fetch | check      the robot and scene model files
     workbench recordings                list the .rrd recordings
     workbench cases random ...          generate a random case file
@@ -16,6 +17,7 @@ import argparse
 import contextlib
 import importlib
 import json
+import shlex
 import signal
 import sys
 import tempfile
@@ -77,6 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     if not hasattr(args, "handler"):
         parser.print_help(sys.stderr)
         return EXIT_USAGE
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # quoted in what it writes
     try:
         return args.handler(args, terminal)
     except ScenarioError as error:
@@ -174,6 +177,11 @@ def _parser() -> argparse.ArgumentParser:
         "--rerun-connect", metavar="ADDR", help="also stream to a running rerun viewer"
     )
     run.add_argument("--rerun-spawn", action="store_true", help="also start a rerun viewer")
+    run.add_argument(
+        "--figures",
+        metavar="DIR",
+        help="draw the run's figures from its recording into DIR (needs the plots extra)",
+    )
     with_settings(run)
     with_assets(run)
     run.set_defaults(handler=_run)
@@ -211,6 +219,8 @@ def _parser() -> argparse.ArgumentParser:
     with_settings(bench)
     with_assets(bench)
     bench.set_defaults(handler=_bench)
+
+    _add_plot_command(commands)
 
     assets = commands.add_parser("assets", help="the robot and scene model files")
     assets_commands = assets.add_subparsers(title="actions", metavar="ACTION")
@@ -302,6 +312,71 @@ def _check_setting(key: str, value: str, shown: str) -> None:
         raise UsageError(f"{shown}: {error.problem}") from None
 
 
+def _add_plot_command(commands) -> None:
+    plot = commands.add_parser(
+        "plot",
+        help="draw figures (PNG, SVG) of bench JSON files and recordings",
+        description="Figures of bench files (workbench bench --json: sweeps, verdicts, "
+        "times, errors) and of recordings (.rrd or its .json sidecar: joints, path, torques, "
+        "tracking), each with the command that produced its data. Needs matplotlib "
+        '(pip install -e ".[plots]").',
+    )
+    plot.add_argument("files", nargs="+", metavar="FILE", help="bench JSON, .rrd or sidecar")
+    plot.add_argument("--out", required=True, metavar="DIR", help="folder for the figures")
+    plot.add_argument(
+        "--metric",
+        action="append",
+        default=[],
+        metavar="STAGE.FIELD",
+        help="what sweep figures show against the swept value, e.g. plan.iterations "
+        "(repeatable; default: the last stage's seconds, and its iterations)",
+    )
+    plot.add_argument(
+        "--label",
+        action="append",
+        default=[],
+        metavar="TEXT",
+        help="legend label of each bench file, in order "
+        "(default: the settings in which the files differ)",
+    )
+    plot.add_argument("--xlabel", metavar="TEXT", help="x-axis label of sweep figures")
+    plot.add_argument(
+        "--format", default="png,svg", metavar="EXT,...", help="png, svg or both (default)"
+    )
+    plot.set_defaults(handler=_plot)
+
+
+def _plot(args, terminal: Terminal) -> int:
+    plots = _plots_module()
+    out = _writable_folder(Path(args.out), "--out")
+    written = plots.plot_files(
+        args.files,
+        out,
+        metrics=args.metric,
+        labels=args.label,
+        xlabel=args.xlabel,
+        formats=args.format.split(","),
+    )
+    for path in written:
+        terminal.out.print(f"wrote {escape(str(path))}")
+    return 0
+
+
+def _plots_module():
+    """workbench.plots, or a message saying how to install matplotlib."""
+    try:
+        import workbench.plots as plots
+    except ImportError as error:
+        raise UsageError(
+            f'figures need matplotlib ({error}): python -m pip install -e ".[plots]"'
+        ) from None
+    return plots
+
+
+def _command_line(args) -> str:
+    return shlex.join(["workbench", *args.argv])
+
+
 def _output_file(path: str, option: str) -> Path:
     """Check, before any work, that a result can be written to `path`: its folder is made
     when missing and must take a file."""
@@ -390,6 +465,7 @@ def _run(args, terminal: Terminal) -> int:
     report_path = _output_file(args.json, "--json") if args.json else None
     if args.record:
         _writable_folder(_recordings_dir(args.recordings_dir), "--recordings-dir")
+    plots = _figures_module(args)
     found = _assets(args, terminal)
     scene = Scene(scenario, found.package_dir)
     out = terminal.out
@@ -445,7 +521,32 @@ def _run(args, terminal: Terminal) -> int:
     if report_path is not None:
         _write_json(report_path, _report_json(scene, report))
         out.print(f"report written to {escape(str(report_path))}")
+    if plots is not None:
+        _draw_run_figures(plots, args, recording, terminal)
     return 0 if report.ok else EXIT_FAILED
+
+
+def _figures_module(args):
+    """workbench.plots when the run is to draw figures (checked before the run starts)."""
+    if not args.figures:
+        return None
+    if not args.record:
+        raise UsageError("--figures draws the run from its recording: drop --no-record")
+    _writable_folder(Path(args.figures), "--figures")
+    return _plots_module()
+
+
+def _draw_run_figures(plots, args, recording, terminal: Terminal) -> None:
+    if recording is None:
+        terminal.warn("figures", "no recording was written, so no figures")
+        return
+    try:
+        written = plots.plot_recording(recording, args.figures, source=_command_line(args))
+    except plots.PlotError as error:  # the run and its files stand; say what went wrong
+        terminal.warn("figures", str(error))
+        return
+    for path in written:
+        terminal.out.print(f"figure written to {escape(str(path))}")
 
 
 @contextlib.contextmanager
@@ -599,6 +700,7 @@ def _bench(args, terminal: Terminal) -> int:
             "runs": runs,
         }
     )
+    result["command"] = _command_line(args)  # figures quote it
     if results_path is not None:
         _write_json(results_path, result)
         terminal.out.print(f"results written to {escape(str(results_path))}")
