@@ -189,6 +189,19 @@ def test_run_draws_its_figures_from_its_recording(run_figures):
     check_figure(figures, "tracking", "q_ref - q (mrad)", "hand to hook", *phases)
 
 
+def test_a_run_that_stops_before_the_simulation_draws_what_it_has(tmp_path, assets_args):
+    figures = tmp_path / "figures"
+    command = ["run", "--stages", "trajectory", "--figures", str(figures)]
+    command += ["--recordings-dir", str(tmp_path / "recordings")]
+    assert main([*command, *assets_args]) == 0
+    assert sorted(p.name for p in figures.glob("*.png")) == ["joints.png", "path.png"]
+    texts = check_figure(figures, "joints", "ddq (rad/s²)", source="--stages trajectory")
+    assert any("the timed trajectory" in t for t in texts)
+    assert "phases (shaded)" not in texts  # nothing was simulated: no phases to shade
+    path_texts = check_figure(figures, "path", "trajectory", "planned path (waypoints)")
+    assert "simulated cube" not in path_texts
+
+
 def test_the_sidecar_of_a_recording_plots_the_same_figures(run_figures, tmp_path):
     figures, recording, _ = run_figures
     out = tmp_path / "figures"

@@ -102,7 +102,7 @@ class RecordedRun:
     trajectory_path: np.ndarray | None = None
     """(n, 3) cube centres along the timed trajectory."""
     cube_path: np.ndarray | None = None
-    """(k, 4) t, x, y, z of the simulated cube."""
+    """(k, 4) t, x, y, z of the simulated cube (None when nothing was simulated)."""
     boxes: Mapping[str, Box] = field(default_factory=dict)
     """``table``, ``obstacles/<name>``, ``cube_start``, ``cube_goal``."""
     limits: Mapping[str, JointLimits] = field(default_factory=dict)
@@ -177,12 +177,12 @@ def read_recording(path: str | Path) -> RecordedRun:
         count = values.shape[1]
         labels = names.get(entity) or tuple(f"{i}" for i in range(count))
         series[entity] = Series(t[order], values[order], tuple(labels[:count]))
-    cube = None
-    if cube_rows:
-        rows = np.concatenate(cube_rows)
-        cube = rows[np.argsort(rows[:, 0], kind="stable")]
     seed = run_properties.get("seed")
     ends = [s.t[-1] for name, s in series.items() if name.startswith("sim/") and len(s.t)]
+    cube = None
+    if cube_rows and ends:  # without a simulation, only the start pose at time 0
+        rows = np.concatenate(cube_rows)
+        cube = rows[np.argsort(rows[:, 0], kind="stable")]
     return RecordedRun(
         path=path,
         scenario=str(run_properties.get("scenario") or path.stem),

@@ -63,7 +63,7 @@ def joints_figure(
 ) -> list[Path]:
     """q, dq, ddq against time, a column per joint group, phases shaded (Figure 10)."""
     groups = run.groups("sim/joints")
-    simulated = groups and all(f"sim/joints/{g}/dq_ref" in run.series for g in groups)
+    simulated = bool(groups) and all(f"sim/joints/{g}/dq_ref" in run.series for g in groups)
     if not simulated:
         groups = run.groups("trajectory/joints")
         if not groups:
