@@ -231,6 +231,24 @@ def test_the_recording_reads_back_what_the_run_reported(run_figures, scene):
     np.testing.assert_allclose(run.boxes["cube_goal"].center, goal, atol=1e-6)
 
 
+# ---------------------------------------------------------------------------- the README
+
+
+def test_the_readme_figures_are_committed_small_and_quote_commands_it_shows():
+    readme = (PROJECT / "README.md").read_text(encoding="utf-8")
+    shown = re.findall(r"!\[[^\]]*\]\((assets/figures/[^)]+\.png)\)", readme)
+    assert len(shown) >= 9  # Figures 5, 6, 9, 10, 7-8 and the distributions
+    paths = [PROJECT / name for name in shown]
+    assert sum(path.stat().st_size for path in paths) < 1_000_000
+    flat = " ".join(readme.split())
+    for path in paths:
+        with Image.open(path) as image:
+            described = image.info["Description"].removeprefix("data: ")
+        for source in described.split("; "):
+            command = re.sub(r"  \([^)]*\)$", "", source)  # "  (file.json)" names the file
+            assert command in flat, f"{path.name}: the README does not show {command!r}"
+
+
 # ---------------------------------------------------------------------------- bad input
 
 
