@@ -267,21 +267,33 @@ def _outline(points: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------- torques
 
 
+def _groups_with(run: RecordedRun, quantity: str) -> list[str]:
+    """The joint groups whose simulated `quantity` the recording holds."""
+    return [g for g in run.groups("sim/joints") if f"sim/joints/{g}/{quantity}" in run.series]
+
+
+def _panels(run: RecordedRun, rows: int, row_height: float, source: str):
+    """A figure of `rows` panels against sim time, one above the other, phases shaded."""
+    figure = new_figure(10.0, row_height * rows + 0.6, source)
+    axes = figure.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    colors = phase_colors(run.phases)
+    for ax in axes:
+        shade_phases(ax, run.phases, colors)
+    return figure, axes, colors
+
+
 def torque_figure(
     run: RecordedRun, out: Path, name: str, source: str, formats: Sequence[str] = FORMATS
 ) -> list[Path]:
     """Commanded torque of each joint against its effort limit, a panel per group."""
-    groups = [g for g in run.groups("sim/joints") if f"sim/joints/{g}/tau" in run.series]
+    groups = _groups_with(run, "tau")
     if not groups:
         return []
     title = f"Commanded torques against the effort limits: {describe(run)}"
-    figure = new_figure(10.0, 2.3 * len(groups) + 0.6, source)
-    axes = figure.subplots(len(groups), 1, sharex=True, squeeze=False)[:, 0]
-    colors = phase_colors(run.phases)
+    figure, axes, colors = _panels(run, len(groups), 2.3, source)
     for ax, group in zip(axes, groups):
         tau = run.series[f"sim/joints/{group}/tau"]
         limits = run.limits.get(group)
-        shade_phases(ax, run.phases, colors)
         if limits is not None and len(limits.effort) == tau.values.shape[1]:
             share = 100.0 * tau.values / limits.effort
             _lines(ax, tau.t, share, tau.names)
@@ -318,18 +330,14 @@ def tracking_figure(
     run: RecordedRun, out: Path, name: str, source: str, formats: Sequence[str] = FORMATS
 ) -> list[Path]:
     """q_ref - q of each joint group, and the hands' position error on the cube."""
-    groups = [g for g in run.groups("sim/joints") if f"sim/joints/{g}/tracking_error" in run.series]
+    groups = _groups_with(run, "tracking_error")
     if not groups:
         return []
     hands = run.series.get("sim/hands/position_error")
-    rows = len(groups) + (hands is not None)
     title = f"Tracking error: {describe(run)}"
-    figure = new_figure(10.0, 2.0 * rows + 0.6, source)
-    axes = figure.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
-    colors = phase_colors(run.phases)
+    figure, axes, colors = _panels(run, len(groups) + (hands is not None), 2.0, source)
     for ax, group in zip(axes, groups):
         error = run.series[f"sim/joints/{group}/tracking_error"]
-        shade_phases(ax, run.phases, colors)
         _lines(ax, error.t, 1e3 * error.values, error.names)
         ax.set_ylabel(f"{group.replace('_', ' ')}\nq_ref - q (mrad)")
         rms = 1e3 * float(np.sqrt(np.mean(error.values**2)))
@@ -338,7 +346,6 @@ def tracking_figure(
         ax.legend(fontsize=6, ncols=3, loc="upper right")
     if hands is not None:
         ax = axes[-1]
-        shade_phases(ax, run.phases, colors)
         # Log scale: 0.1 mm while holding, 300 mm when reaching for it.
         values = np.maximum(1e3 * hands.values, 1e-3)
         _lines(ax, hands.t, values, [f"{n} hand" for n in hands.names])

@@ -27,35 +27,13 @@ CAPTION_CHAR_IN = 0.059
 MAX_POINTS = 1600
 """Points per drawn line at most: 1 kHz series are reduced to per-bin minima and maxima."""
 
-OK_COLOR = "#2ca02c"
+_TAB10 = tuple(matplotlib.colors.to_hex(c) for c in matplotlib.colormaps["tab10"].colors)
+OK_COLOR = _TAB10[2]
+"""Green: verified."""
 ERROR_COLOR = "#222222"
-FAILURE_COLORS = (
-    "#d62728",
-    "#ff7f0e",
-    "#9467bd",
-    "#8c564b",
-    "#e377c2",
-    "#7f7f7f",
-    "#bcbd22",
-    "#17becf",
-    "#1f77b4",
-    "#aec7e8",
-    "#ffbb78",
-    "#c5b0d5",
-)
-"""Failure reasons, most frequent first (never green: green is `ok`)."""
-PHASE_COLORS = (
-    "#1f77b4",
-    "#ff7f0e",
-    "#2ca02c",
-    "#d62728",
-    "#9467bd",
-    "#8c564b",
-    "#e377c2",
-    "#7f7f7f",
-    "#bcbd22",
-    "#17becf",
-)
+FAILURE_COLORS = tuple(_TAB10[i] for i in (3, 1, 4, 5, 6, 7, 8, 9, 0))
+"""Failure reasons, most frequent first (never green)."""
+PHASE_COLORS = _TAB10
 PHASE_ALPHA = 0.11
 
 
