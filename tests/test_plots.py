@@ -198,7 +198,7 @@ def test_a_run_that_stops_before_the_simulation_draws_what_it_has(tmp_path, asse
     texts = check_figure(figures, "joints", "ddq (rad/s²)", source="--stages trajectory")
     assert any("the timed trajectory" in t for t in texts)
     assert "phases (shaded)" not in texts  # nothing was simulated: no phases to shade
-    path_texts = check_figure(figures, "path", "trajectory", "planned path (waypoints)")
+    path_texts = check_figure(figures, "path", "trajectory", "planned carry (waypoints)")
     assert "simulated cube" not in path_texts
 
 
@@ -217,7 +217,7 @@ def test_the_recording_reads_back_what_the_run_reported(run_figures, scene):
     run = read_recording(recording)
     control = report["stages"]["control"]
     assert run.scenario == "default" and run.seed == 0
-    assert len(run.plan_path) == report["stages"]["plan"]["waypoints"]
+    assert len(run.plan_path) == report["stages"]["plan"]["carry_waypoints"]
     assert run.duration == pytest.approx(control["duration_s"], abs=2e-3)
     assert run.phases[0][1] == 0.0 and run.phases[-1][2] == pytest.approx(run.duration)
     goal = np.array(scene.scenario.cube_goal.xyz)

@@ -350,24 +350,26 @@ def verdict_figure(file: BenchFile, out: Path, *, formats=FORMATS) -> list[Path]
 
 def timed_parts(entry: dict, stages: Sequence[str]) -> Iterator[tuple[str, float, bool]]:
     """(part, seconds, verified) of every stage and of every timed entry nested in one
-    (the grasp's ends, per-phase entries): whatever holds a `seconds` number."""
+    (the grasp's ends, per-phase entries): whatever holds a `seconds` number. A part
+    without a verdict of its own (a phase) has its stage's."""
     for stage in stages:
         part = entry.get(stage)
         if isinstance(part, dict):
-            yield from _timed(stage, part)
+            yield from _timed(stage, part, True)
 
 
-def _timed(label: str, part: dict) -> Iterator[tuple[str, float, bool]]:
+def _timed(label: str, part: dict, enclosing_ok: bool) -> Iterator[tuple[str, float, bool]]:
+    ok = _failure(part) is None if "verified" in part else enclosing_ok
     seconds = part.get("seconds")
     if isinstance(seconds, (int, float)) and not isinstance(seconds, bool):
-        yield label, float(seconds), _failure(part) is None
+        yield label, float(seconds), ok
     for key, value in part.items():
         if isinstance(value, dict):
-            yield from _timed(f"{label}.{key}", value)
+            yield from _timed(f"{label}.{key}", value, ok)
         elif isinstance(value, list):
             for index, item in enumerate(value):
                 if isinstance(item, dict):
-                    yield from _timed(f"{label}.{item.get('name', index)}", item)
+                    yield from _timed(f"{label}.{item.get('name', index)}", item, ok)
 
 
 def time_figure(file: BenchFile, out: Path, *, formats=FORMATS) -> list[Path]:

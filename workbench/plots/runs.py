@@ -1,10 +1,10 @@
 """Figures of one run, from its recording read back (workbench/readback.py).
 
 - `joints_figure` (the report's Figure 10): q, dq and ddq against time for each joint
-  group, the phases shaded. Drawn from the reference the controller tracked over the
-  whole run (``sim/joints/<group>/{q_ref,dq_ref}``; ddq is dq_ref differentiated, since
-  the recording keeps the reference's velocity, not its acceleration); a run that was
-  not simulated shows its timed trajectory (``trajectory/joints/...``, exact ddq).
+  group, the phases shaded: the timed trajectory (``trajectory/joints/<group>/...``,
+  exact derivatives) when it spans the simulated run, as the task's trajectory does;
+  otherwise the reference the controller tracked (``sim/joints/<group>/{q_ref,dq_ref}``,
+  ddq differentiated from dq_ref: the recording keeps no reference acceleration).
 - `path_figure` (its Figures 7 and 8): the cube along the planned path, the trajectory
   and the simulation, in 3D, from above and from the side, with the obstacles drawn.
 - `torque_figure`: commanded torques as a share of each joint's effort limit.
@@ -58,37 +58,53 @@ def _lines(ax, t, values, names, **style):
 # ---------------------------------------------------------------------------- joints
 
 
+def _joint_motion(run: RecordedRun):
+    """(groups, {group: (t, joint names, (q, dq, ddq))}, what it is) for Figure 10: the
+    timed trajectory when it spans the simulated run (exact derivatives), else the
+    reference the controller tracked (ddq: dq_ref differentiated), else whatever
+    trajectory there is."""
+
+    def groups_with(prefix: str, quantities) -> list[str]:
+        return [
+            g
+            for g in run.groups(prefix)
+            if all(f"{prefix}/{g}/{k}" in run.series for k in quantities)
+        ]
+
+    trajectory = groups_with("trajectory/joints", ("q", "dq", "ddq"))
+    reference = groups_with("sim/joints", ("q_ref", "dq_ref"))
+    duration = run.duration
+    if trajectory:
+        t = run.series[f"trajectory/joints/{trajectory[0]}/q"].t
+        spans = duration is None or t[-1] - t[0] >= 0.99 * duration
+    if trajectory and (spans or not reference):
+        motion = {}
+        for g in trajectory:
+            series = [run.series[f"trajectory/joints/{g}/{k}"] for k in ("q", "dq", "ddq")]
+            motion[g] = (series[0].t, list(series[0].names), tuple(s.values for s in series))
+        tracked = " (the reference the controller tracked)" if duration is not None else ""
+        return trajectory, motion, f"the timed trajectory{tracked}"
+    motion = {}
+    for g in reference:
+        q, dq = run.series[f"sim/joints/{g}/q_ref"], run.series[f"sim/joints/{g}/dq_ref"]
+        names = [n.removesuffix(" ref") for n in q.names]
+        motion[g] = (q.t, names, (q.values, dq.values, np.gradient(dq.values, dq.t, axis=0)))
+    return reference, motion, "the reference the controller tracked (ddq: d/dt of dq_ref)"
+
+
 def joints_figure(
     run: RecordedRun, out: Path, name: str, source: str, formats: Sequence[str] = FORMATS
 ) -> list[Path]:
     """q, dq, ddq against time, a column per joint group, phases shaded (Figure 10)."""
-    groups = run.groups("sim/joints")
-    simulated = bool(groups) and all(f"sim/joints/{g}/dq_ref" in run.series for g in groups)
-    if not simulated:
-        groups = run.groups("trajectory/joints")
-        if not groups:
-            return []
-    what = (
-        "the reference the controller tracked (ddq: d/dt of dq_ref)"
-        if simulated
-        else "the timed trajectory"
-    )
+    groups, motion, what = _joint_motion(run)
+    if not groups:
+        return []
     title = f"Joint positions, velocities and accelerations: {describe(run)}"
     figure = new_figure(4.4 * len(groups) + 0.6, 7.4, source)
     axes = figure.subplots(3, len(groups), sharex=True, squeeze=False)
     colors = phase_colors(run.phases)
     for column, group in enumerate(groups):
-        if simulated:
-            q = run.series[f"sim/joints/{group}/q_ref"]
-            dq = run.series[f"sim/joints/{group}/dq_ref"]
-            t, names = q.t, [n.removesuffix(" ref") for n in q.names]
-            rows = (q.values, dq.values, np.gradient(dq.values, dq.t, axis=0))
-        else:
-            q = run.series[f"trajectory/joints/{group}/q"]
-            t, names = q.t, list(q.names)
-            rows = tuple(
-                run.series[f"trajectory/joints/{group}/{k}"].values for k in ("q", "dq", "ddq")
-            )
+        t, names, rows = motion[group]
         for row, values in enumerate(rows):
             ax = axes[row, column]
             shade_phases(ax, run.phases, colors)
@@ -134,7 +150,7 @@ def path_figure(
         (run.trajectory_path, "trajectory", {"color": "C0", "lw": 1.3}),
         (
             run.plan_path,
-            "planned path (waypoints)",
+            "planned carry (waypoints)",
             {"color": "C3", "ls": "none", "marker": ".", "ms": 3.5},
         ),
     ]
