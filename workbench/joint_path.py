@@ -47,8 +47,12 @@ class JointPathOptions:
     goal_bias: float = 0.2
     """Probability of extending toward the other tree's root rather than a random sample."""
     max_iterations: int = 3000
-    time_limit: float = 3.0
-    """Seconds for the search."""
+    """Iterations of one search: the bound that makes a search reproducible whatever the
+    machine's load (a time limit cuts a search short on a busy machine). A retreat from
+    beside the chest, behind the lab's wall, takes 300 to 8,500 iterations (median 3,500
+    over 12 seeds)."""
+    time_limit: float = 10.0
+    """Seconds for the search, a safety bound above the iterations'."""
 
     def __post_init__(self) -> None:
         check_ranges(

@@ -138,8 +138,8 @@ class TaskOptions:
     """The joint-space search of the approach and retreat (its `step` is also the spacing of
     the collision checks of every free motion)."""
     searched_candidates: int = 3
-    """How many pre-grasps of each end the joint-space search is tried on (in all, over
-    the grasps) when no straight line from the rest posture reaches them."""
+    """How many searches (on the pre-grasps in order of cost, in all over the grasps) each
+    end may run when no direct motion from the rest posture reaches a pre-grasp."""
     carry_attempts: int = 3
     """Carries planned in turn while the path found touches something between two
     waypoints (checked every `approach.step` rad; the planner checks a few points)."""
@@ -642,11 +642,14 @@ class _TaskPlanner:
         return None
 
     def searched_motion(self, resting, q_rest, kept, budget: int, failures: list[str]):
-        """(index into kept, joint path rest -> pre-grasp, message) by the joint-space search
-        on the first `budget` pre-grasps of kept, or None (the searches' messages added to
-        failures)."""
+        """(index into kept, joint path rest -> pre-grasp, message) by up to `budget`
+        joint-space searches, on kept's pre-grasps in turn (again from the first when there
+        are fewer: a fresh search often succeeds where one failed), or None (the searches'
+        messages added to failures)."""
         scene, options = self.scene, self.options
-        for index, (candidate, opening) in enumerate(kept[: max(0, budget)]):
+        for attempt in range(max(0, budget)):
+            index = attempt % len(kept)
+            candidate, opening = kept[index]
             result = plan_joint_path(
                 self.is_free(resting),
                 q_rest,
@@ -664,7 +667,7 @@ class _TaskPlanner:
                 self.settle(kept, index)
                 return index, result.waypoints, f"searched: {result.message}"
             failures.append(f"{candidate.describe()}: {result.message}")
-        self.settle(kept, None, tried=max(0, budget))
+        self.settle(kept, None, tried=min(len(kept), max(0, budget)))
         return None
 
     def settle(self, kept, chosen: int | None, tried: int = 0):
