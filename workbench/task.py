@@ -538,6 +538,9 @@ class _TaskPlanner:
         with the chest turned, then from random postures (distinct ones only)."""
         scene, options = self.scene, self.options
         first = solve_grasp(scene, resting, hint, rng=self.rng)
+        if not first.ok and hint is not None:
+            # The hint (a grasp 4 mm higher) can lead the IK into the arms' self-contact.
+            first = solve_grasp(scene, resting, None, rng=self.rng)
         if not first.ok:
             message = f"no grasp at the {end}: {first.message}"
             turned = resting * pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, math.pi), np.zeros(3))
