@@ -21,7 +21,6 @@ from panels.timeline import Timeline
 from panels.widgets import failure, fan_out, set_disabled
 from workbench.control import simulate_transport
 from workbench.events import Event, Progress, SimSteps
-from workbench.scenario import CUBE_SIZE
 from workbench.sim import SimWorld
 from workbench.trajectory import build_trajectory
 
@@ -92,7 +91,7 @@ class MotionPanel:
             self.speed = server.gui.add_dropdown("Speed", tuple(SPEEDS), initial_value="1x")
             self.plots = {
                 "tracking": self._plot("Tracking error, max |q - q_ref| (rad)", ("error",)),
-                "torque": self._plot("Torque, max |tau| (N m)", ("left arm", "right arm", "chest")),
+                "torque": self._plot("Torque, max |tau| (N m)", ("left arm", "right arm", "torso")),
                 "hands": self._plot("Hand-to-hook error (mm)", ("left", "right")),
             }
         self.trajectory_button.on_click(lambda _: self.trajectory())
@@ -101,7 +100,10 @@ class MotionPanel:
         self.time_slider.on_update(lambda event: self.show_time(self.time_slider.value))
         self.play_button.on_click(lambda _: self.toggle_play())
         self.cube = server.scene.add_box(
-            "/playback/cube", dimensions=(CUBE_SIZE,) * 3, color=(250, 170, 30), visible=False
+            "/playback/cube",
+            dimensions=app.state.snapshot().scenario.cube.size,
+            color=(250, 170, 30),
+            visible=False,
         )
 
     def _plot(self, title: str, labels: tuple[str, ...]):
@@ -135,6 +137,7 @@ class MotionPanel:
         self.timelines = {}
         self._update_sources()
         self.cube.visible = False
+        self.cube.dimensions = self.app.state.snapshot().scenario.cube.size
         self.verdict.content = ""
         for plot in self.plots.values():
             plot.visible = False
@@ -256,12 +259,16 @@ class MotionPanel:
         rows = timelines.downsample(len(steps), PLOT_POINTS)
         t = np.asarray(steps.t[rows], dtype=float)
         tracking = np.max(np.abs(steps.q[rows] - steps.q_ref[rows]), axis=1)
-        names = self.app.state.snapshot().scene.joint_names
+        scene = self.app.state.snapshot().scene
+        members = dict(scene.joint_groups)
         groups = [
-            [i for i, n in enumerate(names) if n.startswith(prefix)]
-            for prefix in ("LARM", "RARM", "CHEST")
+            [scene.joint_names.index(n) for n in members.get(group, ())]
+            for group in ("left_arm", "right_arm", "torso")
         ]
-        torque = [np.max(np.abs(steps.tau[rows][:, g]), axis=1) for g in groups]
+        torque = [
+            np.max(np.abs(steps.tau[rows][:, g]), axis=1) if g else np.zeros(len(rows))
+            for g in groups
+        ]
         hands = steps.hand_errors[rows]
         data = {
             "tracking": (t, tracking),

@@ -26,7 +26,6 @@ from panels.widgets import failure, fan_out, set_disabled
 from workbench import planner
 from workbench.events import Event, TreeExtended
 from workbench.options import OptionError
-from workbench.scenario import CUBE_SIZE
 
 if TYPE_CHECKING:
     from panels.app import WorkbenchApp
@@ -213,7 +212,7 @@ class PlannerPanel:
         positions = path.cube_positions
         picks = np.unique(np.linspace(0, len(path) - 1, min(len(path), TRAIL_CUBES)).astype(int))
         wxyzs = np.array([_wxyz(path.placements[i].rotation) for i in picks])
-        box = trimesh.creation.box(extents=(CUBE_SIZE,) * 3)
+        box = trimesh.creation.box(extents=self.app.state.snapshot().scenario.cube.size)
         scene = self.app.server.scene
         self._trail = scene.add_batched_meshes_simple(
             "/plan/trail",

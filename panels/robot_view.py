@@ -1,4 +1,4 @@
-"""The Nextage drawn in viser with its real meshes, through pinocchio's ViserVisualizer.
+"""The robot drawn in viser with its real meshes, through pinocchio's ViserVisualizer.
 
 The scene's visual and collision models also hold the table, the obstacles and the cube
 (boxes the Scene adds for its collision checks); the scene panel draws those itself, with
@@ -20,7 +20,7 @@ import trimesh
 import viser
 from pinocchio.visualize import ViserVisualizer
 
-from workbench.scene import LEFT_HAND, RIGHT_HAND, Scene
+from workbench.scene import Scene
 
 
 class _TintedVisualizer(ViserVisualizer):
@@ -83,7 +83,7 @@ class RobotView:
             server.scene.add_frame(
                 f"/{name}_hands/{frame}", axes_length=0.06, axes_radius=0.003, visible=False
             )
-            for frame in (LEFT_HAND, RIGHT_HAND)
+            for frame in scene.hand_frames
         ]
         self._root = self._visualizer.visualRootFrame
         self.q = scene.q_rest.copy()

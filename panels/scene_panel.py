@@ -32,7 +32,6 @@ from panels.state import GraspPreview, scene_for
 from panels.widgets import failure
 from workbench.grasp import GraspOptions, solve_grasp
 from workbench.scenario import (
-    CUBE_SIZE,
     TABLE_TOP_CENTER_Z,
     TABLE_TOP_SIZE,
     Placement,
@@ -94,7 +93,8 @@ class ScenePanel:
         self.shadows_checkbox.on_update(lambda _: self._apply_shadows())
         self._apply_shadows()
         server.scene.add_grid("/floor", width=4.0, height=4.0, cell_size=0.25, position=(0, 0, 0))
-        self._robot_base = None
+        self._robot_key = None
+        """(profile, base) of the robots drawn: others need them drawn anew."""
         self.robot: RobotView | None = None
         self.ghost: RobotView | None = None
         self._environment: list[viser.SceneNodeHandle] = []
@@ -111,15 +111,16 @@ class ScenePanel:
     # ------------------------------------------------------------------ drawing
 
     def show(self, scenario: Scenario, scene: Scene) -> None:
-        """Draw a (new) scenario: environment, cubes, gizmos; robots rebuilt if the base moved."""
+        """Draw a (new) scenario: environment, cubes, gizmos; robots rebuilt if the robot or
+        its base changed."""
         server = self.app.server
-        if self._robot_base != scenario.robot_base or self.robot is None:
+        if self._robot_key != (scenario.robot, scenario.robot_base) or self.robot is None:
             for view in (self.robot, self.ghost):
                 if view is not None:
                     view.remove()
             self.robot = RobotView(server, scene, "robot")
             self.ghost = RobotView(server, scene, "ghost", tint=GHOST_TINT, moving_only=True)
-            self._robot_base = scenario.robot_base
+            self._robot_key = (scenario.robot, scenario.robot_base)
             self._warm_q = {"start": None, "goal": None}
         for handle in self._environment:
             handle.remove()
@@ -149,7 +150,7 @@ class ScenePanel:
             gizmo = self._gizmo(f"/cubes/{which}", placement, 0.2)
             self.cube_boxes[which] = server.scene.add_box(  # children of the gizmo, like
                 f"/cubes/{which}/box",  # the hook frames: removed with it
-                dimensions=(CUBE_SIZE,) * 3,
+                dimensions=scenario.cube.size,
                 color=COLORS[which],
                 opacity=GOAL_OPACITY if which == "goal" else None,
             )

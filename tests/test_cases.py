@@ -21,7 +21,7 @@ from workbench.cases import (
 )
 from workbench.grasp import solve_grasp
 from workbench.scenario import (
-    CUBE_SIZE,
+    Box,
     Placement,
     ScenarioError,
     load_scenario,
@@ -383,7 +383,7 @@ def _footprints_overlap(cube: Placement, obstacle) -> bool:
         local = np.array([[sx * half[0], sy * half[1]] for sx in (-1, 1) for sy in (-1, 1)])
         return local @ np.array([[c, s], [-s, c]]) + np.array(center[:2])
 
-    a = corners(cube.xyz, (CUBE_SIZE, CUBE_SIZE), cube.yaw)
+    a = corners(cube.xyz, Box().size, cube.yaw)
     b = corners(obstacle.placement.xyz, obstacle.size, obstacle.placement.yaw)
     for yaw in (cube.yaw, obstacle.placement.yaw):
         for axis in ([math.cos(yaw), math.sin(yaw)], [-math.sin(yaw), math.cos(yaw)]):

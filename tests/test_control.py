@@ -103,7 +103,7 @@ def test_pd_pulls_back_toward_the_reference(scene):
 
 
 def test_torque_matches_a_hand_computation(scene):
-    options = ControlOptions(kp=300.0, kd=30.0, squeeze_force=12.0, cube_mass=0.2)
+    options = ControlOptions(kp=300.0, kd=30.0, squeeze_force=12.0)
     law = ControlLaw(scene, options)
     model, data = scene.model, scene.model.createData()
     rng = np.random.default_rng(7)
@@ -121,7 +121,7 @@ def test_torque_matches_a_hand_computation(scene):
     left = data.oMf[scene.left_hand_id].translation
     right = data.oMf[scene.right_hand_id].translation
     u = (right - left) / np.linalg.norm(right - left)
-    lift = np.array([0.0, 0.0, 0.2 * 9.81 / 2 * 0.5])
+    lift = np.array([0.0, 0.0, scene.scenario.cube.mass * 9.81 / 2 * 0.5])  # the box's weight
     world = pin.LOCAL_WORLD_ALIGNED
     jacobian_left = pin.getFrameJacobian(model, data, scene.left_hand_id, world)[:3]
     jacobian_right = pin.getFrameJacobian(model, data, scene.right_hand_id, world)[:3]

@@ -10,9 +10,9 @@ import pytest
 from workbench.bench import BenchOptions, apply_setting
 from workbench.control import ControlOptions
 from workbench.grasp import GraspOptions
+from workbench.joint_path import JointPathOptions
 from workbench.options import OptionError, Range
 from workbench.pipeline import PipelineOptions
-from workbench.joint_path import JointPathOptions
 from workbench.planner import PlanOptions
 from workbench.sim import SimOptions
 from workbench.task import TaskOptions

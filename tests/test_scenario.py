@@ -12,13 +12,14 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 import trimesh
 
 from workbench.scenario import (
-    CUBE_SIZE,
     TABLE_TOP_CENTER_Z,
     TABLE_TOP_SIZE,
+    Box,
     Obstacle,
     Placement,
     ScenarioError,
@@ -85,13 +86,28 @@ def test_constants_agree_with_the_model_files(assets_dir):
     )
     assert [float(v) for v in origin.get("rpy").split()] == [0.0, 0.0, 0.0]
 
+
+def test_the_default_box_is_the_labs_cube(assets_dir):
+    """Size and mass from cube_small.urdf; its hooks where the Nextage profile's hands hold
+    the lab's hook frames (the right one turned by -3.14, not -pi: the profile's grasp)."""
     cube_urdf = assets_dir / "cubes" / "cube_small.urdf"
-    (cube_collision,) = ET.parse(cube_urdf).getroot().find("link").iter("collision")
+    link = ET.parse(cube_urdf).getroot().find("link")
+    (cube_collision,) = link.iter("collision")
     assert cube_collision.find("origin").get("xyz").split() == ["0", "0", "0"]
     mesh = cube_collision.find("geometry/mesh")
     vertices = trimesh.load(cube_urdf.parent / mesh.get("filename"), force="mesh").vertices
-    np.testing.assert_allclose(vertices.max(axis=0) - vertices.min(axis=0), [CUBE_SIZE] * 3)
+    np.testing.assert_allclose(vertices.max(axis=0) - vertices.min(axis=0), Box().size)
     np.testing.assert_allclose(vertices.max(axis=0) + vertices.min(axis=0), 0.0, atol=1e-12)
+    assert float(link.find("inertial/mass").get("value")) == Box().mass
+
+    from workbench.robot import load_profile
+
+    lab = pin.buildModelFromUrdf(str(cube_urdf))
+    nextage = load_profile("nextage")
+    for hook, hand, name in zip(Box().hooks(), nextage.hands, ("LARM_HOOK", "RARM_HOOK")):
+        expected = lab.frames[lab.getFrameId(name)].placement
+        held = hook * hand.grasp().inverse()  # where the hand frame goes
+        np.testing.assert_allclose(held.homogeneous, expected.homogeneous, atol=1e-15)
 
 
 # ------------------------------------------------------------------------ rejected inputs

@@ -8,7 +8,6 @@ import pybullet
 import pytest
 
 from workbench.scenario import (
-    CUBE_SIZE,
     TABLE_TOP_CENTER_Z,
     TABLE_TOP_SIZE,
     Obstacle,
@@ -119,7 +118,7 @@ def test_objects_are_where_the_scenario_says(default_scenario, world):
     world.place_cube(default_scenario.cube_start)
     assert np.allclose(world.cube_placement().translation, default_scenario.cube_start.xyz)
     low, high = (np.array(v) for v in pybullet.getAABB(world.cube, physicsClientId=client))
-    assert np.allclose(high - low, CUBE_SIZE, atol=8e-3)  # a mesh: AABB with margins
+    assert np.allclose(high - low, default_scenario.cube.size, atol=8e-3)  # AABB with margins
 
 
 def test_cube_settles_on_the_table_top(scene, default_scenario):
@@ -130,7 +129,7 @@ def test_cube_settles_on_the_table_top(scene, default_scenario):
             q, dq = sim.state()
             sim.step(pin.rnea(scene.model, data, q, dq, np.zeros(scene.model.nv)))
         cube = sim.cube_placement()
-    resting = default_scenario.table_surface_z + CUBE_SIZE / 2
+    resting = default_scenario.table_surface_z + default_scenario.cube.size[2] / 2
     assert cube.translation[2] == pytest.approx(resting, abs=2e-3)
     assert np.allclose(cube.translation[:2], default_scenario.cube_start.xyz[:2], atol=1e-3)
 

@@ -191,7 +191,7 @@ def test_a_pre_grasp_failure_names_its_candidates(default_scenario, assets_dir):
         standoffs=(0.05,),
         raise_angles=(0.0,),
         tilt_angles=(0.0,),
-        chest_turns=(0.3,),
+        redundant_turns=(0.3,),
         grasp_restarts=0,
     )
     plan = plan_task(

@@ -295,7 +295,7 @@ def test_joint_motion_ends_at_rest_within_limits(scene):
     times = np.linspace(0.0, motion.duration, 20001)
     _, dq, ddq = motion.evaluate(times)
     velocity_ratio = np.abs(dq).max() / scene.model.velocityLimit[3]
-    acceleration_ratio = np.abs(ddq).max() / options.acceleration_limit
+    acceleration_ratio = np.abs(ddq).max() / scene.acceleration_limit[3]
     # The closed-form duration is the shortest: one limit is met exactly, none exceeded.
     assert max(velocity_ratio, acceleration_ratio) == pytest.approx(1.0, abs=1e-6)
     assert velocity_ratio <= 1 + 1e-9 and acceleration_ratio <= 1 + 1e-9

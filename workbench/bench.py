@@ -134,8 +134,8 @@ def run_bench(
 
 
 def _scene_for(scenes: dict, scenario, assets_dir) -> Scene:
-    """One Scene per environment (robot base, table, obstacles): cases share it."""
-    key = (scenario.robot_base, scenario.table, scenario.obstacles)
+    """One Scene per environment (robot and base, table, obstacles, box): cases share it."""
+    key = (scenario.robot, scenario.robot_base, scenario.table, scenario.obstacles, scenario.cube)
     if key not in scenes:
         scenes[key] = Scene(scenario, assets_dir)
     return scenes[key]

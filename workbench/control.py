@@ -31,7 +31,7 @@ import pinocchio as pin
 
 from workbench.events import EventSink, Progress, SimSteps
 from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, check_ranges
-from workbench.scenario import CUBE_SIZE, Placement, Scenario
+from workbench.scenario import Placement, Scenario
 from workbench.scene import Scene
 from workbench.sim import GRAVITY, SimWorld
 from workbench.task import HELD_PHASES, PHASES, TaskOptions
@@ -71,9 +71,8 @@ class ControlOptions:
     """Force (N) with which each hand pushes toward the other while holding. The hands'
     friction with the cube is 0.5 (pybullet multiplies the robot's 0.5 by the cube's 1.0),
     so two hands hold 15 N of friction against the cube's 1.4 N weight."""
-    cube_mass: float = 0.14
-    """Mass (kg) of the cube (its URDF's), for the weight feedforward."""
     weight_feedforward: bool = True
+    """Feed half the box's weight (the scenario's mass) forward at each hand."""
     batch_steps: int = 100
     """Steps per SimSteps event (and between cancel checks): 0.1 s at 1 kHz."""
     contact_every: int = 1
@@ -85,7 +84,6 @@ class ControlOptions:
             kp=NON_NEGATIVE,
             kd=NON_NEGATIVE,
             squeeze_force=NON_NEGATIVE,
-            cube_mass=NON_NEGATIVE,
             batch_steps=AT_LEAST_ONE,
             contact_every=AT_LEAST_ONE,
         )
@@ -172,7 +170,7 @@ class ControlLaw:
         self.left = scene.left_hand_id
         self.right = scene.right_hand_id
         self.effort_limit = scene.model.effortLimit.copy()
-        self.half_weight = np.array([0.0, 0.0, options.cube_mass * GRAVITY / 2])
+        self.half_weight = np.array([0.0, 0.0, scene.scenario.cube.mass * GRAVITY / 2])
 
     def torque(self, q, dq, q_ref, dq_ref, ddq_ref, force: float) -> np.ndarray:
         """Joint torques for the measured (q, dq), the reference and the squeezing force (N).
@@ -406,7 +404,7 @@ def verify_delivery(
     final_yaw = Placement.from_se3(pin.XYZQUATToSE3(final)).yaw
     yaw_error = abs(math.remainder(final_yaw - goal.yaw, 2 * math.pi))
     carrying = np.flatnonzero(steps.phase == CARRY)
-    resting_z = scenario.table_surface_z + CUBE_SIZE / 2
+    resting_z = scenario.table_surface_z + scenario.cube.size[2] / 2
     lifted = float(np.max(steps.cube[carrying, 2]) - resting_z) if carrying.size else 0.0
     slip = _max_slip(scene, steps, np.flatnonzero(np.isin(steps.phase, HELD)))
     touches = int(np.count_nonzero(steps.contacts[:, 0]))

@@ -3,8 +3,9 @@
 Damped least squares on the stacked 6D errors of the two hands (`pin.log6` of each hand's
 placement relative to its hook, in the hand's frame), with a postural bias toward the
 scene's rest posture in the null space of the hands' Jacobian, so that the redundant
-joints (chest, head) stay natural. Joint limits are kept by clamping every step. The
-result is reported as a grasp only after `verify_grasp`, an independent check.
+joints (the Nextage's chest and head, a 7-DOF arm's elbow) stay natural. Joint limits are
+kept by clamping every step. The result is reported as a grasp only after `verify_grasp`,
+an independent check.
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ from workbench.scene import Scene
 
 REASONS = ("ok", "unreachable", "joint_limits", "collision", "not_converged")
 
-CHEST_OFFSETS = (0.3, -0.3, 0.6, -0.6, 0.9, -0.9)
-"""Chest turns (rad) that the first restarts try, from the first attempt's solution."""
+REDUNDANT_TURNS = (0.3, -0.3, 0.6, -0.6, 0.9, -0.9)
+"""Turns (rad) of the profile's redundant joints (`Scene.redundant_direction`: the Nextage's
+chest) that the first restarts try, from the first attempt's solution."""
 
 
 @dataclass(frozen=True)
@@ -57,7 +59,7 @@ class GraspOptions:
     """Give up when the error has not dropped by 1% over this many iterations."""
     restarts: int = 20
     """Further attempts when the first lands in a collision, at a limit or stalls: first
-    with the chest turned (CHEST_OFFSETS), then from random postures around the rest
+    with the redundant joints turned (REDUNDANT_TURNS), then from random postures around the rest
     posture. On the 400 placements of assets/cases/random.toml, 4 random restarts grasp
     85% of those that 60 restarts can reach, 16 grasp 97%, these 20 grasp 98%. The planner
     sets 0: it wants the grasp nearest its warm start, not any grasp."""
@@ -158,12 +160,11 @@ def solve_grasp(
     first = None
     total_iterations = 0
     for attempt in range(options.restarts + 1):
-        if 0 < attempt <= len(CHEST_OFFSETS):
-            # The grasp's one redundant joint is the chest: turning it is what most often
-            # clears a collision, so the first restarts turn it, from the first solution.
-            start = first[0].copy()
-            start[scene.chest_index] += CHEST_OFFSETS[attempt - 1]
-        elif attempt > len(CHEST_OFFSETS):
+        if 0 < attempt <= len(REDUNDANT_TURNS):
+            # Turning the redundant joints (the Nextage's chest) is what most often clears
+            # a collision, so the first restarts turn them, from the first solution.
+            start = first[0] + REDUNDANT_TURNS[attempt - 1] * scene.redundant_direction
+        elif attempt > len(REDUNDANT_TURNS):
             rng = rng if rng is not None else np.random.default_rng(0)
             start = scene.q_rest + rng.normal(0.0, options.restart_spread, scene.model.nq)
         q, iterations, error_norm, stalled = _iterate(

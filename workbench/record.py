@@ -66,7 +66,8 @@ Entity tree (all lengths m, angles rad, torques N m, forces N):
 ``log``                                     TextLog: stage starts, verdicts, recorder problems
 ``report``                                  the run's report (markdown TextDocument, static)
 
-Joint groups (``<group>``): ``torso`` (chest, head), ``left_arm``, ``right_arm``; each scalar
+Joint groups (``<group>``): ``torso`` (the joints of neither arm alone: the Nextage's chest
+and head), ``left_arm``, ``right_arm`` (`Scene.joint_groups`); each scalar
 entity holds one instance per joint of its group, named after the joint (a joint keeps its
 color in every plot). Per-joint scalars are grouped so that a 1 kHz run costs few rows:
 rerun's cost is per row and per call (examples/record_overhead.py measures it). Every
@@ -113,7 +114,6 @@ from workbench.events import (
     TreeExtended,
 )
 from workbench.files import write_text_atomically
-from workbench.scenario import CUBE_SIZE
 from workbench.scene import Scene
 from workbench.task import PHASES
 
@@ -809,7 +809,7 @@ class Recorder:
                 _boxes(geometry.placement, geometry.geometry.halfSide, geometry.meshColor),
                 static=True,
             )
-        half = np.full(3, CUBE_SIZE / 2)
+        half = np.array(scenario.cube.size) / 2
         for entity, placement, color in (
             ("world/cube_start", scenario.cube_start.se3(), (60, 200, 90, 255)),
             ("world/cube_goal", scenario.cube_goal.se3(), (240, 190, 40, 255)),
@@ -1355,22 +1355,10 @@ def _typed(value, kind, default):
 
 
 def _joint_groups(scene: Scene) -> tuple[_Group, ...]:
-    """Torso (chest, head), left arm, right arm: the joints by name prefix, in model order."""
+    """Torso, left arm, right arm (`Scene.joint_groups`) with their q and v indices."""
     model = scene.model
-    members: dict[str, list[str]] = {"torso": [], "left_arm": [], "right_arm": []}
-    for name in scene.joint_names:
-        group = (
-            "left_arm"
-            if name.startswith("LARM")
-            else "right_arm"
-            if name.startswith("RARM")
-            else "torso"
-        )
-        members[group].append(name)
     groups = []
-    for group, names in members.items():
-        if not names:
-            continue
+    for group, names in scene.joint_groups:
         joints = [model.joints[model.getJointId(n)] for n in names]
         groups.append(
             _Group(

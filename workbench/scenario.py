@@ -6,7 +6,8 @@ A scenario is a small TOML file (see `assets/scenarios/default.toml`)::
     seed = 0
 
     [robot]
-    base = { xyz = [0.0, 0.0, 0.85], yaw = 0.0 }
+    profile = "nextage"       # a robot profile in assets/robots/ (default: nextage)
+    base = { xyz = [0.0, 0.0, 0.85], yaw = 0.0 }   # default: the profile's
 
     [table]
     placement = { xyz = [0.8, 0.0, 0.0], yaw = -1.5707963267948966 }
@@ -17,10 +18,14 @@ A scenario is a small TOML file (see `assets/scenarios/default.toml`)::
     placement = { xyz = [0.43, -0.1, 0.94], yaw = 0.0 }
 
     [cube]
+    size = [0.1, 0.1, 0.1]    # the box to carry: edges (m), default the lab's 10 cm cube
+    mass = 0.14               # kg, default the lab's cube's
     start = { xyz = [0.33, -0.3, 0.93], yaw = 0.0 }
     goal = { xyz = [0.4, 0.11, 0.93], yaw = 0.0 }
 
-Placements in files are a position and a yaw about the vertical: the robot, the
+The box (called the cube, as the lab's is one) is held by two hooks at the centres of its
+faces across its y axis (`Box.hooks`); a robot with long arms and wide grippers carries a
+box that suits it. Placements in files are a position and a yaw about the vertical: the robot, the
 table, the obstacles and the cube all stand upright. Loading checks everything and
 raises `ScenarioError` naming the file, the field and the problem, so that a bad file
 never reaches the planner.
@@ -46,15 +51,12 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-# The lab's table (table_tallerscaled.urdf) and cube (cube_small.urdf): the scenario checks
-# placements against them, the scene and the simulator build their collision boxes from them.
-# tests/test_scenario.py checks that the model files agree.
+# The lab's table (table_tallerscaled.urdf): the scenario checks placements against it, the
+# scene builds its collision box from it. tests/test_scenario.py checks that the file agrees.
 TABLE_TOP_SIZE = (2.099, 1.4, 0.07)
 """Table top box edges (x, y, z) in the table's own frame (m)."""
 TABLE_TOP_CENTER_Z = 0.84
 """Height of the table top's centre above the table placement (m)."""
-CUBE_SIZE = 0.1
-"""Edge of the cube to carry (m)."""
 CUBE_REST_GAP = 0.005
 """The lab's cube rests 5 mm above the table top (centre at 0.93 m, surface at 0.875 m)."""
 CUBE_REST_TOLERANCE = 0.01
@@ -62,7 +64,8 @@ CUBE_REST_TOLERANCE = 0.01
 
 
 class ScenarioError(ValueError):
-    """A scenario that cannot be used: names the source, the field and the problem."""
+    """A scenario (or a file it names) that cannot be used: names the source, the field and
+    the problem."""
 
     def __init__(self, source: str, field_name: str, problem: str):
         self.source = source
@@ -90,6 +93,25 @@ class Placement:
 
 
 @dataclass(frozen=True)
+class Box:
+    """The box to carry: edge lengths (m, along its own x, y, z) and mass (kg). The default
+    is the lab's cube (cube_small.urdf: 10 cm, 0.14 kg)."""
+
+    size: tuple[float, float, float] = (0.1, 0.1, 0.1)
+    mass: float = 0.14
+
+    def hooks(self) -> tuple[pin.SE3, pin.SE3]:
+        """The left and right hooks in the box's frame: at the centres of its +y and -y
+        faces, each with its +y axis out of its face and its z axis up (the right one is
+        the left one turned by a half turn about z). The robot profile says where each
+        hand frame holds its hook (`robot.Hand.grasp`)."""
+        half = self.size[1] / 2
+        left = pin.SE3(np.eye(3), np.array([0.0, half, 0.0]))
+        right = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, math.pi), np.array([0.0, -half, 0.0]))
+        return left, right
+
+
+@dataclass(frozen=True)
 class Obstacle:
     """A box obstacle: full edge lengths (m) and the placement of its centre."""
 
@@ -109,6 +131,9 @@ class Scenario:
     cube_goal: Placement
     obstacles: tuple[Obstacle, ...] = ()
     seed: int = 0
+    robot: str = "nextage"
+    """The robot profile (`workbench.robot`: a name in assets/robots/)."""
+    cube: Box = Box()
     source: str = field(default="<scenario>", compare=False)
 
     @property
@@ -118,7 +143,7 @@ class Scenario:
     @property
     def cube_rest_z(self) -> float:
         """Height of the cube's centre when it rests on the table."""
-        return self.table_surface_z + CUBE_SIZE / 2 + CUBE_REST_GAP
+        return self.table_surface_z + self.cube.size[2] / 2 + CUBE_REST_GAP
 
     def replace(self, **changes) -> Scenario:
         """A copy with some fields changed, validated."""
@@ -149,18 +174,29 @@ def load_scenario(path: str | Path) -> Scenario:
 
 def scenario_from_dict(data: dict, source: str = "<scenario>", default_name: str = "scenario"):
     """Build and validate a Scenario from parsed TOML (the format in this module's docstring)."""
-    reader = _Reader(source)
+    from workbench.robot import DEFAULT_PROFILE, load_profile, profile_names  # (imports this)
+
+    reader = TomlFields(source)
     reader.keys(
-        data, "", required={"robot", "table", "cube"}, optional={"name", "seed", "obstacle"}
+        data, "", required={"table", "cube"}, optional={"name", "seed", "obstacle", "robot"}
     )
     name = reader.string(data.get("name", default_name), "name")
     seed = reader.integer(data.get("seed", 0), "seed")
-    robot = reader.table(data["robot"], "robot")
-    reader.keys(robot, "robot", required={"base"})
+    robot = reader.table(data.get("robot", {}), "robot")
+    reader.keys(robot, "robot", required=set(), optional={"profile", "base"})
+    profile_name = reader.string(robot.get("profile", DEFAULT_PROFILE), "robot.profile")
+    if profile_name not in profile_names():
+        known = ", ".join(profile_names())
+        reader.fail("robot.profile", f"no robot profile named {profile_name!r} (known: {known})")
+    profile = load_profile(profile_name)
     table = reader.table(data["table"], "table")
     reader.keys(table, "table", required={"placement"})
     cube = reader.table(data["cube"], "cube")
-    reader.keys(cube, "cube", required={"start", "goal"})
+    reader.keys(cube, "cube", required={"start", "goal"}, optional={"size", "mass"})
+    box = Box(
+        size=reader.vector3(cube["size"], "cube.size") if "size" in cube else Box().size,
+        mass=reader.number(cube.get("mass", Box().mass), "cube.mass"),
+    )
     obstacles = []
     raw_obstacles = data.get("obstacle", [])
     if not isinstance(raw_obstacles, list):
@@ -179,7 +215,11 @@ def scenario_from_dict(data: dict, source: str = "<scenario>", default_name: str
     scenario = Scenario(
         name=name,
         seed=seed,
-        robot_base=reader.placement(robot["base"], "robot.base"),
+        robot=profile_name,
+        cube=box,
+        robot_base=(
+            reader.placement(robot["base"], "robot.base") if "base" in robot else profile.base
+        ),
         table=reader.placement(table["placement"], "table.placement"),
         cube_start=reader.placement(cube["start"], "cube.start"),
         cube_goal=reader.placement(cube["goal"], "cube.goal"),
@@ -192,17 +232,19 @@ def scenario_from_dict(data: dict, source: str = "<scenario>", default_name: str
 
 def placement_from_dict(data: object, source: str, field_name: str) -> Placement:
     """Parse one `{ xyz = [...], yaw = ... }` table (used by case files too)."""
-    return _Reader(source).placement(data, field_name)
+    return TomlFields(source).placement(data, field_name)
 
 
-class _Reader:
-    """Type checks that name the field; one instance per file being read."""
+class TomlFields:
+    """Type checks of parsed TOML that name the field; one instance per file being read.
+    Failures raise `error` (a ScenarioError class) naming the file and the field."""
 
-    def __init__(self, source: str):
+    def __init__(self, source: str, error: type[ScenarioError] = ScenarioError):
         self.source = source
+        self.error = error
 
     def fail(self, field_name: str, problem: str):
-        raise ScenarioError(self.source, field_name or "file", problem)
+        raise self.error(self.source, field_name or "file", problem)
 
     def keys(self, data: dict, where: str, required: set, optional: set = frozenset()):
         prefix = f"{where}." if where else ""
@@ -255,10 +297,15 @@ class _Reader:
 def validate_scenario(scenario: Scenario) -> None:
     """Raise ScenarioError unless the scenario is physically sensible.
 
-    Checks numbers are finite, obstacle sizes positive, names unique, and that the cube's
-    start and goal rest on the table top without overlapping any obstacle.
+    Checks numbers are finite, obstacle and box sizes and the box's mass positive, names
+    unique, and that the cube's start and goal rest on the table top without overlapping
+    any obstacle.
     """
     source = scenario.source
+    if not all(math.isfinite(s) and s > 0 for s in scenario.cube.size):
+        raise ScenarioError(source, "cube.size", f"must be positive, got {scenario.cube.size}")
+    if not (math.isfinite(scenario.cube.mass) and scenario.cube.mass > 0):
+        raise ScenarioError(source, "cube.mass", f"must be positive, got {scenario.cube.mass}")
     for name in ("robot_base", "table", "cube_start", "cube_goal"):
         _check_finite(getattr(scenario, name), source, _field_name(name))
     names = set()
@@ -286,10 +333,10 @@ def cube_placement_problem(scenario: Scenario, cube: Placement) -> str | None:
             f"the cube does not rest on the table: its centre is at z={cube.xyz[2]:.3f} m, "
             f"resting height is {rest_z:.3f} m"
         )
-    if not _cube_on_table_top(scenario.table, cube):
+    if not _cube_on_table_top(scenario.table, cube, scenario.cube.size):
         return f"the cube at xy=({cube.xyz[0]:.3f}, {cube.xyz[1]:.3f}) is not over the table top"
     for obstacle in scenario.obstacles:
-        if boxes_overlap((CUBE_SIZE,) * 3, cube.se3(), obstacle.size, obstacle.placement.se3()):
+        if boxes_overlap(scenario.cube.size, cube.se3(), obstacle.size, obstacle.placement.se3()):
             return f"the cube overlaps obstacle {obstacle.name!r}"
     return None
 
@@ -313,9 +360,9 @@ def _transform(placement: pin.SE3) -> coal.Transform3s:
     return coal.Transform3s(placement.rotation, placement.translation)
 
 
-def _cube_on_table_top(table: Placement, cube: Placement) -> bool:
-    half = CUBE_SIZE / 2
-    corners = np.array([[sx * half, sy * half, 0.0] for sx in (-1, 1) for sy in (-1, 1)])
+def _cube_on_table_top(table: Placement, cube: Placement, size) -> bool:
+    half = np.array(size[:2]) / 2
+    corners = np.array([[sx * half[0], sy * half[1], 0.0] for sx in (-1, 1) for sy in (-1, 1)])
     in_table = table.se3().inverse() * cube.se3()
     points = corners @ in_table.rotation.T + in_table.translation
     limits = np.array(TABLE_TOP_SIZE[:2]) / 2
@@ -347,12 +394,15 @@ def scenario_to_toml(scenario: Scenario) -> str:
         f"seed = {scenario.seed}",
         "",
         "[robot]",
+        f"profile = {toml_string(scenario.robot)}",
         f"base = {placement_to_toml(scenario.robot_base)}",
         "",
         "[table]",
         f"placement = {placement_to_toml(scenario.table)}",
         "",
         "[cube]",
+        f"size = [{', '.join(repr(float(v)) for v in scenario.cube.size)}]",
+        f"mass = {float(scenario.cube.mass)!r}",
         f"start = {placement_to_toml(scenario.cube_start)}",
         f"goal = {placement_to_toml(scenario.cube_goal)}",
     ]

@@ -1,4 +1,10 @@
-"""The scene: the Nextage's kinematic and collision model, the table, the obstacles, the cube.
+"""The scene: the robot's kinematic and collision model, the table, the obstacles, the cube.
+
+The robot is the scenario's profile (`workbench.robot`): its URDF and SRDF, with the
+profile's locked joints taken out (pinocchio's reduced model), its hand frames, rest
+posture, still and redundant joints and limits. The box is the scenario's (`Box`): its
+hooks, and where each hand frame goes to hold one (`hook_offsets`), follow from its size
+and the profile's grasp offsets.
 
 One `Scene` is built per scenario and shared read-only by every stage. Its queries
 (`collides`, `collision_pairs`, `hand_placements`, ...) need mutable pinocchio `Data`;
@@ -27,16 +33,8 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.assets import ModelFileError
-from workbench.scenario import CUBE_SIZE, TABLE_TOP_CENTER_Z, TABLE_TOP_SIZE, Placement, Scenario
-
-LEFT_HAND = "LARM_EFF"
-RIGHT_HAND = "RARM_EFF"
-LEFT_HOOK = "LARM_HOOK"
-RIGHT_HOOK = "RARM_HOOK"
-HAND_LINKS = ("LARM_JOINT5_Link", "RARM_JOINT5_Link")
-"""Links that hold the cube: they may touch it."""
-HEAD_JOINTS = ("HEAD_JOINT0", "HEAD_JOINT1")
-"""Joints that move nothing that could collide: the free motions keep them still."""
+from workbench.robot import RobotProfile, load_profile
+from workbench.scenario import TABLE_TOP_CENTER_Z, TABLE_TOP_SIZE, Placement, Scenario
 
 CLEARANCE = 0.002
 """Security margin (m) between the robot or the cube and the table or obstacles: a grasp
@@ -49,27 +47,6 @@ CUBE_SAG = 0.004
 """Extra clearance (m) of the cube from the obstacles when planning: in the simulator the
 cube rests 4 mm lower than the lab's resting height (its 5 mm gap above the table), and
 where a hand beside an obstacle cannot take it lower it is carried that much low."""
-
-# A natural posture: elbows bent, hands 10 cm apart in front of the chest, 20 cm above the
-# table, palms facing (the grasp of a cube at (0.35, 0, 1.05) in the lab's scene), head forward.
-# The postural bias of the grasp IK pulls toward it; the simulation starts from it.
-REST_POSTURE = {
-    "CHEST_JOINT0": 0.0,
-    "HEAD_JOINT0": 0.0,
-    "HEAD_JOINT1": 0.0,
-    "LARM_JOINT0": -0.39,
-    "LARM_JOINT1": 0.18,
-    "LARM_JOINT2": -0.79,
-    "LARM_JOINT3": 0.0,
-    "LARM_JOINT4": 0.61,
-    "LARM_JOINT5": -1.19,
-    "RARM_JOINT0": 0.39,
-    "RARM_JOINT1": 0.18,
-    "RARM_JOINT2": -0.79,
-    "RARM_JOINT3": 0.0,
-    "RARM_JOINT4": 0.61,
-    "RARM_JOINT5": 1.19,
-}
 
 
 @dataclass
@@ -93,46 +70,74 @@ class SceneData:
 
 
 class Scene:
-    """The robot placed at its base, its collision model, the table, obstacles and cube."""
+    """The robot placed at its base, its collision model, the table, obstacles and cube.
+
+    `package_dir` is the lab's model folder (the table, and the robots whose profile says
+    `source = "lab"`); other profiles' model files are found where their source keeps them.
+    """
 
     def __init__(self, scenario: Scenario, package_dir: str | Path):
         package_dir = Path(package_dir)
-        urdf = package_dir / "nextagea_description" / "urdf" / "NextageaOpen.urdf"
-        srdf = package_dir / "nextagea_description" / "urdf" / "NextageAOpen.srdf"
-        cube_urdf = package_dir / "cubes" / "cube_small.urdf"
-        for path in (urdf, srdf, cube_urdf):
-            if not path.is_file():
-                raise FileNotFoundError(f"model file missing: {path}")
+        robot = load_profile(scenario.robot)
+        files = robot.model_files(package_dir)
         self.scenario = scenario
         self.package_dir = package_dir
+        self.robot: RobotProfile = robot
+        self.robot_files = files
 
         model, collision, visual = _loaded(
-            urdf, lambda: pin.buildModelsFromUrdf(str(urdf), package_dirs=[str(package_dir)])
+            files.urdf,
+            lambda: pin.buildModelsFromUrdf(
+                str(files.urdf), package_dirs=[str(d) for d in files.package_dirs]
+            ),
         )
+        if robot.locked:
+            model, (collision, visual) = _locked(robot, model, (collision, visual))
         _place_base(model, (collision, visual), scenario.robot_base.se3())
         collision.addAllCollisionPairs()
-        _loaded(srdf, lambda: pin.removeCollisionPairs(model, collision, str(srdf)))
+        if files.srdf is not None:
+            _loaded(files.srdf, lambda: pin.removeCollisionPairs(model, collision, str(files.srdf)))
         self.model: pin.Model = model
+        _fill_velocity_limits(robot, model)
         # Copies: reading the model's limit properties converts them anew on every access.
         self.lower = model.lowerPositionLimit.copy()
         self.upper = model.upperPositionLimit.copy()
+        self.acceleration_limit = np.full(model.nv, robot.acceleration_limit)
         self.collision_model: pin.GeometryModel = collision
         self.visual_model: pin.GeometryModel = visual
         self.robot_geometry_count = len(collision.geometryObjects)
 
-        self.left_hand_id = model.getFrameId(LEFT_HAND)
-        self.right_hand_id = model.getFrameId(RIGHT_HAND)
-        self.hook_offsets = _loaded(cube_urdf, lambda: _hook_offsets(cube_urdf))
-        self.q_rest = self.configuration(REST_POSTURE)
-        self.chest_index = model.joints[model.getJointId("CHEST_JOINT0")].idx_q
-        self._reach = [_arm_reach(model, arm) for arm in ("LARM", "RARM")]
+        self.left_hand_id, self.right_hand_id = (
+            _frame_id(robot, model, hand.frame, f"hands.{side}.frame")
+            for side, hand in zip(("left", "right"), robot.hands)
+        )
+        self.hand_frames = (robot.left.frame, robot.right.frame)
+        self.hook_offsets = tuple(
+            hook * hand.grasp().inverse() for hook, hand in zip(scenario.cube.hooks(), robot.hands)
+        )
+        """Where each hand frame is, in the box's frame, when it holds its hook."""
+        self.approach = tuple(np.array(hand.approach) for hand in robot.hands)
+        """The direction (in its own frame) in which each hand moves onto the box."""
+        self.q_rest = self.configuration(robot.rest, "joints.rest")
+        self.still_indices = np.array(
+            [self._index(name, "joints.still") for name in robot.still], dtype=int
+        )
+        """Joints (q indices) that the free motions keep where they are."""
+        self.redundant_direction = np.zeros(model.nq)
+        """Per unit of turn, how much the grasp's restarts turn each redundant joint."""
+        for name, factor in robot.redundant.items():
+            self.redundant_direction[self._index(name, "joints.redundant")] = factor
+        self._reach = [_arm_reach(model, hand_id) for hand_id in self.hand_ids]
+        self.joint_groups = _joint_groups(model, self.hand_ids)
+        """(group name, joint names) of the torso (joints of neither arm alone), the left
+        arm and the right arm, each in model order; empty groups left out."""
 
         self.table_id = self._add_box("table", TABLE_TOP_SIZE, _table_top(scenario.table))
         self.obstacle_ids = [
             self._add_box(f"obstacle:{o.name}", o.size, o.placement.se3())
             for o in scenario.obstacles
         ]
-        self.cube_id = self._add_box("cube", (CUBE_SIZE,) * 3, pin.SE3.Identity())
+        self.cube_id = self._add_box("cube", scenario.cube.size, pin.SE3.Identity())
         self._add_environment_pairs()
         self._local = threading.local()
 
@@ -158,10 +163,16 @@ class Scene:
 
     def _add_environment_pairs(self):
         collision = self.collision_model
+        hand_links = {link for hand in self.robot.hands for link in hand.links}
+        known = {frame.name for frame in self.model.frames}
+        for side, hand in zip(("left", "right"), self.robot.hands):
+            for link in hand.links:
+                if link not in known:
+                    raise self.robot.error(f"hands.{side}.links", f"the model has no link {link!r}")
         hands = {
             i
             for i, g in enumerate(collision.geometryObjects[: self.robot_geometry_count])
-            if self.model.frames[g.parentFrame].name in HAND_LINKS
+            if self.model.frames[g.parentFrame].name in hand_links
         }
         moving = [
             i
@@ -233,21 +244,34 @@ class Scene:
 
     # ------------------------------------------------------------------ queries
 
-    def configuration(self, joints: dict[str, float]) -> np.ndarray:
-        """A configuration vector from joint names (joints not named stay at zero)."""
+    def configuration(self, joints: dict[str, float], field_name: str | None = None) -> np.ndarray:
+        """A configuration vector from joint names (joints not named stay at zero). An
+        unknown name is a KeyError, or the profile's error naming `field_name`."""
         q = pin.neutral(self.model)
         for name, value in joints.items():
-            if not self.model.existJointName(name):
-                raise KeyError(f"no joint named {name!r}")
-            q[self.model.joints[self.model.getJointId(name)].idx_q] = value
+            q[self._index(name, field_name)] = value
         return q
+
+    def _index(self, joint: str, field_name: str | None = None) -> int:
+        """The q index of a (one-dimensional) joint of the model."""
+        if not self.model.existJointName(joint):
+            if field_name is None:
+                raise KeyError(f"no joint named {joint!r}")
+            locked = " (it is locked)" if joint in self.robot.locked else ""
+            raise self.robot.error(field_name, f"the model has no moving joint {joint!r}{locked}")
+        return self.model.joints[self.model.getJointId(joint)].idx_q
 
     @property
     def joint_names(self) -> list[str]:
         return list(self.model.names[1:])
 
+    @property
+    def hand_ids(self) -> tuple[int, int]:
+        return self.left_hand_id, self.right_hand_id
+
     def hook_placements(self, cube: pin.SE3 | Placement) -> tuple[pin.SE3, pin.SE3]:
-        """World placements of the left and right hooks of the cube at `cube`."""
+        """World placements of the left and right hooks of the cube at `cube`, as the hand
+        frames hold them (`hook_offsets`): where the grasp puts the hand frames."""
         cube = _se3(cube)
         return cube * self.hook_offsets[0], cube * self.hook_offsets[1]
 
@@ -263,15 +287,16 @@ class Scene:
     def out_of_reach(self, cube: pin.SE3 | Placement) -> str | None:
         """Which hook no configuration can reach, or None. A quick bound, not a proof of
         reachability: a hook is out of reach when it is farther from every position its
-        shoulder can take (a circle about the chest's axis) than the arm is long."""
-        for hook, side, (shoulder_radius, shoulder_height, length, chest) in zip(
-            self.hook_placements(cube), ("left", "right"), self._reach
-        ):
-            offset = hook.translation - chest
-            horizontal = math.hypot(offset[0], offset[1]) - shoulder_radius
-            distance = math.hypot(horizontal, offset[2] - shoulder_height)
-            if distance > length:
-                return f"the {side} hook is {distance - length:.2f} m beyond the {side} arm's reach"
+        arm's shoulder can take than the arm is long (`_Reach`)."""
+        for hook, side, reach in zip(self.hook_placements(cube), ("left", "right"), self._reach):
+            if reach is None:
+                continue
+            distance = reach.distance(hook.translation)
+            if distance > reach.length:
+                return (
+                    f"the {side} hook is {distance - reach.length:.2f} m beyond the {side} "
+                    "arm's reach"
+                )
         return None
 
     def within_limits(self, q: np.ndarray) -> bool:
@@ -354,34 +379,130 @@ def _place_base(model: pin.Model, geometry_models, base: pin.SE3):
                 geometry.placement = base * geometry.placement
 
 
-def _arm_reach(model: pin.Model, arm: str) -> tuple[float, float, float, np.ndarray]:
-    """(shoulder radius about the chest axis, shoulder height above the chest joint, arm
-    length from shoulder to hand, chest joint position) for the arm named LARM or RARM.
+@dataclass(frozen=True)
+class _Reach:
+    """How far one arm reaches. Its shoulder (the first joint origin along the hand's chain
+    that only the chain's first joint moves) lies on a circle about that joint's axis
+    (`radius` from it, `height` along it, from `anchor`); from there the arm is at most
+    `length` long (the distances between the joints that follow, and to the hand frame)."""
 
-    The shoulder is joint 1 (joint 0 turns about the axis it sits on, so it does not move
-    it); the length adds the distances between the joints that follow, and to the hand.
-    """
-    chest = model.getJointId("CHEST_JOINT0")
-    shoulder = model.getJointId(f"{arm}_JOINT1")
-    in_chest = (
-        model.jointPlacements[model.getJointId(f"{arm}_JOINT0")] * model.jointPlacements[shoulder]
-    )
+    anchor: np.ndarray
+    axis: np.ndarray
+    radius: float
+    height: float
+    length: float
+
+    def distance(self, point: np.ndarray) -> float:
+        """Distance from `point` to the nearest position of the shoulder."""
+        offset = point - self.anchor
+        along = float(offset @ self.axis)
+        across = math.hypot(*(offset - along * self.axis)) - self.radius
+        return math.hypot(across, along - self.height)
+
+
+def _arm_reach(model: pin.Model, hand_frame: int) -> _Reach | None:
+    """The reach of the arm that carries `hand_frame` (see `_Reach`), or None when the
+    chain does not start with a revolute joint (no bound then).
+
+    Joints whose next joint sits on their own axis do not move it: the shoulder is past
+    them (the Nextage's JOINT0 turns its JOINT1 about the axis it sits on)."""
+    chain = []
+    joint = model.frames[hand_frame].parentJoint
+    while joint != 0:
+        chain.append(joint)
+        joint = model.parents[joint]
+    chain.reverse()
+    axes = [_revolute_axis(model, joint) for joint in chain]
+    if len(chain) < 2 or axes[0] is None:
+        return None
+    in_anchor = model.jointPlacements[chain[1]]
+    first = 1
+    while first + 1 < len(chain) and axes[first] is not None:
+        child = model.jointPlacements[chain[first + 1]].translation
+        if np.linalg.norm(np.cross(child, axes[first])) > 1e-9:
+            break
+        in_anchor = in_anchor * model.jointPlacements[chain[first + 1]]
+        first += 1
     length = sum(
-        float(
-            np.linalg.norm(model.jointPlacements[model.getJointId(f"{arm}_JOINT{i}")].translation)
+        float(np.linalg.norm(model.jointPlacements[joint].translation))
+        for joint in chain[first + 1 :]
+    )
+    length += float(np.linalg.norm(model.frames[hand_frame].placement.translation))
+    anchor = model.jointPlacements[chain[0]]  # the first joint's parent is the world
+    shoulder = in_anchor.translation
+    along = float(shoulder @ axes[0])
+    return _Reach(
+        anchor=anchor.translation.copy(),
+        axis=anchor.rotation @ axes[0],
+        radius=math.hypot(*(shoulder - along * axes[0])),
+        height=along,
+        length=length,
+    )
+
+
+def _revolute_axis(model: pin.Model, joint: int) -> np.ndarray | None:
+    """The axis of a one-dimensional revolute joint in its own frame, else None."""
+    if model.joints[joint].nv != 1:
+        return None
+    data = model.createData()
+    jacobian = pin.computeJointJacobian(model, data, pin.neutral(model), joint)
+    motion = jacobian[:, model.joints[joint].idx_v]
+    if np.abs(motion[:3]).max() > 1e-12:
+        return None  # it moves its origin: prismatic
+    return motion[3:].copy()
+
+
+def _locked(robot: RobotProfile, model: pin.Model, geometry_models):
+    """The model without the profile's locked joints, fixed at their values."""
+    q = pin.neutral(model)
+    ids = []
+    for name, value in robot.locked.items():
+        if not model.existJointName(name):
+            raise robot.error("joints.locked", f"the model has no joint {name!r}")
+        joint = model.getJointId(name)
+        q[model.joints[joint].idx_q] = value
+        ids.append(joint)
+    reduced, geometry = pin.buildReducedModel(model, list(geometry_models), ids, q)
+    return reduced, tuple(geometry)
+
+
+def _fill_velocity_limits(robot: RobotProfile, model: pin.Model):
+    """Put the profile's velocity limits where the URDF gives none (zero)."""
+    limits = model.velocityLimit.copy()
+    for name, value in robot.velocity_limits.items():
+        if not model.existJointName(name):
+            raise robot.error("limits.velocity", f"the model has no moving joint {name!r}")
+        limits[model.joints[model.getJointId(name)].idx_v] = value
+    missing = [name for name, limit in zip(model.names[1:], limits) if not limit > 0]
+    if missing:
+        raise robot.error(
+            "limits.velocity", f"the URDF gives no velocity limit for {', '.join(missing)}"
         )
-        for i in range(2, 6)
-    )
-    length += float(
-        np.linalg.norm(model.frames[model.getFrameId(f"{arm}_EFF")].placement.translation)
-    )
-    radius = float(np.hypot(*in_chest.translation[:2]))
-    return (
-        radius,
-        float(in_chest.translation[2]),
-        length,
-        model.jointPlacements[chest].translation.copy(),
-    )
+    model.velocityLimit = limits
+
+
+def _frame_id(robot: RobotProfile, model: pin.Model, name: str, field_name: str) -> int:
+    if not model.existFrame(name):
+        raise robot.error(field_name, f"the model has no frame {name!r}")
+    return model.getFrameId(name)
+
+
+def _joint_groups(model: pin.Model, hand_frames) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """The joints of the torso (those of both arms' chains, and of neither), of the left
+    arm alone and of the right arm alone, by name in model order."""
+    chains = []
+    for frame in hand_frames:
+        chain, joint = set(), model.frames[frame].parentJoint
+        while joint != 0:
+            chain.add(joint)
+            joint = model.parents[joint]
+        chains.append(chain)
+    left, right = chains[0] - chains[1], chains[1] - chains[0]
+    members = {"torso": [], "left_arm": [], "right_arm": []}
+    for joint in range(1, model.njoints):
+        group = "left_arm" if joint in left else "right_arm" if joint in right else "torso"
+        members[group].append(model.names[joint])
+    return tuple((name, tuple(names)) for name, names in members.items() if names)
 
 
 def _table_top(table: Placement) -> pin.SE3:
@@ -395,11 +516,3 @@ def _loaded(path: Path, load):
         return load()
     except Exception as error:
         raise ModelFileError(path, error) from error
-
-
-def _hook_offsets(cube_urdf: Path) -> tuple[pin.SE3, pin.SE3]:
-    """The hook frames in the cube's frame, as the cube's URDF gives them."""
-    cube = pin.buildModelFromUrdf(str(cube_urdf))
-    return tuple(
-        cube.frames[cube.getFrameId(name)].placement.copy() for name in (LEFT_HOOK, RIGHT_HOOK)
-    )

@@ -1,19 +1,24 @@
-"""The pybullet world: the Nextage under torque control, the table, the obstacles, the cube.
+"""The pybullet world: the robot under torque control, the table, the obstacles, the cube.
 
 Built from the same `Scenario` and asset folder as the `Scene`, so that the simulated robot
-is the pinocchio model the controller computes with. Three differences between pybullet's
-reading of the URDF and pinocchio's are removed here (tests/test_sim.py checks that the two
-models agree):
+is the pinocchio model the controller computes with: the profile's URDF (pybullet resolves
+its `package://` meshes itself), with the profile's locked joints made fixed joints (in a
+copy whose mesh paths are resolved). Three differences between pybullet's reading of the
+URDF and pinocchio's are removed here (tests/test_sim.py checks that the two models agree):
 
-- links without an `<inertial>` tag (`base_link`, `LARM_EFF_Link`, `RARM_EFF_Link`) get
-  1 kg and a unit inertia in pybullet but nothing in pinocchio: they are set massless (so
-  are the cube's two hook links, which would otherwise make the 0.14 kg cube weigh 2.14 kg);
+- links without an `<inertial>` tag (the Nextage's `LARM_EFF_Link`, `RARM_EFF_Link`) get
+  1 kg and a unit inertia in pybullet but nothing in pinocchio: they are set massless;
 - pybullet recomputes inertias from the collision shapes unless told to read them from the
   file (`URDF_USE_INERTIA_FROM_FILE`);
 - pybullet applies the URDF's viscous joint damping (`<dynamics damping=...>`) and its own
   link damping (0.04) that pinocchio's rigid-body model does not have: both are set to
   zero, the controller's PD supplies the damping. (pybullet ignores the URDF's joint
   `friction`, as pinocchio's dynamics do.)
+
+The box is the scenario's: a convex hull of its corners (as the lab's cube, a mesh: it rests
+on pybullet's collision margins, 1 mm up), of its mass, with the friction of the lab's cube
+and three times the inertia pybullet computes for it (the lab's cube URDF asks for that
+`inertia_scaling`: it steadies a light box between two hands).
 
 Each world has its own physics client (DIRECT unless a GUI is asked for), so several can
 live in one process. The 1 kHz loop calls `state()` and `step(tau)` only: they are kept to
@@ -26,7 +31,9 @@ import contextlib
 import ctypes
 import os
 import sys
-from collections.abc import Sequence
+import tempfile
+import xml.etree.ElementTree as ElementTree
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,7 +41,8 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.options import AT_LEAST_ONE, POSITIVE, check_ranges
-from workbench.scenario import Placement, Scenario
+from workbench.robot import ModelFiles, RobotProfile, load_profile
+from workbench.scenario import Box, Placement, Scenario
 
 
 @contextlib.contextmanager
@@ -72,8 +80,10 @@ GRAVITY = 9.81
 TOUCH = 0.0
 """Largest contact distance (m) that counts as touching: pybullet also reports points of
 its contact manifolds that are still apart (up to its contact breaking threshold, 2 cm)."""
-MASSLESS_LINKS = ("LARM_EFF_Link", "RARM_EFF_Link")
-"""Frame-only links that pybullet would give 1 kg (the fixed base link is massless anyway)."""
+BOX_FRICTION = 1.0
+"""Lateral friction of the box (the lab's cube's)."""
+BOX_INERTIA_SCALING = 3.0
+"""Factor on the inertia pybullet computes for the box (the lab's cube's `inertia_scaling`)."""
 
 
 @dataclass(frozen=True)
@@ -117,12 +127,11 @@ class SimWorld:
         options: SimOptions = SimOptions(),
     ):
         package_dir = Path(package_dir)
-        robot_urdf = package_dir / "nextagea_description" / "urdf" / "NextageaOpen.urdf"
+        robot = load_profile(scenario.robot)
+        files = robot.model_files(package_dir)
         table_urdf = package_dir / "table" / "table_tallerscaled.urdf"
-        cube_urdf = package_dir / "cubes" / "cube_small.urdf"
-        for path in (robot_urdf, table_urdf, cube_urdf):
-            if not path.is_file():
-                raise FileNotFoundError(f"model file missing: {path}")
+        if not table_urdf.is_file():
+            raise FileNotFoundError(f"model file missing: {table_urdf}")
         self.scenario = scenario
         self.options = options
         self.dt = options.dt
@@ -139,7 +148,7 @@ class SimWorld:
             numSolverIterations=options.solver_iterations,
             physicsClientId=client,
         )
-        with _quiet():
+        with _quiet(), _robot_urdf(robot, files) as robot_urdf:
             self.robot = pybullet.loadURDF(
                 str(robot_urdf),
                 *_position_orientation(scenario.robot_base),
@@ -153,15 +162,8 @@ class SimWorld:
                 useFixedBase=True,
                 physicsClientId=client,
             )
-            # The cube's inertia is computed from its shape (its URDF's is a placeholder).
-            self.cube = pybullet.loadURDF(
-                str(cube_urdf), *_position_orientation(scenario.cube_start), physicsClientId=client
-            )
-        # The cube's hook links are frames without <inertial>: 1 kg each to pybullet.
-        for index in range(pybullet.getNumJoints(self.cube, physicsClientId=client)):
-            pybullet.changeDynamics(
-                self.cube, index, mass=0.0, localInertiaDiagonal=[0.0] * 3, physicsClientId=client
-            )
+        self._massless_links = _links_without_inertia(files.urdf)
+        self.cube = self._add_cube(scenario.cube, scenario.cube_start)
         self.obstacles = [self._add_box(o.size, o.placement) for o in scenario.obstacles]
         self._obstacle_set = frozenset(self.obstacles)
 
@@ -197,9 +199,38 @@ class SimWorld:
             changes = {"linearDamping": 0.0, "angularDamping": 0.0}
             if index >= 0:
                 changes["jointDamping"] = 0.0
-            if name in MASSLESS_LINKS:
+            if index >= 0 and name in self._massless_links:  # (the fixed base is massless)
                 changes.update(mass=0.0, localInertiaDiagonal=[0.0, 0.0, 0.0])
             pybullet.changeDynamics(self.robot, index, physicsClientId=client, **changes)
+
+    def _add_cube(self, box: Box, placement: Placement) -> int:
+        client = self._client
+        corners = [
+            [sx * box.size[0] / 2, sy * box.size[1] / 2, sz * box.size[2] / 2]
+            for sx in (-1, 1)
+            for sy in (-1, 1)
+            for sz in (-1, 1)
+        ]
+        shape = pybullet.createCollisionShape(
+            pybullet.GEOM_MESH, vertices=corners, physicsClientId=client
+        )
+        position, orientation = _position_orientation(placement)
+        cube = pybullet.createMultiBody(
+            baseMass=box.mass,
+            baseCollisionShapeIndex=shape,
+            basePosition=position,
+            baseOrientation=orientation,
+            physicsClientId=client,
+        )
+        inertia = np.array(pybullet.getDynamicsInfo(cube, -1, physicsClientId=client)[2])
+        pybullet.changeDynamics(
+            cube,
+            -1,
+            lateralFriction=BOX_FRICTION,
+            localInertiaDiagonal=(BOX_INERTIA_SCALING * inertia).tolist(),
+            physicsClientId=client,
+        )
+        return cube
 
     def _add_box(self, size, placement: Placement) -> int:
         half = [s / 2 for s in size]
@@ -365,6 +396,73 @@ class SimWorld:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _links_without_inertia(urdf: Path) -> frozenset[str]:
+    """Links of the URDF without an <inertial> tag: pybullet gives them 1 kg, pinocchio none."""
+    root = ElementTree.parse(urdf).getroot()
+    return frozenset(
+        link.get("name") for link in root.iter("link") if link.find("inertial") is None
+    )
+
+
+@contextlib.contextmanager
+def _robot_urdf(robot: RobotProfile, files: ModelFiles) -> Iterator[Path]:
+    """The URDF for pybullet: the profile's own, or, when the profile locks joints, a
+    temporary copy with them fixed at their values and every mesh path made absolute."""
+    if not robot.locked:
+        yield files.urdf
+        return
+    tree = ElementTree.parse(files.urdf)
+    for joint in tree.getroot().iter("joint"):
+        if joint.get("name") in robot.locked:
+            _fix_joint(joint, robot.locked[joint.get("name")])
+    for mesh in tree.getroot().iter("mesh"):
+        mesh.set("filename", str(_mesh_path(mesh.get("filename", ""), files)))
+    with tempfile.TemporaryDirectory(prefix="workbench-urdf-") as folder:
+        path = Path(folder) / files.urdf.name
+        tree.write(path)
+        yield path
+
+
+def _fix_joint(joint: ElementTree.Element, value: float) -> None:
+    """Make a revolute or prismatic URDF joint a fixed one at `value`."""
+    origin = joint.find("origin")
+    if origin is None:
+        origin = ElementTree.SubElement(joint, "origin")
+    axis_tag = joint.find("axis")
+    axis = np.array(
+        [float(v) for v in (axis_tag.get("xyz") if axis_tag is not None else "1 0 0").split()]
+    )
+    axis /= np.linalg.norm(axis)
+    xyz = np.array([float(v) for v in origin.get("xyz", "0 0 0").split()])
+    rpy = [float(v) for v in origin.get("rpy", "0 0 0").split()]
+    placement = pin.SE3(pin.rpy.rpyToMatrix(*rpy), xyz)
+    if joint.get("type") == "prismatic":
+        motion = pin.SE3(np.eye(3), value * axis)
+    else:
+        motion = pin.SE3(pin.exp3(value * axis), np.zeros(3))
+    placement = placement * motion
+    origin.set("xyz", " ".join(repr(float(v)) for v in placement.translation))
+    origin.set("rpy", " ".join(repr(float(v)) for v in pin.rpy.matrixToRpy(placement.rotation)))
+    joint.set("type", "fixed")
+    for tag in ("axis", "limit", "mimic", "dynamics", "safety_controller", "calibration"):
+        for child in joint.findall(tag):
+            joint.remove(child)
+
+
+def _mesh_path(filename: str, files: ModelFiles) -> Path:
+    """A URDF mesh filename as an absolute path: `package://` in the profile's package
+    folders, a relative one beside the URDF."""
+    if filename.startswith("package://"):
+        relative = filename[len("package://") :]
+        for folder in files.package_dirs:
+            if (folder / relative).is_file():
+                return folder / relative
+        return files.package_dirs[0] / relative
+    if filename.startswith("file://"):
+        return Path(filename[len("file://") :])
+    return (files.urdf.parent / filename).resolve()
 
 
 def _position_orientation(placement: Placement) -> tuple[list[float], list[float]]:

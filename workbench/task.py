@@ -17,8 +17,8 @@ gap. The planner works out both ends first (they are small and can fail for simp
 reasons), then the carry between them.
 
 Pre-grasps are candidates, not one guess. For each grasp of the cube (the IK's first, then
-the chest turned: the grasp's one redundant joint), the hands open from their hooks along
-several directions (outward along the line between the hooks, raised, tilted toward or away
+the redundant joints turned: the Nextage's chest), the hands open from their hooks along
+several directions (outward, against the hands' approach directions, raised, tilted toward or away
 from the robot) and standoffs; a candidate is kept when the hands reach it on straight lines
 free of collisions (and of the cube once off it). The approach planner is tried on the kept
 candidates in order of cost (the straight line from rest on all of them first, the search on
@@ -59,8 +59,8 @@ from workbench.planner import (
     plan_transport,
     verify_path,
 )
-from workbench.scenario import CUBE_SIZE, Placement, Scenario
-from workbench.scene import HEAD_JOINTS, Scene
+from workbench.scenario import Placement, Scenario
+from workbench.scene import Scene
 
 PHASES = ("approach", "close", "lift", "carry", "set_down", "release", "retreat")
 """The phases of a task, in order."""
@@ -110,12 +110,13 @@ class TaskOptions:
     right wrist 2.5 mm above the wall: its hands can only slide up the cube's faces)."""
     tilt_angles: tuple[float, ...] = (0.0, math.radians(30.0), math.radians(-30.0))
     """Turns (rad) of the opening direction toward the robot (positive) or away from it."""
-    chest_turns: tuple[float, ...] = (0.3, -0.3, 0.6, -0.6)
-    """Chest turns (rad) that give the other grasps of the same placement, tried when the
-    first grasp cannot be lifted or opened (a wrist at its limit cannot open)."""
+    redundant_turns: tuple[float, ...] = (0.3, -0.3, 0.6, -0.6)
+    """Turns (rad) of the robot's redundant joints (the Nextage's chest) that give the other
+    grasps of the same placement, tried when the first grasp cannot be lifted or opened (a
+    wrist at its limit cannot open)."""
     grasp_restarts: int = 64
-    """Random postures (the grasp IK's restarts) tried after the chest turns, lazily: the
-    chest turns back toward the first grasp's, a random start finds the other families
+    """Random postures (the grasp IK's restarts) tried after the redundant turns, lazily: the
+    Nextage's chest turns back toward the first grasp's, a random start finds the other families
     (the wall-to-chest goal lifts only with the chest turned by a radian: one random start
     in 30 to 60 finds such a grasp)."""
     clearance: float = 0.001
@@ -188,7 +189,7 @@ class Candidate:
     end: str
     """"start" or "goal"."""
     grasp: int
-    """Which grasp of the placement (0: the IK's first; then the chest turns)."""
+    """Which grasp of the placement (0: the IK's first; then the redundant turns)."""
     standoff: float
     raise_angle: float
     tilt_angle: float
@@ -265,7 +266,7 @@ class TaskPlan:
 def resting_placement(scenario: Scenario, placement: Placement) -> pin.SE3:
     """The cube at `placement`'s position and yaw, lying on the table top (`RESTING_MARGIN`)."""
     x, y, _ = placement.xyz
-    z = scenario.table_surface_z + CUBE_SIZE / 2 + RESTING_MARGIN
+    z = scenario.table_surface_z + scenario.cube.size[2] / 2 + RESTING_MARGIN
     return Placement((x, y, z), placement.yaw).se3()
 
 
@@ -324,9 +325,8 @@ class _TaskPlanner:
         self.rng, self.cancel = rng, cancel
         self.emit = on_event or (lambda event: None)
         self.candidates: list[Candidate] = []
-        head = [scene.model.joints[scene.model.getJointId(n)].idx_q for n in HEAD_JOINTS]
         self.moving = np.ones(scene.model.nq, dtype=bool)
-        self.moving[head] = False  # the head moves nothing that could collide: keep it still
+        self.moving[scene.still_indices] = False  # e.g. a head: moves nothing that collides
 
     def run(self, start: Placement, goal: Placement, q_rest, hints) -> TaskPlan:
         started = time.perf_counter()
@@ -498,7 +498,7 @@ class _TaskPlanner:
 
     def grasps(self, end: str, resting: pin.SE3, hint):
         """The grasps of the resting cube to try, lazily: the IK's first, then the ones
-        with the chest turned, then from random postures (distinct ones only)."""
+        with the redundant joints turned, then from random postures (distinct ones only)."""
         scene, options = self.scene, self.options
         first = solve_grasp(scene, resting, hint, rng=self.rng)
         if not first.ok:
@@ -514,10 +514,8 @@ class _TaskPlanner:
         found = [first.q]
         yield first.q
         starts = []
-        for turn in options.chest_turns:
-            start = first.q.copy()
-            start[scene.chest_index] += turn
-            starts.append(start)
+        for turn in options.redundant_turns:
+            starts.append(first.q + turn * scene.redundant_direction)
         spread = GraspOptions().restart_spread
         for _ in range(options.grasp_restarts):
             starts.append(scene.q_rest + self.rng.normal(0.0, spread, scene.model.nq))
@@ -537,8 +535,8 @@ class _TaskPlanner:
         toward_robot[2] = 0.0
         toward_robot /= max(np.linalg.norm(toward_robot), 1e-9)
         offsets = []
-        for hook in hooks:
-            outward = hook.rotation[:, 1].copy()  # the hooks' +y axes point out of the faces
+        for hook, approach in zip(hooks, scene.approach):
+            outward = -(hook.rotation @ approach)  # the hands come in along their approach
             outward[2] = 0.0
             outward /= np.linalg.norm(outward)
             horizontal = math.cos(tilt) * outward + math.sin(tilt) * toward_robot

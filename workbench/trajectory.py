@@ -366,8 +366,9 @@ class Trajectory:
 class TrajectoryOptions:
     """Limits and tolerances of the timed trajectory."""
 
-    acceleration_limit: float = 2.0
-    """Joint acceleration limit (rad/s^2), every joint (the URDF gives none)."""
+    acceleration_limit: float | None = None
+    """Joint acceleration limit (rad/s^2), every joint; None: the robot profile's (URDFs
+    give none)."""
     velocity_scale: float = 1.0
     """Fraction of the URDF joint velocity limits to use: < 1 slows the motion down."""
     target_deviation_m: float = 0.002
@@ -471,7 +472,11 @@ class TrajectoryResult:
 def limits(scene: Scene, options: TrajectoryOptions) -> tuple[np.ndarray, np.ndarray]:
     """The joint velocity and acceleration limits in force (rad/s, rad/s^2)."""
     velocity = np.asarray(scene.model.velocityLimit, dtype=float) * options.velocity_scale
-    acceleration = np.full(scene.model.nv, float(options.acceleration_limit))
+    acceleration = (
+        scene.acceleration_limit
+        if options.acceleration_limit is None
+        else np.full(scene.model.nv, float(options.acceleration_limit))
+    )
     if not (np.all(velocity > 0) and np.all(acceleration > 0)):
         raise ValueError("velocity and acceleration limits must be positive")
     return velocity, acceleration

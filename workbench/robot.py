@@ -1,0 +1,333 @@
+"""Robot profiles: which robot, from which model files, and what the workbench must know of it.
+
+A profile is a small TOML file in `assets/robots/` (see `assets/robots/nextage.toml`)::
+
+    description = "Kawada Nextage Open, the lab's model"
+
+    [model]
+    source = "lab"            # the lab's model files, or "example-robot-data"
+    urdf = "nextagea_description/urdf/NextageaOpen.urdf"
+    srdf = "nextagea_description/urdf/NextageAOpen.srdf"
+
+    [base]
+    placement = { xyz = [0.0, 0.0, 0.85], yaw = 0.0 }   # where a scenario puts it by default
+
+    [hands.left]              # and [hands.right]
+    frame = "LARM_EFF"        # the hand frame of the URDF
+    grasp = { xyz = [0.0, 0.0, 0.0], rpy = [0.0, 0.0, 0.0] }
+    approach = [0.0, -1.0, 0.0]
+    links = ["LARM_JOINT5_Link"]
+
+    [joints]
+    rest = { CHEST_JOINT0 = 0.0, LARM_JOINT0 = -0.39, ... }
+    locked = {}               # joints taken out of the model, at these values
+    still = ["HEAD_JOINT0"]   # joints the free motions keep where they are
+    redundant = { CHEST_JOINT0 = 1.0 }
+
+    [limits]
+    acceleration = 2.0
+    velocity = {}
+
+What the fields mean:
+
+- `model.source`: ``lab`` paths are relative to the lab's model folder (`workbench.assets`);
+  ``example-robot-data`` paths to the robots folder of the example-robot-data package (an
+  optional extra: ``pip install -e ".[robots]"``), whose URDFs name their meshes as
+  ``package://example-robot-data/...``.
+- `hands.<side>.grasp`: the placement of the hook (the grasp point on the box's face: its
+  +y axis out of the face, its z axis up) in the hand frame, when the hand holds the box;
+  `approach`: the direction, in the hand frame, in which the hand moves onto the face;
+  `links`: the links that may touch the box while holding it.
+- `joints.rest`: the posture the robot starts and ends in, and the grasp IK's postural bias
+  (joints not named rest at zero). `locked` joints are removed from the model (pinocchio's
+  reduced model; fixed joints in the simulator): grippers' fingers, a head. `still`
+  joints stay in the model but move nothing that could collide: the free motions keep
+  them where they are. `redundant` joints (with a factor each) are what the grasp turns
+  to find other grasps of the same placement: a restart adds ``turn * factor`` to each.
+- `limits.acceleration` (rad/s^2, every joint; URDFs give none) and `limits.velocity`
+  (rad/s, for joints whose URDF gives none).
+
+Loading checks the file's fields (`ProfileError`, a `ScenarioError` naming the file and
+the field); `Scene` checks them against the model (names that the URDF lacks).
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from workbench.assets import AssetsNotFound
+from workbench.scenario import Placement, ScenarioError, TomlFields
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+ROBOTS_DIR = Path(__file__).resolve().parent.parent / "assets" / "robots"
+"""Where profile names resolve: ``name`` -> ``ROBOTS_DIR / f"{name}.toml"``."""
+DEFAULT_PROFILE = "nextage"
+SOURCES = ("lab", "example-robot-data")
+ROBOTS_EXTRA = "example-robot-data"
+"""The distribution of the optional extra ``robots``."""
+INSTALL_ROBOTS = 'python -m pip install -e ".[robots]"'
+"""The command that installs it (from the checkout)."""
+
+
+class ProfileError(ScenarioError):
+    """A robot profile that cannot be used: names the file, the field and the problem."""
+
+
+class RobotModelMissing(AssetsNotFound):
+    """A profile's model files are not installed (the example-robot-data extra)."""
+
+
+@dataclass(frozen=True)
+class Hand:
+    """One hand of the profile (see the module docstring)."""
+
+    frame: str
+    grasp_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    grasp_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    approach: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    """Unit vector, in the hand frame."""
+    links: tuple[str, ...] = ()
+
+    def grasp(self) -> pin.SE3:
+        """The hook's placement in the hand frame while holding."""
+        return pin.SE3(pin.rpy.rpyToMatrix(*self.grasp_rpy), np.array(self.grasp_xyz))
+
+
+@dataclass(frozen=True)
+class ModelFiles:
+    """Where a profile's URDF and SRDF are, and the folders `package://` URIs resolve in."""
+
+    urdf: Path
+    srdf: Path | None
+    package_dirs: tuple[Path, ...]
+
+
+@dataclass(frozen=True)
+class RobotProfile:
+    """A robot profile, as loaded from its file (see the module docstring)."""
+
+    name: str
+    source: str
+    urdf: str
+    left: Hand
+    right: Hand
+    base: Placement
+    srdf: str | None = None
+    description: str = ""
+    rest: dict[str, float] = field(default_factory=dict)
+    locked: dict[str, float] = field(default_factory=dict)
+    still: tuple[str, ...] = ()
+    redundant: dict[str, float] = field(default_factory=dict)
+    acceleration_limit: float = 2.0
+    velocity_limits: dict[str, float] = field(default_factory=dict)
+    file: str = field(default="<profile>", compare=False)
+
+    @property
+    def hands(self) -> tuple[Hand, Hand]:
+        return self.left, self.right
+
+    def error(self, field_name: str, problem: str) -> ProfileError:
+        return ProfileError(self.file, field_name, problem)
+
+    def model_files(self, lab_dir: str | Path) -> ModelFiles:
+        """The URDF, SRDF and package folders: in `lab_dir` (the lab's model folder) or in
+        the example-robot-data package. Raises `RobotModelMissing` when the package is not
+        installed, `FileNotFoundError` naming a missing file."""
+        if self.source == "lab":
+            root = Path(lab_dir)
+            package_dirs = (root,)
+        else:
+            share = example_robot_data_share(f"the robot {self.name!r}")
+            root = share / "example-robot-data" / "robots"
+            package_dirs = (share,)
+        urdf = root / self.urdf
+        srdf = root / self.srdf if self.srdf else None
+        for path in (urdf, srdf):
+            if path is not None and not path.is_file():
+                raise FileNotFoundError(f"model file missing: {path} (robot profile {self.file})")
+        return ModelFiles(urdf, srdf, package_dirs)
+
+
+def example_robot_data_share(robot: str = "this robot") -> Path:
+    """The ``share`` folder of the installed example-robot-data (it ships data only, under
+    its cmeel prefix), or `RobotModelMissing` saying how to install it."""
+    try:
+        distribution = importlib.metadata.distribution(ROBOTS_EXTRA)
+    except importlib.metadata.PackageNotFoundError:
+        raise RobotModelMissing(
+            f"the model of {robot} comes from the {ROBOTS_EXTRA} package, which is not "
+            f"installed: install the optional extra with `{INSTALL_ROBOTS}`"
+        ) from None
+    for path in distribution.files or ():
+        parts = path.parts
+        for index in range(len(parts) - 2):
+            if parts[index : index + 3] == ("share", ROBOTS_EXTRA, "robots"):
+                return Path(distribution.locate_file("/".join(parts[: index + 1])))
+    raise RobotModelMissing(
+        f"{ROBOTS_EXTRA} {distribution.version} is installed but holds no robots folder: "
+        f"reinstall it with `{INSTALL_ROBOTS}`"
+    )
+
+
+# ---------------------------------------------------------------------------- loading
+
+
+def profile_path(name: str) -> Path:
+    return ROBOTS_DIR / f"{name}.toml"
+
+
+def profile_names() -> list[str]:
+    """The profiles in `ROBOTS_DIR`, sorted."""
+    return sorted(path.stem for path in ROBOTS_DIR.glob("*.toml"))
+
+
+def load_profile(name: str = DEFAULT_PROFILE) -> RobotProfile:
+    """Read and validate the profile `name` (a file in `ROBOTS_DIR`)."""
+    path = profile_path(name)
+    if not path.is_file():
+        known = ", ".join(profile_names())
+        raise ProfileError(str(path), "file", f"no robot profile named {name!r} (known: {known})")
+    source = str(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as error:
+        raise ProfileError(source, "file", f"is not UTF-8 text ({error.reason})") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ProfileError(source, "file", f"is not valid TOML ({error})") from None
+    return profile_from_dict(data, name, source)
+
+
+def profile_from_dict(data: dict, name: str, source: str = "<profile>") -> RobotProfile:
+    """Build and validate a profile from parsed TOML (the format in the module docstring)."""
+    read = TomlFields(source, ProfileError)
+    read.keys(
+        data, "", required={"model", "hands", "base"}, optional={"description", "joints", "limits"}
+    )
+    model = read.table(data["model"], "model")
+    read.keys(model, "model", required={"source", "urdf"}, optional={"srdf"})
+    model_source = read.string(model["source"], "model.source")
+    if model_source not in SOURCES:
+        read.fail("model.source", f"must be one of {', '.join(SOURCES)}, got {model_source!r}")
+    base = read.table(data["base"], "base")
+    read.keys(base, "base", required={"placement"})
+    hands_table = read.table(data["hands"], "hands")
+    read.keys(hands_table, "hands", required={"left", "right"})
+    hands = [_hand(read, hands_table[side], f"hands.{side}") for side in ("left", "right")]
+    joints = read.table(data.get("joints", {}), "joints")
+    read.keys(joints, "joints", required=set(), optional={"rest", "locked", "still", "redundant"})
+    limits = read.table(data.get("limits", {}), "limits")
+    read.keys(limits, "limits", required=set(), optional={"acceleration", "velocity"})
+    acceleration = read.number(limits.get("acceleration", 2.0), "limits.acceleration")
+    if acceleration <= 0:
+        read.fail("limits.acceleration", f"must be positive, got {acceleration!r}")
+    velocity = _numbers(read, limits.get("velocity", {}), "limits.velocity")
+    if any(v <= 0 for v in velocity.values()):
+        read.fail("limits.velocity", "every velocity limit must be positive")
+    redundant = _numbers(read, joints.get("redundant", {}), "joints.redundant")
+    locked = _numbers(read, joints.get("locked", {}), "joints.locked")
+    still = _names(read, joints.get("still", []), "joints.still")
+    rest = _numbers(read, joints.get("rest", {}), "joints.rest")
+    for where, names in (
+        ("joints.rest", rest),
+        ("joints.still", still),
+        ("joints.redundant", redundant),
+    ):
+        taken = sorted(set(names) & set(locked))
+        if taken:
+            read.fail(where, f"{', '.join(taken)} {'is' if len(taken) == 1 else 'are'} locked")
+    return RobotProfile(
+        name=name,
+        source=model_source,
+        urdf=read.string(model["urdf"], "model.urdf"),
+        srdf=read.string(model["srdf"], "model.srdf") if "srdf" in model else None,
+        left=hands[0],
+        right=hands[1],
+        base=read.placement(base["placement"], "base.placement"),
+        description=read.string(data.get("description", name), "description"),
+        rest=rest,
+        locked=locked,
+        still=still,
+        redundant=redundant,
+        acceleration_limit=acceleration,
+        velocity_limits=velocity,
+        file=source,
+    )
+
+
+def _hand(read: TomlFields, value: object, where: str) -> Hand:
+    hand = read.table(value, where)
+    read.keys(hand, where, required={"frame", "links"}, optional={"grasp", "approach"})
+    grasp = read.table(hand.get("grasp", {}), f"{where}.grasp")
+    read.keys(grasp, f"{where}.grasp", required=set(), optional={"xyz", "rpy"})
+    approach = read.vector3(hand.get("approach", [0.0, 0.0, 1.0]), f"{where}.approach")
+    norm = math.sqrt(sum(v * v for v in approach))
+    if abs(norm - 1.0) > 1e-9:
+        read.fail(f"{where}.approach", f"must be a unit vector, got length {norm:.6g}")
+    links = _names(read, hand["links"], f"{where}.links")
+    if not links:
+        read.fail(f"{where}.links", "must name at least one link (those that touch the box)")
+    return Hand(
+        frame=read.string(hand["frame"], f"{where}.frame"),
+        grasp_xyz=read.vector3(grasp.get("xyz", [0.0, 0.0, 0.0]), f"{where}.grasp.xyz"),
+        grasp_rpy=read.vector3(grasp.get("rpy", [0.0, 0.0, 0.0]), f"{where}.grasp.rpy"),
+        approach=approach,
+        links=links,
+    )
+
+
+def _numbers(read: TomlFields, value: object, where: str) -> dict[str, float]:
+    table = read.table(value, where)
+    return {name: read.number(v, f"{where}.{name}") for name, v in table.items()}
+
+
+def _names(read: TomlFields, value: object, where: str) -> tuple[str, ...]:
+    if not isinstance(value, list):
+        read.fail(where, f"must be a list of names, got {value!r}")
+    names = tuple(read.string(v, f"{where}[{i}]") for i, v in enumerate(value))
+    if len(set(names)) != len(names):
+        read.fail(where, "names a joint or link twice")
+    return names
+
+
+# ---------------------------------------------------------------------------- listing
+
+
+@dataclass(frozen=True)
+class ProfileStatus:
+    """A profile and whether its model files can be found here."""
+
+    name: str
+    description: str
+    source: str
+    available: bool
+    detail: str
+    """Where the files are, or what is missing and how to get it."""
+
+
+def profile_status(name: str, lab_dir: str | Path | None) -> ProfileStatus:
+    """Whether the model files of profile `name` are available: the lab's (found in
+    `lab_dir`; None when no lab folder was found) or example-robot-data's."""
+    profile = load_profile(name)
+    try:
+        if profile.source == "lab" and lab_dir is None:
+            raise AssetsNotFound("the lab's model files are not found: `workbench assets fetch`")
+        files = profile.model_files(lab_dir or ".")
+    except (AssetsNotFound, FileNotFoundError) as error:
+        return ProfileStatus(name, profile.description, profile.source, False, str(error))
+    if profile.source == "lab":
+        detail = str(files.urdf)
+    else:
+        version = importlib.metadata.version(ROBOTS_EXTRA)
+        detail = f"{ROBOTS_EXTRA} {version}: {files.urdf}"
+    return ProfileStatus(name, profile.description, profile.source, True, detail)
