@@ -3,13 +3,16 @@
 Built from the same `Scenario` and asset folder as the `Scene`, so that the simulated robot
 is the pinocchio model the controller computes with: the profile's URDF (pybullet resolves
 its `package://` meshes itself), with the profile's locked joints made fixed joints (in a
-copy whose mesh paths are resolved). Three differences between pybullet's reading of the
+copy whose mesh paths are resolved). Four differences between pybullet's reading of the
 URDF and pinocchio's are removed here (tests/test_sim.py checks that the two models agree):
 
 - links without an `<inertial>` tag (the Nextage's `LARM_EFF_Link`, `RARM_EFF_Link`) get
   1 kg and a unit inertia in pybullet but nothing in pinocchio: they are set massless;
 - pybullet recomputes inertias from the collision shapes unless told to read them from the
   file (`URDF_USE_INERTIA_FROM_FILE`);
+- pybullet makes URDF cylinders convex hulls with a 1 mm margin around them, unless told to
+  keep them cylinders (`URDF_USE_IMPLICIT_CYLINDER`): the planner's 1 mm clearance would
+  then be no clearance (a Baxter wrist planned 1.9 mm past the box dragged it away);
 - pybullet applies the URDF's viscous joint damping (`<dynamics damping=...>`) and its own
   link damping (0.04) that pinocchio's rigid-body model does not have: both are set to
   zero, the controller's PD supplies the damping. (pybullet ignores the URDF's joint
@@ -153,7 +156,7 @@ class SimWorld:
                 str(robot_urdf),
                 *_position_orientation(scenario.robot_base),
                 useFixedBase=True,
-                flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+                flags=pybullet.URDF_USE_INERTIA_FROM_FILE | pybullet.URDF_USE_IMPLICIT_CYLINDER,
                 physicsClientId=client,
             )
             self.table = pybullet.loadURDF(
