@@ -366,11 +366,10 @@ class Trajectory:
 class TrajectoryOptions:
     """Limits and tolerances of the timed trajectory."""
 
-    acceleration_limit: float | None = None
-    """Joint acceleration limit (rad/s^2), every joint; None: the robot profile's (URDFs
-    give none)."""
     velocity_scale: float = 1.0
     """Fraction of the URDF joint velocity limits to use: < 1 slows the motion down."""
+    acceleration_scale: float = 1.0
+    """Fraction of the robot profile's joint acceleration limits to use (URDFs give none)."""
     target_deviation_m: float = 0.002
     """The builder adds segments until the hands stay this close to the hooks (m)."""
     max_deviation_m: float = 0.005
@@ -414,7 +413,7 @@ class TrajectoryOptions:
     def __post_init__(self) -> None:
         check_ranges(
             self,
-            acceleration_limit=POSITIVE,
+            acceleration_scale=Range(0.0, 1.0, low_open=True),
             velocity_scale=Range(0.0, 1.0, low_open=True),
             target_deviation_m=POSITIVE,
             max_deviation_m=POSITIVE,
@@ -472,11 +471,7 @@ class TrajectoryResult:
 def limits(scene: Scene, options: TrajectoryOptions) -> tuple[np.ndarray, np.ndarray]:
     """The joint velocity and acceleration limits in force (rad/s, rad/s^2)."""
     velocity = np.asarray(scene.model.velocityLimit, dtype=float) * options.velocity_scale
-    acceleration = (
-        scene.acceleration_limit
-        if options.acceleration_limit is None
-        else np.full(scene.model.nv, float(options.acceleration_limit))
-    )
+    acceleration = scene.acceleration_limit * options.acceleration_scale
     if not (np.all(velocity > 0) and np.all(acceleration > 0)):
         raise ValueError("velocity and acceleration limits must be positive")
     return velocity, acceleration
