@@ -1,12 +1,15 @@
-"""Shared fixtures: the model files, the default scenario and its scene (built once)."""
+"""Shared fixtures: the model files, the default scenario and its scene, the Baxter scenario
+and its scene (each built once)."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 from workbench.assets import ensure_assets
+from workbench.robot import RobotModelMissing, example_robot_data_share
 from workbench.scenario import load_scenario
 from workbench.scene import Scene
 
@@ -28,3 +31,21 @@ def default_scenario():
 @pytest.fixture(scope="session")
 def scene(default_scenario, assets_dir) -> Scene:
     return Scene(default_scenario, assets_dir)
+
+
+@pytest.fixture(scope="session")
+def baxter_scenario():
+    return load_scenario(PROJECT / "assets" / "scenarios" / "baxter.toml")
+
+
+@pytest.fixture(scope="session")
+def baxter_scene(baxter_scenario, assets_dir) -> Scene:
+    """Baxter from example-robot-data (the `robots` extra). Skipped where the extra is not
+    installed, except in CI, which installs it: there the Baxter tests must run."""
+    try:
+        example_robot_data_share()
+    except RobotModelMissing as missing:
+        if os.environ.get("CI"):
+            raise
+        pytest.skip(str(missing))
+    return Scene(baxter_scenario, assets_dir)

@@ -22,6 +22,15 @@ def world(scene):
         yield sim
 
 
+@pytest.fixture(scope="module", params=["nextage", "baxter"])
+def robot(request, scene):
+    """(scene, world) of each robot: the Nextage's, and Baxter's (fingers and head locked:
+    fixed joints in pybullet's copy of its URDF, a reduced model in pinocchio)."""
+    chosen = scene if request.param == "nextage" else request.getfixturevalue("baxter_scene")
+    with SimWorld.for_scene(chosen) as sim:
+        yield chosen, sim
+
+
 def _configurations(scene, count=3, seed=0):
     """The rest posture and random configurations within the joint limits."""
     rng = np.random.default_rng(seed)
@@ -30,7 +39,8 @@ def _configurations(scene, count=3, seed=0):
     return [scene.q_rest, *random]
 
 
-def test_mass_matrix_agrees_with_pinocchio(scene, world):
+def test_mass_matrix_agrees_with_pinocchio(robot):
+    scene, world = robot
     data = scene.model.createData()
     for q in _configurations(scene):
         mass = pin.crba(scene.model, data, q)
@@ -38,8 +48,9 @@ def test_mass_matrix_agrees_with_pinocchio(scene, world):
         assert np.allclose(world.mass_matrix(q), mass, rtol=1e-8, atol=1e-9)
 
 
-def test_inverse_dynamics_agree_with_pinocchio(scene, world):
+def test_inverse_dynamics_agree_with_pinocchio(robot):
     """Gravity torques, and the full rnea with velocities and accelerations."""
+    scene, world = robot
     rng = np.random.default_rng(1)
     data = scene.model.createData()
     zero = np.zeros(scene.model.nv)
@@ -53,9 +64,12 @@ def test_inverse_dynamics_agree_with_pinocchio(scene, world):
 
 def test_frame_links_are_massless_as_in_pinocchio(world):
     client = world._client
+    massless = 0
     for index, name in world.link_names.items():
-        if name in ("LARM_EFF_Link", "RARM_EFF_Link"):
+        if name in ("LARM_EFF_Link", "RARM_EFF_Link"):  # no <inertial> in the URDF
             assert pybullet.getDynamicsInfo(world.robot, index, physicsClientId=client)[0] == 0.0
+            massless += 1
+    assert massless == 2
     cube_links = range(-1, pybullet.getNumJoints(world.cube, physicsClientId=client))
     cube_mass = sum(
         pybullet.getDynamicsInfo(world.cube, i, physicsClientId=client)[0] for i in cube_links
@@ -63,8 +77,9 @@ def test_frame_links_are_massless_as_in_pinocchio(world):
     assert cube_mass == pytest.approx(0.14)
 
 
-def test_joints_are_mapped_by_name(scene, world):
+def test_joints_are_mapped_by_name(robot):
     """Every link frame of pybullet is where pinocchio puts the frame of the same name."""
+    scene, world = robot
     q = _configurations(scene, count=1, seed=3)[1]
     world.reset(q)
     measured, rates = world.state()
@@ -86,9 +101,10 @@ def test_joints_are_mapped_by_name(scene, world):
     assert compared >= len(world.joint_names)
 
 
-def test_gravity_torques_hold_the_robot_still(scene, world):
+def test_gravity_torques_hold_the_robot_still(robot):
     """Open loop: pinocchio's gravity torques keep pybullet's arms at rest (no damping,
     masses or inertias differing between the two models)."""
+    scene, world = robot
     world.reset(scene.q_rest)
     data = scene.model.createData()
     for _ in range(500):
