@@ -4,6 +4,7 @@
     workbench run [SCENARIO]            run the pipeline headless, print what each stage did
     workbench bench --cases FILE        benchmark a case file, write JSON
     workbench assets fetch | check      the robot and scene model files
+    workbench robots                    the robot profiles, and whether their model files are here
     workbench recordings                list the .rrd recordings
     workbench cases random ...          generate a random case file
 
@@ -220,6 +221,12 @@ def _parser() -> argparse.ArgumentParser:
     check = assets_commands.add_parser("check", help="say where the files are and verify them")
     check.add_argument("--assets", metavar="DIR", help="folder to check")
     check.set_defaults(handler=_assets_check)
+
+    robots = commands.add_parser(
+        "robots", help="list the robot profiles and whether their model files are available"
+    )
+    robots.add_argument("--assets", metavar="DIR", help="folder holding the lab's model files")
+    robots.set_defaults(handler=_robots)
 
     recordings = commands.add_parser("recordings", help="list the recordings")
     recordings.add_argument("--dir", default=None, metavar="DIR", help="recordings folder")
@@ -755,6 +762,24 @@ def _assets_check(args, terminal: Terminal) -> int:
         return 0
     terminal.error("check failed", f"{root} does not match the manifest")
     return EXIT_FAILED
+
+
+def _robots(args, terminal: Terminal) -> int:
+    from workbench.robot import INSTALL_ROBOTS, profile_names, profile_status
+
+    try:
+        lab_dir = model_files.find_assets(args.assets).root
+    except model_files.AssetsNotFound:
+        lab_dir = None  # each lab profile then says so
+    statuses = [profile_status(name, lab_dir) for name in profile_names()]
+    width = max(len(status.name) for status in statuses)
+    for status in statuses:
+        mark = "[green]available[/green]" if status.available else "[red]missing[/red]"
+        terminal.out.print(f"[bold]{status.name:{width}s}[/bold]  {escape(status.description)}")
+        terminal.out.print(f"{'':{width}s}  {status.source}: {mark}, {escape(status.detail)}")
+    if any(not s.available and s.source == "example-robot-data" for s in statuses):
+        terminal.out.print(f"install the example-robot-data robots with: {escape(INSTALL_ROBOTS)}")
+    return 0
 
 
 def _recordings(args, terminal: Terminal) -> int:

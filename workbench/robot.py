@@ -329,5 +329,5 @@ def profile_status(name: str, lab_dir: str | Path | None) -> ProfileStatus:
         detail = str(files.urdf)
     else:
         version = importlib.metadata.version(ROBOTS_EXTRA)
-        detail = f"{ROBOTS_EXTRA} {version}: {files.urdf}"
+        detail = f"version {version}: {files.urdf}"
     return ProfileStatus(name, profile.description, profile.source, True, detail)
