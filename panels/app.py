@@ -18,6 +18,7 @@ import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import numpy as np
 import viser
 
 from panels.jobs import JobRunner
@@ -79,8 +80,11 @@ class WorkbenchApp:
 
         self.server = viser.ViserServer(host=host, port=port, label="Nextage Workbench")
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
-        self.server.initial_camera.position = (1.5, -1.15, 1.6)
-        self.server.initial_camera.look_at = (0.36, -0.06, 0.98)
+        # Looking at the middle of the cube's start and goal from the front right, above.
+        middle = (np.array(scenario.cube_start.xyz) + scenario.cube_goal.xyz) / 2
+        look_at = middle + np.array([0.0, 0.0, 0.05])
+        self.server.initial_camera.look_at = tuple(look_at)
+        self.server.initial_camera.position = tuple(look_at + np.array([1.14, -1.09, 0.62]))
         self.notifier = Notifier(self.server)
         self.jobs = JobRunner(on_change=self._jobs_changed, name="workbench-jobs")
         self.scene_panel = ScenePanel(self)

@@ -204,6 +204,13 @@ def test_a_page_closed_mid_plan_leaves_the_server_serving(fresh, browser):
 def test_the_page_draws_the_robot(app, page):
     """The robot's region of the canvas changes when the server hides the robot and again
     when it shows it: the robot is drawn, not just the page around it."""
+    shown = robot_drawn(app, page)
+    Image.fromarray(shown.astype(np.uint8)).save(ARTIFACTS / "workbench-loaded.png")
+
+
+def robot_drawn(app, page) -> np.ndarray:
+    """Check that the page draws the app's robot (see test_the_page_draws_the_robot);
+    returns the last screenshot."""
     region = box_around(robot_pixels(app), 30, (VIEWPORT["height"], VIEWPORT["width"]))
     views = (app.scene_panel.robot, app.scene_panel.ghost)
     frames = []
@@ -235,9 +242,9 @@ def test_the_page_draws_the_robot(app, page):
     background = np.median(shown[:40, 350:850].reshape(-1, 3), axis=0)  # above the scene
     drawn = np.abs(shown - background).max(axis=2) > 30
     assert drawn.mean() > 0.2, f"the canvas is nearly blank ({drawn.mean():.1%} drawn)"
-    robot_drawn = np.abs(shown[region] - hidden[region]).max(axis=2) > 40
-    assert robot_drawn.mean() > 0.1, f"the robot covers {robot_drawn.mean():.1%} of its region"
-    Image.fromarray(shown.astype(np.uint8)).save(ARTIFACTS / "workbench-loaded.png")
+    covered = np.abs(shown[region] - hidden[region]).max(axis=2) > 40
+    assert covered.mean() > 0.1, f"the robot covers {covered.mean():.1%} of its region"
+    return shown
 
 
 def test_clicking_plan_grows_a_tree_and_finds_a_verified_path(app, page):
@@ -312,3 +319,20 @@ def test_simulate_from_the_page_then_scrub_the_simulated_run(app, page):
     Image.fromarray(frame.astype(np.uint8)).save(ARTIFACTS / "workbench-simulated.png")
     if result.ok:
         shutil.copyfile(ARTIFACTS / "workbench-simulated.png", ARTIFACTS / "workbench.png")
+
+
+def test_serving_baxter_draws_it_with_its_meshes(browser, baxter_scene, tmp_path):
+    """`workbench serve baxter`: Baxter's Collada meshes (example-robot-data's) in the page."""
+    meshes = [g.meshPath for g in baxter_scene.visual_model.geometryObjects if g.meshPath]
+    assert sum(path.lower().endswith(".dae") for path in meshes) >= 20
+    baxter = WorkbenchApp(baxter_scene, port=0, scenario_dirs=[tmp_path])
+    try:
+        assert baxter.wait_idle(WAIT)
+        context, page = open_page(browser, baxter)
+        try:
+            shown = robot_drawn(baxter, page)
+            Image.fromarray(shown.astype(np.uint8)).save(ARTIFACTS / "workbench-baxter.png")
+        finally:
+            context.close()
+    finally:
+        baxter.stop()
