@@ -4,6 +4,7 @@ against the model, the example-robot-data extra missing, and Baxter's scene."""
 from __future__ import annotations
 
 import importlib.metadata
+import json
 import shutil
 
 import numpy as np
@@ -243,3 +244,15 @@ def test_the_box_comes_from_the_scenario(baxter_scene, baxter_scenario):
             np.array(v) for v in pybullet.getAABB(world.cube, physicsClientId=world._client)
         )
         np.testing.assert_allclose(high - low, box.size, atol=8e-3)  # a hull: AABB with margins
+
+
+def test_workbench_run_baxter_delivers_the_box(baxter_scene, assets_dir, tmp_path, capsys):
+    """The whole pipeline on Baxter's scenario, from the command line: a verified delivery."""
+    report = tmp_path / "baxter.json"
+    argv = ["run", "baxter", "--no-record", "--json", str(report), "--assets", str(assets_dir)]
+    assert main([*argv, "--offline"]) == 0, capsys.readouterr().out
+    stages = json.loads(report.read_text())["stages"]
+    assert all(stages["grasp"][end]["verified"] for end in ("start", "goal"))
+    assert all(stages[name]["verified"] for name in ("plan", "trajectory", "control"))
+    assert stages["control"]["final_position_error_m"] < 0.02
+    assert stages["control"]["obstacle_contacts"] == 0
