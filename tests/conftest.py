@@ -39,13 +39,18 @@ def baxter_scenario():
 
 
 @pytest.fixture(scope="session")
-def baxter_scene(baxter_scenario, assets_dir) -> Scene:
-    """Baxter from example-robot-data (the `robots` extra). Skipped where the extra is not
-    installed, except in CI, which installs it: there the Baxter tests must run."""
+def robots_extra() -> Path:
+    """example-robot-data's share folder (the `robots` extra). Tests that need it are
+    skipped where it is not installed, except in CI, which installs it: they must run there."""
     try:
-        example_robot_data_share()
+        return example_robot_data_share()
     except RobotModelMissing as missing:
         if os.environ.get("CI"):
             raise
         pytest.skip(str(missing))
+
+
+@pytest.fixture(scope="session")
+def baxter_scene(robots_extra, baxter_scenario, assets_dir) -> Scene:
+    """Baxter, from example-robot-data."""
     return Scene(baxter_scenario, assets_dir)

@@ -121,6 +121,34 @@ def test_names_the_model_lacks_are_named(
     assert error.value.field == field
 
 
+PR2 = """description = "PR2, its base fixed"
+[model]
+source = "example-robot-data"
+urdf = "pr2_description/urdf/pr2.urdf"
+[base]
+placement = { xyz = [0.0, 0.0, 0.0] }
+[hands.left]
+frame = "l_gripper_tool_frame"
+links = ["l_gripper_palm_link"]
+[hands.right]
+frame = "r_gripper_tool_frame"
+links = ["r_gripper_palm_link"]
+"""
+
+
+def test_continuous_joints_are_refused_by_name(robots_extra, robots_dir, tmp_path, assets_dir):
+    """The PR2's forearm and wrist rolls are continuous (two coordinates each in pinocchio):
+    the stages step one coordinate per joint, so the profile must lock them."""
+    (robots_dir / "pr2.toml").write_text(PR2)
+    scenario = tmp_path / "scenarios" / "pr2.toml"
+    scenario.parent.mkdir()
+    text = (PROJECT / "assets" / "scenarios" / "default.toml").read_text()
+    scenario.write_text(text.replace("[robot]", '[robot]\nprofile = "pr2"'))
+    with pytest.raises(ProfileError, match="l_forearm_roll_joint, l_wrist_roll_joint") as error:
+        Scene(load_scenario(scenario), assets_dir)
+    assert error.value.field == "joints.locked"
+
+
 def test_an_unknown_profile_is_named_by_the_scenario(tmp_path):
     text = (PROJECT / "assets" / "scenarios" / "default.toml").read_text()
     path = tmp_path / "s.toml"

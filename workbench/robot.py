@@ -155,7 +155,13 @@ class RobotProfile:
         srdf = root / self.srdf if self.srdf else None
         for path in (urdf, srdf):
             if path is not None and not path.is_file():
-                raise FileNotFoundError(f"model file missing: {path} (robot profile {self.file})")
+                if self.source == "lab":
+                    raise FileNotFoundError(f"model file missing: {path} (robot {self.file})")
+                version = importlib.metadata.version(ROBOTS_EXTRA)
+                raise RobotModelMissing(
+                    f"{ROBOTS_EXTRA} {version} has no {path} (robot {self.file}): "
+                    f"install the version the extra asks for with `{INSTALL_ROBOTS}`"
+                )
         return ModelFiles(urdf, srdf, package_dirs)
 
 

@@ -93,6 +93,7 @@ class Scene:
         )
         if robot.locked:
             model, (collision, visual) = _locked(robot, model, (collision, visual))
+        _check_joints(robot, model)
         _place_base(model, (collision, visual), scenario.robot_base.se3())
         collision.addAllCollisionPairs()
         if files.srdf is not None:
@@ -464,6 +465,23 @@ def _locked(robot: RobotProfile, model: pin.Model, geometry_models):
         ids.append(joint)
     reduced, geometry = pin.buildReducedModel(model, list(geometry_models), ids, q)
     return reduced, tuple(geometry)
+
+
+def _check_joints(robot: RobotProfile, model: pin.Model):
+    """Every moving joint must be one-dimensional (revolute or prismatic, within limits):
+    the stages add joint steps to configurations. Continuous joints (two coordinates in
+    pinocchio) and free-floating bases are not planned."""
+    other = [
+        model.names[joint]
+        for joint in range(1, model.njoints)
+        if (model.joints[joint].nq, model.joints[joint].nv) != (1, 1)
+    ]
+    if other:
+        raise robot.error(
+            "joints.locked",
+            f"{', '.join(other)}: not revolute or prismatic joints with limits (continuous "
+            "or several degrees of freedom): the workbench plans only those; lock them",
+        )
 
 
 def _fill_velocity_limits(robot: RobotProfile, model: pin.Model):
