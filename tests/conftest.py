@@ -1,12 +1,15 @@
-"""Shared fixtures: the model files, the default scenario and its scene (built once)."""
+"""Shared fixtures: the model files, the default scenario and its scene, the Baxter scenario
+and its scene (each built once)."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 from workbench.assets import ensure_assets
+from workbench.robot import RobotModelMissing, example_robot_data_share
 from workbench.scenario import load_scenario
 from workbench.scene import Scene
 
@@ -28,3 +31,26 @@ def default_scenario():
 @pytest.fixture(scope="session")
 def scene(default_scenario, assets_dir) -> Scene:
     return Scene(default_scenario, assets_dir)
+
+
+@pytest.fixture(scope="session")
+def baxter_scenario():
+    return load_scenario(PROJECT / "assets" / "scenarios" / "baxter.toml")
+
+
+@pytest.fixture(scope="session")
+def robots_extra() -> Path:
+    """example-robot-data's share folder (the `robots` extra). Tests that need it are
+    skipped where it is not installed, except in CI, which installs it: they must run there."""
+    try:
+        return example_robot_data_share()
+    except RobotModelMissing as missing:
+        if os.environ.get("CI"):
+            raise
+        pytest.skip(str(missing))
+
+
+@pytest.fixture(scope="session")
+def baxter_scene(robots_extra, baxter_scenario, assets_dir) -> Scene:
+    """Baxter, from example-robot-data."""
+    return Scene(baxter_scenario, assets_dir)

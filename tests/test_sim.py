@@ -8,7 +8,6 @@ import pybullet
 import pytest
 
 from workbench.scenario import (
-    CUBE_SIZE,
     TABLE_TOP_CENTER_Z,
     TABLE_TOP_SIZE,
     Obstacle,
@@ -23,6 +22,15 @@ def world(scene):
         yield sim
 
 
+@pytest.fixture(scope="module", params=["nextage", "baxter"])
+def robot(request, scene):
+    """(scene, world) of each robot: the Nextage's, and Baxter's (fingers and head locked:
+    fixed joints in pybullet's copy of its URDF, a reduced model in pinocchio)."""
+    chosen = scene if request.param == "nextage" else request.getfixturevalue("baxter_scene")
+    with SimWorld.for_scene(chosen) as sim:
+        yield chosen, sim
+
+
 def _configurations(scene, count=3, seed=0):
     """The rest posture and random configurations within the joint limits."""
     rng = np.random.default_rng(seed)
@@ -31,7 +39,8 @@ def _configurations(scene, count=3, seed=0):
     return [scene.q_rest, *random]
 
 
-def test_mass_matrix_agrees_with_pinocchio(scene, world):
+def test_mass_matrix_agrees_with_pinocchio(robot):
+    scene, world = robot
     data = scene.model.createData()
     for q in _configurations(scene):
         mass = pin.crba(scene.model, data, q)
@@ -39,8 +48,9 @@ def test_mass_matrix_agrees_with_pinocchio(scene, world):
         assert np.allclose(world.mass_matrix(q), mass, rtol=1e-8, atol=1e-9)
 
 
-def test_inverse_dynamics_agree_with_pinocchio(scene, world):
+def test_inverse_dynamics_agree_with_pinocchio(robot):
     """Gravity torques, and the full rnea with velocities and accelerations."""
+    scene, world = robot
     rng = np.random.default_rng(1)
     data = scene.model.createData()
     zero = np.zeros(scene.model.nv)
@@ -54,9 +64,12 @@ def test_inverse_dynamics_agree_with_pinocchio(scene, world):
 
 def test_frame_links_are_massless_as_in_pinocchio(world):
     client = world._client
+    massless = 0
     for index, name in world.link_names.items():
-        if name in ("LARM_EFF_Link", "RARM_EFF_Link"):
+        if name in ("LARM_EFF_Link", "RARM_EFF_Link"):  # no <inertial> in the URDF
             assert pybullet.getDynamicsInfo(world.robot, index, physicsClientId=client)[0] == 0.0
+            massless += 1
+    assert massless == 2
     cube_links = range(-1, pybullet.getNumJoints(world.cube, physicsClientId=client))
     cube_mass = sum(
         pybullet.getDynamicsInfo(world.cube, i, physicsClientId=client)[0] for i in cube_links
@@ -64,8 +77,9 @@ def test_frame_links_are_massless_as_in_pinocchio(world):
     assert cube_mass == pytest.approx(0.14)
 
 
-def test_joints_are_mapped_by_name(scene, world):
+def test_joints_are_mapped_by_name(robot):
     """Every link frame of pybullet is where pinocchio puts the frame of the same name."""
+    scene, world = robot
     q = _configurations(scene, count=1, seed=3)[1]
     world.reset(q)
     measured, rates = world.state()
@@ -87,9 +101,10 @@ def test_joints_are_mapped_by_name(scene, world):
     assert compared >= len(world.joint_names)
 
 
-def test_gravity_torques_hold_the_robot_still(scene, world):
+def test_gravity_torques_hold_the_robot_still(robot):
     """Open loop: pinocchio's gravity torques keep pybullet's arms at rest (no damping,
     masses or inertias differing between the two models)."""
+    scene, world = robot
     world.reset(scene.q_rest)
     data = scene.model.createData()
     for _ in range(500):
@@ -119,7 +134,7 @@ def test_objects_are_where_the_scenario_says(default_scenario, world):
     world.place_cube(default_scenario.cube_start)
     assert np.allclose(world.cube_placement().translation, default_scenario.cube_start.xyz)
     low, high = (np.array(v) for v in pybullet.getAABB(world.cube, physicsClientId=client))
-    assert np.allclose(high - low, CUBE_SIZE, atol=8e-3)  # a mesh: AABB with margins
+    assert np.allclose(high - low, default_scenario.cube.size, atol=8e-3)  # AABB with margins
 
 
 def test_cube_settles_on_the_table_top(scene, default_scenario):
@@ -130,7 +145,7 @@ def test_cube_settles_on_the_table_top(scene, default_scenario):
             q, dq = sim.state()
             sim.step(pin.rnea(scene.model, data, q, dq, np.zeros(scene.model.nv)))
         cube = sim.cube_placement()
-    resting = default_scenario.table_surface_z + CUBE_SIZE / 2
+    resting = default_scenario.table_surface_z + default_scenario.cube.size[2] / 2
     assert cube.translation[2] == pytest.approx(resting, abs=2e-3)
     assert np.allclose(cube.translation[:2], default_scenario.cube_start.xyz[:2], atol=1e-3)
 
