@@ -16,9 +16,10 @@ from workbench.pipeline import PipelineOptions
 from workbench.planner import PlanOptions
 from workbench.sim import SimOptions
 from workbench.task import TaskOptions
-from workbench.trajectory import TrajectoryOptions
+from workbench.trajectory import TrajectoryOptions, TrajectoryTolerances
 
 EVERY_OPTIONS_CLASS = (
+    TrajectoryTolerances,
     GraspOptions,
     PlanOptions,
     TaskOptions,

@@ -19,6 +19,7 @@ import rerun as rr
 from rerun.chunk import RrdReader
 
 from workbench.control import ControlMetrics, ControlResult
+from workbench.curves import Bezier, PiecewiseBezier
 from workbench.events import (
     PathFound,
     PathImproved,
@@ -40,7 +41,7 @@ from workbench.record import (
     recording_name,
 )
 from workbench.task import PHASES, Phase, TaskPlan
-from workbench.trajectory import Bezier, CubeMotion, PiecewiseBezier, Trajectory, TrajectoryResult
+from workbench.trajectory import CubeMotion, Trajectory, TrajectoryResult
 
 STARTED = datetime(2026, 1, 31, 12, 0, 0, tzinfo=timezone.utc)
 STEPS = 2000

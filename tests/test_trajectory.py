@@ -8,19 +8,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from workbench.curves import Bezier, PiecewiseBezier, bernstein, fit_spline, segment_demand
 from workbench.grasp import GraspOptions, solve_grasp
 from workbench.path import Path
 from workbench.trajectory import (
-    Bezier,
     CubeMotion,
-    PiecewiseBezier,
     Trajectory,
     TrajectoryOptions,
-    bernstein,
     build_trajectory,
-    fit_spline,
     joint_motion,
-    segment_demand,
     verify_trajectory,
 )
 

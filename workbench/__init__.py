@@ -29,6 +29,7 @@ from workbench.control import (
     simulate_task,
     verify_delivery,
 )
+from workbench.curves import Bezier, PiecewiseBezier
 from workbench.grasp import (
     GraspOptions,
     GraspResult,
@@ -74,10 +75,10 @@ from workbench.task_trajectory import (
     verify_task_trajectory,
 )
 from workbench.trajectory import (
-    Bezier,
     Trajectory,
     TrajectoryOptions,
     TrajectoryResult,
+    TrajectoryTolerances,
     build_trajectory,
     joint_motion,
     verify_trajectory,
@@ -87,6 +88,7 @@ __all__ = [
     "Assets",
     "AssetsNotFound",
     "Bezier",
+    "PiecewiseBezier",
     "ControlOptions",
     "ControlResult",
     "DeliveryTolerances",
@@ -121,6 +123,7 @@ __all__ = [
     "Trajectory",
     "TrajectoryOptions",
     "TrajectoryResult",
+    "TrajectoryTolerances",
     "build_task_trajectory",
     "build_trajectory",
     "ensure_assets",

@@ -29,19 +29,17 @@ import numpy as np
 import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
+from workbench.curves import Bezier, PiecewiseBezier, fit_spline, segment_demand
 from workbench.scene import Scene
 from workbench.task import PHASES, Phase, TaskPlan
 from workbench.trajectory import (
-    Bezier,
-    PiecewiseBezier,
     Trajectory,
     TrajectoryOptions,
+    TrajectoryTolerances,
     TrajectoryVerdict,
     build_trajectory,
-    fit_spline,
     joint_motion,
     limits,
-    segment_demand,
     time_scale_for,
     verify_trajectory,
 )
@@ -185,6 +183,7 @@ def build_task_trajectory(
     scene: Scene,
     plan: TaskPlan | tuple[Phase, ...],
     options: TrajectoryOptions = TrajectoryOptions(),
+    tolerances: TrajectoryTolerances = TrajectoryTolerances(),
 ) -> TaskTrajectoryResult:
     """Time every phase of the plan and lay them end to end (see the module docstring);
     checked by `verify_task_trajectory`."""
@@ -203,7 +202,7 @@ def build_task_trajectory(
     with threadpool_limits(1, "blas"):  # see trajectory.build_trajectory
         for phase in phases:
             if phase.held:
-                built = build_trajectory(scene, phase.path, options)
+                built = build_trajectory(scene, phase.path, options, tolerances)
                 if not built.ok:
                     return TaskTrajectoryResult(
                         False,
@@ -228,7 +227,7 @@ def build_task_trajectory(
             if phase.name == "close":
                 segments += _grip_change(phase.name, q[-1], (0.0, 1.0), resting, options)
     trajectory = TaskTrajectory(tuple(segments))
-    verdict = verify_task_trajectory(scene, trajectory, phases, options)
+    verdict = verify_task_trajectory(scene, trajectory, phases, options, tolerances)
     durations = {name: end - start for name, (start, end) in trajectory.phase_times().items()}
     return TaskTrajectoryResult(
         ok=verdict.ok,
@@ -283,6 +282,7 @@ def verify_task_trajectory(
     trajectory: TaskTrajectory,
     phases: TaskPlan | tuple[Phase, ...],
     options: TrajectoryOptions = TrajectoryOptions(),
+    tolerances: TrajectoryTolerances = TrajectoryTolerances(),
 ) -> TrajectoryVerdict:
     """Check a task trajectory against its plan by sampling:
 
@@ -309,18 +309,18 @@ def verify_task_trajectory(
         ends = motion.evaluate(np.array([0.0, motion.duration]))
         if previous is not None:
             jump = np.abs(ends[0][0] - previous).max()
-            if jump > options.end_tolerance:
+            if jump > tolerances.end_tolerance:
                 return TrajectoryVerdict(
                     False, "discontinuous", f"{where} starts {jump:.2g} rad off"
                 )
         previous = ends[0][1]
         still = max(np.abs(ends[1]).max(), np.abs(ends[2]).max())
-        if still > options.end_tolerance:
+        if still > tolerances.end_tolerance:
             return TrajectoryVerdict(False, "endpoints", f"{where} does not start and end at rest")
         if segment.grip != _grip_of(phase, _is_hold(motion), segment.grip):
             return TrajectoryVerdict(False, "grip", f"{where}: grip {segment.grip}")
         if phase.held:
-            verdict = verify_trajectory(scene, motion, phase.path, options)
+            verdict = verify_trajectory(scene, motion, phase.path, options, tolerances)
             if not verdict.ok:
                 return TrajectoryVerdict(
                     False, verdict.reason, f"{name}: {verdict.message}", **worst
@@ -329,17 +329,17 @@ def verify_task_trajectory(
             continue
         if _is_hold(motion):
             if np.abs(ends[0][0] - phase.path.q[-1 if name == "close" else 0]).max() > (
-                options.end_tolerance
+                tolerances.end_tolerance
             ):
                 return TrajectoryVerdict(False, "endpoints", f"{where}: holds off the grasp")
             continue
         endpoint = np.abs(ends[0] - phase.path.q[[0, -1]]).max()
-        if endpoint > options.end_tolerance:
+        if endpoint > tolerances.end_tolerance:
             return TrajectoryVerdict(
                 False, "endpoints", f"{where} ends {endpoint:.2g} rad from its plan"
             )
         verdict = _verify_free_motion(
-            scene, motion, segment, where, velocity, acceleration, options
+            scene, motion, segment, where, velocity, acceleration, tolerances
         )
         if not verdict.ok:
             return verdict
@@ -353,8 +353,8 @@ def verify_task_trajectory(
     )
 
 
-def _verify_free_motion(scene, motion, segment, where, velocity, acceleration, options):
-    times = np.append(np.arange(0.0, motion.duration, options.sample_step_s), motion.duration)
+def _verify_free_motion(scene, motion, segment, where, velocity, acceleration, tolerances):
+    times = np.append(np.arange(0.0, motion.duration, tolerances.sample_step_s), motion.duration)
     q, dq, ddq = motion.evaluate(times)
     ratios = {
         "max_velocity_ratio": float((np.abs(dq) / velocity).max()),
@@ -373,7 +373,9 @@ def _verify_free_motion(scene, motion, segment, where, velocity, acceleration, o
         return TrajectoryVerdict(False, "acceleration", f"{where}: accelerates too hard", **ratios)
     cube = pin.XYZQUATToSE3(segment.cube)
     hands = None if segment.phase in ("close", "release") else 0.0
-    coarse = np.append(np.arange(0.0, motion.duration, options.collision_step_s), motion.duration)
+    coarse = np.append(
+        np.arange(0.0, motion.duration, tolerances.collision_step_s), motion.duration
+    )
     for t, configuration in zip(coarse, motion.evaluate(coarse)[0]):
         if scene.collides(configuration, cube, 0.0, hands):
             pairs = ", ".join(

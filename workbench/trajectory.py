@@ -10,12 +10,7 @@ B-spline-to-Bezier matrix, plus a penalty on the integral of |q''|^2. The first 
 the last three B-spline control points are fixed at the path's end configurations, which
 makes q, dq, ddq exactly (q_start, 0, 0) and (q_goal, 0, 0) at the ends.
 
-Why a spline, not one Bezier: the report's single Bezier through duplicated points cannot
-follow corners, and a single least-squares Bezier fit is ill-conditioned. Measured on the
-test path (54 waypoints, two right-angle corners): degree 10, condition number 1e2 and the
-hands 8.9 mm off the hooks; degree 20, 4e5 and 5.4 mm; degree 30, 9e9 and the fit
-collapses (0.8 m); degree 40, 2e15. The penalised spline's condition number stays below 15
-at 20 to 106 spans (without the penalty it is singular as soon as a span holds no waypoint).
+The curves and the fit are `workbench.curves` (why a spline and why cubic: see there).
 
 Why the penalty is searched: forced through a corner, an unpenalised spline rings; a heavy
 penalty rounds the corner too far. The builder takes the largest penalty (decade scan, then
@@ -27,9 +22,7 @@ hands stay within 0.5 mm of the grasp on planned paths), with two spans per wayp
 interval: with data only at the waypoints, the spline overshoots the planner's sharp
 corners by more than 2 mm whatever the penalty.
 
-Why cubic: the limits are exact and cheap. ddq is linear on a segment, so its peak is at a
-breakpoint; dq is quadratic, so its peak is at a breakpoint or at the root of ddq
-(`segment_demand`). The builder meets the limits exactly, not at samples.
+The builder meets the limits exactly, not at samples (`curves.segment_demand`).
 
 The timing
 ----------
@@ -67,9 +60,14 @@ import numpy as np
 import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
+from workbench.curves import Bezier, PiecewiseBezier, SplineFit, bernstein, segment_demand
 from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, Range, check_ranges
 from workbench.path import Path
 from workbench.scene import Scene
+
+CONTROL_STEP_S = 1e-3
+"""The controller's time step (s): where the trajectory is sampled, and how long a motion
+that does not move holds still."""
 
 REASONS = (
     "ok",
@@ -82,171 +80,6 @@ REASONS = (
     "off_path",
     "collision",
 )
-
-
-# ---------------------------------------------------------------------------- Bezier curves
-
-
-def bernstein(degree: int, s: np.ndarray) -> np.ndarray:
-    """(k, degree + 1) Bernstein basis of `degree` at the k parameters s in [0, 1].
-
-    Each value is a product C(n, i) s^i (1 - s)^(n - i) of non-negative factors, so it
-    carries a relative error of a few ulps per factor and nothing cancels (the instability
-    of Bezier evaluation lives in conversions to the power basis, which this avoids);
-    1 - s is exact for s in [0.5, 1] and C(n, i) is an exact integer up to n = 1000.
-    """
-    s = np.asarray(s, dtype=float).reshape(-1, 1)
-    i = np.arange(degree + 1)
-    binomial = np.array([math.comb(degree, k) for k in i], dtype=float)
-    return binomial * s**i * (1.0 - s) ** (degree - i)
-
-
-@dataclass(frozen=True, eq=False)
-class Bezier:
-    """A Bezier curve in R^d on [0, duration]: control points (n + 1, d), degree n."""
-
-    control_points: np.ndarray
-    duration: float = 1.0
-
-    def __post_init__(self):
-        points = np.asarray(self.control_points, dtype=float)
-        if points.ndim == 1:
-            points = points.reshape(-1, 1)
-        if points.ndim != 2 or len(points) == 0:
-            raise ValueError(f"control points must be (n + 1, d), got {points.shape}")
-        if not self.duration > 0:
-            raise ValueError(f"duration must be positive, got {self.duration}")
-        object.__setattr__(self, "control_points", points)
-        object.__setattr__(self, "duration", float(self.duration))
-
-    @property
-    def degree(self) -> int:
-        return len(self.control_points) - 1
-
-    @property
-    def dimension(self) -> int:
-        return self.control_points.shape[1]
-
-    def __call__(self, t) -> np.ndarray:
-        """Values at times t (clipped to [0, duration]): (k, d) for (k,) times, (d,) for a
-        scalar."""
-        t = np.asarray(t, dtype=float)
-        s = np.clip(t.reshape(-1) / self.duration, 0.0, 1.0)
-        values = bernstein(self.degree, s) @ self.control_points
-        return values[0] if t.ndim == 0 else values
-
-    def derivative(self, order: int = 1) -> Bezier:
-        """The derivative in time of the given order: a Bezier of degree n - order (the zero
-        curve of degree 0 once the order exceeds the degree)."""
-        if order < 0:
-            raise ValueError(f"derivative order must be >= 0, got {order}")
-        points = self.control_points
-        for _ in range(order):
-            if len(points) == 1:
-                return Bezier(np.zeros_like(points), self.duration)
-            points = (len(points) - 1) / self.duration * np.diff(points, axis=0)
-        return Bezier(points, self.duration)
-
-    def elevated(self, degree: int) -> Bezier:
-        """The same curve written with `degree` >= n (more control points, same values)."""
-        return Bezier(_elevate(self.control_points[None], degree)[0], self.duration)
-
-
-def _elevate(points: np.ndarray, degree: int) -> np.ndarray:
-    """Degree elevation of (m, n + 1, d) control points to (m, degree + 1, d)."""
-    n = points.shape[1] - 1
-    if degree < n:
-        raise ValueError(f"cannot lower the degree from {n} to {degree}")
-    for r in range(n + 1, degree + 1):
-        # From degree r - 1 to r: P'_i = i/r P_{i-1} + (1 - i/r) P_i.
-        weight = (np.arange(r + 1) / r)[None, :, None]
-        padded_before = np.concatenate([np.zeros_like(points[:, :1]), points], axis=1)
-        padded_after = np.concatenate([points, np.zeros_like(points[:, :1])], axis=1)
-        points = weight * padded_before + (1.0 - weight) * padded_after
-    return points
-
-
-@dataclass(frozen=True, eq=False)
-class PiecewiseBezier:
-    """Consecutive Bezier segments of one degree: segment i spans [breakpoints[i],
-    breakpoints[i + 1]] with control points control_points[i] ((m, n + 1, d) in all)."""
-
-    breakpoints: np.ndarray
-    control_points: np.ndarray
-
-    def __post_init__(self):
-        breaks = np.asarray(self.breakpoints, dtype=float).reshape(-1)
-        points = np.asarray(self.control_points, dtype=float)
-        if points.ndim != 3 or len(breaks) != len(points) + 1:
-            raise ValueError(
-                f"need (m, n + 1, d) control points and m + 1 breakpoints, "
-                f"got {points.shape} and {breaks.shape}"
-            )
-        if not np.all(np.diff(breaks) > 0):
-            raise ValueError("breakpoints must increase strictly")
-        object.__setattr__(self, "breakpoints", breaks)
-        object.__setattr__(self, "control_points", points)
-        object.__setattr__(self, "_spans", np.diff(breaks))
-
-    @staticmethod
-    def from_segments(segments: Sequence[Bezier], start: float = 0.0) -> PiecewiseBezier:
-        """Segments laid end to end from `start` (raised to their highest degree)."""
-        degree = max(s.degree for s in segments)
-        points = np.stack([s.elevated(degree).control_points for s in segments])
-        breaks = start + np.concatenate([[0.0], np.cumsum([s.duration for s in segments])])
-        return PiecewiseBezier(breaks, points)
-
-    @property
-    def degree(self) -> int:
-        return self.control_points.shape[1] - 1
-
-    @property
-    def dimension(self) -> int:
-        return self.control_points.shape[2]
-
-    @property
-    def start(self) -> float:
-        return float(self.breakpoints[0])
-
-    @property
-    def end(self) -> float:
-        return float(self.breakpoints[-1])
-
-    @property
-    def segments(self) -> tuple[Bezier, ...]:
-        return tuple(Bezier(p, h) for p, h in zip(self.control_points, self._spans))
-
-    def locate(self, t) -> tuple[np.ndarray, np.ndarray]:
-        """Segment index and local parameter in [0, 1] of each time (clipped to the span)."""
-        t = np.clip(np.asarray(t, dtype=float).reshape(-1), self.breakpoints[0], self.end)
-        index = np.searchsorted(self.breakpoints, t, side="right") - 1
-        index = np.minimum(index, len(self._spans) - 1)
-        return index, (t - self.breakpoints[index]) / self._spans[index]
-
-    def __call__(self, t) -> np.ndarray:
-        """Values at times t: (k, d) for (k,) times, (d,) for a scalar."""
-        index, s = self.locate(t)
-        basis = bernstein(self.degree, s)
-        values = np.einsum("kb,kbd->kd", basis, self.control_points[index])
-        return values[0] if np.ndim(t) == 0 else values
-
-    def derivative(self, order: int = 1) -> PiecewiseBezier:
-        """The derivative in time of the given order, segment by segment."""
-        points = self.control_points
-        for _ in range(order):
-            if points.shape[1] == 1:
-                return PiecewiseBezier(self.breakpoints, np.zeros_like(points))
-            degree = points.shape[1] - 1
-            points = degree / self._spans[:, None, None] * np.diff(points, axis=1)
-        return PiecewiseBezier(self.breakpoints, points)
-
-    def elevated(self, degree: int) -> PiecewiseBezier:
-        return PiecewiseBezier(self.breakpoints, _elevate(self.control_points, degree))
-
-    def time_scaled(self, factor: float) -> PiecewiseBezier:
-        """The same curve run `factor` times slower (breakpoints scaled about the start)."""
-        breaks = self.breakpoints[0] + factor * (self.breakpoints - self.breakpoints[0])
-        return PiecewiseBezier(breaks, self.control_points)
 
 
 # ---------------------------------------------------------------------------- cube and trajectory
@@ -364,7 +197,7 @@ class Trajectory:
 
 @dataclass(frozen=True)
 class TrajectoryOptions:
-    """Limits and tolerances of the timed trajectory."""
+    """How the timed trajectory is built: the limits it is timed to, and the fit."""
 
     velocity_scale: float = 1.0
     """Fraction of the URDF joint velocity limits to use: < 1 slows the motion down."""
@@ -372,8 +205,6 @@ class TrajectoryOptions:
     """Fraction of the robot profile's joint acceleration limits to use (URDFs give none)."""
     target_deviation_m: float = 0.002
     """The builder adds segments until the hands stay this close to the hooks (m)."""
-    max_deviation_m: float = 0.005
-    """What `verify_trajectory` accepts (m)."""
     max_segments: int = 2000
     profiled_timing: bool = True
     """Try the non-uniform time scaling (speed profile along the path) and keep it when it
@@ -392,19 +223,6 @@ class TrajectoryOptions:
     """Points per waypoint interval of the path's joint-space polyline that the spline fits."""
     deviation_samples: int = 4
     """Samples per waypoint interval where the builder measures the hands."""
-    sample_step_s: float = 1e-3
-    """Time step at which `verify_trajectory` samples limits and hands (the controller's)."""
-    collision_step_s: float = 0.01
-    """Time step of the collision checks."""
-    check_collisions: bool = True
-    clearance: float = 0.001
-    """Clearance (m) the trajectory keeps from the table and obstacles: half the planner's
-    (the fit's rounding may take the rest), and room for the controller's tracking error
-    (~2 mrad, a millimetre at the hands), which pybullet would count as a touch."""
-    path_tolerance_m: float = 1e-3
-    """How far the cube's interpolated centre may stray from the path's polyline (m)."""
-    end_tolerance: float = 1e-8
-    """Endpoint position (rad), velocity and acceleration tolerance."""
     grip_ramp_s: float = 0.3
     """Time for the grip to ramp up (after closing) or down (before releasing) in a task."""
     settle_s: float = 0.2
@@ -416,7 +234,6 @@ class TrajectoryOptions:
             acceleration_scale=Range(0.0, 1.0, low_open=True),
             velocity_scale=Range(0.0, 1.0, low_open=True),
             target_deviation_m=POSITIVE,
-            max_deviation_m=POSITIVE,
             max_segments=Range(4),
             turning_share=Range(0.0, 1.0, low_open=True, high_open=True),
             knot_spacing_s=POSITIVE,
@@ -424,13 +241,40 @@ class TrajectoryOptions:
             spans_per_waypoint=AT_LEAST_ONE,
             fit_samples=AT_LEAST_ONE,
             deviation_samples=AT_LEAST_ONE,
-            sample_step_s=POSITIVE,
-            collision_step_s=POSITIVE,
-            path_tolerance_m=POSITIVE,
-            end_tolerance=POSITIVE,
             grip_ramp_s=POSITIVE,
             settle_s=POSITIVE,
+        )
+
+
+@dataclass(frozen=True)
+class TrajectoryTolerances:
+    """What `verify_trajectory` accepts, and how finely it looks."""
+
+    max_deviation_m: float = 0.005
+    """Largest distance (m) of a hand from its hook while the cube is held."""
+    sample_step_s: float = CONTROL_STEP_S
+    """Time step at which limits and hands are sampled (the controller's)."""
+    collision_step_s: float = 0.01
+    """Time step of the collision checks."""
+    check_collisions: bool = True
+    clearance: float = 0.001
+    """Clearance (m) the trajectory keeps from the table and obstacles: half the planner's
+    (the fit's rounding may take the rest), and room for the controller's tracking error
+    (~2 mrad, a millimetre at the hands), which pybullet would count as a touch."""
+    path_tolerance_m: float = 1e-3
+    """How far the cube's interpolated centre may stray from the path's polyline (m)."""
+    end_tolerance: float = 1e-8
+    """Endpoint position (rad), velocity and acceleration tolerance."""
+
+    def __post_init__(self) -> None:
+        check_ranges(
+            self,
+            max_deviation_m=POSITIVE,
+            sample_step_s=POSITIVE,
+            collision_step_s=POSITIVE,
             clearance=NON_NEGATIVE,
+            path_tolerance_m=POSITIVE,
+            end_tolerance=POSITIVE,
         )
 
 
@@ -478,84 +322,6 @@ def limits(scene: Scene, options: TrajectoryOptions) -> tuple[np.ndarray, np.nda
 
 
 # ---------------------------------------------------------------------------- fitting
-
-
-_BSPLINE_TO_BEZIER = (
-    np.array(
-        [[1.0, 4.0, 1.0, 0.0], [0.0, 4.0, 2.0, 0.0], [0.0, 2.0, 4.0, 0.0], [0.0, 1.0, 4.0, 1.0]]
-    )
-    / 6.0
-)
-"""Bezier control points of one span of a uniform cubic B-spline from its four B-spline
-control points."""
-
-
-class SplineFit:
-    """The penalised least-squares fit of a uniform cubic B-spline with `segments` spans on
-    [0, times[-1]] to samples q(times), set up once so that fits with other smoothing
-    weights cost one small linear solve (the normal equations are assembled once: their
-    data and penalty parts are kept apart and mixed by the weight).
-
-    Minimises mean_i |q(times[i]) - q[i]|^2 + smoothing * integral |q''(t)|^2 dt (the
-    integral as the control points' second differences / span^3), with the first three and
-    last three control points fixed at q[0] and q[-1], so that the curve starts and ends
-    there at rest."""
-
-    def __init__(self, times: np.ndarray, q: np.ndarray, segments: int):
-        times = np.asarray(times, dtype=float)
-        q = np.asarray(q, dtype=float)
-        m = max(int(segments), 3)
-        self.m, self.q, self.times = m, q, times
-        self.span = times[-1] / m
-        index = np.minimum((times / self.span).astype(int), m - 1)
-        rows = bernstein(3, times / self.span - index) @ _BSPLINE_TO_BEZIER
-        design = np.zeros((len(times), m + 3))
-        design[np.arange(len(times))[:, None], index[:, None] + np.arange(4)] = rows
-        design /= math.sqrt(len(times))
-        fixed = np.r_[0:3, m : m + 3]
-        self.free = np.arange(3, m)
-        self.control = np.empty((m + 3, q.shape[1]))
-        self.control[:3] = q[0]
-        self.control[m:] = q[-1]
-        penalty = np.diff(np.eye(m + 3), n=2, axis=0) / math.sqrt(self.span**3)
-        target = q / math.sqrt(len(times)) - design[:, fixed] @ self.control[fixed]
-        free_design, free_penalty = design[:, self.free], penalty[:, self.free]
-        self.data_normal = free_design.T @ free_design
-        self.penalty_normal = free_penalty.T @ free_penalty
-        self.data_rhs = free_design.T @ target
-        self.penalty_rhs = -free_penalty.T @ (penalty[:, fixed] @ self.control[fixed])
-
-    def curve(self, smoothing: float = 1e-12, lower=None, upper=None) -> PiecewiseBezier:
-        """The fitted spline for this smoothing weight, as cubic Bezier segments. With
-        `lower` and `upper`, its control points are clamped to them, which keeps the whole
-        curve within them (a B-spline lies in the convex hull of its control points) where
-        a fit to a path that runs along a limit would overshoot it."""
-        m, control = self.m, self.control.copy()
-        if m > 3:
-            # Normal equations: the B-spline basis is well conditioned (banded, a partition
-            # of unity) and the penalty keeps empty spans determined.
-            control[self.free] = np.linalg.solve(
-                self.data_normal + smoothing * self.penalty_normal,
-                self.data_rhs + smoothing * self.penalty_rhs,
-            )
-        if lower is not None:
-            control = np.minimum(np.maximum(control, lower), upper)
-        windows = np.lib.stride_tricks.sliding_window_view(control, 4, axis=0)  # (m, nq, 4)
-        points = np.einsum("bc,mjc->mbj", _BSPLINE_TO_BEZIER, windows)
-        # Equal in exact arithmetic; set exactly so that dq and ddq are exactly zero at the ends.
-        points[0, :3] = self.q[0]
-        points[-1, 1:] = self.q[-1]
-        return PiecewiseBezier(np.linspace(0.0, self.times[-1], m + 1), points)
-
-
-def fit_spline(
-    times: np.ndarray,
-    q: np.ndarray,
-    segments: int,
-    smoothing: float = 1e-12,
-) -> PiecewiseBezier:
-    """The uniform cubic B-spline with `segments` spans fitted to q(times) (`SplineFit`)."""
-    return SplineFit(times, q, segments).curve(smoothing)
 
 
 def _smoothest_fit(
@@ -612,27 +378,6 @@ def _smoothest_fit(
 _SMOOTHING_RANGE = (-12.0, 0.0)
 """log10 of the smoothing weights searched: from a bare tie-breaker (interpolation) to a
 penalty that dominates any path's residuals (in s on [0, 1] as in seconds)."""
-
-
-def segment_demand(
-    curve: PiecewiseBezier, velocity: np.ndarray, acceleration: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Exact peaks, on each segment of a piecewise cubic, of max_j |dq_j| / v_j and
-    max_j |ddq_j| / a_j: ddq is linear (peak at an end), dq quadratic (peak at an end or
-    where ddq vanishes)."""
-    if curve.degree != 3:
-        raise ValueError("exact peaks need a piecewise cubic")
-    acc = curve.derivative(2).control_points  # (m, 2, nq): the end values
-    vel = curve.derivative(1).control_points  # (m, 3, nq)
-    c0, c1, c2 = vel[:, 0], vel[:, 1], vel[:, 2]
-    curvature = c0 - 2.0 * c1 + c2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(curvature != 0, (c0 - c1) / curvature, -1.0)
-    s = np.where((s > 0) & (s < 1), s, 0.0)
-    inner = c0 * (1 - s) ** 2 + 2 * c1 * s * (1 - s) + c2 * s**2
-    peak_velocity = np.maximum(np.maximum(np.abs(c0), np.abs(c2)), np.abs(inner))
-    peak_acceleration = np.abs(acc).max(axis=1)
-    return (peak_velocity / velocity).max(axis=1), (peak_acceleration / acceleration).max(axis=1)
 
 
 def _eased_times(q: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
@@ -738,17 +483,22 @@ def _path_problem(scene: Scene, path: Path) -> str | None:
 
 
 def build_trajectory(
-    scene: Scene, path: Path, options: TrajectoryOptions = TrajectoryOptions()
+    scene: Scene,
+    path: Path,
+    options: TrajectoryOptions = TrajectoryOptions(),
+    tolerances: TrajectoryTolerances = TrajectoryTolerances(),
 ) -> TrajectoryResult:
     """A timed C2 trajectory through the path's waypoints, as fast as the limits allow,
     checked by `verify_trajectory` (see the module's docstring for the method)."""
     # One BLAS thread: on two cores OpenBLAS's threads make these few-hundred-unknown
     # solves 10x slower (measured: a 300x300 Cholesky 115 ms with 2 threads, 1.2 ms with 1).
     with threadpool_limits(1, "blas"):
-        return _build_trajectory(scene, path, options)
+        return _build_trajectory(scene, path, options, tolerances)
 
 
-def _build_trajectory(scene: Scene, path: Path, options: TrajectoryOptions) -> TrajectoryResult:
+def _build_trajectory(
+    scene: Scene, path: Path, options: TrajectoryOptions, tolerances: TrajectoryTolerances
+) -> TrajectoryResult:
     started = time.perf_counter()
     problem = _path_problem(scene, path)
     if problem is not None:
@@ -765,7 +515,7 @@ def _build_trajectory(scene: Scene, path: Path, options: TrajectoryOptions) -> T
         trajectory, uniform_duration = _fastest_fit(
             scene, path, parameters, velocity, acceleration, fit_options
         )
-        verdict = verify_trajectory(scene, trajectory, path, options)
+        verdict = verify_trajectory(scene, trajectory, path, options, tolerances)
         if verdict.reason not in ("joint_limits", "collision"):
             break
         fit_options = dataclasses.replace(
@@ -848,7 +598,7 @@ def joint_motion(
     control points tripled at both ends (zero velocity and acceleration there), its
     duration the shortest within the limits: T = max_j max(15/8 |dq_j| / v_j,
     sqrt(10/sqrt(3) |dq_j| / a_j)). Legs that do not move are dropped; a motion that does
-    not move at all holds q_from for one controller step (`sample_step_s`)."""
+    not move at all holds q_from for one controller step (`CONTROL_STEP_S`)."""
     velocity, acceleration = limits(scene, options)
     stops = [np.asarray(c, dtype=float).reshape(-1) for c in (q_from, *via, q_to)]
     legs = []
@@ -862,7 +612,7 @@ def joint_motion(
         )
         legs.append(Bezier(np.array([start] * 3 + [end] * 3), duration))
     if not legs:
-        legs = [Bezier(np.array([stops[0]] * 6), options.sample_step_s)]
+        legs = [Bezier(np.array([stops[0]] * 6), CONTROL_STEP_S)]
     return Trajectory(PiecewiseBezier.from_segments(legs))
 
 
@@ -874,9 +624,11 @@ def verify_trajectory(
     trajectory: Trajectory,
     path: Path,
     options: TrajectoryOptions = TrajectoryOptions(),
+    tolerances: TrajectoryTolerances = TrajectoryTolerances(),
 ) -> TrajectoryVerdict:
     """Check a trajectory against its path by sampling only its public interface
-    (`evaluate`, `cube_poses`), whatever built it:
+    (`evaluate`, `cube_poses`), whatever built it, with the limits of `options` and the
+    `tolerances`:
 
     - it starts and ends at the path's end configurations, at rest (|dq|, |ddq| within
       `end_tolerance`), and carries the cube from the path's first placement to its last;
@@ -892,7 +644,7 @@ def verify_trajectory(
     """
     velocity, acceleration = limits(scene, options)
     duration = trajectory.duration
-    tolerance = options.end_tolerance
+    tolerance = tolerances.end_tolerance
     ends = trajectory.evaluate(np.array([0.0, duration]))
     end_position = np.abs(ends[0] - path.q[[0, -1]]).max()
     end_motion = max(np.abs(ends[1]).max(), np.abs(ends[2]).max())
@@ -913,7 +665,7 @@ def verify_trajectory(
                 False, "endpoints", "the cube does not start and end at the path's placements"
             )
 
-    times = np.append(np.arange(0.0, duration, options.sample_step_s), duration)
+    times = np.append(np.arange(0.0, duration, tolerances.sample_step_s), duration)
     q, dq, ddq = trajectory.evaluate(times)
     velocity_ratio = float((np.abs(dq) / velocity).max())
     acceleration_ratio = float((np.abs(ddq) / acceleration).max())
@@ -942,10 +694,10 @@ def verify_trajectory(
             **ratios,
         )
 
-    coarse = np.append(np.arange(0.0, duration, options.collision_step_s), duration)
+    coarse = np.append(np.arange(0.0, duration, tolerances.collision_step_s), duration)
     cube_coarse = trajectory.cube_poses(coarse)
     stray = _distance_to_polyline(cube_coarse[:, :3], path.cube_positions).max()
-    if stray > options.path_tolerance_m:
+    if stray > tolerances.path_tolerance_m:
         return TrajectoryVerdict(
             False,
             "off_path",
@@ -956,7 +708,7 @@ def verify_trajectory(
     deviations = _hand_deviations(scene, q, _hooks(scene, cubes))
     deviation = float(deviations.max())
     figures = dict(ratios, max_hand_deviation_m=deviation)
-    if deviation > options.max_deviation_m:
+    if deviation > tolerances.max_deviation_m:
         return TrajectoryVerdict(
             False,
             "off_grasp",
@@ -964,12 +716,12 @@ def verify_trajectory(
             f"t = {times[int(np.argmax(deviations))]:.3f} s",
             **figures,
         )
-    if options.check_collisions:
+    if tolerances.check_collisions:
         q_coarse = trajectory.evaluate(coarse)[0]
         for t, configuration, pose in zip(coarse, q_coarse, cube_coarse):
             cube = pin.XYZQUATToSE3(pose)
-            if scene.collides(configuration, cube, options.clearance):
-                pairs = scene.collision_pairs(configuration, cube, options.clearance)
+            if scene.collides(configuration, cube, tolerances.clearance):
+                pairs = scene.collision_pairs(configuration, cube, tolerances.clearance)
                 pairs = ", ".join(f"{a}-{b}" for a, b in pairs)
                 return TrajectoryVerdict(
                     False,

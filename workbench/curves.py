@@ -1,0 +1,292 @@
+"""Curves: Bezier curves, piecewise Bezier curves and the uniform cubic B-spline fit.
+
+Generic numerics, nothing about robots: `bernstein` evaluates the basis, `Bezier` and
+`PiecewiseBezier` evaluate any derivative (vectorised), raise their degree and scale time;
+`SplineFit` fits a uniform cubic B-spline (C2, stored as cubic Bezier segments) to
+samples by penalised least squares, set up once so that each smoothing weight costs one
+small solve; `segment_demand` gives the exact peaks of velocity and acceleration on each
+segment of a piecewise cubic. `workbench.trajectory` times robot motions with them.
+
+Why a spline, not one Bezier: the report's single Bezier through duplicated points cannot
+follow corners, and a single least-squares Bezier fit is ill-conditioned. Measured on the
+test path (54 waypoints, two right-angle corners): degree 10, condition number 1e2 and the
+hands 8.9 mm off the hooks; degree 20, 4e5 and 5.4 mm; degree 30, 9e9 and the fit
+collapses (0.8 m); degree 40, 2e15. The penalised spline's condition number stays below 15
+at 20 to 106 spans (without the penalty it is singular as soon as a span holds no waypoint).
+
+Why cubic: the limits are exact and cheap. ddq is linear on a segment, so its peak is at a
+breakpoint; dq is quadratic, so its peak is at a breakpoint or at the root of ddq
+(`segment_demand`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def bernstein(degree: int, s: np.ndarray) -> np.ndarray:
+    """(k, degree + 1) Bernstein basis of `degree` at the k parameters s in [0, 1].
+
+    Each value is a product C(n, i) s^i (1 - s)^(n - i) of non-negative factors, so it
+    carries a relative error of a few ulps per factor and nothing cancels (the instability
+    of Bezier evaluation lives in conversions to the power basis, which this avoids);
+    1 - s is exact for s in [0.5, 1] and C(n, i) is an exact integer up to n = 1000.
+    """
+    s = np.asarray(s, dtype=float).reshape(-1, 1)
+    i = np.arange(degree + 1)
+    binomial = np.array([math.comb(degree, k) for k in i], dtype=float)
+    return binomial * s**i * (1.0 - s) ** (degree - i)
+
+
+@dataclass(frozen=True, eq=False)
+class Bezier:
+    """A Bezier curve in R^d on [0, duration]: control points (n + 1, d), degree n."""
+
+    control_points: np.ndarray
+    duration: float = 1.0
+
+    def __post_init__(self):
+        points = np.asarray(self.control_points, dtype=float)
+        if points.ndim == 1:
+            points = points.reshape(-1, 1)
+        if points.ndim != 2 or len(points) == 0:
+            raise ValueError(f"control points must be (n + 1, d), got {points.shape}")
+        if not self.duration > 0:
+            raise ValueError(f"duration must be positive, got {self.duration}")
+        object.__setattr__(self, "control_points", points)
+        object.__setattr__(self, "duration", float(self.duration))
+
+    @property
+    def degree(self) -> int:
+        return len(self.control_points) - 1
+
+    @property
+    def dimension(self) -> int:
+        return self.control_points.shape[1]
+
+    def __call__(self, t) -> np.ndarray:
+        """Values at times t (clipped to [0, duration]): (k, d) for (k,) times, (d,) for a
+        scalar."""
+        t = np.asarray(t, dtype=float)
+        s = np.clip(t.reshape(-1) / self.duration, 0.0, 1.0)
+        values = bernstein(self.degree, s) @ self.control_points
+        return values[0] if t.ndim == 0 else values
+
+    def derivative(self, order: int = 1) -> Bezier:
+        """The derivative in time of the given order: a Bezier of degree n - order (the zero
+        curve of degree 0 once the order exceeds the degree)."""
+        if order < 0:
+            raise ValueError(f"derivative order must be >= 0, got {order}")
+        points = self.control_points
+        for _ in range(order):
+            if len(points) == 1:
+                return Bezier(np.zeros_like(points), self.duration)
+            points = (len(points) - 1) / self.duration * np.diff(points, axis=0)
+        return Bezier(points, self.duration)
+
+    def elevated(self, degree: int) -> Bezier:
+        """The same curve written with `degree` >= n (more control points, same values)."""
+        return Bezier(_elevate(self.control_points[None], degree)[0], self.duration)
+
+
+def _elevate(points: np.ndarray, degree: int) -> np.ndarray:
+    """Degree elevation of (m, n + 1, d) control points to (m, degree + 1, d)."""
+    n = points.shape[1] - 1
+    if degree < n:
+        raise ValueError(f"cannot lower the degree from {n} to {degree}")
+    for r in range(n + 1, degree + 1):
+        # From degree r - 1 to r: P'_i = i/r P_{i-1} + (1 - i/r) P_i.
+        weight = (np.arange(r + 1) / r)[None, :, None]
+        padded_before = np.concatenate([np.zeros_like(points[:, :1]), points], axis=1)
+        padded_after = np.concatenate([points, np.zeros_like(points[:, :1])], axis=1)
+        points = weight * padded_before + (1.0 - weight) * padded_after
+    return points
+
+
+@dataclass(frozen=True, eq=False)
+class PiecewiseBezier:
+    """Consecutive Bezier segments of one degree: segment i spans [breakpoints[i],
+    breakpoints[i + 1]] with control points control_points[i] ((m, n + 1, d) in all)."""
+
+    breakpoints: np.ndarray
+    control_points: np.ndarray
+
+    def __post_init__(self):
+        breaks = np.asarray(self.breakpoints, dtype=float).reshape(-1)
+        points = np.asarray(self.control_points, dtype=float)
+        if points.ndim != 3 or len(breaks) != len(points) + 1:
+            raise ValueError(
+                f"need (m, n + 1, d) control points and m + 1 breakpoints, "
+                f"got {points.shape} and {breaks.shape}"
+            )
+        if not np.all(np.diff(breaks) > 0):
+            raise ValueError("breakpoints must increase strictly")
+        object.__setattr__(self, "breakpoints", breaks)
+        object.__setattr__(self, "control_points", points)
+        object.__setattr__(self, "_spans", np.diff(breaks))
+
+    @staticmethod
+    def from_segments(segments: Sequence[Bezier], start: float = 0.0) -> PiecewiseBezier:
+        """Segments laid end to end from `start` (raised to their highest degree)."""
+        degree = max(s.degree for s in segments)
+        points = np.stack([s.elevated(degree).control_points for s in segments])
+        breaks = start + np.concatenate([[0.0], np.cumsum([s.duration for s in segments])])
+        return PiecewiseBezier(breaks, points)
+
+    @property
+    def degree(self) -> int:
+        return self.control_points.shape[1] - 1
+
+    @property
+    def dimension(self) -> int:
+        return self.control_points.shape[2]
+
+    @property
+    def start(self) -> float:
+        return float(self.breakpoints[0])
+
+    @property
+    def end(self) -> float:
+        return float(self.breakpoints[-1])
+
+    @property
+    def segments(self) -> tuple[Bezier, ...]:
+        return tuple(Bezier(p, h) for p, h in zip(self.control_points, self._spans))
+
+    def locate(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """Segment index and local parameter in [0, 1] of each time (clipped to the span)."""
+        t = np.clip(np.asarray(t, dtype=float).reshape(-1), self.breakpoints[0], self.end)
+        index = np.searchsorted(self.breakpoints, t, side="right") - 1
+        index = np.minimum(index, len(self._spans) - 1)
+        return index, (t - self.breakpoints[index]) / self._spans[index]
+
+    def __call__(self, t) -> np.ndarray:
+        """Values at times t: (k, d) for (k,) times, (d,) for a scalar."""
+        index, s = self.locate(t)
+        basis = bernstein(self.degree, s)
+        values = np.einsum("kb,kbd->kd", basis, self.control_points[index])
+        return values[0] if np.ndim(t) == 0 else values
+
+    def derivative(self, order: int = 1) -> PiecewiseBezier:
+        """The derivative in time of the given order, segment by segment."""
+        points = self.control_points
+        for _ in range(order):
+            if points.shape[1] == 1:
+                return PiecewiseBezier(self.breakpoints, np.zeros_like(points))
+            degree = points.shape[1] - 1
+            points = degree / self._spans[:, None, None] * np.diff(points, axis=1)
+        return PiecewiseBezier(self.breakpoints, points)
+
+    def elevated(self, degree: int) -> PiecewiseBezier:
+        return PiecewiseBezier(self.breakpoints, _elevate(self.control_points, degree))
+
+    def time_scaled(self, factor: float) -> PiecewiseBezier:
+        """The same curve run `factor` times slower (breakpoints scaled about the start)."""
+        breaks = self.breakpoints[0] + factor * (self.breakpoints - self.breakpoints[0])
+        return PiecewiseBezier(breaks, self.control_points)
+
+
+# ---------------------------------------------------------------------------- the spline fit
+
+
+_BSPLINE_TO_BEZIER = (
+    np.array(
+        [[1.0, 4.0, 1.0, 0.0], [0.0, 4.0, 2.0, 0.0], [0.0, 2.0, 4.0, 0.0], [0.0, 1.0, 4.0, 1.0]]
+    )
+    / 6.0
+)
+"""Bezier control points of one span of a uniform cubic B-spline from its four B-spline
+control points."""
+
+
+class SplineFit:
+    """The penalised least-squares fit of a uniform cubic B-spline with `segments` spans on
+    [0, times[-1]] to samples q(times), set up once so that fits with other smoothing
+    weights cost one small linear solve (the normal equations are assembled once: their
+    data and penalty parts are kept apart and mixed by the weight).
+
+    Minimises mean_i |q(times[i]) - q[i]|^2 + smoothing * integral |q''(t)|^2 dt (the
+    integral as the control points' second differences / span^3), with the first three and
+    last three control points fixed at q[0] and q[-1], so that the curve starts and ends
+    there at rest."""
+
+    def __init__(self, times: np.ndarray, q: np.ndarray, segments: int):
+        times = np.asarray(times, dtype=float)
+        q = np.asarray(q, dtype=float)
+        m = max(int(segments), 3)
+        self.m, self.q, self.times = m, q, times
+        self.span = times[-1] / m
+        index = np.minimum((times / self.span).astype(int), m - 1)
+        rows = bernstein(3, times / self.span - index) @ _BSPLINE_TO_BEZIER
+        design = np.zeros((len(times), m + 3))
+        design[np.arange(len(times))[:, None], index[:, None] + np.arange(4)] = rows
+        design /= math.sqrt(len(times))
+        fixed = np.r_[0:3, m : m + 3]
+        self.free = np.arange(3, m)
+        self.control = np.empty((m + 3, q.shape[1]))
+        self.control[:3] = q[0]
+        self.control[m:] = q[-1]
+        penalty = np.diff(np.eye(m + 3), n=2, axis=0) / math.sqrt(self.span**3)
+        target = q / math.sqrt(len(times)) - design[:, fixed] @ self.control[fixed]
+        free_design, free_penalty = design[:, self.free], penalty[:, self.free]
+        self.data_normal = free_design.T @ free_design
+        self.penalty_normal = free_penalty.T @ free_penalty
+        self.data_rhs = free_design.T @ target
+        self.penalty_rhs = -free_penalty.T @ (penalty[:, fixed] @ self.control[fixed])
+
+    def curve(self, smoothing: float = 1e-12, lower=None, upper=None) -> PiecewiseBezier:
+        """The fitted spline for this smoothing weight, as cubic Bezier segments. With
+        `lower` and `upper`, its control points are clamped to them, which keeps the whole
+        curve within them (a B-spline lies in the convex hull of its control points) where
+        a fit to a path that runs along a limit would overshoot it."""
+        m, control = self.m, self.control.copy()
+        if m > 3:
+            # Normal equations: the B-spline basis is well conditioned (banded, a partition
+            # of unity) and the penalty keeps empty spans determined.
+            control[self.free] = np.linalg.solve(
+                self.data_normal + smoothing * self.penalty_normal,
+                self.data_rhs + smoothing * self.penalty_rhs,
+            )
+        if lower is not None:
+            control = np.minimum(np.maximum(control, lower), upper)
+        windows = np.lib.stride_tricks.sliding_window_view(control, 4, axis=0)  # (m, nq, 4)
+        points = np.einsum("bc,mjc->mbj", _BSPLINE_TO_BEZIER, windows)
+        # Equal in exact arithmetic; set exactly so that dq and ddq are exactly zero at the ends.
+        points[0, :3] = self.q[0]
+        points[-1, 1:] = self.q[-1]
+        return PiecewiseBezier(np.linspace(0.0, self.times[-1], m + 1), points)
+
+
+def fit_spline(
+    times: np.ndarray,
+    q: np.ndarray,
+    segments: int,
+    smoothing: float = 1e-12,
+) -> PiecewiseBezier:
+    """The uniform cubic B-spline with `segments` spans fitted to q(times) (`SplineFit`)."""
+    return SplineFit(times, q, segments).curve(smoothing)
+
+
+def segment_demand(
+    curve: PiecewiseBezier, velocity: np.ndarray, acceleration: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Exact peaks, on each segment of a piecewise cubic, of max_j |dq_j| / v_j and
+    max_j |ddq_j| / a_j: ddq is linear (peak at an end), dq quadratic (peak at an end or
+    where ddq vanishes)."""
+    if curve.degree != 3:
+        raise ValueError("exact peaks need a piecewise cubic")
+    acc = curve.derivative(2).control_points  # (m, 2, nq): the end values
+    vel = curve.derivative(1).control_points  # (m, 3, nq)
+    c0, c1, c2 = vel[:, 0], vel[:, 1], vel[:, 2]
+    curvature = c0 - 2.0 * c1 + c2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(curvature != 0, (c0 - c1) / curvature, -1.0)
+    s = np.where((s > 0) & (s < 1), s, 0.0)
+    inner = c0 * (1 - s) ** 2 + 2 * c1 * s * (1 - s) + c2 * s**2
+    peak_velocity = np.maximum(np.maximum(np.abs(c0), np.abs(c2)), np.abs(inner))
+    peak_acceleration = np.abs(acc).max(axis=1)
+    return (peak_velocity / velocity).max(axis=1), (peak_acceleration / acceleration).max(axis=1)
