@@ -6,7 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from workbench.cases import PROJECT_DIR, load_cases
+from workbench.cases import load_cases
+from workbench.files import PROJECT_DIR
 from workbench.grasp import GraspOptions, solve_grasp, verify_grasp
 from workbench.scenario import Placement
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import re
 
-from workbench.cases import PROJECT_DIR as PROJECT
 from workbench.cli import _parser
+from workbench.files import PROJECT_DIR as PROJECT
 
 README = (PROJECT / "README.md").read_text(encoding="utf-8")
 

@@ -13,8 +13,8 @@ import pybullet
 import pytest
 
 from workbench import robot as robots
-from workbench.cases import PROJECT_DIR as PROJECT
 from workbench.cli import EXIT_USAGE, main
+from workbench.files import PROJECT_DIR as PROJECT
 from workbench.grasp import solve_grasp
 from workbench.robot import (
     INSTALL_ROBOTS,

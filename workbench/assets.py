@@ -39,6 +39,8 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path, PurePosixPath
 
+from workbench.files import PROJECT_DIR
+
 REPOSITORY_URL = "https://raw.githubusercontent.com/ediadvancedrobotics/lab"
 """The lab's public repository, as raw files: ``<REPOSITORY_URL>/<commit>/<path>``."""
 COMMIT = "2f347a8a0d5441749995040cf00de783e6f77a11"
@@ -49,7 +51,7 @@ ROOT_FILES = frozenset({"LICENSE"})
 """Manifest files that sit at the repository's root rather than in `MODELS_FOLDER`."""
 ENV_VAR = "WORKBENCH_ASSETS"
 """Environment variable naming the asset folder."""
-CHECKOUT_DIR = Path(__file__).resolve().parent.parent / "assets" / "models"
+CHECKOUT_DIR = PROJECT_DIR / "assets" / "models"
 """The asset folder inside a source checkout (git-ignored)."""
 TIMEOUT_S = 30.0
 """Timeout of each network operation (connect, each read) while fetching."""

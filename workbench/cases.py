@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.files import write_text_atomically
+from workbench.files import PROJECT_DIR, write_text_atomically
 from workbench.scenario import (
     Placement,
     Scenario,
@@ -57,8 +57,6 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-PROJECT_DIR = Path(__file__).resolve().parent.parent
-"""The project root: the folder holding the `workbench` package and `assets/`."""
 SCENARIOS_DIR = PROJECT_DIR / "assets" / "scenarios"
 """Where scenario names resolve: ``name`` -> ``SCENARIOS_DIR / f"{name}.toml"``."""
 RANDOM_DIGITS = 4

@@ -1,8 +1,11 @@
-"""Files written whole or not at all."""
+"""Where the project's files are, and files written whole or not at all."""
 
 from __future__ import annotations
 
 from pathlib import Path
+
+PROJECT_DIR = Path(__file__).resolve().parent.parent
+"""The project root: the folder holding the `workbench` package and `assets/`."""
 
 
 def write_text_atomically(path: str | Path, text: str) -> Path:

@@ -42,7 +42,7 @@ from workbench.grasp import GraspOptions, GraspTolerances, solve_grasp, verify_g
 from workbench.options import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, check_ranges
 from workbench.path import Path
 from workbench.scenario import Placement
-from workbench.scene import Scene
+from workbench.scene import Scene, format_pairs
 
 REASONS = (
     "ok",
@@ -525,9 +525,7 @@ class _Planner:
                 between, _pose_se3(pose + fraction * (target - pose))
             )
             if pairs:
-                return "the motion to the next step collides: " + ", ".join(
-                    f"{a}-{b}" for a, b in pairs
-                )
+                return f"the motion to the next step collides: {format_pairs(pairs)}"
         return "no verified grasp a step on"
 
     def run(self, start, goal, q_start, q_goal) -> PlanResult:

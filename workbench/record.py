@@ -117,7 +117,7 @@ from workbench.events import (
     StageStarted,
     TreeExtended,
 )
-from workbench.files import write_text_atomically
+from workbench.files import PROJECT_DIR, write_text_atomically
 from workbench.scene import Scene
 from workbench.task import PHASES
 
@@ -169,7 +169,7 @@ _PHASE_COLORS = {
 
 def default_recordings_dir() -> Path:
     """``recordings/`` in the project root (the parent of the workbench package's folder)."""
-    return Path(__file__).resolve().parent.parent / "recordings"
+    return PROJECT_DIR / "recordings"
 
 
 # ---------------------------------------------------------------------------- options

@@ -362,6 +362,14 @@ class Scene:
         return self.model.frames[geometry.parentFrame].name
 
 
+def format_pairs(pairs, most: int | None = None) -> str:
+    """Colliding pairs as people read them: "LARM_JOINT5_Link-obstacle:wall, ..." (the
+    first `most` of them, and "..." when there are more)."""
+    pairs = list(pairs)
+    shown = pairs if most is None else pairs[:most]
+    return ", ".join(f"{a}-{b}" for a, b in shown) + (" ..." if len(shown) < len(pairs) else "")
+
+
 def _se3(placement: pin.SE3 | Placement) -> pin.SE3:
     return placement.se3() if isinstance(placement, Placement) else placement
 

@@ -65,7 +65,7 @@ from workbench.planner import (
     verify_path,
 )
 from workbench.scenario import Placement, Scenario
-from workbench.scene import Scene
+from workbench.scene import Scene, format_pairs
 
 PHASES = ("approach", "close", "lift", "carry", "set_down", "release", "retreat")
 """The phases of a task, in order."""
@@ -367,7 +367,7 @@ class _TaskPlanner:
 
         try:
             if scene.collides(q_rest, pick, options.clearance, options.hands_clearance):
-                pairs = _pairs(scene.collision_pairs(q_rest, pick, options.clearance))
+                pairs = format_pairs(scene.collision_pairs(q_rest, pick, options.clearance))
                 raise _Failed("rest_in_collision", f"the rest posture collides: {pairs}")
             start_end = self.end("start", pick, q_rest, hints[0])
             phases.update(approach=start_end.free, close=start_end.close, lift=start_end.lift)
@@ -693,7 +693,7 @@ class _TaskPlanner:
                 pairs = scene.collision_pairs(
                     candidate.q, resting, options.clearance, candidate.hands_clearance
                 )
-                text = f"collision: {_pairs(pairs) or 'between two samples'}"
+                text = f"collision: {format_pairs(pairs) or 'between two samples'}"
             elif candidate.reason == "joint_limits":
                 text = f"joint_limits: {', '.join(_at_limits(scene, candidate.q))}"
             else:
@@ -724,10 +724,6 @@ def _openings(options: TaskOptions):
     )
     ordered = sorted(ranked, key=lambda c: (c[0][0] + c[1][0] + c[2][0], c[1][0], c[2][0]))
     return [(s, r, t) for (_, s), (_, r), (_, t) in ordered]
-
-
-def _pairs(pairs) -> str:
-    return ", ".join(f"{a}-{b}" for a, b in pairs)
 
 
 def _at_limits(scene: Scene, q: np.ndarray, margin: float = 1e-6) -> list[str]:
@@ -852,7 +848,7 @@ def _verify_free(scene: Scene, phase: Phase, resting: pin.SE3, tolerances: TaskT
             continue
         hands = 0.0 if hands_on and index != pregrasp_row else tolerances.hands_clearance
         if scene.collides(configuration, resting, tolerances.clearance, hands):
-            pairs = _pairs(
+            pairs = format_pairs(
                 scene.collision_pairs(configuration, resting, tolerances.clearance, hands)
             )
             reason = "hands_on_cube" if "cube" in pairs else "collision"

@@ -30,8 +30,9 @@ import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
 from workbench.curves import Bezier, PiecewiseBezier, fit_spline, segment_demand
-from workbench.scene import Scene
+from workbench.scene import Scene, format_pairs
 from workbench.task import PHASES, Phase, TaskPlan
+from workbench.trajectory import REASONS as TRAJECTORY_REASONS
 from workbench.trajectory import (
     Trajectory,
     TrajectoryOptions,
@@ -44,20 +45,8 @@ from workbench.trajectory import (
     verify_trajectory,
 )
 
-REASONS = (
-    "ok",
-    "bad_plan",
-    "phases",
-    "discontinuous",
-    "endpoints",
-    "grip",
-    "joint_limits",
-    "velocity",
-    "acceleration",
-    "off_grasp",
-    "off_path",
-    "collision",
-)
+REASONS = (*TRAJECTORY_REASONS, "bad_plan", "phases", "discontinuous", "grip")
+"""The held phases' reasons (`trajectory.REASONS`), and the task's own."""
 
 
 @dataclass(frozen=True)
@@ -378,9 +367,7 @@ def _verify_free_motion(scene, motion, segment, where, velocity, acceleration, t
     )
     for t, configuration in zip(coarse, motion.evaluate(coarse)[0]):
         if scene.collides(configuration, cube, 0.0, hands):
-            pairs = ", ".join(
-                f"{a}-{b}" for a, b in scene.collision_pairs(configuration, cube, 0.0, hands)
-            )
+            pairs = format_pairs(scene.collision_pairs(configuration, cube, 0.0, hands))
             return TrajectoryVerdict(
                 False,
                 "collision",

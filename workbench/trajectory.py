@@ -63,7 +63,7 @@ from threadpoolctl import threadpool_limits
 from workbench.curves import Bezier, PiecewiseBezier, SplineFit, bernstein, segment_demand
 from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, Range, check_ranges
 from workbench.path import Path
-from workbench.scene import Scene
+from workbench.scene import Scene, format_pairs
 
 CONTROL_STEP_S = 1e-3
 """The controller's time step (s): where the trajectory is sampled, and how long a motion
@@ -722,7 +722,7 @@ def verify_trajectory(
             cube = pin.XYZQUATToSE3(pose)
             if scene.collides(configuration, cube, tolerances.clearance):
                 pairs = scene.collision_pairs(configuration, cube, tolerances.clearance)
-                pairs = ", ".join(f"{a}-{b}" for a, b in pairs)
+                pairs = format_pairs(pairs)
                 return TrajectoryVerdict(
                     False,
                     "collision",
