@@ -35,7 +35,8 @@ def test_the_run_stops_at_the_first_failure(scene, default_scenario):
     far = default_scenario.replace(cube_goal=Placement((1.2, 0.3, 0.93)))
     report = run_pipeline(scene, "control", scenario=far)
     assert not report.ok
-    assert report.failed_stage == "grasp" and report.reason == "goal_unreachable"
+    assert report.failed_stage == "grasp" and report.reason == "unreachable"
+    assert report.results["grasp"].message.startswith("no grasp at the goal: ")
     assert list(report.results) == ["grasp"]
 
 

@@ -121,8 +121,9 @@ def test_goal_inside_the_obstacle_fails_fast(scene, default_scenario, grasps):
     goal = Placement((wall.xyz[0], wall.xyz[1], 0.93))
     started = time.perf_counter()
     result = plan_transport(scene, default_scenario.cube_start, goal, grasps[0], None)
-    assert result.reason == "goal_invalid"
-    assert "collision" in result.message
+    assert result.reason == "collision"
+    assert result.message.startswith("no grasp at the goal: ")
+    assert "collision" not in result.message  # the reason word, said once
     assert time.perf_counter() - started < 1.0
 
 
@@ -130,8 +131,8 @@ def test_goal_out_of_reach_fails_fast(scene, default_scenario, grasps):
     result = plan_transport(
         scene, default_scenario.cube_start, Placement((1.2, 0.3, 0.93)), grasps[0]
     )
-    assert result.reason == "goal_invalid"
-    assert "reach" in result.message
+    assert result.reason in ("unreachable", "joint_limits", "not_converged")
+    assert result.message.startswith("no grasp at the goal: ") and "reach" in result.message
 
 
 def test_cancel_stops_the_planner(scene, default_scenario, grasps):
@@ -213,7 +214,8 @@ def test_tree_segments_join_parents_to_children(planned):
 def test_upright_placements_only(scene, default_scenario, grasps):
     tilted = pin.SE3(pin.rpy.rpyToMatrix(0.3, 0.0, 0.0), np.array([0.4, 0.11, 0.93]))
     result = plan_transport(scene, default_scenario.cube_start, tilted, grasps[0], grasps[1])
-    assert not result.ok and "upright" in result.message
+    assert not result.ok and result.reason == "not_upright"
+    assert result.message.startswith("the goal is tilted") and "upright" in result.message
 
 
 def test_options_are_frozen():

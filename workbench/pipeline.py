@@ -150,9 +150,10 @@ def _run_grasp(scene: Scene, results, options: PipelineOptions, rng, emit, cance
     start = solve_grasp(scene, scenario.cube_start, options=options.grasp, rng=rng)
     goal = solve_grasp(scene, scenario.cube_goal, options=options.grasp, rng=rng)
     failed = [(name, r) for name, r in (("start", start), ("goal", goal)) if not r.ok]
-    if failed:
+    if failed:  # the grasp's own reason word; the message says where, and the word once
         name, result = failed[0]
-        reason, message = f"{name}_{result.reason}", f"no grasp at the {name}: {result.message}"
+        detail = result.message.removeprefix(f"{result.reason}: ")
+        reason, message = result.reason, f"no grasp at the {name}: {detail}"
     else:
         reason, message = "ok", "verified grasps at the start and the goal"
     return GraspStageResult(not failed, reason, message, start, goal, time.perf_counter() - started)

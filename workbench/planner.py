@@ -42,8 +42,12 @@ from workbench.scene import Scene
 
 REASONS = (
     "ok",
-    "start_invalid",
-    "goal_invalid",
+    "not_upright",
+    "unreachable",  # this and the three below: the start's or the goal's grasp, as
+    "joint_limits",  # solve_grasp and verify_grasp say (the message names which end)
+    "collision",
+    "not_converged",
+    "off_hooks",
     "timeout",
     "max_iterations",
     "cancelled",
@@ -429,22 +433,22 @@ class _Planner:
                 ),
             )
 
-        if not _upright(start) or not _upright(goal):
-            return finish(
-                False, "start_invalid", "the planner searches upright placements (roll = pitch = 0)"
-            )
+        for name, placement in (("start", start), ("goal", goal)):
+            if not _upright(placement):
+                return finish(
+                    False,
+                    "not_upright",
+                    f"the {name} is tilted: the planner searches upright placements",
+                )
         ends = []
         for name, pose, q in (("start", start_pose, q_start), ("goal", goal_pose, q_goal)):
             placement = _pose_se3(pose)
             check = (
                 solve_grasp(scene, placement) if q is None else verify_grasp(scene, q, placement)
             )
-            if not check.ok:
-                return finish(
-                    False,
-                    f"{name}_invalid",
-                    f"no valid grasp at the {name} ({check.reason}): {check.message}",
-                )
+            if not check.ok:  # the grasp's own reason word; the message says where, once
+                detail = check.message.removeprefix(f"{check.reason}: ")
+                return finish(False, check.reason, f"no grasp at the {name}: {detail}")
             q = check.q if q is None else q
             ends.append(np.asarray(q, dtype=float))
 
