@@ -7,6 +7,7 @@ known, synthetic contents, so that every logged value can be checked.
 from __future__ import annotations
 
 import json
+import os
 import socket
 from collections import defaultdict
 from dataclasses import dataclass
@@ -554,3 +555,20 @@ def test_a_bad_event_is_kept_as_an_error_not_raised(scene, visuals, tmp_path):
     assert recorder.closed and recorder.path.is_file()
     assert recorder.errors and "AttributeError" in recorder.errors[0]
     assert json.loads(recorder.sidecar_path.read_text())["errors"] == list(recorder.errors)
+
+
+
+def _thread_count() -> int:
+    return len(os.listdir("/proc/self/task"))
+
+
+def test_closing_a_recorder_ends_its_streams_threads(scene, visuals, tmp_path):
+    """A closed recorder leaves behind at most rerun's in-memory blueprint (its two threads
+    live as long as the process: rerun-io/rerun#2116), not its own stream's two as well."""
+    for _ in range(2):  # rerun's first recording starts its runtime's threads
+        Recorder(scene, options=options(tmp_path), visuals=visuals).close()
+    before = _thread_count()
+    runs = 3
+    for _ in range(runs):
+        Recorder(scene, options=options(tmp_path), visuals=visuals).close()
+    assert _thread_count() - before <= 2 * runs

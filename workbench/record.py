@@ -108,6 +108,7 @@ from workbench.events import (
     TreeExtended,
 )
 from workbench.files import write_text_atomically
+from workbench.palette import CARRIED, GOAL, START
 from workbench.scenario import CUBE_SIZE
 from workbench.scene import Scene
 
@@ -639,17 +640,20 @@ class Recorder:
                 return self.path
             self._closed = True
             self._finished_at = time.monotonic()
-            if not self.enabled:
-                return None
-            self._guarded(self._flush_sim)
-            self._guarded(self._log_final_frame)
-            self._guarded(self._log_trajectory)
-            self._guarded(self._log_report)
-            try:
-                self._rec.flush(timeout_sec=10.0)
-            except Exception as error:  # a lost viewer must not lose the file
-                self._warnings.append(f"flushing the recording failed: {error}")
-            self._rec.disconnect()
+            if self.enabled:
+                self._guarded(self._flush_sim)
+                self._guarded(self._log_final_frame)
+                self._guarded(self._log_trajectory)
+                self._guarded(self._log_report)
+                try:
+                    self._rec.flush(timeout_sec=10.0)
+                except Exception as error:  # a lost viewer must not lose the file
+                    self._warnings.append(f"flushing the recording failed: {error}")
+                self._rec.disconnect()
+            # A dropped stream keeps its two threads (sender, chunk batcher) until rerun
+            # sweeps orphaned recordings (rerun-io/rerun#2116): drop ours and sweep.
+            self._rec = None
+            rr.bindings.flush_and_cleanup_orphaned_recordings()
             if self._partial is not None:
                 self._partial.replace(self._final)
                 self.path = self._final
@@ -769,15 +773,15 @@ class Recorder:
                 static=True,
             )
         half = np.full(3, CUBE_SIZE / 2)
-        for entity, placement, color in (
-            ("world/cube_start", scenario.cube_start.se3(), (60, 200, 90, 255)),
-            ("world/cube_goal", scenario.cube_goal.se3(), (240, 190, 40, 255)),
+        for entity, placement, color in (  # the page's colours (workbench.palette)
+            ("world/cube_start", scenario.cube_start.se3(), (*START, 255)),
+            ("world/cube_goal", scenario.cube_goal.se3(), (*GOAL, 255)),
         ):
             rec.log(entity, _boxes(placement, half, color, solid=False), static=True)
-        rec.log("world/cube", _boxes(pin.SE3.Identity(), half, (50, 125, 230, 255)), static=True)
+        rec.log("world/cube", _boxes(pin.SE3.Identity(), half, (*CARRIED, 255)), static=True)
         rec.log(
             "world/cube_ref",
-            _boxes(pin.SE3.Identity(), half, (50, 125, 230, 90), solid=False),
+            _boxes(pin.SE3.Identity(), half, (*CARRIED, 90), solid=False),
             static=True,
         )
         self._log_series_styles()

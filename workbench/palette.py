@@ -1,0 +1,12 @@
+"""One palette for the page and the recording: a thing has the same colour in both.
+
+RGB, 0-255. The start cube is blue, the goal green, the cube as carried (planned or
+simulated) orange; an invalid placement turns red.
+"""
+
+START = (50, 120, 230)
+GOAL = (60, 190, 90)
+CARRIED = (250, 170, 30)
+INVALID = (225, 35, 35)
+TABLE = (205, 180, 140)
+OBSTACLE = (150, 150, 160)
