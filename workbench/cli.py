@@ -93,6 +93,9 @@ def _parser() -> argparse.ArgumentParser:
         help="folder the page may load scenarios from and save them to "
         "(default: assets/scenarios/)",
     )
+    serve.add_argument(
+        "--recordings-dir", metavar="DIR", help="where Run all records (default: recordings/)"
+    )
     with_assets(serve)
     serve.set_defaults(handler=_serve)
 
@@ -477,6 +480,7 @@ def _serve(args, console: Console) -> int:
         host=args.host,
         port=args.port,
         scenarios_dir=args.scenarios_dir,
+        recordings_dir=args.recordings_dir,
         console=console,
     )
     return 0
