@@ -1,14 +1,20 @@
-"""The workbench server: every panel on one viser server, one job worker, one redraw loop.
+"""The workbench server: every panel on one viser server, the heavy stages in a worker.
 
-`WorkbenchApp` builds it all in-process (tests and scripts use it directly); `serve` is
-what `workbench serve` calls: it builds the app, reports it ready, and blocks until
-interrupted. Everything the panels draw lives at the server level (`server.scene`,
-`server.gui`), so every open tab shows the same state, and a tab that closes mid-job
-changes nothing for the server or the others.
+`WorkbenchApp` builds it all in-process (tests and scripts use it directly; a script
+must guard its top level with `if __name__ == "__main__":`, since the worker process is
+spawned and imports the script's main module); `serve` is what `workbench serve` calls:
+it builds the app, says where it serves, and blocks until interrupted. Everything the
+panels draw lives at the server level (`server.scene`, `server.gui`), so every open tab
+shows the same state, and a tab that closes mid-job changes nothing.
 
-Threads: viser's own (callbacks), the job worker (grasp previews, scene rebuilds, plans,
-trajectories, simulations, runs: one at a time, `panels.jobs`), and the redraw loop
-(`panels.ticker`). The shared scenario, scene and results are in `WorkbenchState`.
+Processes and threads:
+- the worker process (panels.worker): Plan, Build trajectory, Simulate and Run all, one
+  at a time (panels.runner), so that no tab ever waits on the planner's GIL;
+- viser's threads: GUI callbacks, which only change the state or start jobs;
+- the preview thread (panels.jobs): grasp previews while dragging (a few ms), obstacle
+  moves, Undo and loads (each builds a Scene here, ~0.25 s);
+- the worker's listener: results into the state, events into the live buffers;
+- the renderer (panels.renderer): the only writer to the page, from the state.
 """
 
 from __future__ import annotations
@@ -25,10 +31,11 @@ from panels.library import ScenarioLibrary
 from panels.motion_panel import MotionPanel
 from panels.notify import Notifier
 from panels.planner_panel import PlannerPanel
+from panels.renderer import Renderer
 from panels.run_panel import RunPanel
+from panels.runner import PipelineRunner
 from panels.scene_panel import ScenePanel
 from panels.state import WorkbenchState
-from panels.ticker import Ticker
 from workbench.cases import SCENARIOS_DIR
 from workbench.record import default_recordings_dir
 from workbench.scenario import Scenario, load_scenario
@@ -36,14 +43,10 @@ from workbench.scene import Scene
 
 log = logging.getLogger("panels")
 
-LONG_JOBS = ("plan", "trajectory", "simulate", "run", "load")
-"""Jobs during which the buttons that start another are disabled (grasp previews and
-scene rebuilds are short and do not count)."""
-
 
 class WorkbenchApp:
     """The whole workbench on a viser server at `host:port` (the next free port if taken:
-    see `port` / `url`).
+    see `port`, `url` and `port_taken`).
 
     `scenario` is a Scenario, a Scene (its assets are used), or a path to a scenario file.
     `scenario_dirs` are the folders the page may load from and save to, before the
@@ -78,16 +81,24 @@ class WorkbenchApp:
         self.state = WorkbenchState(scenario, scene)
 
         self.server = viser.ViserServer(host=host, port=port, label="Nextage Workbench")
+        self.requested_port = port
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
-        self.server.initial_camera.position = (1.5, -1.15, 1.6)
-        self.server.initial_camera.look_at = (0.36, -0.06, 0.98)
-        self.notifier = Notifier(self.server)
-        self.jobs = JobRunner(on_change=self._jobs_changed, name="workbench-jobs")
+        self.server.initial_camera.position = (1.55, -1.25, 1.55)
+        self.server.initial_camera.look_at = (0.45, 0.0, 0.95)
+        self.notifier = Notifier(self.server, self.state)
+        self.jobs = JobRunner(name="workbench-previews")
         self.scene_panel = ScenePanel(self)
         self.planner_panel = PlannerPanel(self)
         self.motion_panel = MotionPanel(self)
         self.run_panel = RunPanel(self)
-        self.ticker = Ticker([self.planner_panel.tick, self.motion_panel.tick])
+        self.runner = PipelineRunner(
+            self.state,
+            self.assets_dir,
+            live=[self.planner_panel.on_event, self.motion_panel.on_event],
+        )
+        self.runner.prepare(scenario)
+        panels = (self.scene_panel, self.planner_panel, self.motion_panel, self.run_panel)
+        self.renderer = Renderer(self.state, (self.notifier, *panels))
         self.scene_panel.refresh_previews()
         log.info("workbench serving %s at %s", scenario.name, self.url)
 
@@ -98,24 +109,35 @@ class WorkbenchApp:
         return self.server.get_port()
 
     @property
+    def port_taken(self) -> bool:
+        """Whether the port asked for was taken (the server took the next free one)."""
+        return self.requested_port not in (0, self.port)
+
+    @property
     def url(self) -> str:
         host = self.server.get_host()
         host = "127.0.0.1" if host in ("0.0.0.0", "") else host
         return f"http://{host}:{self.port}"
 
     def clear_results(self) -> None:
-        """The cubes or the scene moved: the plan and what followed no longer apply."""
+        """Forget the stage results (and stop the job computing more of them)."""
+        self.runner.cancel(discard=True)
         self.state.clear_results()
-        self.planner_panel.clear()
-        self.motion_panel.clear()
 
-    def wait_idle(self, timeout: float | None = None) -> bool:
-        """Block until the job worker has nothing to do (tests, scripts)."""
-        return self.jobs.wait_idle(timeout)
+    def wait_idle(self, timeout: float | None = 60.0) -> bool:
+        """Block until nothing runs (previews, worker jobs) and the page shows the result
+        (tests, scripts); False on timeout."""
+        return (
+            self.jobs.wait_idle(timeout)
+            and self.runner.wait_idle(timeout)
+            and self.jobs.wait_idle(timeout)
+            and self.renderer.wait_rendered(timeout)
+        )
 
     def stop(self) -> None:
-        self.ticker.stop()
+        self.renderer.stop()
         self.jobs.stop()
+        self.runner.stop()
         self.motion_panel.stop()
         self.server.stop()
 
@@ -124,13 +146,6 @@ class WorkbenchApp:
 
     def __exit__(self, *exc_info) -> None:
         self.stop()
-
-    # ------------------------------------------------------------------ internals
-
-    def _jobs_changed(self, key: str | None) -> None:
-        long_job = key if key in LONG_JOBS else None
-        for panel in (self.planner_panel, self.motion_panel, self.run_panel):
-            panel.set_busy(long_job)
 
 
 def serve(
@@ -149,7 +164,8 @@ def serve(
 
     `scenarios_dir` (the CLI's --scenarios-dir) goes before `scenario_dirs`. `ready(app)`
     is called once the page can be opened (`app.url`, `app.port`); without it, the address
-    is printed on `console` (anything with `print`, e.g. a rich Console) if given.
+    is printed on `console` (anything with `print`, e.g. a rich Console) if given, with a
+    word when the port asked for was taken.
     """
     folders = [scenarios_dir] if scenarios_dir is not None else []
     app = WorkbenchApp(
@@ -164,6 +180,8 @@ def serve(
         if ready is not None:
             ready(app)
         elif console is not None:
+            if app.port_taken:
+                console.print(f"port {port} is taken (another server?): using {app.port}")
             console.print(f"Nextage workbench at {app.url} (Ctrl-C to stop)")
         (stop or threading.Event()).wait()
     except KeyboardInterrupt:

@@ -1,14 +1,15 @@
-"""One job at a time, in one worker thread, so that the UI never blocks on the planner.
+"""The page's short jobs, one at a time, in one thread: grasp previews, scene edits, loads.
 
-A job is a callable `work(cancel) -> result` with a `key`. Jobs run in submission order,
-but a job submitted while another with the same key is still waiting replaces it: a burst
-of drag updates becomes one preview of the latest placement, and a pending scene rebuild
-is not lost because a preview came in after it. `submit(..., cancel_running=True)` also
-asks the running job to stop (it sets the job's `cancel` event; long jobs check it), which
-is how a new drag cancels a stale plan.
+(The long ones, planning, the trajectory, the simulation and Run all, run in the worker
+process: panels.runner.) A job is a callable `work(cancel) -> result` with a `key`. Jobs
+run in submission order, but a job submitted while another with the same key is still
+waiting replaces it: a burst of drag updates becomes one preview of the latest placement,
+and a pending scene rebuild is not lost because a preview came in after it.
+`submit(..., cancel_running=True)` also asks the running job to stop (it sets the job's
+`cancel` event, for jobs that check it).
 
-`on_done(result)` and `on_error(exception)` run in the worker thread, right after the job,
-so that what a job shows is always in step with the order the jobs ran in.
+`on_done(result)` and `on_error(exception)` run in the job thread, right after the job,
+so that what a job reports is always in step with the order the jobs ran in.
 """
 
 from __future__ import annotations

@@ -1,8 +1,9 @@
-"""Errors and notices: a notification in every open page, a log line, and a status line.
+"""The status line and the notifications: drawn from the state's `notice`.
 
-viser's notifications belong to one client each, so a notice goes to every client that is
-connected when it happens; the status line (a markdown element of the shared GUI) keeps the
-last one for pages opened later.
+Anyone reports through `Notifier.error` / `info` (or puts a `Notice` in the state); the
+renderer shows the latest notice in the status line, which pages opened later see too,
+and pops a notice that asks for it up in every page connected at that moment (viser's
+notifications belong to one client each).
 """
 
 from __future__ import annotations
@@ -11,12 +12,16 @@ import logging
 
 import viser
 
+from panels.state import Notice, Snapshot, WorkbenchState
+
 log = logging.getLogger("panels")
 
 
 class Notifier:
-    def __init__(self, server: viser.ViserServer):
+    def __init__(self, server: viser.ViserServer, state: WorkbenchState):
         self._server = server
+        self._state = state
+        self._shown: Notice | None = None
         self.status = server.gui.add_markdown("Ready.")
 
     def error(self, title: str, error: BaseException | str, trace: bool = True) -> None:
@@ -27,20 +32,35 @@ class Notifier:
             log.error("%s: %s", title, text, exc_info=error)
         else:
             log.warning("%s: %s", title, text)
-        self.status.content = f"**{title}**: {_escape(text)}"
-        self._broadcast(title, text, color="red", auto_close_seconds=None)
+        self._state.update(notice=Notice(title, text, error=True, notify=True))
 
     def info(self, title: str, body: str = "", notify: bool = False) -> None:
         log.info("%s %s", title, body)
-        self.status.content = f"**{title}** {_escape(body)}".strip()
-        if notify:
-            self._broadcast(title, body, color="blue", auto_close_seconds=6.0)
+        self._state.update(notice=Notice(title, body, notify=notify))
 
-    def _broadcast(self, title: str, body: str, color: str, auto_close_seconds):
+    def render(self, snapshot: Snapshot) -> None:
+        notice = snapshot.notice
+        if notice is None:
+            self.status.content = "Ready."
+        elif notice.error:
+            self.status.content = f"**{notice.title}**: {_escape(notice.body)}"
+        else:
+            self.status.content = f"**{notice.title}** {_escape(notice.body)}".strip()
+        if notice is not self._shown:
+            self._shown = notice
+            if notice is not None and notice.notify:
+                self._broadcast(notice)
+
+    def tick(self, now: float, snapshot: Snapshot) -> None:
+        """Nothing live: the status line changes with the state only."""
+
+    def _broadcast(self, notice: Notice):
+        color = "red" if notice.error else "blue"
+        close = None if notice.error else 6.0
         for client in self._server.get_clients().values():
             try:
                 client.add_notification(
-                    title, body, color=color, auto_close_seconds=auto_close_seconds
+                    notice.title, notice.body, color=color, auto_close_seconds=close
                 )
             except Exception:  # a page closing at this moment must not hide the error
                 log.debug("could not notify client %s", client.client_id, exc_info=True)

@@ -1,12 +1,13 @@
-"""The planner panel: options, Plan and Cancel, a progress bar, the live trees, the path.
+"""The planner panel: options, seed, Plan and Cancel, a progress bar, the live trees, the path.
 
 The options are made from `workbench.planner.PlanOptions` itself (every int, float and
-bool field, with its default), so the panel shows what the planner really takes. The
-plan runs as a job in the worker; its events go to a `TreeBuffer` (the planner thread
-only appends) and the redraw loop pushes the trees to the browser at `TREE_REDRAW_HZ`.
-When the plan ends, the trees are redrawn from the result (the authoritative copy), the
-path is drawn as a trail of translucent cubes, and the stats or the reason of the failure
-are shown.
+bool field, with its default and its unit), so the panel shows what the planner really
+takes. Plan runs the pipeline's grasp and plan stages in the worker process with these
+options and the seed, the same way Run all does. Tree nodes stream into a `TreeBuffer`
+(the worker's listener only appends) and the renderer pushes the trees to the page at
+most `TREE_REDRAW_HZ`; when the plan ends the trees are redrawn from the result (the
+authoritative copy), the path is drawn as a trail of translucent cubes, with the stats
+or the reason it failed. Everything drawn comes from the state: no plan, no trees.
 """
 
 from __future__ import annotations
@@ -14,17 +15,20 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 import trimesh
 
-from panels.jobs import Job
+from panels.runner import JOBS, Ticket
+from panels.state import Snapshot, StageInputs
 from panels.tree_view import TreeBuffer, TreeView
-from panels.widgets import failure, fan_out, set_disabled
-from workbench import planner
-from workbench.events import Event, TreeExtended
+from panels.widgets import failure, set_disabled
+from workbench import palette
+from workbench.events import Event, StageStarted, TreeExtended
+from workbench.pipeline import PipelineOptions
+from workbench.planner import PlanOptions
 from workbench.scenario import CUBE_SIZE
 
 if TYPE_CHECKING:
@@ -38,118 +42,85 @@ a 10,000-edge tree costs a page (parsing, rebuilding the line geometry) at most 
 updates a second."""
 TRAIL_CUBES = 24
 """At most this many cubes along the drawn path (plus the centre line through all)."""
-_LABELS = {"max_iterations": "Iteration cap", "time_limit": "Time limit (s)"}
+LABELS = {
+    "max_iterations": "Iteration cap",
+    "time_limit": "Time limit (s)",
+    "translation_step": "Translation step (m)",
+    "rotation_step": "Rotation step (rad)",
+    "joint_step": "Joint step (rad)",
+    "extend_distance": "Extend distance (m)",
+    "goal_bias": "Goal bias (0-1)",
+    "bidirectional": "Two trees (RRT-Connect)",
+    "lift": "Lift above rest (m)",
+    "margin_xy": "Margin xy (m)",
+    "margin_yaw": "Margin yaw (rad)",
+    "shortcut_attempts": "Shortcut attempts",
+}
+"""The inputs' labels, with their units (fields not here get their name)."""
 
 
 class PlannerPanel:
     def __init__(self, app: WorkbenchApp):
         self.app = app
         server = app.server
-        self.planner = planner  # the module: tests swap in a stand-in that blocks
         self.buffer = TreeBuffer()
-        self.trees = TreeView(server, self.buffer)
+        self.trees = TreeView(server, buffer=self.buffer)
         self._last_redraw = 0.0
-        self._run_started: float | None = None
-        self._run_options: Any = None
-        self.option_inputs: dict[str, Any] = {}
+        self._plan_started: float | None = None
+        self._drawn_plan = None
+        self._trail = None
+        self._trail_line = None
+        self.option_inputs: dict = {}
         with server.gui.add_folder("Planner"):
-            self._add_option_inputs(server)
+            with server.gui.add_folder("Planner options", expand_by_default=True):
+                self._add_option_inputs(server)
             self.seed_input = server.gui.add_number(
-                "Seed", int(app.state.snapshot().scenario.seed), min=0, step=1
+                "Seed", int(app.state.snapshot().seed), min=0, step=1
             )
             self.plan_button = server.gui.add_button("Plan")
             self.cancel_button = server.gui.add_button("Cancel", disabled=True)
             self.progress = server.gui.add_progress_bar(0.0, visible=False)
             self.stats = server.gui.add_markdown("")
         self.plan_button.on_click(lambda _: self.plan())
-        self.cancel_button.on_click(lambda _: self.app.jobs.cancel())
-        self._trail = None
-        self._trail_line = None
+        self.cancel_button.on_click(lambda _: self.app.runner.cancel())
+        self.seed_input.on_update(lambda _: app.state.update(seed=int(self.seed_input.value)))
 
     def _add_option_inputs(self, server):
-        with server.gui.add_folder("Options", expand_by_default=False):
-            for field in dataclasses.fields(self.planner.PlanOptions):
-                default = field.default
-                label = _LABELS.get(field.name, field.name.replace("_", " ").capitalize())
-                if isinstance(default, bool):
-                    handle = server.gui.add_checkbox(label, default)
-                elif isinstance(default, int):
-                    handle = server.gui.add_number(label, default, min=1, step=1)
-                elif isinstance(default, float):
-                    step = 10 ** math.floor(math.log10(abs(default))) / 10 if default else 0.01
-                    handle = server.gui.add_number(label, default, min=0.0, step=step)
-                else:
-                    continue  # structured fields (explicit bounds) stay at their defaults
-                self.option_inputs[field.name] = (handle, type(default))
+        for field in dataclasses.fields(PlanOptions):
+            default = field.default
+            label = LABELS.get(field.name, field.name.replace("_", " ").capitalize())
+            if isinstance(default, bool):
+                handle = server.gui.add_checkbox(label, default)
+            elif isinstance(default, int):
+                handle = server.gui.add_number(label, default, min=1, step=1)
+            elif isinstance(default, float):
+                step = 10 ** math.floor(math.log10(abs(default))) / 10 if default else 0.01
+                handle = server.gui.add_number(label, default, min=0.0, step=step)
+            else:
+                continue  # structured fields (explicit bounds) stay at their defaults
+            self.option_inputs[field.name] = (handle, type(default))
 
-    # ------------------------------------------------------------------ state
+    # ------------------------------------------------------------------ actions
 
-    def options(self, **overrides):
+    def options(self, **overrides) -> PlanOptions:
         """The PlanOptions the inputs say, with `overrides` on top."""
         values = {name: kind(handle.value) for name, (handle, kind) in self.option_inputs.items()}
         values.update(overrides)
-        return self.planner.PlanOptions(**values)
+        return PlanOptions(**values)
 
-    def set_busy(self, long_job: str | None) -> None:
-        set_disabled(self.plan_button, long_job is not None)
-        set_disabled(self.cancel_button, long_job is None)
-
-    def clear(self) -> None:
-        """Forget the drawn plan (the cubes or the scene moved)."""
-        self.buffer.reset()
-        self._show_trail(None)
-        self.progress.visible = False
-        self.stats.content = ""
-
-    # ------------------------------------------------------------------ planning
-
-    def plan(self, **overrides) -> Job | None:
-        """Plan from the start to the goal with the panel's options (in the worker)."""
-        options = self.options(**overrides)
-        seed = int(self.seed_input.value)
-        return self.app.jobs.submit(
-            "plan",
-            lambda cancel: self.run_plan(options, seed, cancel),
-            on_done=self.show_result,
-            on_error=lambda error: self.app.notifier.error("Planning failed", error),
-            cancel_running=True,
-        )
-
-    def run_plan(self, options, seed: int, cancel, on_event=None):
-        """The plan itself (worker thread); returns the PlanResult and stores it."""
+    def inputs(self, **overrides) -> StageInputs:
+        """What Plan and Run all run on: the scenario, the panel's options, the seed."""
         snapshot = self.app.state.snapshot()
-        scenario = snapshot.scenario
-        q_start = snapshot.start.q if snapshot.start is not None and snapshot.start.ok else None
-        q_goal = snapshot.goal.q if snapshot.goal is not None and snapshot.goal.ok else None
-        self.begin(options)
-        self.app.notifier.info("Planning...")
-        sink = fan_out(self.on_event, on_event)
-        result = self.planner.plan_transport(
-            snapshot.scene,
-            scenario.cube_start.se3(),
-            scenario.cube_goal.se3(),
-            q_start,
-            q_goal,
-            options,
-            np.random.default_rng(seed),
-            on_event=sink,
-            cancel=cancel,
+        return StageInputs(
+            snapshot.scenario, PipelineOptions(plan=self.options(**overrides)), snapshot.seed
         )
-        self.app.state.update(plan=result, trajectory=None, control=None)
-        return result
 
-    def begin(self, options) -> None:
-        """A plan starts (here or in the pipeline): clear the drawing, start the clock."""
-        self.buffer.reset()
-        self._show_trail(None)
-        self._run_options = options
-        self._run_started = time.monotonic()
-        self.progress.value = 0.0
-        self.progress.visible = True
-        self.stats.content = "Planning..."
+    def plan(self, **overrides) -> Ticket:
+        """Plan from the start to the goal (the grasp and plan stages, in the worker)."""
+        return self.app.runner.start("plan", self.inputs(**overrides))
 
     def on_event(self, event: Event) -> None:
-        """The planner's event sink: runs in the planner's thread at full speed."""
+        """The worker's events (listener thread): keep the growing trees."""
         if isinstance(event, TreeExtended):
             self.buffer.add(
                 event.tree,
@@ -158,45 +129,47 @@ class PlannerPanel:
                 event.placement.translation,
                 event.iteration,
             )
+        elif isinstance(event, StageStarted) and event.name == "plan":
+            self.buffer.reset()
+            self._plan_started = time.monotonic()
 
-    def tick(self, now: float) -> None:
-        """Redraw loop: push the trees and the progress at a bounded rate."""
+    # ------------------------------------------------------------------ drawing
+
+    def render(self, snapshot: Snapshot) -> None:
+        busy = snapshot.busy is not None
+        set_disabled(self.plan_button, busy)
+        set_disabled(self.cancel_button, snapshot.busy not in JOBS)
+        if int(self.seed_input.value) != snapshot.seed:
+            self.seed_input.value = snapshot.seed
+        planning = snapshot.stage == "plan"
+        self.progress.visible = planning
+        plan = snapshot.plan
+        if plan is not self._drawn_plan:
+            self._drawn_plan = plan
+            if plan is not None:
+                self.buffer.set_segments([tree.segments() for tree in plan.trees])
+            self._show_trail(plan.path if plan is not None and plan.ok else None)
+        if plan is None and not planning and self.buffer.node_count:
+            self.buffer.reset()
+        if not planning:  # a result or a clear: draw it now, not at the next live redraw
+            self.trees.redraw()
+        self.stats.content = _stats(snapshot)
+
+    def tick(self, now: float, snapshot: Snapshot) -> None:
+        """Push the trees and the progress at a bounded rate."""
         interval = max(1.0 / TREE_REDRAW_HZ, self.buffer.node_count / TREE_EDGES_PER_S)
         if now - self._last_redraw < interval:
             return
         self._last_redraw = now
         drew = self.trees.redraw()
-        started, options = self._run_started, self._run_options
-        if drew and started is not None and options is not None:
+        started, inputs = self._plan_started, snapshot.inputs
+        if drew and snapshot.stage == "plan" and started is not None and inputs is not None:
+            options = inputs.options.plan
             fraction = max(
                 self.buffer.iteration / max(1, options.max_iterations),
                 (now - started) / max(1e-9, options.time_limit),
             )
             self.progress.value = float(min(99.0, 100.0 * fraction))
-
-    def show_result(self, result) -> None:
-        """Draw a PlanResult: final trees, path trail, stats or the reason it failed."""
-        self._run_started = None
-        self.buffer.set_segments([tree.segments() for tree in result.trees])
-        self.trees.redraw()
-        self.progress.value = 100.0
-        self.progress.visible = False
-        stats = result.stats
-        figures = (
-            f"{stats.nodes} nodes, {stats.iterations} iterations, {stats.ik_calls} IK calls, "
-            f"{stats.seconds:.2f} s"
-        )
-        self.app.motion_panel.show_path(result.path if result.ok else None)
-        if result.ok:
-            self._show_trail(result.path)
-            self.stats.content = f"**Path found**: {result.message}.  \n{figures}"
-            self.app.notifier.info("Path found", result.message)
-        else:
-            self._show_trail(None)
-            self.stats.content = (
-                failure("No path", result.reason, result.message) + f".  \n{figures}"
-            )
-            self.app.notifier.info("No path", f"{result.reason}: {result.message}")
 
     def _show_trail(self, path) -> None:
         for handle in (self._trail, self._trail_line):
@@ -216,7 +189,7 @@ class PlannerPanel:
             box.faces,
             batched_wxyzs=wxyzs,
             batched_positions=positions[picks],
-            batched_colors=(250, 200, 40),
+            batched_colors=palette.CARRIED,
             opacity=0.25,
             cast_shadow=False,
             receive_shadow=False,
@@ -225,10 +198,31 @@ class PlannerPanel:
             self._trail_line = scene.add_line_segments(
                 "/plan/path",
                 points=np.stack([positions[:-1], positions[1:]], axis=1),
-                colors=(230, 160, 0),
+                colors=palette.CARRIED,
                 thickness=4.0,
                 thickness_units="screen",
             )
+
+
+def _stats(snapshot: Snapshot) -> str:
+    """The planner panel's text: what runs, the plan's figures, or why there is none."""
+    if snapshot.stage == "plan":
+        return "Planning..."
+    plan = snapshot.plan
+    if plan is not None:
+        stats = plan.stats
+        figures = (
+            f"{stats.nodes} nodes, {stats.iterations} iterations, {stats.ik_calls} IK calls, "
+            f"{stats.seconds:.2f} s"
+        )
+        if plan.ok:
+            return f"**Path found**: {plan.message}.  \n{figures}"
+        return failure("No path", plan.reason, plan.message) + f".  \n{figures}"
+    if snapshot.failure is not None and snapshot.failure.stage == "grasp":
+        return failure("No path", snapshot.failure.reason, snapshot.failure.message)
+    if snapshot.busy in ("plan", "run") and snapshot.stage == "grasp":
+        return "Checking the grasps..."
+    return ""
 
 
 def _wxyz(rotation: np.ndarray) -> np.ndarray:

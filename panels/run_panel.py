@@ -1,40 +1,49 @@
-"""The run panel: "Run all", loading and saving scenarios, recording.
+"""The run panel: "Run all", recording, loading and saving scenarios.
 
-"Run all" runs `workbench.pipeline.run_pipeline` (grasp, plan, trajectory, control: the
-stages it has) as one job, its events routed to the panels that draw them, so a run looks
-the same as doing each step by hand. Scenarios are loaded by name from a dropdown and
-saved under a validated plain name, only in the library's folders (`panels.library`).
-The recording toggle adds `workbench.record.Recorder` as one more event sink, when that
-module is there, and shows the file it wrote.
+"Run all" runs every stage of the pipeline in the worker process with the planner
+panel's options and seed (so Plan, Build trajectory and Simulate give the same results
+one by one); its results land in the panels that show them. With "Record runs" on, the
+worker records the run with `workbench.record.Recorder` into the recordings folder, and
+the panel names the file. Scenarios are loaded by name from a list of the library's
+folders (re-read every `LIST_REFRESH_S`, so a file deleted meanwhile leaves it), and saved
+under a validated plain name, only in the library's folders (`panels.library`).
 """
 
 from __future__ import annotations
 
 import threading
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from panels.jobs import Job
 from panels.library import ScenarioAccessError
-from panels.state import GraspPreview, Snapshot
-from panels.widgets import failure, fan_out, set_disabled
-from workbench.events import Event, StageFinished, StageStarted, TreeExtended
-from workbench.pipeline import STAGES, PipelineOptions, run_pipeline
-from workbench.record import Recorder, RecorderOptions
-from workbench.scenario import ScenarioError
-from workbench.scene import Scene
+from panels.runner import Ticket
+from panels.state import Notice, Snapshot
+from panels.widgets import failure, set_disabled
+from workbench.pipeline import STAGES
+from workbench.scenario import ScenarioError, load_scenario
 
 if TYPE_CHECKING:
     from panels.app import WorkbenchApp
+
+LIST_REFRESH_S = 2.0
+"""How often the scenario list is re-read from its folders."""
+NO_SCENARIOS = "(none)"
 
 
 class RunPanel:
     def __init__(self, app: WorkbenchApp):
         self.app = app
         server = app.server
-        self._long_job: str | None = None
-        names = app.library.names()
+        names = tuple(app.library.names()) or (NO_SCENARIOS,)
         current = app.state.snapshot().scenario.name
+        self._lock = threading.Lock()
+        self._library_note = f"Scenarios folder: `{app.library.save_folder}`"
+        self._listed_at = time.monotonic()
+        self._shown_name = current
+        self._select: str | None = None
+        """A name to list and select at the next tick (a scenario just saved)."""
         with server.gui.add_folder("Run"):
             self.run_button = server.gui.add_button("Run all", hint=f"Runs: {', '.join(STAGES)}")
             self.run_status = server.gui.add_markdown("")
@@ -46,84 +55,29 @@ class RunPanel:
             self.recording = server.gui.add_markdown("")
             self.scenario_dropdown = server.gui.add_dropdown(
                 "Scenario",
-                tuple(names) or ("(none)",),
-                initial_value=current if current in names else (names[0] if names else "(none)"),
+                names,
+                initial_value=current if current in names else names[0],
             )
-            self.load_button = server.gui.add_button("Load", disabled=not names)
+            self.load_button = server.gui.add_button("Load", disabled=names == (NO_SCENARIOS,))
             self.save_name = server.gui.add_text("Save as", current)
             self.save_button = server.gui.add_button("Save")
-            self.library_status = server.gui.add_markdown(
-                f"Scenarios folder: `{app.library.save_folder}`"
-            )
+            self.library_status = server.gui.add_markdown(self._library_note)
         self.run_button.on_click(lambda _: self.run_all())
         self.load_button.on_click(lambda _: self.load(self.scenario_dropdown.value))
         self.save_button.on_click(lambda _: self.save(self.save_name.value))
 
-    def set_busy(self, long_job: str | None) -> None:
-        self._long_job = long_job
-        busy = long_job is not None
-        set_disabled(self.run_button, busy)
-        set_disabled(self.load_button, busy or not self.app.library.names())
-        set_disabled(self.save_button, busy)
+    # ------------------------------------------------------------------ actions
 
-    # ------------------------------------------------------------------ run all
-
-    def run_all(self) -> Job | None:
-        planner = self.app.planner_panel
-        options = PipelineOptions(plan=planner.options())
-        seed = int(planner.seed_input.value)
-        record = bool(self.record_checkbox.value)
-        return self.app.jobs.submit(
-            "run",
-            lambda cancel: self.run_pipeline(options, seed, cancel, record),
-            on_done=self.show_report,
-            on_error=lambda error: self.app.notifier.error("Run all", error),
-            cancel_running=True,
+    def run_all(self, record: bool | None = None) -> Ticket | None:
+        """Every stage, in the worker, with the planner panel's options and seed."""
+        record = bool(self.record_checkbox.value) if record is None else record
+        inputs = self.app.planner_panel.inputs()
+        return self.app.runner.start(
+            "run", inputs, record_to=self.app.recordings_dir if record else None
         )
 
-    def run_pipeline(self, options, seed: int, cancel: threading.Event, record: bool = False):
-        snapshot = self.app.state.snapshot()
-        self.app.clear_results()
-        self.run_status.content = "Running..."
-        router = _Router(self.app, options)
-        recorder = self._recorder(snapshot, seed) if record else None
-        try:
-            report = run_pipeline(
-                snapshot.scene,
-                STAGES,
-                options,
-                seed,
-                on_event=fan_out(router, recorder),
-                cancel=cancel,
-            )
-        finally:
-            written = recorder.close() if recorder is not None else None
-        if written is not None:
-            self.app.state.update(recording=str(written))
-        return report
-
-    def _recorder(self, snapshot: Snapshot, seed: int):
-        options = RecorderOptions(directory=self.app.recordings_dir)
-        return Recorder(snapshot.scene, seed=seed, options=options)
-
-    def show_report(self, report) -> None:
-        if report.ok:
-            self.run_status.content = (
-                f"**Run ok**: {', '.join(report.stages)} in {report.seconds:.1f} s"
-            )
-        else:
-            stage = report.failed_stage
-            result = report.results.get(stage)
-            message = result.message if result is not None else "not run"
-            self.run_status.content = failure(f"Run stopped at {stage}", report.reason, message)
-        recording = self.app.state.snapshot().recording
-        if recording:
-            self.recording.content = f"Recorded: `{recording}`"
-
-    # ------------------------------------------------------------------ scenarios
-
     def load(self, name: str) -> Job | None:
-        """Load a scenario of the library by name (in the worker: it builds a Scene)."""
+        """Load a scenario of the library by name (in the preview thread: it builds a Scene)."""
         try:
             path = self.app.library.path_of(name)
         except ScenarioAccessError as error:
@@ -133,21 +87,18 @@ class RunPanel:
             "load",
             lambda cancel: self._load(path),
             on_error=lambda error: self.app.notifier.error(f"Loading {name}", error),
-            cancel_running=True,
         )
 
     def _load(self, path: Path):
-        from workbench.scenario import load_scenario
-
-        scenario = load_scenario(path)
-        scene = Scene(scenario, self.app.assets_dir)
-        self.app.state.update(scenario=scenario, scene=scene, start=None, goal=None)
-        self.app.clear_results()
-        self.app.scene_panel.show(scenario, scene)
-        self.app.planner_panel.seed_input.value = int(scenario.seed)
-        self.save_name.value = scenario.name
-        self.app.scene_panel.refresh_previews()
-        self.app.notifier.info("Loaded", str(path), notify=True)
+        self.app.state.update(busy="load")
+        try:
+            scenario = load_scenario(path)
+            self.app.scene_panel.apply_scenario(
+                scenario, seed=int(scenario.seed), history=(), recording=None
+            )
+        finally:
+            self.app.state.update(busy=None)
+        self.app.state.update(notice=Notice("Loaded", str(path), notify=True))
         return scenario
 
     def save(self, name: str) -> Path | None:
@@ -161,60 +112,63 @@ class RunPanel:
         except (ScenarioError, OSError) as error:
             self.app.notifier.error("Save", error)
             return None
-        names = self.app.library.names()
-        self.scenario_dropdown.options = tuple(names)
-        self.scenario_dropdown.value = path.stem
-        set_disabled(self.load_button, self._long_job is not None)
-        self.library_status.content = f"Saved `{path}`"
-        self.app.notifier.info("Saved", str(path), notify=True)
+        with self._lock:
+            self._select = path.stem
+        self._note(f"Saved `{path}`")
+        self.app.state.update(notice=Notice("Saved", str(path), notify=True))
         return path
 
     def _refuse(self, action: str, error: ScenarioAccessError):
-        self.library_status.content = failure(f"{action} refused", "not allowed", str(error))
+        self._note(failure(f"{action} refused", "not allowed", str(error)))
         self.app.notifier.error(f"{action} refused", error, trace=False)
 
+    def _note(self, text: str) -> None:
+        with self._lock:
+            self._library_note = text
+        self.app.renderer.invalidate()
 
-class _Router:
-    """Sends the pipeline's events to the panels that draw them (the worker's thread)."""
+    # ------------------------------------------------------------------ drawing
 
-    def __init__(self, app: WorkbenchApp, options):
-        self.app = app
-        self.options = options
+    def render(self, snapshot: Snapshot) -> None:
+        busy = snapshot.busy is not None
+        set_disabled(self.run_button, busy)
+        set_disabled(self.save_button, busy)
+        set_disabled(self.load_button, busy or self.scenario_dropdown.value == NO_SCENARIOS)
+        self.run_status.content = _run_status(snapshot)
+        self.recording.content = f"Recorded: `{snapshot.recording}`" if snapshot.recording else ""
+        if snapshot.scenario.name != self._shown_name:
+            self._shown_name = snapshot.scenario.name
+            self.save_name.value = snapshot.scenario.name
+        with self._lock:
+            self.library_status.content = self._library_note
 
-    def __call__(self, event: Event) -> None:
-        app = self.app
-        if isinstance(event, TreeExtended):
-            app.planner_panel.on_event(event)
-        elif isinstance(event, StageStarted):
-            app.run_panel.run_status.content = f"Running: {event.name}..."
-            if event.name == "plan":
-                app.planner_panel.begin(self.options.plan)
-            elif event.name == "control":
-                app.motion_panel.begin_simulation()
-        elif isinstance(event, StageFinished):
-            self._finished(event.name, event.result)
-        else:
-            app.motion_panel.on_event(event)
+    def tick(self, now: float, snapshot: Snapshot) -> None:
+        with self._lock:
+            select, self._select = self._select, None
+        if select is None and now - self._listed_at < LIST_REFRESH_S:
+            return
+        self._listed_at = now
+        names = tuple(self.app.library.names()) or (NO_SCENARIOS,)
+        if tuple(self.scenario_dropdown.options) != names:
+            self.scenario_dropdown.options = names
+        if select in names:
+            self.scenario_dropdown.value = select
+        elif self.scenario_dropdown.value not in names:
+            name = snapshot.scenario.name
+            self.scenario_dropdown.value = name if name in names else names[0]
+        set_disabled(self.load_button, snapshot.busy is not None or names == (NO_SCENARIOS,))
 
-    def _finished(self, name: str, result) -> None:
-        app = self.app
-        if name == "grasp":
-            for which in ("start", "goal"):
-                grasp = getattr(result, which, None)
-                if grasp is None:
-                    continue
-                placement = getattr(app.state.snapshot().scenario, f"cube_{which}")
-                preview = GraspPreview(
-                    placement, grasp.ok, grasp.reason, grasp.message, grasp.q, grasp.seconds
-                )
-                app.state.update(**{which: preview})
-                app.scene_panel.show_preview(which, preview)
-        elif name == "plan":
-            app.state.update(plan=result)
-            app.planner_panel.show_result(result)
-        elif name == "trajectory":
-            app.state.update(trajectory=result)
-            app.motion_panel.show_trajectory(result)
-        elif name == "control":
-            app.state.update(control=result)
-            app.motion_panel.show_control(result)
+
+def _run_status(snapshot: Snapshot) -> str:
+    if snapshot.busy == "run":
+        return f"Running: {snapshot.stage or 'starting'}..."
+    ended = snapshot.run
+    if ended is None:
+        return ""
+    if ended.state == "failed":
+        return failure("Run failed", ended.reason, ended.message)
+    if ended.failed_stage is not None:
+        return failure(f"Run stopped at {ended.failed_stage}", ended.reason, ended.message)
+    if ended.state == "cancelled":
+        return "**Run cancelled**"
+    return f"**Run ok**: {', '.join(ended.stages)} in {ended.seconds:.1f} s"

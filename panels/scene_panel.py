@@ -1,25 +1,31 @@
-"""The scene panel: robot, table, obstacles, start and goal cubes, and their gizmos.
+"""The scene panel: robot, table, obstacles, start and goal cubes, their gizmos, Undo.
 
 Dragging the start or goal cube's gizmo (moves in the table plane and yaw only; the cube
-snaps to its resting height) runs the grasp IK live in the job worker: the robot follows
-the start cube, a translucent ghost shows the goal grasp, and an invalid placement turns
-the cube red with the reason in the panel (unreachable, collision with the named links,
-joint limits, not on the table, overlapping an obstacle). Drag updates are keyed jobs, so
-a burst of them becomes one IK solve of the latest placement; the IK is warm-started from
-the last good grasp of that cube (two or three iterations, well under a millisecond).
-During a drag the IK makes one attempt; at release it may restart from other postures.
+snaps to its resting height) runs the grasp IK live in the preview thread: the robot
+follows the start cube, a translucent ghost shows the goal grasp, and an invalid
+placement turns the cube red with the reason in the panel, in the grasp's own words
+(unreachable, collision with the named links, joint_limits, not_converged) or
+"placement" (not on the table, in an obstacle). Drag updates are keyed jobs, so a burst
+of them becomes one IK solve of the latest placement, warm-started from the last good
+grasp of that cube (one attempt, well under a millisecond); at release the grasp is
+solved as the pipeline's grasp stage solves it, so both say the same.
 
-Dragging an obstacle checks the scenario at once (a cube must not overlap it) and, at
-release, builds a new Scene from the new scenario in the worker and swaps it in.
+Obstacles are edited only with "Edit obstacles" on, which also locks the cubes: the
+cube's gizmo and the wall's can overlap, and only one of them may take the drag. At
+release an obstacle move builds a new Scene in the preview thread and swaps it in.
 
-`move_cube` and `move_obstacle` are what the gizmo callbacks call; tests and scripts call
-them too (setting a gizmo's pose from Python does not fire its callbacks).
+Every committed move (a release, a call from code) can be taken back with Undo (the
+last `UNDO_DEPTH`). `move_cube` and `move_obstacle` are what the gizmo callbacks call;
+tests and scripts call them too. What is drawn comes from the state, in `render`: a
+gizmo is set from it whenever it is not being dragged, so a load, an Undo or a move from
+code puts every gizmo where the scenario says.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -28,8 +34,9 @@ import viser
 
 from panels.jobs import Job
 from panels.robot_view import RobotView, se3_wxyz
-from panels.state import GraspPreview, scene_for
-from panels.widgets import failure
+from panels.state import UNDO_DEPTH, GraspPreview, Snapshot, same_world, scene_for
+from panels.widgets import failure, set_disabled
+from workbench import palette
 from workbench.grasp import GraspOptions, solve_grasp
 from workbench.scenario import (
     CUBE_SIZE,
@@ -47,18 +54,19 @@ if TYPE_CHECKING:
 
 CUBES = ("start", "goal")
 COLORS = {
-    "start": (50, 120, 230),
-    "goal": (60, 190, 90),
-    "invalid": (225, 35, 35),
-    "table": (205, 180, 140),
-    "obstacle": (150, 150, 160),
+    "start": palette.START,
+    "goal": palette.GOAL,
+    "invalid": palette.INVALID,
+    "table": palette.TABLE,
+    "obstacle": palette.OBSTACLE,
 }
 GOAL_OPACITY = 0.45
-GHOST_TINT = (0.35, 0.85, 0.45, 0.3)
+GHOST_TINT = (*(c / 255 for c in palette.GOAL), 0.3)
 DRAG_GRASP = GraspOptions(restarts=0)
 """While dragging: one warm-started attempt, so that the preview keeps up with the mouse."""
 RELEASE_GRASP = GraspOptions()
-"""At release: the full solve, restarts included."""
+"""At release: the grasp stage's own solve (from the rest posture, restarts included)."""
+POSE_TOLERANCE = 1e-6
 
 
 def placement_wxyz(placement: Placement) -> np.ndarray:
@@ -71,47 +79,113 @@ def yaw_of(wxyz) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+def world_key(scenario: Scenario) -> tuple:
+    """The part of a scenario the environment is drawn from (not the cubes)."""
+    return (scenario.robot_base, scenario.table, scenario.obstacles)
+
+
 class ScenePanel:
     def __init__(self, app: WorkbenchApp):
         self.app = app
         server = app.server
-        snapshot = app.state.snapshot()
         with server.gui.add_folder("Scene"):
             self.cube_status = {
                 "start": server.gui.add_markdown("**Start cube**: checking..."),
                 "goal": server.gui.add_markdown("**Goal cube**: checking..."),
             }
             self.obstacle_status = server.gui.add_markdown("")
+            self.undo_button = server.gui.add_button(
+                "Undo", disabled=True, hint=f"Take back the last scene edit (up to {UNDO_DEPTH})"
+            )
+            self.edit_obstacles = server.gui.add_checkbox(
+                "Edit obstacles", False, hint="Drag the obstacles (the cubes are locked meanwhile)"
+            )
             self.collisions_checkbox = server.gui.add_checkbox("Collision geometry", False)
             self.frames_checkbox = server.gui.add_checkbox("Hand and hook frames", False)
             self.ghost_checkbox = server.gui.add_checkbox("Goal grasp (ghost)", True)
             self.shadows_checkbox = server.gui.add_checkbox(
                 "Shadows", False, hint="Off by default: software-rendered pages run 2x faster"
             )
-        self.collisions_checkbox.on_update(lambda _: self._apply_toggles())
-        self.frames_checkbox.on_update(lambda _: self._apply_toggles())
-        self.ghost_checkbox.on_update(lambda _: self._apply_toggles())
-        self.shadows_checkbox.on_update(lambda _: self._apply_shadows())
-        self._apply_shadows()
+        self.undo_button.on_click(lambda _: self.undo())
+        for toggle in (
+            self.edit_obstacles,
+            self.collisions_checkbox,
+            self.frames_checkbox,
+            self.ghost_checkbox,
+            self.shadows_checkbox,
+        ):
+            toggle.on_update(lambda _: app.renderer.invalidate())
         server.scene.add_grid("/floor", width=4.0, height=4.0, cell_size=0.25, position=(0, 0, 0))
-        self._robot_base = None
+        self._lock = threading.Lock()
+        self._dragging: set[str] = set()
+        self._edit_origins: dict[str, Scenario] = {}
+        # The last verified grasp of each cube: the warm start of its next drag preview.
+        # Only the preview thread reads and writes it.
+        self._warm_q: dict[str, np.ndarray | None] = {"start": None, "goal": None}
+        self._drawn_world: tuple | None = None
+        self._robot_base: Placement | None = None
+        self._generation = 0
         self.robot: RobotView | None = None
         self.ghost: RobotView | None = None
-        self._environment: list[viser.SceneNodeHandle] = []
+        self._environment: list = []
+        self.obstacle_gizmos: list[viser.TransformControlsHandle] = []
+        self.obstacle_boxes: list[viser.BoxHandle] = []
         self.cube_gizmos: dict[str, viser.TransformControlsHandle] = {}
         self.cube_boxes: dict[str, viser.BoxHandle] = {}
         self.hook_frames: list[viser.FrameHandle] = []
-        self.obstacle_gizmos: list[viser.TransformControlsHandle] = []
-        self.obstacle_boxes: list[viser.BoxHandle] = []
-        # Last verified grasp of each cube: the warm start of its next preview. Only the job
-        # worker reads and writes it.
-        self._warm_q: dict[str, np.ndarray | None] = {"start": None, "goal": None}
-        self.show(snapshot.scenario, snapshot.scene)
+        snapshot = app.state.snapshot()
+        self._draw_world(snapshot.scenario, snapshot.scene)
+        self._add_cubes(snapshot.scenario, snapshot.scene)
 
     # ------------------------------------------------------------------ drawing
 
-    def show(self, scenario: Scenario, scene: Scene) -> None:
-        """Draw a (new) scenario: environment, cubes, gizmos; robots rebuilt if the base moved."""
+    def render(self, snapshot: Snapshot) -> None:
+        scenario = snapshot.scenario
+        if world_key(scenario) != self._drawn_world:
+            self._draw_world(scenario, snapshot.scene)
+        editing = bool(self.edit_obstacles.value)
+        for index, (gizmo, obstacle) in enumerate(zip(self.obstacle_gizmos, scenario.obstacles)):
+            _lock_gizmo(gizmo, not editing)
+            if f"obstacle:{index}" not in self._dragged():
+                self._place(gizmo, obstacle.placement)
+            refused = snapshot.obstacle_problem.startswith(f"**Obstacle {obstacle.name}**")
+            self.obstacle_boxes[index].color = COLORS["invalid" if refused else "obstacle"]
+        self.obstacle_status.content = snapshot.obstacle_problem
+        for which in CUBES:
+            preview = getattr(snapshot, which)
+            gizmo = self.cube_gizmos[which]
+            _lock_gizmo(gizmo, editing)
+            if which not in self._dragged():
+                placement = getattr(scenario, f"cube_{which}") if preview is None else None
+                self._place(gizmo, placement or preview.placement)
+            ok = preview is None or preview.ok
+            self.cube_boxes[which].color = COLORS[which if ok else "invalid"]
+            self.cube_status[which].content = _cube_status(which, preview)
+        goal = snapshot.goal
+        if goal is not None and goal.q is not None and np.all(np.isfinite(goal.q)):
+            self.ghost.display(goal.q)
+        set_disabled(self.undo_button, not snapshot.history or snapshot.busy is not None)
+        self._apply_toggles()
+
+    def tick(self, now: float, snapshot: Snapshot) -> None:
+        """Nothing live: the scene changes with the state only."""
+
+    def _dragged(self) -> set[str]:
+        with self._lock:
+            return set(self._dragging)
+
+    def _place(self, gizmo, placement: Placement) -> None:
+        """Set a gizmo to `placement` when it is not there already."""
+        position, wxyz = np.asarray(gizmo.position), np.asarray(gizmo.wxyz)
+        target = placement_wxyz(placement)
+        turned = min(np.abs(wxyz - target).max(), np.abs(wxyz + target).max())
+        if np.abs(position - placement.xyz).max() > POSE_TOLERANCE or turned > POSE_TOLERANCE:
+            gizmo.position = placement.xyz
+            gizmo.wxyz = target
+
+    def _draw_world(self, scenario: Scenario, scene: Scene) -> None:
+        """The table and the obstacles (new names each time: a page keeps the state of a
+        gizmo it knew under the same name), and the robots if the base moved."""
         server = self.app.server
         if self._robot_base != scenario.robot_base or self.robot is None:
             for view in (self.robot, self.ghost):
@@ -123,10 +197,9 @@ class ScenePanel:
             self._warm_q = {"start": None, "goal": None}
         for handle in self._environment:
             handle.remove()
-        self._environment = []
-        self.hook_frames = []
+        self._generation += 1
         table_top = scenario.table.se3() * pin.SE3(np.eye(3), np.array([0, 0, TABLE_TOP_CENTER_Z]))
-        self._keep(
+        self._environment = [
             server.scene.add_box(
                 "/env/table",
                 dimensions=TABLE_TOP_SIZE,
@@ -134,21 +207,28 @@ class ScenePanel:
                 position=table_top.translation,
                 wxyz=se3_wxyz(table_top),
             )
-        )
+        ]
         self.obstacle_gizmos, self.obstacle_boxes = [], []
         for index, obstacle in enumerate(scenario.obstacles):
-            gizmo = self._gizmo(f"/env/obstacles/{index}", obstacle.placement, 0.15)
+            name = f"/env/obstacles/{self._generation}-{index}"
+            gizmo = self._gizmo(name, obstacle.placement, 0.15, locked=True)
             box = server.scene.add_box(  # a child of the gizmo: removed with it
-                f"/env/obstacles/{index}/box", dimensions=obstacle.size, color=COLORS["obstacle"]
+                f"{name}/box", dimensions=obstacle.size, color=COLORS["obstacle"]
             )
             gizmo.on_update(self._obstacle_callback(index))
+            self._environment.append(gizmo)
             self.obstacle_gizmos.append(gizmo)
             self.obstacle_boxes.append(box)
+        self._drawn_world = world_key(scenario)
+
+    def _add_cubes(self, scenario: Scenario, scene: Scene) -> None:
+        """The start and goal cubes: made once, moved by `render` (never re-added)."""
+        server = self.app.server
         for which in CUBES:
-            placement = scenario.cube_start if which == "start" else scenario.cube_goal
-            gizmo = self._gizmo(f"/cubes/{which}", placement, 0.2)
-            self.cube_boxes[which] = server.scene.add_box(  # children of the gizmo, like
-                f"/cubes/{which}/box",  # the hook frames: removed with it
+            placement = getattr(scenario, f"cube_{which}")
+            gizmo = self._gizmo(f"/cubes/{which}", placement, 0.2, locked=False)
+            self.cube_boxes[which] = server.scene.add_box(  # children of the gizmo
+                f"/cubes/{which}/box",
                 dimensions=(CUBE_SIZE,) * 3,
                 color=COLORS[which],
                 opacity=GOAL_OPACITY if which == "goal" else None,
@@ -161,105 +241,108 @@ class ScenePanel:
                         axes_radius=0.003,
                         position=offset.translation,
                         wxyz=se3_wxyz(offset),
-                        visible=self.frames_checkbox.value,
+                        visible=False,
                     )
                 )
             gizmo.on_update(self._cube_callback(which))
             self.cube_gizmos[which] = gizmo
-        self.obstacle_status.content = ""
-        self._apply_toggles()
 
-    def _gizmo(self, name: str, placement: Placement, scale: float):
+    def _gizmo(self, name: str, placement: Placement, scale: float, locked: bool):
         """A gizmo that moves in its horizontal plane and turns about the vertical only."""
-        return self._keep(
-            self.app.server.scene.add_transform_controls(
-                name,
-                scale=scale,
-                active_axes=(True, True, False),
-                depth_test=False,
-                position=placement.xyz,
-                wxyz=placement_wxyz(placement),
-            )
+        gizmo = self.app.server.scene.add_transform_controls(
+            name,
+            scale=scale,
+            active_axes=(True, True, False),
+            depth_test=False,
+            position=placement.xyz,
+            wxyz=placement_wxyz(placement),
         )
+        _lock_gizmo(gizmo, locked)
+        return gizmo
 
-    def _keep(self, handle):
-        self._environment.append(handle)
-        return handle
-
-    def _apply_shadows(self):
-        self.app.server.scene.configure_default_lights(cast_shadow=self.shadows_checkbox.value)
-
-    def _apply_toggles(self):
-        collisions, frames = self.collisions_checkbox.value, self.frames_checkbox.value
-        for view in (self.robot, self.ghost):
-            view.show_hand_frames(frames and view is self.robot)
-        self.robot.show_collisions(collisions)
-        self.ghost.set_visible(self.ghost_checkbox.value)
-        if self.ghost_checkbox.value:
+    def _apply_toggles(self) -> None:
+        frames = bool(self.frames_checkbox.value)
+        self.robot.show_hand_frames(frames)
+        self.ghost.show_hand_frames(False)
+        self.robot.show_collisions(bool(self.collisions_checkbox.value))
+        if self.ghost.visible != bool(self.ghost_checkbox.value):
+            self.ghost.set_visible(bool(self.ghost_checkbox.value))
             self.ghost.display(self.ghost.q)
         for frame in self.hook_frames:
             frame.visible = frames
+        self.app.server.scene.configure_default_lights(
+            cast_shadow=bool(self.shadows_checkbox.value)
+        )
 
     # ------------------------------------------------------------------ cubes
 
     def _cube_callback(self, which: str):
         async def on_update(event: viser.TransformControlsEvent) -> None:
+            self._track_drag(which, event.phase)
             if event.phase == "start":
                 return
             gizmo = event.target
             placement = self._snap(gizmo.position, gizmo.wxyz)
-            self.move_cube(which, placement, final=event.phase == "end", move_gizmo=False)
+            self.move_cube(which, placement, final=event.phase == "end")
 
         return on_update
+
+    def _track_drag(self, key: str, phase: str) -> None:
+        with self._lock:
+            if phase == "end":
+                self._dragging.discard(key)
+            else:
+                self._dragging.add(key)
+        if phase == "end":
+            self.app.renderer.invalidate()
 
     def _snap(self, position, wxyz) -> Placement:
         """The gizmo's pose as a cube resting on the table: its xy and yaw, the rest height."""
         rest_z = self.app.state.snapshot().scenario.cube_rest_z
         return Placement((float(position[0]), float(position[1]), rest_z), yaw_of(wxyz))
 
-    def move_cube(
-        self, which: str, placement: Placement, final: bool = True, move_gizmo: bool = True
-    ) -> Job:
-        """Move the start or goal cube and preview its grasp (in the job worker).
+    def move_cube(self, which: str, placement: Placement, final: bool = True) -> Job:
+        """Move the start or goal cube and preview its grasp (in the preview thread).
 
         A drag in progress (`final=False`) gets one fast IK attempt; a release or a call
-        from code gets the full solve, and forgets the plan made for the old placement.
-        Cancels the running job (a stale plan). Returns the preview job.
+        from code gets the grasp stage's full solve and becomes one Undo step. A move
+        stops the running job (a plan for the old cube). Returns the preview job.
         """
         if which not in CUBES:
             raise ValueError(f"no cube {which!r} (expected one of {CUBES})")
-        gizmo = self.cube_gizmos[which]
-        if move_gizmo or abs(float(gizmo.position[2]) - placement.xyz[2]) > 1e-6:
-            gizmo.position = placement.xyz
-            gizmo.wxyz = placement_wxyz(placement)
-        return self.submit_preview(which, placement, thorough=final, clear=final, cancel=True)
-
-    def submit_preview(
-        self, which: str, placement: Placement, thorough: bool, clear: bool, cancel: bool
-    ) -> Job:
-        """Queue a grasp preview; `cancel` stops the running job (a plan for the old cube)."""
+        origin = self._edit_origin(which, final)
+        self.app.runner.cancel(discard=True)
         return self.app.jobs.submit(
             f"preview:{which}",
-            lambda cancel: self._preview(which, placement, thorough, clear),
-            on_done=lambda preview: self.show_preview(which, preview),
+            lambda cancel: self._preview(which, placement, final, origin),
             on_error=lambda error: self.app.notifier.error(f"Grasp preview of the {which}", error),
-            cancel_running=cancel,
         )
 
-    def _preview(self, which: str, placement: Placement, thorough: bool, clear: bool):
-        """Check the placement and solve its grasp; update the shared state (worker only)."""
+    def _edit_origin(self, key: str, final: bool) -> Scenario:
+        """The scenario before the edit that this move is part of (a drag is one edit)."""
+        current = self.app.state.snapshot().scenario
+        with self._lock:
+            if final:
+                return self._edit_origins.pop(key, current)
+            return self._edit_origins.setdefault(key, current)
+
+    def _preview(self, which: str, placement: Placement, final: bool, origin: Scenario):
+        """Check the placement and solve its grasp; update the shared state."""
         snapshot = self.app.state.snapshot()
-        scenario = snapshot.scenario
-        preview = self.grasp_preview(snapshot.scene, scenario, which, placement, thorough)
+        preview = self.grasp_preview(snapshot.scene, snapshot.scenario, which, placement, final)
         changes = {which: preview}
         if preview.reason != "placement":
-            name = "cube_start" if which == "start" else "cube_goal"
-            if getattr(scenario, name) != placement:
-                changes["scenario"] = scenario.replace(**{name: placement})
+            name = f"cube_{which}"
+            if getattr(snapshot.scenario, name) != placement:
+                changes["scenario"] = snapshot.scenario.replace(**{name: placement})
                 changes["scene"] = scene_for(snapshot.scene, changes["scenario"])
-        self.app.state.update(**changes)
-        if clear:
-            self.app.clear_results()
+        scenario = changes.get("scenario", snapshot.scenario)
+        if final and scenario != origin:
+            changes["history"] = _pushed(snapshot.history, origin)
+        if "scenario" in changes:
+            self.app.state.clear_results(**changes)
+        else:
+            self.app.state.update(**changes)
         return preview
 
     def grasp_preview(
@@ -268,67 +351,61 @@ class ScenePanel:
         problem = cube_placement_problem(scenario, placement)
         if problem is not None:
             return GraspPreview(placement, False, "placement", problem)
-        warm = self._warm_q[which]
-        if warm is None and which == "goal":
-            warm = self._warm_q["start"]
-        result = solve_grasp(scene, placement, warm, RELEASE_GRASP if thorough else DRAG_GRASP)
+        if thorough:
+            result = solve_grasp(scene, placement, options=RELEASE_GRASP)
+        else:
+            warm = self._warm_q[which]
+            if warm is None and which == "goal":
+                warm = self._warm_q["start"]
+            result = solve_grasp(scene, placement, warm, DRAG_GRASP)
         if result.ok:
             self._warm_q[which] = result.q
         return GraspPreview(
             placement, result.ok, result.reason, result.message, result.q, result.seconds
         )
 
-    def show_preview(self, which: str, preview: GraspPreview) -> None:
-        box = self.cube_boxes[which]
-        box.color = COLORS[which] if preview.ok else COLORS["invalid"]
-        title = "Start cube" if which == "start" else "Goal cube"
-        if preview.ok:
-            text = f"**{title}**: grasp ok ({preview.seconds * 1e3:.1f} ms)"
-        else:
-            text = failure(title, preview.reason, preview.message)
-        self.cube_status[which].content = text
-        if preview.q is not None and np.all(np.isfinite(preview.q)):
-            view = self.robot if which == "start" else self.ghost
-            view.display(preview.q)
-
     def refresh_previews(self) -> list[Job]:
         """Re-check both cubes against the current scene (after a scene change)."""
         scenario = self.app.state.snapshot().scenario
         return [
-            self.submit_preview(which, getattr(scenario, f"cube_{which}"), True, False, False)
+            self.app.jobs.submit(
+                f"preview:{which}",
+                lambda cancel, which=which: self._recheck(which, _cube(scenario, which)),
+            )
             for which in CUBES
         ]
+
+    def _recheck(self, which: str, placement: Placement) -> GraspPreview:
+        snapshot = self.app.state.snapshot()
+        preview = self.grasp_preview(snapshot.scene, snapshot.scenario, which, placement, True)
+        self.app.state.update(**{which: preview})
+        return preview
 
     # ------------------------------------------------------------------ obstacles
 
     def _obstacle_callback(self, index: int):
         async def on_update(event: viser.TransformControlsEvent) -> None:
+            self._track_drag(f"obstacle:{index}", event.phase)
             if event.phase == "start":
                 return
             gizmo = event.target
             z = self.app.state.snapshot().scenario.obstacles[index].placement.xyz[2]
             position = gizmo.position
             placement = Placement((float(position[0]), float(position[1]), z), yaw_of(gizmo.wxyz))
-            self.move_obstacle(index, placement, final=event.phase == "end", move_gizmo=False)
+            self.move_obstacle(index, placement, final=event.phase == "end")
 
         return on_update
 
-    def move_obstacle(
-        self, index: int, placement: Placement, final: bool = True, move_gizmo: bool = True
-    ) -> Job:
-        """Move obstacle `index`; at release (`final`) rebuild the Scene and swap it in."""
-        if move_gizmo:
-            gizmo = self.obstacle_gizmos[index]
-            gizmo.position = placement.xyz
-            gizmo.wxyz = placement_wxyz(placement)
+    def move_obstacle(self, index: int, placement: Placement, final: bool = True) -> Job:
+        """Move obstacle `index`; at release (`final`) build the new Scene and swap it in."""
+        origin = self._edit_origin(f"obstacle:{index}", final)
         return self.app.jobs.submit(
             "obstacle",
-            lambda cancel: self._rebuild(index, placement, final),
+            lambda cancel: self._move_obstacle(index, placement, final, origin),
             on_error=lambda error: self.app.notifier.error("Moving the obstacle", error),
-            cancel_running=True,
         )
 
-    def _rebuild(self, index: int, placement: Placement, final: bool) -> Scenario | None:
+    def _move_obstacle(self, index: int, placement: Placement, final: bool, origin: Scenario):
         scenario = self.app.state.snapshot().scenario
         obstacles = list(scenario.obstacles)
         obstacle = obstacles[index]
@@ -336,22 +413,76 @@ class ScenePanel:
         try:
             candidate = scenario.replace(obstacles=tuple(obstacles))
         except ScenarioError as error:
-            self.obstacle_boxes[index].color = COLORS["invalid"]
-            self.obstacle_status.content = failure(
+            problem = failure(
                 f"Obstacle {obstacle.name}", "placement", f"{error.problem} ({error.field})"
             )
+            self.app.state.update(obstacle_problem=problem)
             return None
-        self.obstacle_boxes[index].color = COLORS["obstacle"]
-        self.obstacle_status.content = ""
         if not final:
+            self.app.state.update(obstacle_problem="")
             return None
-        scene = Scene(candidate, self.app.assets_dir)
-        self.app.state.update(scenario=candidate, scene=scene)
-        self.app.clear_results()
-        for which in CUBES:
-            preview = self.grasp_preview(
-                scene, candidate, which, getattr(candidate, f"cube_{which}"), True
-            )
-            self.app.state.update(**{which: preview})
-            self.show_preview(which, preview)
+        self.apply_scenario(candidate, history=_pushed(self.app.state.snapshot().history, origin))
         return candidate
+
+    # ------------------------------------------------------------------ whole scenarios
+
+    def apply_scenario(self, scenario: Scenario, **changes) -> None:
+        """Make `scenario` current (its scene built here if the world changed), check both
+        cubes, forget the results (preview thread: an obstacle move, Undo, a load)."""
+        self.app.runner.cancel(discard=True)
+        snapshot = self.app.state.snapshot()
+        if same_world(snapshot.scenario, scenario):
+            scene = scene_for(snapshot.scene, scenario)
+        else:
+            scene = Scene(scenario, self.app.assets_dir)
+            self.app.runner.prepare(scenario)
+        previews = {
+            which: self.grasp_preview(scene, scenario, which, _cube(scenario, which), True)
+            for which in CUBES
+        }
+        self.app.state.clear_results(
+            scenario=scenario, scene=scene, obstacle_problem="", **previews, **changes
+        )
+
+    def undo(self) -> Job:
+        """Take back the last scene edit."""
+        return self.app.jobs.submit(
+            "undo",
+            lambda cancel: self._undo(),
+            on_error=lambda error: self.app.notifier.error("Undo", error),
+        )
+
+    def _undo(self) -> Scenario | None:
+        history = self.app.state.snapshot().history
+        if not history:
+            return None
+        self.app.state.update(busy="undo")
+        try:
+            self.apply_scenario(history[-1], history=history[:-1])
+        finally:
+            self.app.state.update(busy=None)
+        return history[-1]
+
+
+def _cube(scenario: Scenario, which: str) -> Placement:
+    return scenario.cube_start if which == "start" else scenario.cube_goal
+
+
+def _lock_gizmo(gizmo, locked: bool) -> None:
+    """Hide a gizmo's handles (`locked`) or show them; the node and its children stay."""
+    for prop in ("disable_axes", "disable_sliders", "disable_rotations"):
+        if getattr(gizmo, prop) != locked:
+            setattr(gizmo, prop, locked)
+
+
+def _pushed(history: tuple[Scenario, ...], scenario: Scenario) -> tuple[Scenario, ...]:
+    return (*history, scenario)[-UNDO_DEPTH:]
+
+
+def _cube_status(which: str, preview: GraspPreview | None) -> str:
+    title = "Start cube" if which == "start" else "Goal cube"
+    if preview is None:
+        return f"**{title}**: checking..."
+    if preview.ok:
+        return f"**{title}**: grasp ok ({preview.seconds * 1e3:.1f} ms)"
+    return failure(title, preview.reason, preview.message)

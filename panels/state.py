@@ -1,8 +1,11 @@
-"""What the panels share: the scenario, its scene, the grasp previews and the stage results.
+"""What the page shows, in one place: the scenario, its scene, the grasp previews, the
+stage results, what is running, the status line and the undo history.
 
 `WorkbenchState` holds one immutable `Snapshot`, replaced whole under a lock, so that a
-panel reading it in a GUI callback never sees a scenario from one moment and a scene from
-another. The job worker writes it; every thread may read it.
+reader never sees a scenario from one moment and a scene from another. Whoever changes
+something (a GUI callback, the preview thread, the worker's listener) calls `update`;
+nobody draws. The renderer (panels.renderer) redraws every panel from the latest
+snapshot, from one thread, so that everything on the page derives from the state.
 """
 
 from __future__ import annotations
@@ -15,13 +18,17 @@ from typing import Any
 
 import numpy as np
 
+from workbench.pipeline import PipelineOptions
 from workbench.scenario import Placement, Scenario
 from workbench.scene import Scene
+
+UNDO_DEPTH = 20
+"""Scene edits that Undo can take back."""
 
 
 @dataclass(frozen=True)
 class GraspPreview:
-    """The grasp of one cube placement as the scene panel last checked it."""
+    """The grasp of one cube placement as the scene panel (or the grasp stage) found it."""
 
     placement: Placement
     ok: bool
@@ -36,19 +43,78 @@ class GraspPreview:
 
 
 @dataclass(frozen=True)
+class StageInputs:
+    """What the results on the page were computed from. Build trajectory and Simulate
+    run with these, so that the steps add up to the run Run all would have made."""
+
+    scenario: Scenario
+    options: PipelineOptions
+    seed: int
+
+
+@dataclass(frozen=True)
+class Failure:
+    """Where and why the last job stopped."""
+
+    stage: str
+    reason: str
+    message: str
+
+
+@dataclass(frozen=True)
+class Notice:
+    """The status line at the top of the panel."""
+
+    title: str
+    body: str = ""
+    error: bool = False
+    notify: bool = False
+    """Also pop up a notification in every open page."""
+    about_results: bool = False
+    """It describes the results: it goes when they do."""
+
+
+@dataclass(frozen=True)
 class Snapshot:
     scenario: Scenario
     scene: Scene
     start: GraspPreview | None = None
     goal: GraspPreview | None = None
     plan: Any = None
-    """The last PlanResult (workbench.planner), or None."""
+    """The plan stage's result (workbench.planner.PlanResult), or None."""
     trajectory: Any = None
-    """The last trajectory result (workbench.trajectory), or None."""
+    """The trajectory stage's result, or None."""
     control: Any = None
-    """The last ControlResult (workbench.control), or None."""
+    """The control stage's result (workbench.control.ControlResult), or None."""
+    inputs: StageInputs | None = None
+    failure: Failure | None = None
+    run: Any = None
+    """How the last Run all ended (panels.worker.JobEnded), while its results stand."""
+    busy: str | None = None
+    """The long job running: "plan", "trajectory", "simulate", "run" (in the worker),
+    "load" or "undo" (here); None when idle."""
+    stage: str | None = None
+    """The stage the worker runs now."""
+    seed: int = 0
     recording: str | None = None
-    """The .rrd file the last run wrote, if any."""
+    """The .rrd file the last recorded run wrote."""
+    notice: Notice | None = None
+    obstacle_problem: str = ""
+    """Why the last obstacle move was refused ("" when it was not)."""
+    history: tuple[Scenario, ...] = ()
+    """Scenarios before the last scene edits, latest last (Undo)."""
+    version: int = 0
+
+
+RESULTS_CLEARED = {
+    "plan": None,
+    "trajectory": None,
+    "control": None,
+    "inputs": None,
+    "failure": None,
+    "run": None,
+}
+"""What `clear_results` forgets."""
 
 
 def scene_for(scene: Scene, scenario: Scenario) -> Scene:
@@ -59,15 +125,21 @@ def scene_for(scene: Scene, scenario: Scenario) -> Scene:
     cubes_moved = scene.scenario == dataclasses.replace(
         scenario, cube_start=scene.scenario.cube_start, cube_goal=scene.scenario.cube_goal
     )
-    if cubes_moved and hasattr(scene, "with_cube"):
+    if cubes_moved:
         return scene.with_cube(scenario.cube_start, scenario.cube_goal)
     return Scene(scenario, scene.package_dir)
+
+
+def same_world(a: Scenario, b: Scenario) -> bool:
+    """Whether two scenarios differ at most in the cube's placements (one Scene serves
+    both)."""
+    return a == dataclasses.replace(b, cube_start=a.cube_start, cube_goal=a.cube_goal)
 
 
 class WorkbenchState:
     def __init__(self, scenario: Scenario, scene: Scene):
         self._changed = threading.Condition()
-        self._snapshot = Snapshot(scenario=scenario, scene=scene)
+        self._snapshot = Snapshot(scenario=scenario, scene=scene, seed=int(scenario.seed))
 
     def snapshot(self) -> Snapshot:
         with self._changed:
@@ -76,9 +148,23 @@ class WorkbenchState:
     def update(self, **changes) -> Snapshot:
         """Replace some fields at once; returns the new snapshot."""
         with self._changed:
-            self._snapshot = dataclasses.replace(self._snapshot, **changes)
-            self._changed.notify_all()
-            return self._snapshot
+            return self._replace(changes)
+
+    def change(self, compute: Callable[[Snapshot], dict]) -> Snapshot:
+        """Replace the fields `compute(current)` returns, atomically (read-modify-write)."""
+        with self._changed:
+            return self._replace(compute(self._snapshot))
+
+    def clear_results(self, **changes) -> Snapshot:
+        """Forget the stage results and what they said (the cubes or the scene moved)."""
+
+        def cleared(snapshot: Snapshot) -> dict:
+            notice = snapshot.notice
+            if notice is not None and notice.about_results:
+                notice = None
+            return {**RESULTS_CLEARED, "notice": notice, **changes}
+
+        return self.change(cleared)
 
     def wait_for(self, predicate: Callable[[Snapshot], bool], timeout: float) -> Snapshot | None:
         """The first snapshot (the current one included) for which `predicate` holds, or
@@ -88,6 +174,10 @@ class WorkbenchState:
                 return self._snapshot
             return None
 
-    def clear_results(self) -> Snapshot:
-        """Forget the plan and what followed from it (the cubes or the scene moved)."""
-        return self.update(plan=None, trajectory=None, control=None)
+    def _replace(self, changes: dict) -> Snapshot:
+        if changes:
+            self._snapshot = dataclasses.replace(
+                self._snapshot, **changes, version=self._snapshot.version + 1
+            )
+            self._changed.notify_all()
+        return self._snapshot

@@ -1,8 +1,6 @@
-"""Small helpers shared by the panels: button states, failure text, event fan-out."""
+"""Small helpers shared by the panels: button states, failure text, words said once."""
 
 from __future__ import annotations
-
-from collections.abc import Callable
 
 
 def set_disabled(handle, disabled: bool) -> None:
@@ -12,17 +10,13 @@ def set_disabled(handle, disabled: bool) -> None:
         handle.disabled = disabled
 
 
+def said_once(word: str, message: str) -> str:
+    """`message` without a leading "`word`: " (a message that starts with its own reason
+    word, "collision: ...", reads "collision: collision: ..." after the reason)."""
+    head, colon, rest = message.partition(": ")
+    return rest if colon and head.strip().lower() == word.strip().lower() else message
+
+
 def failure(title: str, reason: str, message: str) -> str:
     """Markdown for a failed check: the title, the reason word in red, the sentence."""
-    return f"**{title}**: <span style='color:#d22'>{reason}</span>: {message}"
-
-
-def fan_out(*sinks: Callable | None) -> Callable:
-    """One event sink calling each of `sinks` (None entries skipped) in turn."""
-    active = tuple(sink for sink in sinks if sink is not None)
-
-    def sink(event) -> None:
-        for each in active:
-            each(event)
-
-    return sink
+    return f"**{title}**: <span style='color:#d22'>{reason}</span>: {said_once(reason, message)}"

@@ -1,14 +1,16 @@
-"""The workbench panels in-process, without a browser: gizmo moves, grasp previews, the
-scenario library's folder rules, the job runner, the planner panel's live trees.
+"""The workbench panels in-process, without a browser: gizmo moves, grasp previews, Undo,
+the scenario library's folder rules, the job runner, the worker process (step by step
+equals Run all, cancelling, a killed worker), and what the page shows after each.
 
-One app (one viser server on a free port) serves the whole module; each test puts the
-cubes back where the default scenario has them before it starts.
+One app (one viser server on a free port, one worker process) serves the whole module;
+each test puts the cubes back where the default scenario has them before it starts.
 """
 
 from __future__ import annotations
 
 import asyncio
 import dataclasses
+import os
 import threading
 from pathlib import Path
 from types import SimpleNamespace
@@ -17,13 +19,20 @@ import numpy as np
 import pytest
 
 from panels import JobRunner, ScenarioAccessError, ScenarioLibrary, WorkbenchApp, plain_name
-from panels.scene_panel import COLORS, placement_wxyz
+from panels.plots import with_cursor
+from panels.scene_panel import COLORS, placement_wxyz, yaw_of
+from panels.state import UNDO_DEPTH
 from panels.tree_view import TreeBuffer
-from workbench.events import TreeExtended
+from panels.widgets import said_once
 from workbench.grasp import verify_grasp
+from workbench.planner import PlanOptions, verify_path
 from workbench.scenario import Placement, load_scenario
 
-WAIT = 30.0
+WAIT = 60.0
+LONG_PLAN = {"lift": 0.0, "margin_xy": 0.3, "time_limit": 300.0, "max_iterations": 10**6}
+"""Planner options with no way over the wall: the planner searches until cancelled."""
+FAR = (1.3, -0.3)
+"""A cube placement on the table, out of the hands' reach."""
 
 
 @pytest.fixture(scope="module")
@@ -38,9 +47,13 @@ def app(scene, tmp_path_factory):
 
 @pytest.fixture
 def fresh(app, default_scenario):
-    """The app with both cubes back at the default scenario's placements."""
+    """The app with both cubes back at the default scenario's placements, no results."""
+    app.scene_panel.edit_obstacles.value = False
+    app.run_panel.record_checkbox.value = False
     for which in ("start", "goal"):
         app.scene_panel.move_cube(which, getattr(default_scenario, f"cube_{which}"))
+    assert app.wait_idle(WAIT)
+    app.clear_results()
     assert app.wait_idle(WAIT)
     snapshot = app.state.snapshot()
     assert snapshot.start.ok and snapshot.goal.ok
@@ -53,6 +66,16 @@ def on_table(scenario, x, y, yaw=0.0) -> Placement:
 
 def box_color(app, which):
     return tuple(int(c) for c in app.scene_panel.cube_boxes[which].color)
+
+
+def set_options(app, values: dict):
+    defaults = PlanOptions()
+    for name, (handle, _) in app.planner_panel.option_inputs.items():
+        handle.value = values.get(name, getattr(defaults, name))
+
+
+def threads_of(pid: int) -> int:
+    return len(os.listdir(f"/proc/{pid}/task"))
 
 
 # ---------------------------------------------------------------------------- gizmos
@@ -73,11 +96,14 @@ def test_a_reachable_start_moves_the_robot_onto_a_verified_grasp(fresh, default_
     assert verify_grasp(snapshot.scene, q, placement).ok
     assert box_color(fresh, "start") == COLORS["start"]
     assert "grasp ok" in fresh.scene_panel.cube_status["start"].content
+    gizmo = fresh.scene_panel.cube_gizmos["start"]
+    np.testing.assert_allclose(gizmo.position, placement.xyz)  # a move from code moves it
+    assert yaw_of(gizmo.wxyz) == pytest.approx(-0.2)
 
 
 def test_an_unreachable_start_turns_the_cube_red_and_says_why(fresh, default_scenario):
     good = fresh.state.snapshot().start
-    fresh.scene_panel.move_cube("start", on_table(default_scenario, 1.3, -0.3))
+    fresh.scene_panel.move_cube("start", on_table(default_scenario, *FAR))
     assert fresh.wait_idle(WAIT)
     snapshot = fresh.state.snapshot()
     assert not snapshot.start.ok
@@ -108,16 +134,18 @@ def test_a_goal_off_the_table_or_in_the_wall_is_refused_with_the_scenarios_reaso
         )
         assert box_color(fresh, "goal") == COLORS["invalid"]
         assert snapshot.scenario.cube_goal == default_scenario.cube_goal  # kept the valid one
+        np.testing.assert_allclose(fresh.scene_panel.cube_gizmos["goal"].position[:2], (x, y))
 
 
-def test_a_goal_grasp_in_collision_names_the_links(fresh, default_scenario):
+def test_a_goal_grasp_in_collision_names_the_links_and_says_collision_once(fresh, default_scenario):
     # Right next to the wall: the hands are on the hooks, a wrist goes through the wall.
     fresh.scene_panel.move_cube("goal", on_table(default_scenario, 0.43, -0.02))
     assert fresh.wait_idle(WAIT)
     goal = fresh.state.snapshot().goal
     assert goal.reason == "collision", goal.message
     assert "wall" in goal.message
-    assert "wall" in fresh.scene_panel.cube_status["goal"].content
+    status = fresh.scene_panel.cube_status["goal"].content
+    assert "wall" in status and status.count("collision") == 1
     np.testing.assert_allclose(fresh.scene_panel.ghost.q, goal.q)  # the ghost shows it
 
 
@@ -149,6 +177,55 @@ def test_drag_updates_are_coalesced_into_the_latest_placement(fresh, default_sce
     assert fresh.state.snapshot().start.placement == placements[-1]
 
 
+def test_a_drag_is_one_undo_step_and_undo_puts_the_cube_and_its_gizmo_back(fresh, default_scenario):
+    panel = fresh.scene_panel
+    before = fresh.state.snapshot()
+    depth = len(before.history)
+    for i in range(1, 6):  # one drag: updates, then the release
+        panel.move_cube("goal", on_table(default_scenario, 0.4, 0.11 + 0.01 * i), final=False)
+    panel.move_cube("goal", on_table(default_scenario, 0.4, 0.17, 0.3), final=True)
+    assert fresh.wait_idle(WAIT)
+    moved = fresh.state.snapshot()
+    assert moved.scenario.cube_goal.yaw == pytest.approx(0.3)
+    assert len(moved.history) == min(depth + 1, UNDO_DEPTH)
+    assert not panel.undo_button.disabled
+    panel.undo().wait(WAIT)
+    assert fresh.wait_idle(WAIT)
+    undone = fresh.state.snapshot()
+    assert undone.scenario.cube_goal == before.scenario.cube_goal
+    gizmo = panel.cube_gizmos["goal"]
+    np.testing.assert_allclose(gizmo.position, before.scenario.cube_goal.xyz)
+    assert yaw_of(gizmo.wxyz) == pytest.approx(before.scenario.cube_goal.yaw, abs=1e-9)
+    assert undone.goal.placement == before.scenario.cube_goal and undone.goal.ok
+
+
+def test_undo_keeps_the_last_twenty_edits(fresh, default_scenario):
+    panel = fresh.scene_panel
+    for i in range(UNDO_DEPTH + 5):
+        panel.move_cube("goal", on_table(default_scenario, 0.4, 0.12 + 0.002 * (i % 2)))
+        assert fresh.wait_idle(WAIT)
+    assert len(fresh.state.snapshot().history) == UNDO_DEPTH
+
+
+def test_obstacle_gizmos_are_locked_unless_editing_obstacles_and_then_the_cubes_are(fresh):
+    panel = fresh.scene_panel
+
+    def locked(gizmo):
+        return gizmo.disable_axes and gizmo.disable_sliders and gizmo.disable_rotations
+
+    assert all(locked(g) for g in panel.obstacle_gizmos)
+    assert not any(locked(g) for g in panel.cube_gizmos.values())
+    panel.edit_obstacles.value = True
+    fresh.renderer.invalidate()
+    assert fresh.wait_idle(WAIT)
+    assert fresh.renderer.wait_rendered(WAIT)
+    fresh.renderer.invalidate()
+    fresh.state.update(obstacle_problem="")  # a new version: the next frame draws it
+    assert fresh.wait_idle(WAIT)
+    assert not any(locked(g) for g in panel.obstacle_gizmos)
+    assert all(locked(g) for g in panel.cube_gizmos.values())
+
+
 def test_moving_the_obstacle_rebuilds_the_scene_or_says_why_it_cannot(fresh, default_scenario):
     panel = fresh.scene_panel
     wall = default_scenario.obstacles[0]
@@ -166,9 +243,12 @@ def test_moving_the_obstacle_rebuilds_the_scene_or_says_why_it_cannot(fresh, def
     assert snapshot.scene is not old_scene
     assert snapshot.scene.scenario.obstacles[0].placement == moved
     assert snapshot.start.ok and snapshot.goal.ok
-    panel.move_obstacle(0, wall.placement)
+    assert panel.obstacle_status.content == ""
+    np.testing.assert_allclose(panel.obstacle_gizmos[0].position, moved.xyz)
+    panel.undo().wait(WAIT)
     assert fresh.wait_idle(WAIT)
     assert fresh.state.snapshot().scenario.obstacles == default_scenario.obstacles
+    np.testing.assert_allclose(panel.obstacle_gizmos[0].position, wall.placement.xyz)
 
 
 # ---------------------------------------------------------------------------- scenarios
@@ -205,6 +285,7 @@ def test_the_library_refuses_paths_outside_its_folders(tmp_path, default_scenari
 def test_the_run_panel_saves_and_loads_only_in_the_allowed_folders(fresh):
     folder = fresh.library.save_folder
     assert fresh.run_panel.save("../escaped") is None
+    assert fresh.wait_idle(WAIT)
     assert not (folder.parent / "escaped.toml").exists()
     assert "refused" in fresh.run_panel.library_status.content
     assert "refused" in fresh.notifier.status.content
@@ -212,12 +293,62 @@ def test_the_run_panel_saves_and_loads_only_in_the_allowed_folders(fresh):
     path = fresh.run_panel.save("from_the_page")
     assert path == folder / "from_the_page.toml"
     assert load_scenario(path).cube_start == fresh.state.snapshot().scenario.cube_start
+    assert fresh.wait_idle(WAIT)
+    assert fresh.renderer.wait_rendered(WAIT)
+    fresh.state.update(obstacle_problem="")  # one more frame: the list is re-read at a tick
+    assert fresh.wait_idle(WAIT)
     assert "from_the_page" in fresh.run_panel.scenario_dropdown.options
     assert "default" in fresh.run_panel.scenario_dropdown.options  # assets/scenarios too
     job = fresh.run_panel.load("from_the_page")
     assert job.wait(WAIT).state == "done"
     assert fresh.wait_idle(WAIT)
     assert fresh.state.snapshot().scenario.name == "from_the_page"
+    path.unlink()  # deleted from outside: the list forgets it at its next re-read
+    fresh.run_panel._listed_at = -1e9
+    fresh.state.update(obstacle_problem="")
+    assert fresh.wait_idle(WAIT)
+    assert "from_the_page" not in fresh.run_panel.scenario_dropdown.options
+    assert fresh.run_panel.load("default").wait(WAIT).state == "done"
+    assert fresh.wait_idle(WAIT)
+
+
+def test_loading_a_scenario_sets_every_gizmo_from_it(fresh):
+    """Load a scenario whose cubes are turned, then the default: no gizmo keeps a turn."""
+    panel = fresh.run_panel
+    try:
+        assert panel.load("tall_obstacle").wait(WAIT).state == "done"
+        assert fresh.wait_idle(WAIT)
+        tall = fresh.state.snapshot().scenario
+        assert yaw_of(fresh.scene_panel.cube_gizmos["start"].wxyz) == pytest.approx(
+            tall.cube_start.yaw
+        )
+    finally:
+        assert panel.load("default").wait(WAIT).state == "done"
+        assert fresh.wait_idle(WAIT)
+    default = fresh.state.snapshot().scenario
+    for which in ("start", "goal"):
+        gizmo = fresh.scene_panel.cube_gizmos[which]
+        placement = getattr(default, f"cube_{which}")
+        np.testing.assert_allclose(gizmo.position, placement.xyz)
+        assert yaw_of(gizmo.wxyz) == pytest.approx(placement.yaw, abs=1e-9)
+    assert fresh.state.snapshot().history == ()
+
+
+def test_loading_a_scenario_redraws_its_obstacles_and_checks_its_cubes(fresh):
+    panel = fresh.run_panel
+    try:
+        assert panel.load("two_obstacles").wait(WAIT).state == "done"
+        assert fresh.wait_idle(WAIT)
+        snapshot = fresh.state.snapshot()
+        assert snapshot.scenario.name == "two_obstacles"
+        assert snapshot.scene.scenario == snapshot.scenario
+        assert len(fresh.scene_panel.obstacle_boxes) == len(snapshot.scenario.obstacles) == 2
+        assert snapshot.start is not None and snapshot.goal is not None
+        assert snapshot.start.placement == snapshot.scenario.cube_start
+    finally:
+        assert panel.load("default").wait(WAIT).state == "done"
+        assert fresh.wait_idle(WAIT)
+    assert len(fresh.scene_panel.obstacle_boxes) == 1
 
 
 # ---------------------------------------------------------------------------- jobs
@@ -260,56 +391,197 @@ def test_the_job_runner_keeps_working_after_a_job_fails():
         runner.stop()
 
 
-def test_a_failed_job_becomes_a_notice_and_keeps_the_last_good_result(fresh):
-    fresh.clear_results()
-    job = fresh.motion_panel.trajectory()  # no plan yet: it must fail, not crash
-    assert job.wait(WAIT).state == "failed"
+def test_a_stage_without_its_inputs_is_refused_with_a_notice(fresh):
+    assert fresh.motion_panel.trajectory() is None  # no plan yet
+    assert fresh.wait_idle(WAIT)
     assert "plan a path first" in fresh.notifier.status.content
 
 
-# ---------------------------------------------------------------------------- planner
+# ---------------------------------------------------------------------------- the worker
 
 
-class _BlockingPlanner:
-    """Stands in for workbench.planner: grows a fan of edges, then waits to be cancelled."""
+def test_plan_finds_a_verified_path_in_the_worker_and_draws_it(fresh):
+    server_pid = os.getpid()
+    ended = fresh.planner_panel.plan().wait(WAIT)
+    assert ended.state == "done" and ended.stages == ("grasp", "plan"), ended
+    assert fresh.wait_idle(WAIT)
+    assert fresh.runner.worker.pid != server_pid
+    snapshot = fresh.state.snapshot()
+    result = snapshot.plan
+    assert result.ok, result.message
+    verdict = verify_path(
+        snapshot.scene, result.path, snapshot.scenario.cube_start, snapshot.scenario.cube_goal
+    )
+    assert verdict.ok, verdict.message
+    panel = fresh.planner_panel
+    assert sum(panel.trees.edges_drawn) == sum(len(t) - 1 for t in result.trees if len(t))
+    assert panel._trail is not None
+    assert "Path found" in panel.stats.content
+    assert "Path found" in fresh.notifier.status.content
+    assert "path" in fresh.motion_panel.source.options
+    motion = fresh.motion_panel
+    motion.time_slider.value = motion.timelines["path"].duration
+    fresh.renderer.invalidate()
+    fresh.state.update(obstacle_problem="")
+    assert fresh.wait_idle(WAIT)
+    np.testing.assert_allclose(fresh.scene_panel.robot.q, result.path.q[-1])
+    assert not motion.trajectory_button.disabled
 
-    def __init__(self, real, edges: int):
-        self.PlanOptions = real.PlanOptions
-        self.real = real
-        self.edges = edges
-        self.started = threading.Event()
 
-    def plan_transport(self, scene, start, goal, q_start, q_goal, options, rng, on_event, cancel):
-        q = scene.q_rest
-        for tree, root in ((0, start), (1, goal)):
-            on_event(TreeExtended(tree, -1, 0, root, q))
-        for index in range(1, self.edges + 1):
-            placement = start.copy()
-            placement.translation = start.translation + 0.001 * index * np.array([1.0, 1.0, 0])
-            on_event(TreeExtended(index % 2, 0, (index + 1) // 2, placement, q, index))
-        self.started.set()
-        cancel.wait(WAIT)
-        stats = self.real.PlanStats(nodes=self.edges + 2)
-        return self.real.PlanResult(False, "cancelled", "cancelled", None, (), stats)
+def test_clearing_the_results_leaves_nothing_of_them_on_the_page(fresh):
+    assert fresh.planner_panel.plan().wait(WAIT).state == "done"
+    assert fresh.motion_panel.trajectory().wait(WAIT).state == "done"
+    assert fresh.wait_idle(WAIT)
+    motion = fresh.motion_panel
+    motion.time_slider.value = motion.timelines["trajectory"].duration / 2
+    fresh.renderer.invalidate()
+    fresh.state.update(obstacle_problem="")
+    assert fresh.wait_idle(WAIT)
+    assert motion.cube.visible and "Trajectory built" in fresh.notifier.status.content
+    fresh.clear_results()
+    assert fresh.wait_idle(WAIT)
+    snapshot = fresh.state.snapshot()
+    assert fresh.notifier.status.content == "Ready."
+    assert fresh.planner_panel.stats.content == "" and motion.verdict.content == ""
+    assert fresh.planner_panel._trail is None and sum(fresh.planner_panel.trees.edges_drawn) == 0
+    assert not motion.cube.visible and motion.time_slider.disabled
+    np.testing.assert_allclose(fresh.scene_panel.robot.q, snapshot.start.q)
+    assert motion.trajectory_button.disabled and motion.simulate_button.disabled
+
+
+def test_step_by_step_equals_run_all(fresh):
+    """Plan, Build trajectory and Simulate with a seed give what Run all gives with it."""
+    fresh.state.update(seed=3)
+    steps = {}
+    for start in (fresh.planner_panel.plan, fresh.motion_panel.trajectory):
+        ended = start().wait(WAIT)
+        assert ended.state == "done" and ended.failed_stage is None, ended
+        assert fresh.wait_idle(WAIT)
+    assert fresh.state.snapshot().trajectory.ok
+    ended = fresh.motion_panel.simulate().wait(600)
+    assert ended.stages == ("control",), ended  # the paused run went on: nothing replanned
+    assert fresh.wait_idle(WAIT)
+    snapshot = fresh.state.snapshot()
+    steps = {"plan": snapshot.plan, "trajectory": snapshot.trajectory, "control": snapshot.control}
+    ended = fresh.run_panel.run_all().wait(600)
+    assert ended.stages == ("grasp", "plan", "trajectory", "control"), ended
+    assert fresh.wait_idle(WAIT)
+    snapshot = fresh.state.snapshot()
+    np.testing.assert_array_equal(snapshot.plan.path.q, steps["plan"].path.q)
+    t = np.linspace(0.0, steps["trajectory"].duration_s, 50)
+    np.testing.assert_array_equal(
+        snapshot.trajectory.trajectory.evaluate(t)[0], steps["trajectory"].trajectory.evaluate(t)[0]
+    )
+    np.testing.assert_array_equal(snapshot.control.steps.q, steps["control"].steps.q)
+    assert snapshot.control.ok == steps["control"].ok
+    assert snapshot.inputs.seed == 3
+    fresh.state.update(seed=0)
+
+
+def test_an_unreachable_goal_has_one_reason_in_the_scene_the_planner_and_run_all(
+    fresh, default_scenario
+):
+    fresh.scene_panel.move_cube("goal", on_table(default_scenario, 0.85, 0.11))
+    assert fresh.wait_idle(WAIT)
+    reason = fresh.state.snapshot().goal.reason
+    assert reason in ("unreachable", "joint_limits", "not_converged")
+    assert reason in fresh.scene_panel.cube_status["goal"].content
+    ended = fresh.planner_panel.plan().wait(WAIT)
+    assert (ended.failed_stage, ended.reason) == ("grasp", reason)
+    assert ended.message.startswith("no grasp at the goal: ")
+    assert fresh.wait_idle(WAIT)
+    stats = fresh.planner_panel.stats.content
+    assert reason in stats and "goal" in stats and "invalid" not in stats
+    ended = fresh.run_panel.run_all().wait(WAIT)
+    assert (ended.failed_stage, ended.reason) == ("grasp", reason)
+    assert fresh.wait_idle(WAIT)
+    status = fresh.run_panel.run_status.content
+    assert "Run stopped at grasp" in status and reason in status
+    assert "Path found" not in fresh.notifier.status.content
+    assert fresh.state.snapshot().goal.reason == reason  # the grasp stage said the same
 
 
 def test_a_drag_while_planning_cancels_the_plan_and_the_trees_are_drawn_live(
-    fresh, default_scenario, monkeypatch
+    fresh, default_scenario
 ):
-    panel = fresh.planner_panel
-    blocking = _BlockingPlanner(panel.planner, edges=2000)
-    monkeypatch.setattr(panel, "planner", blocking)
-    plan = panel.plan()
-    assert blocking.started.wait(WAIT)
-    assert fresh.planner_panel.plan_button.disabled and not panel.cancel_button.disabled
-    panel.tick(1e9)  # what the redraw loop does at its next tick
-    assert panel.trees.edges_drawn == [1000, 1000]
-    drag = fresh.scene_panel.move_cube("start", on_table(default_scenario, 0.34, -0.3))
-    outcome = plan.wait(WAIT)
-    assert outcome.state == "cancelled" and outcome.result.reason == "cancelled"
-    assert drag.wait(WAIT).state == "done"
+    set_options(fresh, LONG_PLAN)
+    try:
+        panel = fresh.planner_panel
+        ticket = panel.plan()
+        assert panel.buffer.wait_for_nodes(200, WAIT), "the tree does not grow"
+        assert fresh.renderer.wait_rendered(WAIT)
+        assert panel.plan_button.disabled and not panel.cancel_button.disabled
+        assert fresh.runner.running == "plan"
+        drag = fresh.scene_panel.move_cube("start", on_table(default_scenario, 0.34, -0.3))
+        ended = ticket.wait(WAIT)
+        assert ended.state == "cancelled" and ended.reason == "cancelled"
+        assert drag.wait(WAIT).state == "done"
+        assert fresh.wait_idle(WAIT)
+        assert not panel.plan_button.disabled and panel.cancel_button.disabled
+        assert fresh.state.snapshot().plan is None  # the stale plan is not shown
+        assert sum(panel.trees.edges_drawn) == 0
+    finally:
+        set_options(fresh, {})
+
+
+def test_cancel_keeps_the_trees_grown_so_far_and_says_cancelled(fresh):
+    set_options(fresh, LONG_PLAN)
+    try:
+        ticket = fresh.planner_panel.plan()
+        assert fresh.planner_panel.buffer.wait_for_nodes(100, WAIT)
+        fresh.runner.cancel()
+        assert ticket.wait(WAIT).state == "cancelled"
+        assert fresh.wait_idle(WAIT)
+        plan = fresh.state.snapshot().plan
+        assert plan.reason == "cancelled" and plan.stats.nodes >= 100
+        assert "cancelled" in fresh.planner_panel.stats.content
+    finally:
+        set_options(fresh, {})
+
+
+def test_a_killed_worker_is_a_notice_and_the_next_plan_works(fresh):
+    set_options(fresh, LONG_PLAN)
+    worker = fresh.runner.worker
+    try:
+        killed = worker.pid
+        ticket = fresh.planner_panel.plan()
+        assert fresh.planner_panel.buffer.wait_for_nodes(50, WAIT)
+        worker.kill()
+        ended = ticket.wait(WAIT)
+        assert ended.state == "failed" and ended.reason == "worker_lost", ended
+        assert "SIGKILL" in ended.message
+        assert fresh.wait_idle(WAIT)
+        assert "SIGKILL" in fresh.notifier.status.content
+        assert worker.pid not in (None, killed)
+    finally:
+        set_options(fresh, {})
+    ended = fresh.planner_panel.plan().wait(WAIT)
+    assert ended.state == "done" and ended.failed_stage is None, ended
     assert fresh.wait_idle(WAIT)
-    assert not panel.plan_button.disabled and panel.cancel_button.disabled
+    assert fresh.state.snapshot().plan.ok
+
+
+def test_recorded_runs_leave_the_servers_threads_flat_and_the_file_named(fresh, default_scenario):
+    """Run all with recording, stopped at the grasp (a far goal) so that it is quick."""
+    fresh.scene_panel.move_cube("goal", on_table(default_scenario, *FAR))
+    assert fresh.wait_idle(WAIT)
+    fresh.run_panel.record_checkbox.value = True
+    counts, workers = [], []
+    for _ in range(4):
+        ended = fresh.run_panel.run_all().wait(WAIT)
+        assert ended.failed_stage == "grasp" and ended.recording is not None, ended
+        assert fresh.wait_idle(WAIT)
+        counts.append(threads_of(os.getpid()))
+        workers.append(fresh.runner.worker.pid)
+    recording = Path(fresh.state.snapshot().recording)
+    assert recording.is_file() and recording.parent == fresh.recordings_dir
+    assert recording.name in fresh.run_panel.recording.content
+    assert counts[-1] <= counts[0], counts
+    assert len(set(workers)) == len(workers)  # a worker that recorded is replaced
+    assert threads_of(workers[-1]) < 40
+
+
+# ---------------------------------------------------------------------------- pieces
 
 
 def test_the_tree_buffer_grows_past_its_capacity_and_reports_changes():
@@ -324,72 +596,21 @@ def test_the_tree_buffer_grows_past_its_capacity_and_reports_changes():
     assert buffer.iteration == 4999
 
 
-def test_plan_finds_a_verified_path_and_draws_it(fresh):
-    panel = fresh.planner_panel
-    job = panel.plan()
-    outcome = job.wait(120)
-    assert outcome.state == "done", outcome.error
-    result = outcome.result
-    assert result.ok, result.message
-    snapshot = fresh.state.snapshot()
-    verdict = panel.planner.verify_path(
-        snapshot.scene, result.path, snapshot.scenario.cube_start, snapshot.scenario.cube_goal
-    )
-    assert verdict.ok, verdict.message
-    assert sum(panel.trees.edges_drawn) == sum(len(t) - 1 for t in result.trees if len(t))
-    assert panel._trail is not None
-    assert "Path found" in panel.stats.content
-    assert "path" in fresh.motion_panel.source.options
-    fresh.motion_panel.show_time(fresh.motion_panel.timelines["path"].duration)
-    np.testing.assert_allclose(fresh.scene_panel.robot.q, result.path.q[-1])
-    assert fresh.wait_idle(WAIT)
-    assert not fresh.motion_panel.trajectory_button.disabled
-
-
 def test_placement_wxyz_is_a_unit_yaw_quaternion():
     wxyz = placement_wxyz(Placement((0, 0, 0), np.pi / 2))
     np.testing.assert_allclose(wxyz, [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)])
+    assert yaw_of(wxyz) == pytest.approx(np.pi / 2)
 
 
-def test_run_all_runs_every_stage_draws_each_result_and_records_the_run(fresh):
-    panel = fresh.run_panel
-    panel.record_checkbox.value = True
-    try:
-        job = panel.run_all()
-        outcome = job.wait(600)
-    finally:
-        panel.record_checkbox.value = False
-    assert outcome.state == "done", outcome.error
-    report = outcome.result
-    assert tuple(report.results) == report.stages[: len(report.results)]
-    snapshot = fresh.state.snapshot()
-    assert snapshot.plan is report.results["plan"]
-    assert sum(fresh.planner_panel.trees.edges_drawn) > 0
-    if report.ok:
-        assert "Run ok" in panel.run_status.content
-    else:
-        assert report.failed_stage in panel.run_status.content
-    if "control" in report.results:
-        assert snapshot.control is report.results["control"]
-        assert "simulation" in fresh.motion_panel.source.options
-    recording = Path(snapshot.recording)
-    assert recording.is_file() and recording.suffix == ".rrd"
-    assert recording.parent == fresh.recordings_dir
-    assert recording.name in panel.recording.content
+def test_a_word_is_said_once():
+    assert said_once("collision", "collision: a-b") == "a-b"
+    assert said_once("Delivered", "delivered: 0.4 cm") == "0.4 cm"
+    assert said_once("collision", "no grasp at the goal: a-b") == "no grasp at the goal: a-b"
 
 
-def test_loading_a_scenario_redraws_its_obstacles_and_checks_its_cubes(fresh):
-    panel = fresh.run_panel
-    try:
-        assert panel.load("two_obstacles").wait(WAIT).state == "done"
-        assert fresh.wait_idle(WAIT)
-        snapshot = fresh.state.snapshot()
-        assert snapshot.scenario.name == "two_obstacles"
-        assert snapshot.scene.scenario == snapshot.scenario
-        assert len(fresh.scene_panel.obstacle_boxes) == len(snapshot.scenario.obstacles) == 2
-        assert snapshot.start is not None and snapshot.goal is not None
-        assert snapshot.start.placement == snapshot.scenario.cube_start
-    finally:
-        assert panel.load("default").wait(WAIT).state == "done"
-        assert fresh.wait_idle(WAIT)
-    assert len(fresh.scene_panel.obstacle_boxes) == 1
+def test_the_plot_cursor_is_a_vertical_line_at_the_time_asked():
+    t = np.linspace(0.0, 2.0, 5)
+    x, y, line = with_cursor(t, [t * 10], 0.75)
+    assert list(x) == [0.0, 0.5, 0.75, 0.75, 1.0, 1.5, 2.0]
+    np.testing.assert_allclose(y[2:4], 7.5)
+    assert np.isnan(line[[0, 1, 4, 5, 6]]).all() and list(line[2:4]) == [0.0, 20.0]

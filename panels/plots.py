@@ -1,0 +1,80 @@
+"""Plots of a run against its time: uPlot charts in seconds, with units and a cursor.
+
+uPlot reads its x values as Unix time unless told otherwise (":00 :05 :10", "1/1/70"):
+here the x scale is plain seconds of the run, each axis names its unit, the top tick keeps
+some room, and a vertical line marks the time slider's position. The line is one more
+series that is empty (NaN) except at two samples, inserted at the cursor's time, that
+span the plot's height.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+PALETTE = ("#1f77b4", "#d62728", "#2ca02c")
+CURSOR_COLOR = "#777777"
+
+
+class TimePlot:
+    """One chart: `show(t, *series)` draws a run, `cursor(t)` moves the time line."""
+
+    def __init__(self, gui, title: str, unit: str, labels: Sequence[str]):
+        series = [{"label": "time (s)"}]
+        series += [
+            {"label": label, "stroke": PALETTE[i % len(PALETTE)], "width": 1.5}
+            for i, label in enumerate(labels)
+        ]
+        series.append({"label": "slider", "stroke": CURSOR_COLOR, "width": 1.0, "spanGaps": False})
+        empty = tuple(np.zeros(2) for _ in range(len(series)))
+        self.handle = gui.add_uplot(
+            empty,
+            tuple(series),
+            title=title,
+            scales={"x": {"time": False}},
+            axes=({"label": "time (s)"}, {"label": unit, "size": 56}),
+            padding=(12, 16, 0, 0),
+            aspect=1.6,
+            visible=False,
+        )
+        self.unit = unit
+        self._t: np.ndarray | None = None
+        self._values: tuple[np.ndarray, ...] = ()
+        self._cursor: float | None = None
+
+    def show(self, t: np.ndarray, *values: np.ndarray) -> None:
+        self._t = np.asarray(t, dtype=float)
+        self._values = tuple(np.nan_to_num(np.asarray(v, dtype=float)) for v in values)
+        self._cursor = None
+        self.cursor(0.0)
+        self.handle.visible = True
+
+    def hide(self) -> None:
+        self._t, self._values, self._cursor = None, (), None
+        self.handle.visible = False
+
+    def cursor(self, at: float) -> None:
+        """Draw the time line at `at` seconds (nothing is sent if it is already there)."""
+        if self._t is None or at == self._cursor:
+            return
+        self._cursor = at
+        self.handle.data = with_cursor(self._t, self._values, at)
+
+
+def with_cursor(t: np.ndarray, values: Sequence[np.ndarray], at: float) -> tuple[np.ndarray, ...]:
+    """The columns (t, *values, line) with two samples at `at` added: the other series
+    take their interpolated value there, the line spans their range (NaN elsewhere)."""
+    at = float(np.clip(at, t[0], t[-1]))
+    k = int(np.searchsorted(t, at))
+    x = np.concatenate([t[:k], [at, at], t[k:]])
+    columns = [x]
+    for value in values:
+        here = float(np.interp(at, t, value))
+        columns.append(np.concatenate([value[:k], [here, here], value[k:]]))
+    low = min((float(v.min()) for v in values), default=0.0)
+    high = max((float(v.max()) for v in values), default=1.0)
+    line = np.full(len(x), np.nan)
+    line[k : k + 2] = (low, high)
+    columns.append(line)
+    return tuple(columns)
