@@ -83,8 +83,10 @@ class WorkbenchApp:
         self.server = viser.ViserServer(host=host, port=port, label="Nextage Workbench")
         self.requested_port = port
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
-        self.server.initial_camera.position = (1.55, -1.25, 1.55)
-        self.server.initial_camera.look_at = (0.45, 0.0, 0.95)
+        # The robot, the table top and the cubes, left of the panel (which covers the right).
+        base = scenario.robot_base.xyz
+        self.server.initial_camera.position = (base[0] + 1.3, base[1] - 0.8, base[2] + 0.85)
+        self.server.initial_camera.look_at = (base[0] + 0.42, base[1] + 0.2, base[2] + 0.17)
         self.notifier = Notifier(self.server, self.state)
         self.jobs = JobRunner(name="workbench-previews")
         self.scene_panel = ScenePanel(self)

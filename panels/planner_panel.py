@@ -34,12 +34,9 @@ from workbench.scenario import CUBE_SIZE
 if TYPE_CHECKING:
     from panels.app import WorkbenchApp
 
-TREE_REDRAW_HZ = 15.0
-"""Highest rate at which the live trees are sent to the pages."""
-TREE_EDGES_PER_S = 60_000
-"""Each redraw sends whole trees: beyond this many edges a second the rate drops, so that
-a 10,000-edge tree costs a page (parsing, rebuilding the line geometry) at most a few
-updates a second."""
+TREE_REDRAW_HZ = 10.0
+"""Highest rate at which the live trees are sent to the pages (each redraw sends the
+chunks that grew: panels.tree_view)."""
 TRAIL_CUBES = 24
 """At most this many cubes along the drawn path (plus the centre line through all)."""
 LABELS = {
@@ -157,8 +154,7 @@ class PlannerPanel:
 
     def tick(self, now: float, snapshot: Snapshot) -> None:
         """Push the trees and the progress at a bounded rate."""
-        interval = max(1.0 / TREE_REDRAW_HZ, self.buffer.node_count / TREE_EDGES_PER_S)
-        if now - self._last_redraw < interval:
+        if now - self._last_redraw < 1.0 / TREE_REDRAW_HZ:
             return
         self._last_redraw = now
         drew = self.trees.redraw()

@@ -4,7 +4,8 @@ uPlot reads its x values as Unix time unless told otherwise (":00 :05 :10", "1/1
 here the x scale is plain seconds of the run, each axis names its unit, the top tick keeps
 some room, and a vertical line marks the time slider's position. The line is one more
 series that is empty (NaN) except at two samples, inserted at the cursor's time, that
-span the plot's height.
+span the plot's height. uPlot's autoscale does not skip NaN, so the y range is set from
+the run's values.
 """
 
 from __future__ import annotations
@@ -47,6 +48,8 @@ class TimePlot:
         self._t = np.asarray(t, dtype=float)
         self._values = tuple(np.nan_to_num(np.asarray(v, dtype=float)) for v in values)
         self._cursor = None
+        low, high = value_range(self._values)
+        self.handle.scales = {"x": {"time": False}, "y": {"range": (low, high)}}
         self.cursor(0.0)
         self.handle.visible = True
 
@@ -72,9 +75,15 @@ def with_cursor(t: np.ndarray, values: Sequence[np.ndarray], at: float) -> tuple
     for value in values:
         here = float(np.interp(at, t, value))
         columns.append(np.concatenate([value[:k], [here, here], value[k:]]))
-    low = min((float(v.min()) for v in values), default=0.0)
-    high = max((float(v.max()) for v in values), default=1.0)
+    low, high = value_range(values)
     line = np.full(len(x), np.nan)
     line[k : k + 2] = (low, high)
     columns.append(line)
     return tuple(columns)
+
+
+def value_range(values: Sequence[np.ndarray]) -> tuple[float, float]:
+    """The y range shown: from 0 (or below, if a value is) to 5% above the largest."""
+    low = min(0.0, *(float(v.min()) for v in values))
+    high = max(0.0, *(float(v.max()) for v in values))
+    return low, high + 0.05 * (high - low) if high > low else low + 1.0

@@ -250,15 +250,13 @@ def _ending(kind: str, ended: JobEnded, snapshot) -> dict:
     elif ended.state == "cancelled":
         changes["notice"] = Notice(f"{name} cancelled", about_results=True)
     else:
-        changes["notice"] = Notice(JOBS[kind].done, _summary(kind, snapshot), about_results=True)
+        summary = _summary(kind, ended, snapshot)
+        changes["notice"] = Notice(JOBS[kind].done, summary, about_results=True)
     return changes
 
 
-def _summary(kind: str, snapshot) -> str:
-    result = {
-        "plan": snapshot.plan,
-        "trajectory": snapshot.trajectory,
-        "simulate": snapshot.control,
-        "run": snapshot.control,
-    }[kind]
+def _summary(kind: str, ended: JobEnded, snapshot) -> str:
+    if kind == "run":
+        return f"{', '.join(ended.stages)} in {ended.seconds:.1f} s"
+    result = {"plan": snapshot.plan, "trajectory": snapshot.trajectory}.get(kind, snapshot.control)
     return "" if result is None else said_once(JOBS[kind].done, result.message)

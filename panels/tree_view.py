@@ -1,10 +1,13 @@
-"""The planner's trees, drawn live: one line-segments object per tree, updated in place.
+"""The planner's trees, drawn live: line segments in fixed-size chunks, updated in place.
 
-`TreeBuffer.add` is the planner thread's side: it writes the new edge (parent's cube
-centre to the child's) into a preallocated array, doubled when full, under a lock held
-for microseconds. `TreeView.redraw` is the redraw loop's side: when the buffer changed
-since the last redraw, it copies the filled part and replaces the points of each tree's
-line object (one message per tree, whatever the number of edges).
+`TreeBuffer.add` is the producer's side (the worker's listener): it writes the new edge
+(parent's cube centre to the child's) into a preallocated array, doubled when full, under
+a lock held for microseconds. `TreeView.redraw` is the renderer's side: when the buffer
+changed since the last redraw, it sends only the chunks of `CHUNK_EDGES` edges that
+gained edges, each one line-segments object, so that a redraw of a 20,000-edge tree that
+grew by 300 edges sends at most 1,300 edges, not 20,000 (a page with software WebGL
+spends its time parsing and rebuilding what it is sent). A reset or the final trees from
+a result (`set_segments`) start a new generation: every chunk is sent again.
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ import viser
 
 TREE_COLORS = ((40, 110, 230), (235, 120, 30))
 """Tree 0 (from the start) blue, tree 1 (from the goal) orange."""
+CHUNK_EDGES = 1000
+"""Edges per line-segments object."""
 
 
 class _Edges:
@@ -49,6 +54,7 @@ class TreeBuffer:
         self._nodes = 0
         self._iteration = 0
         self._version = 0
+        self._generation = 0
 
     def reset(self) -> None:
         with self._condition:
@@ -56,6 +62,7 @@ class TreeBuffer:
             self._nodes = 0
             self._iteration = 0
             self._version += 1
+            self._generation += 1
 
     def add(self, tree: int, parent: int, node: int, position, iteration: int = 0) -> None:
         with self._condition:
@@ -74,6 +81,7 @@ class TreeBuffer:
                 edges.edge_count = len(segments)
             self._nodes = sum(len(s) + 1 for s in segments_per_tree if len(s))
             self._version += 1
+            self._generation += 1
 
     @property
     def node_count(self) -> int:
@@ -91,12 +99,15 @@ class TreeBuffer:
         with self._condition:
             return self._iteration
 
-    def changed_since(self, version: int) -> tuple[int, list[np.ndarray]] | None:
-        """(version, a copy of each tree's segments) if anything changed since `version`."""
+    def changed_since(self, version: int) -> tuple[int, int, list[np.ndarray]] | None:
+        """(version, generation, a view of each tree's segments) if anything changed since
+        `version`. The views stay valid: edges are only ever appended to their arrays,
+        and a reset or new trees make new arrays."""
         with self._condition:
             if self._version == version:
                 return None
-            return self._version, [t.segments[: t.edge_count].copy() for t in self._trees]
+            trees = [t.segments[: t.edge_count] for t in self._trees]
+            return self._version, self._generation, trees
 
 
 class TreeView:
@@ -104,40 +115,57 @@ class TreeView:
 
     def __init__(self, server: viser.ViserServer, buffer: TreeBuffer, name: str = "/plan/trees"):
         self.buffer = buffer
+        self._server = server
+        self._name = name
         self._version = -1
-        self._handles = [
-            server.scene.add_line_segments(
-                f"{name}/{index}",
-                points=_placeholder(),
-                colors=color,
-                thickness=2.0,
-                thickness_units="screen",
-                visible=False,
-            )
-            for index, color in enumerate(TREE_COLORS)
-        ]
-        self.edges_drawn = [0] * len(self._handles)
+        self._generation = -1
+        self._chunks: list[list] = [[] for _ in TREE_COLORS]
+        self._sent: list[list[int]] = [[] for _ in TREE_COLORS]
+        """Edges sent in each chunk of each tree."""
+        self.edges_drawn = [0] * len(TREE_COLORS)
         self.redraws = 0
+        self.edges_sent = 0
+        """Edges sent to the pages in all (what a redraw costs them)."""
 
     def redraw(self) -> bool:
         """Draw the buffer if it changed; returns whether it did."""
         changed = self.buffer.changed_since(self._version)
         if changed is None:
             return False
-        self._version, trees = changed
-        for index, (handle, segments) in enumerate(zip(self._handles, trees)):
+        self._version, generation, trees = changed
+        if generation != self._generation:
+            self._generation = generation
+            self._sent = [[-1] * len(chunks) for chunks in self._chunks]  # resend all
+        for index, segments in enumerate(trees[: len(TREE_COLORS)]):
+            self._draw_tree(index, segments)
             self.edges_drawn[index] = len(segments)
-            if len(segments) == 0:
-                handle.visible = False
-                continue
-            handle.points = segments
-            handle.visible = True
         self.redraws += 1
         return True
 
-    def set_visible(self, visible: bool) -> None:
-        for handle, count in zip(self._handles, self.edges_drawn):
-            handle.visible = visible and count > 0
+    def _draw_tree(self, index: int, segments: np.ndarray) -> None:
+        chunks, sent = self._chunks[index], self._sent[index]
+        needed = -(-len(segments) // CHUNK_EDGES)
+        while len(chunks) < needed:
+            chunks.append(
+                self._server.scene.add_line_segments(
+                    f"{self._name}/{index}/{len(chunks)}",
+                    points=_placeholder(),
+                    colors=TREE_COLORS[index],
+                    thickness=2.0,
+                    thickness_units="screen",
+                    visible=False,
+                )
+            )
+            sent.append(0)
+        for number, handle in enumerate(chunks):
+            part = segments[number * CHUNK_EDGES : (number + 1) * CHUNK_EDGES]
+            if len(part) == sent[number]:
+                continue
+            if len(part):
+                handle.points = part
+            handle.visible = len(part) > 0
+            self.edges_sent += len(part)
+            sent[number] = len(part)
 
 
 def _placeholder() -> np.ndarray:

@@ -50,6 +50,9 @@ log = logging.getLogger(__name__)
 
 BATCH_SECONDS = 0.05
 """Events are sent at most this often (and at once at a stage's start and end)."""
+NICENESS = 5
+"""The worker's scheduling priority below the server's: on a machine with few cores the
+server (and a browser on the same machine) keeps the upper hand over a long plan."""
 CANCEL_GRACE_SECONDS = 1.0
 """A job still running this long after its cancel is stopped by replacing the worker
 (the trajectory stage, for one, has no cancel token to check)."""
@@ -322,6 +325,7 @@ def _last_row(steps: SimSteps) -> SimSteps:
 def worker_main(connection: Connection, cancelled, assets_dir: str) -> None:
     """The worker process's entry point."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the server's to handle
+    os.nice(NICENESS)
     connection.send(Ready(os.getpid()))
     _Worker(connection, cancelled, Path(assets_dir)).loop()
 

@@ -1,10 +1,14 @@
 """The workbench in headless Chromium (Debian's, driven by Playwright): what a user sees.
 
-The page must draw the robot (a pixel check: the robot's projected region changes when the
-server hides the robot), grow a tree and find a verified path when its Plan button is
-clicked, show an unreachable goal in red with the reason in the page, keep serving when a
-page closes mid-plan, and run a simulation from its Simulate button. Screenshots go to
-test-artifacts/ (git-ignored).
+The page must get its panels as fast during a long plan as on an idle server (the plan
+runs in the worker process), draw the robot (a pixel check: the robot's projected region
+changes when the server hides the robot), grow a tree and find a verified path when its
+Plan button is clicked, say one reason for an unreachable goal in the scene panel, the
+planner and Run all, keep the loaded scenario's rotations when a gizmo is dragged after a
+load, let a goal dragged onto the wall be dragged off again (not the wall) and Undo it,
+keep serving when a page closes mid-plan, run a simulation from its Simulate button and
+plot it in seconds, and record runs without growing. Screenshots go to test-artifacts/
+(git-ignored).
 
 Chromium renders with SwiftShader (software WebGL): a frame takes tens of milliseconds,
 and the first one after the page loads up to several seconds (shader compilation), so
@@ -14,7 +18,9 @@ every visual check retakes screenshots until it holds or a deadline passes.
 from __future__ import annotations
 
 import io
+import os
 import shutil
+import statistics
 import time
 from pathlib import Path
 
@@ -24,8 +30,9 @@ from PIL import Image
 from playwright.sync_api import expect, sync_playwright
 
 from panels import WorkbenchApp
-from workbench.planner import verify_path
-from workbench.scenario import Placement
+from panels.scene_panel import yaw_of
+from workbench.planner import PlanOptions, verify_path
+from workbench.scenario import Placement, load_scenario
 
 pytestmark = pytest.mark.browser
 
@@ -44,6 +51,8 @@ VIEWPORT = {"width": 1280, "height": 800}
 WAIT = 60.0
 LONG_PLAN = {"lift": 0.0, "margin_xy": 0.3, "time_limit": 300.0, "max_iterations": 1_000_000}
 """Planner options with no way over the wall: the planner searches until cancelled."""
+FAR = (1.3, -0.3)
+"""A cube placement on the table, out of the hands' reach."""
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +69,12 @@ def browser():
 
 @pytest.fixture(scope="module")
 def app(scene, tmp_path_factory):
-    workbench = WorkbenchApp(scene, port=0, scenario_dirs=[tmp_path_factory.mktemp("scenarios")])
+    workbench = WorkbenchApp(
+        scene,
+        port=0,
+        scenario_dirs=[tmp_path_factory.mktemp("scenarios")],
+        recordings_dir=tmp_path_factory.mktemp("recordings"),
+    )
     assert workbench.wait_idle(WAIT)
     ARTIFACTS.mkdir(exist_ok=True)
     yield workbench
@@ -69,27 +83,47 @@ def app(scene, tmp_path_factory):
 
 @pytest.fixture
 def fresh(app, default_scenario):
-    """The app with the default cubes, no plan, default planner options."""
+    """The app with the default cubes, no results, default planner options."""
+    app.scene_panel.edit_obstacles.value = False
+    app.run_panel.record_checkbox.value = False
+    set_plan_options(app, {})
     for which in ("start", "goal"):
         app.scene_panel.move_cube(which, getattr(default_scenario, f"cube_{which}"))
     assert app.wait_idle(WAIT)
-    set_plan_options(app, {})
+    app.clear_results()
+    assert app.wait_idle(WAIT)
     return app
 
 
-def open_page(browser, app):
-    """A new tab on the workbench, once it has loaded the scene and answers again (with
-    software WebGL the first seconds go to parsing meshes and compiling shaders)."""
+def open_page(browser, app, responsive: bool = True):
+    """A new tab on the workbench showing its panel and, if `responsive`, once it has
+    loaded the scene and answers again (with software WebGL the first seconds go to
+    parsing meshes and compiling shaders; pixel checks need that, clicks do not)."""
     context = browser.new_context(viewport=VIEWPORT)
     page = context.new_page()
     page.goto(app.url)
     expect(page.get_by_text("Start cube")).to_be_visible(timeout=WAIT * 1000)
+    if not responsive:
+        return context, page
     deadline, quick = time.monotonic() + WAIT, 0
     while quick < 3 and time.monotonic() < deadline:
         started = time.monotonic()
         page.evaluate("1")
         quick = quick + 1 if time.monotonic() - started < 0.3 else 0
     return context, page
+
+
+def time_to_panel(browser, app) -> float:
+    """Seconds from opening a new tab to its panel showing (the tab is closed after)."""
+    context = browser.new_context(viewport=VIEWPORT)
+    try:
+        page = context.new_page()
+        started = time.perf_counter()
+        page.goto(app.url)
+        expect(page.get_by_text("Start cube")).to_be_visible(timeout=WAIT * 1000)
+        return time.perf_counter() - started
+    finally:
+        context.close()
 
 
 @pytest.fixture(scope="module")
@@ -107,11 +141,17 @@ def page(shared_page, fresh):
 
 def set_plan_options(app, values: dict):
     """Set the planner panel's inputs (defaults for the fields not in `values`)."""
-    panel = app.planner_panel
-    defaults = panel.planner.PlanOptions()
-    for name, (handle, _) in panel.option_inputs.items():
+    defaults = PlanOptions()
+    for name, (handle, _) in app.planner_panel.option_inputs.items():
         handle.value = values.get(name, getattr(defaults, name))
-    panel.seed_input.value = 0
+    app.state.update(seed=0)
+
+
+def redraw(app):
+    """Have the page show the state now (after a change the state does not see)."""
+    app.renderer.invalidate()
+    app.state.update(obstacle_problem="")
+    assert app.wait_idle(WAIT)
 
 
 # ---------------------------------------------------------------------------- pixels
@@ -172,25 +212,95 @@ def changed_fraction(a: np.ndarray, b: np.ndarray, region) -> float:
     return float(np.mean(np.abs(a[region] - b[region]).max(axis=2) > 40))
 
 
+def settle(page, region=None):
+    """Wait until the page stops changing (the last messages drawn): two screenshots in a
+    row that differ by less than 0.5% (of `region`, default the whole page)."""
+    region = region or (slice(None), slice(None))
+    frames = [screenshot(page)]
+
+    def settled():
+        frames.append(screenshot(page))
+        return changed_fraction(frames[-1], frames[-2], region) < 0.005
+
+    assert until(settled), "the page never stopped changing"
+
+
+def gizmo_region(app, placement: Placement) -> tuple[slice, slice]:
+    """The pixels around a cube's gizmo."""
+    pixels = project(camera_of(app), np.array([placement.xyz]))
+    return box_around(pixels, 60, (VIEWPORT["height"], VIEWPORT["width"]))
+
+
+def drag_arrow(page, app, placement: Placement, axis: str, pixels: float) -> float:
+    """Drag the gizmo at `placement` by its x or y arrow for `pixels` on screen, as a user
+    would; returns the expected move in metres (the arrow's length on screen gives the
+    scale)."""
+    angle = placement.yaw + (0.0 if axis == "x" else np.pi / 2)
+    centre = np.array(placement.xyz)
+    along = np.array([np.cos(angle), np.sin(angle), 0.0])
+    origin, grip = project(camera_of(app), np.array([centre, centre + 0.12 * along]))
+    per_metre = np.linalg.norm(grip - origin) / 0.12
+    direction = (grip - origin) / np.linalg.norm(grip - origin)
+    page.mouse.move(*grip)
+    page.mouse.down()
+    page.mouse.move(*(grip + pixels * direction), steps=8)
+    page.mouse.up()
+    return pixels / per_metre
+
+
+def threads_of(pid: int) -> int:
+    return len(os.listdir(f"/proc/{pid}/task"))
+
+
+def resident_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise RuntimeError("no VmRSS")
+
+
 # ---------------------------------------------------------------------------- tests
 
 
-def test_a_page_closed_mid_plan_leaves_the_server_serving(fresh, browser):
-    """First in the module: no other tab renders meanwhile (software WebGL on two cores)."""
+def test_a_tab_opened_during_a_long_plan_gets_its_panel_as_fast_as_on_an_idle_server(
+    fresh, browser
+):
+    """First in the module: no other tab renders meanwhile (software WebGL on two cores).
+    Three rounds of one tab on the idle server, then one during a 30 s plan (interleaved,
+    so that the machine's other load weighs on both alike); medians."""
     app = fresh
-    context, page = open_page(browser, app)
+    time_to_panel(browser, app)  # the browser's first tab is slower
+    set_plan_options(app, {**LONG_PLAN, "time_limit": 30.0})
+    idle, planning = [], []
+    for _ in range(3):
+        idle.append(time_to_panel(browser, app))
+        ticket = app.planner_panel.plan()
+        try:
+            assert app.planner_panel.buffer.wait_for_nodes(50, WAIT), "the plan does not run"
+            planning.append(time_to_panel(browser, app))
+            assert app.runner.running == "plan", "the plan ended before the tab had its panel"
+        finally:
+            app.runner.cancel()
+            assert ticket.wait(WAIT) is not None
+    busy, quiet = statistics.median(planning), statistics.median(idle)
+    assert busy <= 1.5 * quiet, f"{planning} s during the plan against {idle} s idle"
+
+
+def test_a_page_closed_mid_plan_leaves_the_server_serving(fresh, browser):
+    app = fresh
+    context, page = open_page(browser, app, responsive=False)
     set_plan_options(app, LONG_PLAN)
     page.get_by_role("button", name="Plan", exact=True).click()
     assert app.planner_panel.buffer.wait_for_nodes(150, WAIT), "the tree does not grow"
-    assert app.jobs.running == "plan"
-    app.planner_panel.tick(time.monotonic() + 1.0)  # draw now, not at the next tick
+    assert app.runner.running == "plan"
+    time.sleep(0.2)  # a redraw of the trees (the renderer's rate), for the artifact
     frame = screenshot(page)
     Image.fromarray(frame.astype(np.uint8)).save(ARTIFACTS / "workbench-planning.png")
     context.close()  # the tab goes away mid-plan
 
     grown = app.planner_panel.buffer.node_count
     assert app.planner_panel.buffer.wait_for_nodes(grown + 20, WAIT), "planning stopped"
-    context, again = open_page(browser, app)
+    context, again = open_page(browser, app, responsive=False)
     try:
         again.get_by_role("button", name="Cancel", exact=True).click()
         snapshot = app.state.wait_for(lambda s: s.plan is not None, WAIT)
@@ -250,18 +360,22 @@ def test_clicking_plan_grows_a_tree_and_finds_a_verified_path(app, page):
         snapshot.scene, result.path, snapshot.scenario.cube_start, snapshot.scenario.cube_goal
     )
     assert verdict.ok, verdict.message
+    assert app.wait_idle(WAIT)
     assert sum(app.planner_panel.trees.edges_drawn) > 10
     expect(page.get_by_text("Path found").first).to_be_visible(timeout=WAIT * 1000)
 
 
-def test_an_unreachable_goal_turns_red_with_the_reason_in_the_page(app, page, default_scenario):
+def test_an_unreachable_goal_reads_one_reason_in_the_scene_the_planner_and_run_all(
+    app, page, default_scenario
+):
     goal = Placement((0.85, 0.11, default_scenario.cube_rest_z), 0.0)
     app.scene_panel.move_cube("goal", goal)
     assert app.wait_idle(WAIT)
     preview = app.state.snapshot().goal
     assert not preview.ok
+    reason = preview.reason
     status = page.locator("p", has_text="Goal cube")
-    expect(status).to_contain_text(preview.reason, timeout=WAIT * 1000)
+    expect(status).to_contain_text(reason, timeout=WAIT * 1000)
     expect(status).to_contain_text(preview.message.split(":")[0])
     center = project(camera_of(app), np.array([goal.xyz]))
     region = box_around(center, 12, (VIEWPORT["height"], VIEWPORT["width"]))
@@ -277,19 +391,81 @@ def test_an_unreachable_goal_turns_red_with_the_reason_in_the_page(app, page, de
     Image.fromarray(frames[-1].astype(np.uint8)).save(ARTIFACTS / "workbench-unreachable.png")
     assert found, f"no red cube at pixels {center.round().tolist()}"
 
+    page.get_by_role("button", name="Plan", exact=True).click()
+    no_path = page.locator("p", has_text="No path")
+    expect(no_path).to_contain_text(f"{reason}: no grasp at the goal", timeout=WAIT * 1000)
+    run_all = page.get_by_role("button", name="Run all", exact=True)
+    expect(run_all).to_be_enabled(timeout=WAIT * 1000)
+    run_all.click()
+    stopped = page.locator("p", has_text="Run stopped at grasp")
+    expect(stopped).to_contain_text(f"{reason}: no grasp at the goal", timeout=WAIT * 1000)
+    text = page.locator("body").inner_text()
+    for other in ("goal_invalid", f"goal_{reason}", "Path found"):
+        assert other not in text, f"{other!r} on the page"
+    assert text.count(f"{reason}: {reason}") == 0
 
-def test_simulate_from_the_page_then_scrub_the_simulated_run(app, page):
+
+def test_after_a_load_a_drag_keeps_the_loaded_scenarios_yaw(app, page, tmp_path):
+    """Load a scenario with turned cubes, then the default (not turned), drag the start
+    cube's x arrow: the cube moves by about the drag, and the saved yaw is the default's."""
+    panel = app.run_panel
+    for name in ("tall_obstacle", "default"):
+        assert panel.load(name).wait(WAIT).state == "done"
+        assert app.wait_idle(WAIT)
+    before = app.state.snapshot().scenario
+    settle(page, gizmo_region(app, before.cube_start))
+    expected = drag_arrow(page, app, before.cube_start, "x", 40)
+    moved = app.state.wait_for(
+        lambda s: s.scenario.cube_start.xyz[0] > before.cube_start.xyz[0] + 0.01, WAIT
+    )
+    assert moved is not None, "the drag did not move the start cube"
+    assert app.wait_idle(WAIT)
+    after = app.state.snapshot().scenario.cube_start
+    assert after.yaw == pytest.approx(before.cube_start.yaw, abs=0.01)
+    assert yaw_of(app.scene_panel.cube_gizmos["start"].wxyz) == pytest.approx(0.0, abs=0.01)
+    assert after.xyz[0] - before.cube_start.xyz[0] == pytest.approx(expected, rel=0.3)
+    assert after.xyz[1] == pytest.approx(before.cube_start.xyz[1], abs=0.005)
+    saved = panel.save("after_the_drag")
+    assert saved is not None
+    assert load_scenario(saved).cube_start.yaw == pytest.approx(0.0, abs=0.01)
+    saved.unlink()
+
+
+def test_a_goal_dragged_onto_the_wall_drags_off_it_not_the_wall_and_undo_takes_it_back(
+    app, page, default_scenario
+):
+    """The goal's gizmo over the wall's: the next drag moves the goal (the obstacles'
+    gizmos are locked unless edited), and Undo in the page takes the move back."""
+    wall = default_scenario.obstacles[0].placement
+    onto = Placement((wall.xyz[0] - 0.03, wall.xyz[1], default_scenario.cube_rest_z), 0.0)
+    app.scene_panel.move_cube("goal", onto)  # refused (in the wall): the gizmo stays there
+    assert app.wait_idle(WAIT)
+    assert app.state.snapshot().goal.reason == "placement"
+    settle(page, gizmo_region(app, onto))
+    undo = page.get_by_role("button", name="Undo", exact=True)
+    history = len(app.state.snapshot().history)
+    drag_arrow(page, app, onto, "y", 60)  # off the wall, toward the default goal
+    released = app.state.wait_for(lambda s: len(s.history) == history + 1, WAIT)
+    assert released is not None, "the drag was not one edit"
+    assert app.wait_idle(WAIT)
+    snapshot = app.state.snapshot()
+    assert snapshot.scenario.cube_goal.xyz[1] > onto.xyz[1] + 0.05, "the goal did not move"
+    assert snapshot.scenario.obstacles == default_scenario.obstacles, "the wall moved"
+    assert snapshot.goal.reason != "placement"
+    expect(undo).to_be_enabled(timeout=WAIT * 1000)
+    undo.click()
+    undone = app.state.wait_for(lambda s: len(s.history) == history, WAIT)
+    assert undone is not None and undone.scenario.cube_goal == default_scenario.cube_goal
+    assert app.wait_idle(WAIT)
+    gizmo = app.scene_panel.cube_gizmos["goal"]
+    np.testing.assert_allclose(gizmo.position, default_scenario.cube_goal.xyz, atol=1e-9)
+
+
+def test_simulate_from_the_page_then_scrub_and_read_the_plots_in_seconds(app, page):
     motion = app.motion_panel
-    tried = []
-    for seed in range(6):  # the first seeds whose path also times into a trajectory
-        app.planner_panel.seed_input.value = seed
-        plan = app.planner_panel.plan().wait(WAIT)
-        trajectory = motion.trajectory().wait(WAIT)
-        tried.append((seed, plan.result.reason, trajectory.result.reason))
-        if trajectory.state == "done" and trajectory.result.ok:
-            break
-    else:
-        pytest.fail(f"no seed gave a trajectory to simulate: {tried}")
+    plan = app.planner_panel.plan().wait(WAIT)
+    trajectory = motion.trajectory().wait(WAIT)
+    assert plan.failed_stage is None and trajectory.failed_stage is None, (plan, trajectory)
     assert app.wait_idle(WAIT)
     simulate = page.get_by_role("button", name="Simulate", exact=True)
     expect(simulate).to_be_enabled(timeout=WAIT * 1000)
@@ -300,15 +476,77 @@ def test_simulate_from_the_page_then_scrub_the_simulated_run(app, page):
     assert app.wait_idle(WAIT)
     verdict = "Delivered" if result.ok else "Not delivered"
     expect(page.get_by_text(verdict).first).to_be_visible(timeout=WAIT * 1000)
-    if len(result.steps) > 1:
-        assert motion.source.value == "simulation"
-        line = motion.timelines["simulation"]
-        middle = line.duration / 2
-        motion.time_slider.value = middle
-        np.testing.assert_allclose(app.scene_panel.robot.q, line.at(middle)[0])
-        np.testing.assert_allclose(motion.cube.position, line.at(middle)[1][:3], atol=1e-6)
-        expect(page.locator(".uplot").first).to_be_visible(timeout=WAIT * 1000)
+    assert "ok: delivered" not in page.locator("body").inner_text()
+    assert len(result.steps) > 1
+    assert motion.source.value == "simulation"
+    line = motion.timelines["simulation"]
+    middle = line.duration / 2
+    motion.time_slider.value = middle
+    redraw(app)
+    np.testing.assert_allclose(app.scene_panel.robot.q, line.at(middle)[0])
+    np.testing.assert_allclose(motion.cube.position, line.at(middle)[1][:3], atol=1e-6)
+    assert motion.time_slider.max == pytest.approx(round(motion.time_slider.max, 2))
+    plots = page.locator(".uplot")
+    expect(plots.first).to_be_visible(timeout=WAIT * 1000)
+    for index in range(plots.count()):  # a chart is laid out once it is on screen
+        plots.nth(index).scroll_into_view_if_needed()
+    page.wait_for_function(
+        """(middle) => Object.values(window.__viserTestpoints.uplots).every(({chart}) =>
+            chart.bbox.width > 0 && chart.axes[1]._splits &&
+            chart.data[0].some((t, i) => Math.abs(t - middle) < 0.05 &&
+                                         !Number.isNaN(chart.data[chart.data.length - 1][i])))""",
+        arg=middle,
+        timeout=WAIT * 1000,
+    )  # laid out, with the slider's line at its time
+    charts = page.evaluate(
+        """() => Object.values(window.__viserTestpoints.uplots).map(({chart}) => {
+            const y = chart.axes[1];
+            const top = Math.max(...y._splits);
+            return {
+                time: chart.scales.x.time,
+                xTicks: chart.axes[0]._values,
+                labels: chart.axes.map((axis) => axis.label),
+                topTickPx: chart.bbox.top / devicePixelRatio + chart.valToPos(top, "y"),
+                line: Array.from(chart.data[chart.data.length - 1]).map((v, i) =>
+                    Number.isNaN(v) ? null : chart.data[0][i]).filter((t) => t !== null),
+            };
+        })"""
+    )
+    assert len(charts) == 3
+    assert sorted(chart["labels"][1] for chart in charts) == ["N m", "mm", "mrad"]
+    for chart in charts:
+        assert chart["time"] is False and chart["labels"][0] == "time (s)"
+        seconds = [float(tick) for tick in chart["xTicks"]]  # "0", "5", "10": not ":05"
+        assert seconds == sorted(seconds) and seconds[-1] <= line.duration + 1
+        assert chart["topTickPx"] >= 6, f"the top tick's label is cut: {chart}"
+        assert chart["line"] and all(abs(t - middle) < 0.05 for t in chart["line"])
     frame = screenshot(page)
     Image.fromarray(frame.astype(np.uint8)).save(ARTIFACTS / "workbench-simulated.png")
     if result.ok:
         shutil.copyfile(ARTIFACTS / "workbench-simulated.png", ARTIFACTS / "workbench.png")
+
+
+def test_recorded_runs_from_the_page_leave_threads_and_memory_flat(app, page, default_scenario):
+    """Run all with recording, clicked in the page, stopped at the grasp (a far goal)."""
+    app.scene_panel.move_cube("goal", Placement((*FAR, default_scenario.cube_rest_z), 0.0))
+    assert app.wait_idle(WAIT)
+    record = page.get_by_role("checkbox", name="Record runs (.rrd)")
+    record.check()
+    expect(record).to_be_checked()
+    run_all = page.get_by_role("button", name="Run all", exact=True)
+    server, counts, memory, recordings = os.getpid(), [], [], []
+    for _ in range(5):
+        expect(run_all).to_be_enabled(timeout=WAIT * 1000)
+        before = app.state.snapshot().recording
+        run_all.click()
+        done = app.state.wait_for(lambda s, b=before: s.busy is None and s.recording != b, WAIT)
+        assert done is not None and done.run.failed_stage == "grasp", done and done.run
+        assert app.wait_idle(WAIT)
+        recordings.append(Path(done.recording))
+        counts.append(threads_of(server))
+        memory.append(resident_mb(server))
+    expect(page.get_by_text(recordings[-1].name)).to_be_visible(timeout=WAIT * 1000)
+    assert all(path.is_file() for path in recordings) and len(set(recordings)) == 5
+    assert counts[-1] <= counts[0], f"threads {counts}"
+    assert memory[-1] - memory[0] < 20, f"resident memory (MB) {memory}"
+    assert threads_of(app.runner.worker.pid) < 40

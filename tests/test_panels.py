@@ -22,7 +22,7 @@ from panels import JobRunner, ScenarioAccessError, ScenarioLibrary, WorkbenchApp
 from panels.plots import with_cursor
 from panels.scene_panel import COLORS, placement_wxyz, yaw_of
 from panels.state import UNDO_DEPTH
-from panels.tree_view import TreeBuffer
+from panels.tree_view import TreeBuffer, TreeView
 from panels.widgets import said_once
 from workbench.grasp import verify_grasp
 from workbench.planner import PlanOptions, verify_path
@@ -589,11 +589,27 @@ def test_the_tree_buffer_grows_past_its_capacity_and_reports_changes():
     buffer.add(0, -1, 0, np.zeros(3))
     for node in range(1, 5000):
         buffer.add(0, node - 1, node, np.array([node, 0.0, 0.0]), iteration=node)
-    version, (tree0, tree1) = buffer.changed_since(-1)
+    version, _, (tree0, tree1) = buffer.changed_since(-1)
     assert tree0.shape == (4999, 2, 3) and tree1.shape == (0, 2, 3)
     np.testing.assert_allclose(tree0[-1], [[4998, 0, 0], [4999, 0, 0]])
     assert buffer.changed_since(version) is None
     assert buffer.iteration == 4999
+
+
+def test_a_redraw_sends_the_chunks_that_grew_not_the_whole_tree(app):
+    buffer = TreeBuffer()
+    view = TreeView(app.server, buffer, name="/test/trees")
+    buffer.add(0, -1, 0, np.zeros(3))
+    for node in range(1, 5001):
+        buffer.add(0, node - 1, node, np.array([node, 0.0, 0.0]))
+    assert view.redraw() and view.edges_sent == 5000 and view.edges_drawn == [5000, 0]
+    for node in range(5001, 5011):
+        buffer.add(0, node - 1, node, np.array([node, 0.0, 0.0]))
+    assert view.redraw() and view.edges_sent == 5000 + 10  # only the new, sixth chunk
+    assert not view.redraw()
+    buffer.set_segments([np.zeros((1500, 2, 3)), np.zeros((0, 2, 3))])  # a new generation
+    assert view.redraw() and view.edges_sent == 5010 + 1500
+    assert [chunk.visible for chunk in view._chunks[0]] == [True, True] + [False] * 4
 
 
 def test_placement_wxyz_is_a_unit_yaw_quaternion():
@@ -613,4 +629,4 @@ def test_the_plot_cursor_is_a_vertical_line_at_the_time_asked():
     x, y, line = with_cursor(t, [t * 10], 0.75)
     assert list(x) == [0.0, 0.5, 0.75, 0.75, 1.0, 1.5, 2.0]
     np.testing.assert_allclose(y[2:4], 7.5)
-    assert np.isnan(line[[0, 1, 4, 5, 6]]).all() and list(line[2:4]) == [0.0, 20.0]
+    assert np.isnan(line[[0, 1, 4, 5, 6]]).all() and list(line[2:4]) == [0.0, 21.0]

@@ -557,7 +557,6 @@ def test_a_bad_event_is_kept_as_an_error_not_raised(scene, visuals, tmp_path):
     assert json.loads(recorder.sidecar_path.read_text())["errors"] == list(recorder.errors)
 
 
-
 def _thread_count() -> int:
     return len(os.listdir("/proc/self/task"))
 
