@@ -1,36 +1,36 @@
-"""Measure the browser workbench: start-up, grasp-preview rate, tree redraw, memory.
+"""Measure the browser workbench: time to panel, previews, cancel, a killed worker, memory.
 
-    python examples/measure_ui.py [--assets DIR] [--no-browser]
+    python examples/measure_ui.py [--assets DIR] [--no-browser] [--rounds 5] [--runs 20]
 
-Prints, for the default scenario:
+Prints, for the default scenario (medians over `--rounds`, with the range):
 
-- time from building the server to a page (headless Chromium, /usr/bin/chromium) that
-  shows its panels and then draws the robot;
+- time from opening a new tab (headless Chromium, /usr/bin/chromium) to its panel, on an
+  idle server and during a long plan (options with no way over the wall, 30 s limit), in
+  interleaved rounds so that the machine's other load weighs on both alike;
 - grasp-preview rate while "dragging" the start cube (updates sent at 120 Hz through the
-  same handler as the gizmo, for 3 s): IK solves drawn per second, and updates dropped as
-  stale;
-- tree redraws per second, the redraw loop's CPU and the whole server's CPU while the
-  planner grows 10,000 nodes (options with no way over the wall, cancelled at 10,000);
-- resident memory before and after 20 plans in a row.
+  same handler as the gizmo, for 3 s): IK solves drawn per second, and updates dropped;
+- what the server process does while the worker plans: its CPU, the tree redraws a
+  second and the edges they send;
+- how long a cancel takes to stop a plan in the worker (cancel to the job's end);
+- a worker killed with SIGKILL mid-plan: time until the page says so, and how long the
+  next Plan takes (the fresh worker included) and whether it finds its path;
+- threads and resident memory of the server and of the worker before and after `--runs`
+  recorded Run all in a row.
 
 Numbers depend on the machine; with software WebGL the browser competes with the server
-for the CPU.
+and the worker for the CPU.
 """
 
 from __future__ import annotations
 
 import argparse
-import io
 import os
+import statistics
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
-
-from panels import WorkbenchApp
-from workbench.assets import find_assets
-from workbench.scenario import Placement
 
 PROJECT = Path(__file__).resolve().parent.parent
 CHROMIUM_ARGS = [
@@ -41,64 +41,82 @@ CHROMIUM_ARGS = [
     "--no-first-run",
     "--disable-sync",
 ]
-LONG_PLAN = {"lift": 0.0, "margin_xy": 0.3, "time_limit": 600.0, "max_iterations": 10**7}
+LONG_PLAN = {"lift": 0.0, "margin_xy": 0.3, "time_limit": 30.0, "max_iterations": 10**7}
 
 
-def resident_mb() -> float:
-    for line in Path("/proc/self/status").read_text().splitlines():
+def resident_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024
     return float("nan")
 
 
-def robot_drawn(app, png: bytes) -> bool:
-    """Whether the robot's projected region differs from the background colour."""
-    from PIL import Image
-
-    image = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
-    camera = list(app.server.get_clients().values())[-1].camera
-    w, x, y, z = np.asarray(camera.wxyz, dtype=float)
-    rotation = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-    joints = np.array([m.translation for m in app.scene_panel.robot._visualizer.data.oMi[1:]])
-    local = (joints - camera.position) @ rotation
-    focal = (camera.image_height / 2) / np.tan(camera.fov / 2)
-    u = focal * local[:, 0] / local[:, 2] + camera.image_width / 2
-    v = focal * local[:, 1] / local[:, 2] + camera.image_height / 2
-    region = image[max(int(v.min()), 0) : int(v.max()) + 1, max(int(u.min()), 0) : int(u.max()) + 1]
-    background = np.median(image[:40, 350:850].reshape(-1, 3), axis=0)
-    return float(np.mean(np.abs(region - background).max(axis=2) > 30)) > 0.15
+def threads(pid: int) -> int:
+    return len(os.listdir(f"/proc/{pid}/task"))
 
 
-def measure_startup(assets, browser) -> tuple[WorkbenchApp, object]:
-    started = time.perf_counter()
-    app = WorkbenchApp(PROJECT / "assets/scenarios/default.toml", assets, port=0)
-    built = time.perf_counter() - started
-    print(f"server built and listening: {built:.2f} s ({app.url})")
-    if browser is None:
-        return app, None
-    page = browser.new_page(viewport={"width": 1280, "height": 800})
-    page.goto(app.url)
-    page.get_by_text("Start cube").wait_for()
-    print(f"page shows its panels:      {time.perf_counter() - started:.2f} s")
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not robot_drawn(app, page.screenshot()):
-        pass
-    print(f"page draws the robot:       {time.perf_counter() - started:.2f} s")
-    return app, page
+def spread(values) -> str:
+    return f"{statistics.median(values):.2f} s (range {min(values):.2f}-{max(values):.2f})"
 
 
-def measure_preview_rate(app, seconds: float = 3.0, input_hz: float = 120.0):
+def set_options(app, values: dict) -> None:
+    from workbench.planner import PlanOptions
+
+    defaults = PlanOptions()
+    for name, (handle, _) in app.planner_panel.option_inputs.items():
+        handle.value = values.get(name, getattr(defaults, name))
+
+
+def long_plan(app):
+    """Start a plan that only ends when cancelled (or at 30 s); returns it once it grows."""
+    set_options(app, LONG_PLAN)
+    ticket = app.planner_panel.plan()
+    set_options(app, {})
+    assert app.planner_panel.buffer.wait_for_nodes(50, 60), "the long plan does not grow"
+    return ticket
+
+
+def stop(app, ticket) -> None:
+    app.runner.cancel()
+    ticket.wait(60)
+    assert app.wait_idle(60)
+
+
+def measure_time_to_panel(app, browser, rounds: int) -> None:
+    from playwright.sync_api import expect
+
+    def open_tab() -> float:
+        context = browser.new_context(viewport={"width": 1280, "height": 800})
+        try:
+            page = context.new_page()
+            started = time.perf_counter()
+            page.goto(app.url)
+            expect(page.get_by_text("Start cube")).to_be_visible(timeout=120_000)
+            return time.perf_counter() - started
+        finally:
+            context.close()
+
+    open_tab()  # the browser's first tab is slower
+    idle, planning = [], []
+    for _ in range(rounds):
+        idle.append(open_tab())
+        ticket = long_plan(app)
+        planning.append(open_tab())
+        assert app.runner.running == "plan", "the plan ended before the tab had its panel"
+        stop(app, ticket)
+    ratio = statistics.median(planning) / statistics.median(idle)
+    print(f"time to panel, new tab, idle server:  {spread(idle)}")
+    print(f"time to panel, new tab, during a plan: {spread(planning)} ({ratio:.2f}x idle)")
+
+
+def measure_preview_rate(app, seconds: float = 3.0, input_hz: float = 120.0) -> None:
+    from workbench.scenario import Placement
+
     assert app.wait_idle(30)
     scenario = app.state.snapshot().scenario
     x0, y0, _ = scenario.cube_start.xyz
     jobs = []
-    ticker = threading.Event()
+    pace = threading.Event()
     started = time.monotonic()
     count = 0
     while time.monotonic() - started < seconds:
@@ -109,13 +127,13 @@ def measure_preview_rate(app, seconds: float = 3.0, input_hz: float = 120.0):
         )
         jobs.append(app.scene_panel.move_cube("start", placement, final=False))
         count += 1
-        ticker.wait(1.0 / input_hz)  # the pace of a mouse, not a wait for a result
+        pace.wait(1.0 / input_hz)  # the pace of a mouse, not a wait for a result
     assert app.wait_idle(30)
     elapsed = time.monotonic() - started
     done = sum(job.outcome.state == "done" for job in jobs)
     ok = sum(job.outcome.state == "done" and job.outcome.result.ok for job in jobs)
     print(
-        f"grasp preview while dragging: {done / elapsed:.0f} updates/s drawn "
+        f"grasp previews while dragging: {done / elapsed:.0f} a second drawn "
         f"({ok} verified grasps), {len(jobs) - done} of {len(jobs)} stale updates dropped "
         f"(input {input_hz:.0f} Hz)"
     )
@@ -123,75 +141,123 @@ def measure_preview_rate(app, seconds: float = 3.0, input_hz: float = 120.0):
     assert app.wait_idle(30)
 
 
-def thread_cpu_seconds(native_id: int) -> float:
-    """User + system CPU time of one thread of this process (Linux /proc)."""
-    fields = Path(f"/proc/self/task/{native_id}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def measure_tree(app, nodes: int = 10_000):
-    panel = app.planner_panel
-    for name, (handle, _) in panel.option_inputs.items():
-        if name in LONG_PLAN:
-            handle.value = LONG_PLAN[name]
-    redraws_before = panel.trees.redraws
-    redraw_cpu = thread_cpu_seconds(app.ticker.native_id)
+def measure_server_during_plan(app, seconds: float = 5.0) -> None:
+    trees = app.planner_panel.trees
+    ticket = long_plan(app)
+    redraws, sent = trees.redraws, trees.edges_sent
     cpu, wall = time.process_time(), time.perf_counter()
-    job = panel.plan()
-    reached = panel.buffer.wait_for_nodes(nodes, 600)
+    pace = threading.Event()
+    pace.wait(seconds)  # a plan of `seconds`, watched
     cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
-    redraw_cpu = thread_cpu_seconds(app.ticker.native_id) - redraw_cpu
-    app.jobs.cancel()
-    job.wait(60)
-    redraws = panel.trees.redraws - redraws_before
+    nodes = app.planner_panel.buffer.node_count
+    redraws, sent = trees.redraws - redraws, trees.edges_sent - sent
+    stop(app, ticket)
     print(
-        f"planning {nodes} nodes{'' if reached else ' (not reached)'}: {wall:.1f} s, "
-        f"{redraws / wall:.1f} tree redraws/s (last at {panel.trees.edges_drawn} edges), "
-        f"redraw loop CPU {100 * redraw_cpu / wall:.1f} %, "
-        f"server process CPU {100 * cpu / wall:.0f} % of one core (planner included)"
+        f"while the worker plans ({nodes} nodes after {wall:.0f} s): server process CPU "
+        f"{100 * cpu / wall:.0f} % of a core, {redraws / wall:.1f} tree redraws a second, "
+        f"{sent / wall:.0f} edges sent a second"
     )
-    defaults = panel.planner.PlanOptions()
-    for name, (handle, _) in panel.option_inputs.items():
-        handle.value = getattr(defaults, name)
 
 
-def measure_memory(app, runs: int = 20):
-    assert app.wait_idle(30)
-    before = resident_mb()
-    for seed in range(runs):
-        app.planner_panel.seed_input.value = seed
-        outcome = app.planner_panel.plan().wait(120)
-        assert outcome is not None and outcome.state == "done", outcome
-    assert app.wait_idle(30)
-    print(f"resident memory: {before:.0f} MB before, {resident_mb():.0f} MB after {runs} plans")
+def measure_cancel(app, rounds: int) -> None:
+    latencies = []
+    for _ in range(rounds):
+        ticket = long_plan(app)
+        started = time.perf_counter()
+        app.runner.cancel()
+        ended = ticket.wait(60)
+        latencies.append(time.perf_counter() - started)
+        assert ended.state == "cancelled", ended
+        assert app.wait_idle(60)
+    print(
+        f"cancel a plan in the worker: {1e3 * statistics.median(latencies):.0f} ms median "
+        f"(range {1e3 * min(latencies):.0f}-{1e3 * max(latencies):.0f} ms, {rounds} plans)"
+    )
+
+
+def measure_killed_worker(app) -> None:
+    worker = app.runner.worker
+    killed = worker.pid
+    ticket = long_plan(app)
+    started = time.perf_counter()
+    worker.kill()
+    ended = ticket.wait(60)
+    noticed = time.perf_counter() - started
+    assert app.wait_idle(60)
+    status = app.notifier.status.content
+    started = time.perf_counter()
+    again = app.planner_panel.plan().wait(120)
+    took = time.perf_counter() - started
+    assert app.wait_idle(60)
+    plan = app.state.snapshot().plan
+    print(
+        f"worker {killed} killed (SIGKILL) mid-plan: the job ended '{ended.state}' "
+        f"{1e3 * noticed:.0f} ms later, status line: {status!r}"
+    )
+    print(
+        f"next Plan on the fresh worker {worker.pid}: {took:.2f} s, "
+        f"{'path found' if plan is not None and plan.ok else 'no path'} "
+        f"({again.stages}, {plan.message if plan is not None else again.message})"
+    )
+
+
+def measure_recorded_runs(app, runs: int) -> None:
+    server = os.getpid()
+    app.run_panel.record_checkbox.value = True
+
+    def one_run():
+        ended = app.run_panel.run_all().wait(600)
+        assert ended is not None and ended.recording is not None, ended
+        assert app.wait_idle(60)
+        return ended
+
+    first = one_run()  # rerun's runtime starts with the first recording
+    before = threads(server), resident_mb(server)
+    worker_before = threads(app.runner.worker.pid), resident_mb(app.runner.worker.pid)
+    outcomes = [one_run() for _ in range(runs)]
+    after = threads(server), resident_mb(server)
+    worker_after = threads(app.runner.worker.pid), resident_mb(app.runner.worker.pid)
+    app.run_panel.record_checkbox.value = False
+    delivered = sum(ended.failed_stage is None for ended in outcomes)
+    files = {ended.recording for ended in (first, *outcomes)}
+    print(
+        f"{runs} recorded Run all ({delivered} delivered, {len(files)} files): server "
+        f"{before[0]} -> {after[0]} threads, {before[1]:.0f} -> {after[1]:.0f} MB resident; "
+        f"worker {worker_before[0]} -> {worker_after[0]} threads, "
+        f"{worker_before[1]:.0f} -> {worker_after[1]:.0f} MB (a fresh worker after each)"
+    )
 
 
 def main():
+    from panels import WorkbenchApp
+    from workbench.assets import find_assets
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--assets", help="model files folder (default: found as usual)")
     parser.add_argument("--no-browser", action="store_true", help="skip the page timings")
+    parser.add_argument("--rounds", type=int, default=5, help="repetitions of each timing")
+    parser.add_argument("--runs", type=int, default=20, help="recorded runs in a row")
     args = parser.parse_args()
     assets = find_assets(args.assets).package_dir
-    if args.no_browser:
-        app, _ = measure_startup(assets, None)
-        run(app)
-        return
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(
-            executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS, headless=True
-        )
-        app, _ = measure_startup(assets, browser)
-        run(app)
-        browser.close()
-
-
-def run(app):
+    started = time.perf_counter()
+    app = WorkbenchApp(PROJECT / "assets/scenarios/default.toml", assets, port=0)
+    assert app.wait_idle(60)
+    print(f"server built and idle: {time.perf_counter() - started:.2f} s ({app.url})")
     try:
+        if not args.no_browser:
+            from playwright.sync_api import sync_playwright
+
+            with sync_playwright() as playwright:
+                browser = playwright.chromium.launch(
+                    executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS, headless=True
+                )
+                measure_time_to_panel(app, browser, args.rounds)
+                browser.close()
         measure_preview_rate(app)
-        measure_tree(app)
-        measure_memory(app)
+        measure_server_during_plan(app)
+        measure_cancel(app, args.rounds)
+        measure_killed_worker(app)
+        measure_recorded_runs(app, args.runs)
     finally:
         app.stop()
 

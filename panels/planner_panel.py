@@ -69,8 +69,8 @@ class PlannerPanel:
         self._trail_line = None
         self.option_inputs: dict = {}
         with server.gui.add_folder("Planner"):
-            with server.gui.add_folder("Planner options", expand_by_default=True):
-                self._add_option_inputs(server)
+            # The options in plain sight: a collapsed folder of them looks like an empty input.
+            self._add_option_inputs(server)
             self.seed_input = server.gui.add_number(
                 "Seed", int(app.state.snapshot().seed), min=0, step=1
             )
