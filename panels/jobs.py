@@ -70,18 +70,13 @@ class Job:
 
 
 class JobRunner:
-    """A single worker thread running keyed jobs; see the module docstring.
+    """A single worker thread running keyed jobs; see the module docstring."""
 
-    `on_change(running_key_or_None)` is called from the worker whenever a job starts and
-    when the runner becomes idle, for enabling and disabling buttons.
-    """
-
-    def __init__(self, on_change: Callable[[str | None], None] | None = None, name="jobs"):
+    def __init__(self, name: str = "jobs"):
         self._condition = threading.Condition()
         self._pending: OrderedDict[str, Job] = OrderedDict()
         self._running: Job | None = None
         self._stopping = False
-        self._on_change = on_change
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
@@ -157,12 +152,7 @@ class JobRunner:
                     return
                 _, job = self._pending.popitem(last=False)
                 self._running = job
-            self._changed(job.key)
             outcome = self._run(job)
-            with self._condition:
-                idle = not self._pending
-            if idle:  # before the job counts as finished: waiters then see the idle state
-                self._changed(None)
             with self._condition:
                 self._running = None
                 job._finish(outcome)
@@ -188,11 +178,3 @@ class JobRunner:
             callback(argument)
         except Exception:
             log.exception("callback of a job failed")
-
-    def _changed(self, key: str | None):
-        if self._on_change is None:
-            return
-        try:
-            self._on_change(key)
-        except Exception:
-            log.exception("job runner on_change callback failed")

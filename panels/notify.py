@@ -1,6 +1,6 @@
 """The status line and the notifications: drawn from the state's `notice`.
 
-Anyone reports through `Notifier.error` / `info` (or puts a `Notice` in the state); the
+Anyone reports a failure through `Notifier.error`, or puts a `Notice` in the state; the
 renderer shows the latest notice in the status line, which pages opened later see too,
 and pops a notice that asks for it up in every page connected at that moment (viser's
 notifications belong to one client each).
@@ -33,10 +33,6 @@ class Notifier:
         else:
             log.warning("%s: %s", title, text)
         self._state.update(notice=Notice(title, text, error=True, notify=True))
-
-    def info(self, title: str, body: str = "", notify: bool = False) -> None:
-        log.info("%s %s", title, body)
-        self._state.update(notice=Notice(title, body, notify=notify))
 
     def render(self, snapshot: Snapshot) -> None:
         notice = snapshot.notice

@@ -175,20 +175,20 @@ class PipelineRunner:
     def _on_message(self, message) -> None:
         with self._changed:
             ticket = self._running
-        if ticket is None:
-            return
-        if isinstance(message, Events) and message.job_id == ticket.job_id:
+        mine = ticket is not None and getattr(message, "job_id", None) == ticket.job_id
+        if isinstance(message, Events) and mine:
             if not ticket.superseded:
                 for event in message.events:
                     self._apply(ticket, event)
-        elif isinstance(message, JobEnded) and message.job_id == ticket.job_id:
+        elif isinstance(message, JobEnded) and mine:
             self._ended(ticket, message)
-        elif isinstance(message, WorkerLost) and message.job_id == ticket.job_id:
+        elif isinstance(message, WorkerLost) and mine:
             state = "cancelled" if message.cancelled else "failed"
             why = f"the worker process ended ({message.description}); a fresh one took its place"
             self._ended(ticket, JobEnded(ticket.job_id, state, reason="worker_lost", message=why))
-        elif isinstance(message, WorkerLost):
-            self.state.update(notice=Notice("Worker restarted", message.description))
+        elif isinstance(message, WorkerLost):  # while it waited: only its pause is lost
+            why = f"the idle worker ended ({message.description}); a fresh one took its place"
+            self.state.update(notice=Notice("Worker restarted", why, error=True, notify=True))
 
     def _apply(self, ticket: Ticket, event) -> None:
         for sink in self._live:

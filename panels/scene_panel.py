@@ -123,6 +123,7 @@ class ScenePanel:
         # Only the preview thread reads and writes it.
         self._warm_q: dict[str, np.ndarray | None] = {"start": None, "goal": None}
         self._drawn_world: tuple | None = None
+        self._toggles: tuple | None = None
         self._robot_base: Placement | None = None
         self._generation = 0
         self.robot: RobotView | None = None
@@ -261,18 +262,25 @@ class ScenePanel:
         return gizmo
 
     def _apply_toggles(self) -> None:
-        frames = bool(self.frames_checkbox.value)
+        """The view options, when they (or the robots, rebuilt for a new base) changed."""
+        toggles = (
+            bool(self.frames_checkbox.value),
+            bool(self.collisions_checkbox.value),
+            bool(self.ghost_checkbox.value),
+            bool(self.shadows_checkbox.value),
+            self.robot,
+        )
+        if toggles == self._toggles:
+            return
+        self._toggles = toggles
+        frames, collisions, ghost, shadows, _ = toggles
         self.robot.show_hand_frames(frames)
-        self.ghost.show_hand_frames(False)
-        self.robot.show_collisions(bool(self.collisions_checkbox.value))
-        if self.ghost.visible != bool(self.ghost_checkbox.value):
-            self.ghost.set_visible(bool(self.ghost_checkbox.value))
-            self.ghost.display(self.ghost.q)
+        self.robot.show_collisions(collisions)
+        self.ghost.set_visible(ghost)
+        self.ghost.display(self.ghost.q)
         for frame in self.hook_frames:
             frame.visible = frames
-        self.app.server.scene.configure_default_lights(
-            cast_shadow=bool(self.shadows_checkbox.value)
-        )
+        self.app.server.scene.configure_default_lights(cast_shadow=shadows)
 
     # ------------------------------------------------------------------ cubes
 

@@ -18,7 +18,14 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from panels import JobRunner, ScenarioAccessError, ScenarioLibrary, WorkbenchApp, plain_name
+from panels import (
+    JobRunner,
+    ScenarioAccessError,
+    ScenarioLibrary,
+    WorkbenchApp,
+    plain_name,
+    serve,
+)
 from panels.plots import with_cursor
 from panels.scene_panel import COLORS, placement_wxyz, yaw_of
 from panels.state import UNDO_DEPTH
@@ -579,6 +586,22 @@ def test_recorded_runs_leave_the_servers_threads_flat_and_the_file_named(fresh, 
     assert counts[-1] <= counts[0], counts
     assert len(set(workers)) == len(workers)  # a worker that recorded is replaced
     assert threads_of(workers[-1]) < 40
+
+
+def test_a_second_server_on_a_taken_port_says_so(app, default_scenario, assets_dir):
+    said = []
+    stop = threading.Event()
+    stop.set()  # serve, say where, and stop at once
+    serve(
+        default_scenario.source,
+        assets_dir,
+        port=app.port,
+        stop=stop,
+        console=SimpleNamespace(print=said.append),
+    )
+    assert said[0].startswith(f"port {app.port} is taken"), said
+    assert "Nextage workbench at http://127.0.0.1:" in said[1]
+    assert f":{app.port} " not in said[1]
 
 
 # ---------------------------------------------------------------------------- pieces
