@@ -204,27 +204,26 @@ def measure_killed_worker(app) -> None:
 def measure_recorded_runs(app, runs: int) -> None:
     server = os.getpid()
     app.run_panel.record_checkbox.value = True
-
-    def one_run():
+    counts, memory, outcomes = {}, {}, []
+    for number in range(runs + 1):
         ended = app.run_panel.run_all().wait(600)
         assert ended is not None and ended.recording is not None, ended
         assert app.wait_idle(60)
-        return ended
-
-    first = one_run()  # rerun's runtime starts with the first recording
-    before = threads(server), resident_mb(server)
-    worker_before = threads(app.runner.worker.pid), resident_mb(app.runner.worker.pid)
-    outcomes = [one_run() for _ in range(runs)]
-    after = threads(server), resident_mb(server)
-    worker_after = threads(app.runner.worker.pid), resident_mb(app.runner.worker.pid)
+        outcomes.append(ended)
+        if number in (0, runs // 2, runs):  # after the first, half of them, all of them
+            counts[number], memory[number] = threads(server), resident_mb(server)
     app.run_panel.record_checkbox.value = False
+    worker = app.runner.worker.pid
     delivered = sum(ended.failed_stage is None for ended in outcomes)
-    files = {ended.recording for ended in (first, *outcomes)}
+    files = {ended.recording for ended in outcomes}
     print(
-        f"{runs} recorded Run all ({delivered} delivered, {len(files)} files): server "
-        f"{before[0]} -> {after[0]} threads, {before[1]:.0f} -> {after[1]:.0f} MB resident; "
-        f"worker {worker_before[0]} -> {worker_after[0]} threads, "
-        f"{worker_before[1]:.0f} -> {worker_after[1]:.0f} MB (a fresh worker after each)"
+        f"{runs} recorded Run all after a first ({delivered} of {runs + 1} delivered, "
+        f"{len(files)} files): server threads "
+        + " -> ".join(f"{counts[n]}" for n in sorted(counts))
+        + ", resident "
+        + " -> ".join(f"{memory[n]:.0f}" for n in sorted(memory))
+        + f" MB (after the first run, {runs // 2} and {runs} runs later); a fresh worker "
+        f"after each recorded run ({threads(worker)} threads, {resident_mb(worker):.0f} MB now)"
     )
 
 

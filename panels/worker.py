@@ -50,7 +50,7 @@ log = logging.getLogger(__name__)
 
 BATCH_SECONDS = 0.05
 """Events are sent at most this often (and at once at a stage's start and end)."""
-NICENESS = 5
+NICENESS = 10
 """The worker's scheduling priority below the server's: on a machine with few cores the
 server (and a browser on the same machine) keeps the upper hand over a long plan."""
 CANCEL_GRACE_SECONDS = 1.0
