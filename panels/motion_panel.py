@@ -128,14 +128,9 @@ class MotionPanel:
             self._live.reset()
 
     def toggle_play(self) -> None:
-        line = self.timelines.get(self.source.value)
-        if self._playing or line is None:
-            self._playing = False
-        else:
-            if self.time_slider.value >= line.duration:
-                self.time_slider.value = 0.0
-            self._clock = None
-            self._playing = True
+        """Play or pause (the renderer moves the slider)."""
+        self._clock = None
+        self._playing = not self._playing and self.source.value in self.timelines
         self.app.renderer.invalidate()
 
     def stop(self) -> None:
@@ -251,8 +246,10 @@ class MotionPanel:
         if line is None:
             self._playing = False
             return
-        if self._clock is None:
+        if self._clock is None:  # starting: from the beginning if at the end
             self._clock = now
+            if float(self.time_slider.value) >= line.duration:
+                self.time_slider.value = 0.0
             return
         step = (now - self._clock) * SPEEDS.get(self.speed.value, 1.0)
         self._clock = now
