@@ -266,24 +266,26 @@ def test_a_tab_opened_during_a_long_plan_gets_its_panel_as_fast_as_on_an_idle_se
     fresh, browser
 ):
     """First in the module: no other tab renders meanwhile (software WebGL on two cores).
-    Three rounds of one tab on the idle server, then one during a 30 s plan (interleaved,
-    so that the machine's other load weighs on both alike); medians."""
+    Rounds of one tab on the idle server, then one during a 30 s plan: the tabs of a round
+    open seconds apart, so the machine's other load weighs on both alike, and the median
+    of the rounds' ratios discards a round that a burst of it hit."""
     app = fresh
     time_to_panel(browser, app)  # the browser's first tab is slower
     set_plan_options(app, {**LONG_PLAN, "time_limit": 30.0})
-    idle, planning = [], []
-    for _ in range(3):
-        idle.append(time_to_panel(browser, app))
+    rounds = []
+    for _ in range(5):
+        idle = time_to_panel(browser, app)
         ticket = app.planner_panel.plan()
         try:
             assert app.planner_panel.buffer.wait_for_nodes(50, WAIT), "the plan does not run"
-            planning.append(time_to_panel(browser, app))
+            planning = time_to_panel(browser, app)
             assert app.runner.running == "plan", "the plan ended before the tab had its panel"
         finally:
             app.runner.cancel()
             assert ticket.wait(WAIT) is not None
-    busy, quiet = statistics.median(planning), statistics.median(idle)
-    assert busy <= 1.5 * quiet, f"{planning} s during the plan against {idle} s idle"
+        rounds.append((idle, planning))
+    ratio = statistics.median(planning / idle for idle, planning in rounds)
+    assert ratio <= 1.5, f"during a plan / idle: {ratio:.2f}, rounds (idle, planning): {rounds}"
 
 
 def test_a_page_closed_mid_plan_leaves_the_server_serving(fresh, browser):
