@@ -156,9 +156,8 @@ class ScenePanel:
             preview = getattr(snapshot, which)
             gizmo = self.cube_gizmos[which]
             _lock_gizmo(gizmo, editing)
-            if which not in self._dragged():
-                placement = getattr(scenario, f"cube_{which}") if preview is None else None
-                self._place(gizmo, placement or preview.placement)
+            if which not in self._dragged():  # where the user left it, refused or not
+                self._place(gizmo, _cube(scenario, which) if preview is None else preview.placement)
             ok = preview is None or preview.ok
             self.cube_boxes[which].color = COLORS[which if ok else "invalid"]
             self.cube_status[which].content = _cube_status(which, preview)
