@@ -1,14 +1,15 @@
-"""One job at a time, in one worker thread, so that the UI never blocks on the planner.
+"""The page's short jobs, one at a time, in one thread: grasp previews, scene edits, loads.
 
-A job is a callable `work(cancel) -> result` with a `key`. Jobs run in submission order,
-but a job submitted while another with the same key is still waiting replaces it: a burst
-of drag updates becomes one preview of the latest placement, and a pending scene rebuild
-is not lost because a preview came in after it. `submit(..., cancel_running=True)` also
-asks the running job to stop (it sets the job's `cancel` event; long jobs check it), which
-is how a new drag cancels a stale plan.
+(The long ones, planning, the trajectory, the simulation and Run all, run in the worker
+process: panels.runner.) A job is a callable `work(cancel) -> result` with a `key`. Jobs
+run in submission order, but a job submitted while another with the same key is still
+waiting replaces it: a burst of drag updates becomes one preview of the latest placement,
+and a pending scene rebuild is not lost because a preview came in after it.
+`submit(..., cancel_running=True)` also asks the running job to stop (it sets the job's
+`cancel` event, for jobs that check it).
 
-`on_done(result)` and `on_error(exception)` run in the worker thread, right after the job,
-so that what a job shows is always in step with the order the jobs ran in.
+`on_done(result)` and `on_error(exception)` run in the job thread, right after the job,
+so that what a job reports is always in step with the order the jobs ran in.
 """
 
 from __future__ import annotations
@@ -69,18 +70,13 @@ class Job:
 
 
 class JobRunner:
-    """A single worker thread running keyed jobs; see the module docstring.
+    """A single worker thread running keyed jobs; see the module docstring."""
 
-    `on_change(running_key_or_None)` is called from the worker whenever a job starts and
-    when the runner becomes idle, for enabling and disabling buttons.
-    """
-
-    def __init__(self, on_change: Callable[[str | None], None] | None = None, name="jobs"):
+    def __init__(self, name: str = "jobs"):
         self._condition = threading.Condition()
         self._pending: OrderedDict[str, Job] = OrderedDict()
         self._running: Job | None = None
         self._stopping = False
-        self._on_change = on_change
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
@@ -156,12 +152,7 @@ class JobRunner:
                     return
                 _, job = self._pending.popitem(last=False)
                 self._running = job
-            self._changed(job.key)
             outcome = self._run(job)
-            with self._condition:
-                idle = not self._pending
-            if idle:  # before the job counts as finished: waiters then see the idle state
-                self._changed(None)
             with self._condition:
                 self._running = None
                 job._finish(outcome)
@@ -187,11 +178,3 @@ class JobRunner:
             callback(argument)
         except Exception:
             log.exception("callback of a job failed")
-
-    def _changed(self, key: str | None):
-        if self._on_change is None:
-            return
-        try:
-            self._on_change(key)
-        except Exception:
-            log.exception("job runner on_change callback failed")

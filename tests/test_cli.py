@@ -68,7 +68,7 @@ def test_a_failed_stage_exits_with_1(tmp_path, capsys, assets_args):
     code = main(["run", str(scenario), "--stages", "grasp", "--no-record", *assets_args])
     assert code == EXIT_FAILED
     out, _ = outputs(capsys)
-    assert "failed at grasp: goal_unreachable" in out
+    assert "failed at grasp: unreachable" in out
 
 
 def test_bad_scenario_is_named(tmp_path, capsys, assets_args):

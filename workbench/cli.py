@@ -149,6 +149,9 @@ def _parser() -> argparse.ArgumentParser:
         help="folder the page may load scenarios from and save them to "
         "(default: assets/scenarios/)",
     )
+    serve.add_argument(
+        "--recordings-dir", metavar="DIR", help="where Run all records (default: recordings/)"
+    )
     with_assets(serve)
     serve.set_defaults(handler=_serve)
 
@@ -826,6 +829,7 @@ def _serve(args, terminal: Terminal) -> int:
         host=args.host,
         port=args.port,
         scenarios_dir=args.scenarios_dir,
+        recordings_dir=args.recordings_dir,
         console=terminal.out,
     )
     return 0

@@ -46,9 +46,13 @@ from workbench.scene import Scene, format_pairs
 
 REASONS = (
     "ok",
-    "start_invalid",
+    "not_upright",
     "blocked",
-    "goal_invalid",
+    "unreachable",  # this and the three below: the start's or the goal's grasp, as
+    "joint_limits",  # solve_grasp and verify_grasp say (the message names which end)
+    "collision",
+    "not_converged",
+    "off_hooks",
     "timeout",
     "max_iterations",
     "cancelled",
@@ -484,7 +488,7 @@ class _Planner:
         q_start = np.asarray(q_start, dtype=float)
         check = verify_grasp(self.scene, q_start, _pose_se3(start_pose))
         if not check.ok:
-            return finish(False, "start_invalid", f"the first grasp is not valid: {check.message}")
+            return finish(False, check.reason, f"the first grasp is not valid: {check.message}")
         waypoints = [(start_pose, q_start)]
         try:
             pose, q_last, reached = self.walk(
@@ -554,22 +558,22 @@ class _Planner:
                 ),
             )
 
-        if not _upright(start) or not _upright(goal):
-            return finish(
-                False, "start_invalid", "the planner searches upright placements (roll = pitch = 0)"
-            )
+        for name, placement in (("start", start), ("goal", goal)):
+            if not _upright(placement):
+                return finish(
+                    False,
+                    "not_upright",
+                    f"the {name} is tilted: the planner searches upright placements",
+                )
         ends = []
         for name, pose, q in (("start", start_pose, q_start), ("goal", goal_pose, q_goal)):
             placement = _pose_se3(pose)
             check = (
                 solve_grasp(scene, placement) if q is None else verify_grasp(scene, q, placement)
             )
-            if not check.ok:
-                return finish(
-                    False,
-                    f"{name}_invalid",
-                    f"no valid grasp at the {name} ({check.reason}): {check.message}",
-                )
+            if not check.ok:  # the grasp's own reason word; the message says where, once
+                detail = check.message.removeprefix(f"{check.reason}: ")
+                return finish(False, check.reason, f"no grasp at the {name}: {detail}")
             q = check.q if q is None else q
             ends.append(np.asarray(q, dtype=float))
 

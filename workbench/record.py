@@ -118,6 +118,8 @@ from workbench.events import (
     TreeExtended,
 )
 from workbench.files import PROJECT_DIR, write_text_atomically
+from workbench.palette import CARRIED, GOAL, START
+from workbench.palette import PHASES as PHASE_COLORS
 from workbench.scene import Scene
 from workbench.task import PHASES
 
@@ -156,15 +158,6 @@ _PALETTE = (
 )
 """One color per joint (in the model's order), so a joint keeps its color in every plot."""
 _TREE_COLORS = ((60, 170, 90), (150, 90, 200), (90, 140, 220), (220, 160, 40))
-_PHASE_COLORS = {
-    "approach": (40, 160, 200),
-    "close": (40, 200, 160),
-    "set_down": (230, 120, 40),
-    "lift": (230, 120, 40),
-    "release": (200, 160, 40),
-    "retreat": (160, 100, 200),
-}
-"""Colours of the hands' paths of each phase but the carry (whose cube path is red)."""
 
 
 def default_recordings_dir() -> Path:
@@ -682,19 +675,24 @@ class Recorder:
                 return self.path
             self._closed = True
             self._finished_at = time.monotonic()
+            if self.enabled:
+                if self._final is not None and not self.run_finished:
+                    self._final = incomplete_path(self._final)
+                self._guarded(self._flush_sim)
+                self._guarded(self._log_final_frame)
+                self._guarded(self._log_trajectory)
+                self._guarded(self._log_report)
+                try:
+                    self._rec.flush(timeout_sec=10.0)
+                except Exception as error:  # a lost viewer must not lose the file
+                    self._warnings.append(f"flushing the recording failed: {error}")
+                self._rec.disconnect()
+            # A dropped stream keeps its two threads (sender, chunk batcher) until rerun
+            # sweeps orphaned recordings (rerun-io/rerun#2116): drop ours and sweep.
+            self._rec = None
+            rr.bindings.flush_and_cleanup_orphaned_recordings()
             if not self.enabled:
                 return None
-            if self._final is not None and not self.run_finished:
-                self._final = incomplete_path(self._final)
-            self._guarded(self._flush_sim)
-            self._guarded(self._log_final_frame)
-            self._guarded(self._log_trajectory)
-            self._guarded(self._log_report)
-            try:
-                self._rec.flush(timeout_sec=10.0)
-            except Exception as error:  # a lost viewer must not lose the file
-                self._warnings.append(f"flushing the recording failed: {error}")
-            self._rec.disconnect()
             if self._partial is not None:
                 self._partial.replace(self._final)
                 self.path = self._final
@@ -814,15 +812,15 @@ class Recorder:
                 static=True,
             )
         half = np.array(scenario.cube.size) / 2
-        for entity, placement, color in (
-            ("world/cube_start", scenario.cube_start.se3(), (60, 200, 90, 255)),
-            ("world/cube_goal", scenario.cube_goal.se3(), (240, 190, 40, 255)),
+        for entity, placement, color in (  # the page's colours (workbench.palette)
+            ("world/cube_start", scenario.cube_start.se3(), (*START, 255)),
+            ("world/cube_goal", scenario.cube_goal.se3(), (*GOAL, 255)),
         ):
             rec.log(entity, _boxes(placement, half, color, solid=False), static=True)
-        rec.log("world/cube", _boxes(pin.SE3.Identity(), half, (50, 125, 230, 255)), static=True)
+        rec.log("world/cube", _boxes(pin.SE3.Identity(), half, (*CARRIED, 255)), static=True)
         rec.log(
             "world/cube_ref",
-            _boxes(pin.SE3.Identity(), half, (50, 125, 230, 90), solid=False),
+            _boxes(pin.SE3.Identity(), half, (*CARRIED, 90), solid=False),
             static=True,
         )
         self._log_series_styles()
@@ -1043,7 +1041,7 @@ class Recorder:
         hands = np.array(
             [[h.translation for h in self.scene.hand_placements(q)] for q in phase.path.q]
         )
-        color = _PHASE_COLORS.get(phase.name, (120, 120, 120))
+        color = PHASE_COLORS.get(phase.name, CARRIED)
         strips = rr.LineStrips3D.columns(
             strips=[hands[:, 0], hands[:, 1]], radii=[0.003, 0.003], colors=[color, color]
         )
