@@ -12,27 +12,51 @@ Every stage entry has `ok` (what the stage said) and `verified` (what the stage'
 as failed with its error and the run goes on. `settings` overrides options
 (`plan.max_iterations=100`); a sweep runs the whole file once per value of one setting,
 which is how the report's experiments are reproduced (see the README).
+
+Runs are independent: each is a `BenchRun` that carries all it needs (the scenario as TOML
+text, the seed, the options), its randomness comes only from its own seed, and it runs in
+a `BenchWorker` that builds each environment's Scene once and reuses it. So the runs can
+go to other processes or machines (workbench/workers.py) and the report is the same as a
+serial run's, in the case file's order: only the timings and the `host` and `pid` of each
+entry say where it ran.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import functools
+import os
+import signal
+import socket
+import sys
+import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
 
+from workbench.assets import check_assets, ensure_assets
 from workbench.cases import Case
 from workbench.control import DeliveryTolerances, verify_delivery
 from workbench.grasp import GraspOptions, solve_grasp, verify_grasp
 from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, OptionError, check_ranges
 from workbench.pipeline import PipelineOptions, RunReport, run_pipeline, stages_through
 from workbench.planner import PlanStats
+from workbench.scenario import Scenario, scenario_from_dict, scenario_to_toml
 from workbench.scene import Scene
 from workbench.task import verify_task_plan
 from workbench.task_trajectory import verify_task_trajectory
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 
 @dataclass(frozen=True)
@@ -101,44 +125,259 @@ def _convert(text: str, current, key: str):
     raise OptionError(key, "cannot be set from the command line")
 
 
+@dataclass(frozen=True)
+class BenchRun:
+    """One run of a benchmark (a case, a seed, the options), with all it needs to run in
+    another process or on another machine: the scenario travels as its TOML text, since a
+    path would name a file on this machine only."""
+
+    case: str
+    scenario_toml: str
+    source: str
+    """Where the scenario was read from, for messages."""
+    seed: int
+    options: BenchOptions
+    assets_dir: str
+    """The model files' folder on the machine that started the benchmark (see
+    `BenchWorker.package_dir` for a worker on a machine without it)."""
+    offline: bool = False
+    """Never download the model files (a worker that has none fails its runs instead)."""
+    expect: str | None = None
+
+
+def bench_runs(
+    cases: Sequence[Case], assets_dir, options: BenchOptions, offline: bool = False
+) -> list[BenchRun]:
+    """The runs of a benchmark, in report order: every case of the file, each seed."""
+    return [
+        BenchRun(
+            case=case.name,
+            scenario_toml=scenario_to_toml(case.scenario),
+            source=case.scenario.source,
+            seed=seed,
+            options=options,
+            assets_dir=str(assets_dir),
+            offline=offline,
+            expect=case.expect,
+        )
+        for case in cases
+        for seed in range(options.seeds)
+    ]
+
+
+class BenchWorker:
+    """Runs benchmark runs, one at a time, in one process: the Scene of each environment
+    (robot base, table, obstacles) is built on its first run and reused by the others, and
+    the model files are looked for once. Holds mutable caches: one per process (or per
+    serial benchmark), never shared between threads."""
+
+    def __init__(self, cancel=None):
+        self.cancel = cancel
+        """Stops a running pipeline at its next check when set (anything with is_set())."""
+        self._scenes: dict = {}
+        self._package_dirs: dict[tuple[str, bool], Path] = {}
+
+    def run(self, run: BenchRun) -> dict:
+        """The report entry of one run (a run that raises is an entry with its error)."""
+        options = run.options
+        entry = _entry_head(run)
+        started = time.perf_counter()
+        try:
+            scenario = scenario_from_dict(tomllib.loads(run.scenario_toml), source=run.source)
+            scene = self.scene(scenario, self.package_dir(run.assets_dir, run.offline))
+            report = run_pipeline(
+                scene,
+                stages_through(options.stages),
+                pipeline_options(options.settings, options.time_limit),
+                seed=run.seed,
+                cancel=self.cancel,
+                scenario=scenario,
+            )
+            scene = scene.with_cube(scenario.cube_start, scenario.cube_goal)
+            entry.update(stage_summaries(scene, report, options, run.seed))
+        except Exception as error:  # noqa: BLE001 - a crashing case is a result, not the end
+            entry["error"] = f"{type(error).__name__}: {error}"
+            entry["traceback"] = traceback.format_exc(limit=4)
+        entry["host"] = socket.gethostname()
+        entry["pid"] = os.getpid()
+        entry["run_seconds"] = time.perf_counter() - started
+        return entry
+
+    def scene(self, scenario: Scenario, package_dir: Path) -> Scene:
+        """One Scene per environment (robot base, table, obstacles): cases share it."""
+        key = (scenario.robot_base, scenario.table, scenario.obstacles, package_dir)
+        if key not in self._scenes:
+            self._scenes[key] = Scene(scenario, package_dir)
+        return self._scenes[key]
+
+    def package_dir(self, assets_dir: str, offline: bool) -> Path:
+        """The model files: the folder the benchmark started with when this machine has it
+        and it verifies, else found here the way the command line finds them
+        (`WORKBENCH_ASSETS`, the checkout, the user cache; fetched unless `offline`).
+        Every folder that verifies holds the same files (the manifest's hashes)."""
+        key = (assets_dir, offline)
+        if key not in self._package_dirs:
+            given = Path(assets_dir)
+            self._package_dirs[key] = (
+                given if check_assets(given).ok else ensure_assets(offline=offline).package_dir
+            )
+        return self._package_dirs[key]
+
+
+@functools.cache
+def _worker_of_this_process() -> BenchWorker:
+    """The BenchWorker of a worker process (a process pool's or Ray's): its Scenes live as
+    long as the process, for every run it is given. Per process, never shared between
+    threads: such a process runs one task at a time, and the command's own process never
+    calls this (a serial benchmark makes its own `BenchWorker`)."""
+    return BenchWorker()
+
+
+def run_in_worker_process(run: BenchRun) -> dict:
+    """A worker process's task: one run, with the process's Scenes."""
+    return _worker_of_this_process().run(run)
+
+
+def start_worker_process(cancel) -> None:
+    """A process pool's initializer. Ctrl-C belongs to the main process, which sets
+    `cancel` (a multiprocessing Event): the running pipeline stops at its next check."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _worker_of_this_process().cancel = cancel
+
+
+def failed_entry(run: BenchRun, error: BaseException) -> dict:
+    """The entry of a run whose worker did not answer (it died, or could not be reached)."""
+    return {**_entry_head(run), "error": f"{type(error).__name__}: {error}"}
+
+
+def _entry_head(run: BenchRun) -> dict:
+    entry = {"name": run.case, "seed": run.seed, "settings": dict(run.options.settings)}
+    if run.expect:
+        entry["expect"] = run.expect
+    return entry
+
+
+@dataclass(frozen=True)
+class StartedWorkers:
+    """Workers ready for runs (see `Workers`)."""
+
+    about: dict
+    """JSON-able: the scheduler, how many runs at a time (``slots``), start-up seconds..."""
+    results: Callable[[Sequence[BenchRun]], Iterator[tuple[int, dict]]]
+    """Runs them all and yields (index in the runs, entry) as each finishes, in any order."""
+
+
+class Workers(Protocol):
+    """Where a benchmark's runs run: `InThisProcess`, or workbench/workers.py's
+    `LocalProcesses` and `RayCluster`. Leaving `started()` (also by an exception, such as
+    Ctrl-C's KeyboardInterrupt) stops every run still going."""
+
+    def started(self) -> AbstractContextManager[StartedWorkers]: ...
+
+
+@dataclass(frozen=True)
+class InThisProcess:
+    """One run after another in this process (Ctrl-C interrupts the running one)."""
+
+    @contextlib.contextmanager
+    def started(self) -> Iterator[StartedWorkers]:
+        worker = BenchWorker()
+        yield StartedWorkers(
+            {"scheduler": "this process", "slots": 1, "startup_seconds": 0.0},
+            lambda runs: ((index, worker.run(run)) for index, run in enumerate(runs)),
+        )
+
+
+class BenchInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a benchmark: the workers were stopped; `reports` hold the runs that
+    had finished, each marked ``"partial": true``."""
+
+    def __init__(self, reports: list[dict]):
+        super().__init__("benchmark interrupted")
+        self.reports = reports
+
+
 def run_bench(
     cases: Sequence[Case],
     assets_dir,
     options: BenchOptions = BenchOptions(),
     on_progress: ProgressCallback | None = None,
+    workers: Workers | None = None,
+    offline: bool = False,
 ) -> dict:
-    """Run every case for every seed; returns the JSON-able report (see module docstring)."""
-    stages = stages_through(options.stages)
-    pipeline = pipeline_options(options.settings, options.time_limit)
-    scenes: dict = {}
-    entries = []
-    total = len(cases) * options.seeds
-    for index, (case, seed) in enumerate((c, s) for c in cases for s in range(options.seeds)):
-        if on_progress is not None:
-            on_progress(index, total, f"{case.name} seed {seed}")
-        entry = {"name": case.name, "seed": seed, "settings": dict(options.settings)}
-        if case.expect:
-            entry["expect"] = case.expect
-        try:
-            scene = _scene_for(scenes, case.scenario, assets_dir)
-            report = run_pipeline(scene, stages, pipeline, seed=seed, scenario=case.scenario)
-            scene = scene.with_cube(case.scenario.cube_start, case.scenario.cube_goal)
-            entry.update(stage_summaries(scene, report, options, seed))
-        except Exception as error:  # noqa: BLE001 - a crashing case is a result, not the end
-            entry["error"] = f"{type(error).__name__}: {error}"
-            entry["traceback"] = traceback.format_exc(limit=4)
-        entries.append(entry)
-    if on_progress is not None:
-        on_progress(total, total, "done")
-    return {"stages": list(stages), "cases": entries, "summary": summarize(entries, stages)}
+    """Run every case for every seed; returns the JSON-able report (see module docstring).
+    `workers` says where the runs run (default: in this process, one after another)."""
+    return run_sweep(cases, assets_dir, (options,), on_progress, workers, offline)[0]
 
 
-def _scene_for(scenes: dict, scenario, assets_dir) -> Scene:
-    """One Scene per environment (robot base, table, obstacles): cases share it."""
-    key = (scenario.robot_base, scenario.table, scenario.obstacles)
-    if key not in scenes:
-        scenes[key] = Scene(scenario, assets_dir)
-    return scenes[key]
+def run_sweep(
+    cases: Sequence[Case],
+    assets_dir,
+    variants: Sequence[BenchOptions],
+    on_progress: ProgressCallback | None = None,
+    workers: Workers | None = None,
+    offline: bool = False,
+    on_started: Callable[[dict], None] | None = None,
+) -> list[dict]:
+    """One report per option set in `variants`, every run of them all handed to the same
+    workers at once (so that they stay busy across the variants).
+
+    Each report has its entries in case-file order, and says where its runs ran
+    (``"workers"``: the scheduler, how many runs at a time, the processes and hosts that
+    ran them, the wall time). Ctrl-C stops the workers and raises `BenchInterrupted`
+    holding the reports of the runs that had finished. `on_started` is called with the
+    workers' description once they are ready (Ray's start-up can take seconds)."""
+    workers = InThisProcess() if workers is None else workers
+    planned = [bench_runs(cases, assets_dir, options, offline) for options in variants]
+    runs = [run for variant in planned for run in variant]
+    entries: list[dict | None] = [None] * len(runs)
+    progress = on_progress or (lambda done, total, name: None)
+    load = os.getloadavg()
+    started = time.perf_counter()
+    about: dict = {}
+    done = 0
+    progress(0, len(runs), "starting")
+    try:
+        with workers.started() as pool:
+            about = dict(pool.about)
+            if on_started is not None:
+                on_started(about)
+            for index, entry in pool.results(runs):
+                entries[index] = entry
+                done += 1
+                progress(done, len(runs), f"{entry['name']} seed {entry['seed']}")
+    except KeyboardInterrupt:
+        about["wall_seconds"] = time.perf_counter() - started
+        raise BenchInterrupted(_reports(planned, entries, variants, about, load)) from None
+    about["wall_seconds"] = time.perf_counter() - started
+    return _reports(planned, entries, variants, about, load)
+
+
+def _reports(planned, entries, variants, about: dict, load) -> list[dict]:
+    """One report per variant, from the entries that have finished (in run order)."""
+    reports = []
+    offset = 0
+    finished = [entry for entry in entries if entry is not None]
+    where = {
+        "hosts": sorted({entry["host"] for entry in finished if "host" in entry}),
+        "processes": len({(e["host"], e["pid"]) for e in finished if "pid" in e}),
+        "load_average_at_start": [round(value, 2) for value in load],
+    }
+    for options, runs in zip(variants, planned):
+        mine = [entry for entry in entries[offset : offset + len(runs)] if entry is not None]
+        offset += len(runs)
+        stages = stages_through(options.stages)
+        reports.append(
+            {
+                "stages": list(stages),
+                "cases": mine,
+                "summary": summarize(mine, stages),
+                "partial": len(mine) < len(runs),
+                "runs_planned": len(runs),
+                "workers": {**about, **where},
+            }
+        )
+    return reports
 
 
 def stage_summaries(
