@@ -117,6 +117,9 @@ BAD_INPUT = [
     (["bench", "--cases", LAB_CASES, "--seeds", "0"], "argument --seeds: must be at least 1"),
     (["bench", "--cases", LAB_CASES, "--seeds", "-3"], "argument --seeds: must be at least 1"),
     (["bench", "--cases", LAB_CASES, "--reachability", "-1"], "argument --reachability"),
+    (["bench", "--cases", LAB_CASES, "--jobs", "0"], "argument --jobs: must be at least 1"),
+    (["bench", "--cases", LAB_CASES, "--jobs", "all"], "--jobs: expected an integer or auto"),
+    (["bench", "--cases", LAB_CASES, "--ray", "auto", "--jobs", "2"], "--jobs with --ray auto"),
     (["run", "--time-limit", "-1"], "argument --time-limit: must be more than 0, not -1.0"),
     (["run", "--time-limit", "0"], "argument --time-limit: must be more than 0"),
     (["run", "--time-limit", "nan"], "argument --time-limit: must be a finite number, not nan"),
@@ -373,6 +376,14 @@ def test_bench_writes_json_per_case_and_seed(tmp_path, capsys, assets_args):
     assert far["plan"]["reason"] == "not_run"
     assert data["summary"]["plan"]["verified"] == 2
     assert data["summary"]["grasp"]["verified"] == 6
+
+
+def test_bench_ray_without_ray_says_how_to_install_it(monkeypatch, capsys, assets_args):
+    monkeypatch.setitem(sys.modules, "ray", None)  # what importing a missing package finds
+    assert main(["bench", "--cases", LAB_CASES, "--ray", *assets_args]) == EXIT_USAGE
+    out, err = outputs(capsys)
+    assert "--ray needs Ray, which is not installed" in err and "[cluster]" in err
+    assert out == ""
 
 
 def test_bench_sweep_runs_once_per_value(tmp_path, assets_args):

@@ -208,6 +208,21 @@ def _parser() -> argparse.ArgumentParser:
         metavar="N",
         help="also decide each grasp placement's reachability by N random restarts",
     )
+    bench.add_argument(
+        "--jobs",
+        type=_jobs,
+        metavar="N|auto",
+        help="runs at a time, in worker processes (auto: the usable CPUs; default 1: in "
+        "this process); with --ray, the CPUs of the local Ray instance",
+    )
+    bench.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        metavar="ADDRESS",
+        help="run as Ray tasks: on a new local instance, or on the cluster at ADDRESS "
+        "(auto, host:port, ray://host:10001); needs the cluster extra",
+    )
     with_settings(bench)
     with_assets(bench)
     bench.set_defaults(handler=_bench)
@@ -259,6 +274,20 @@ def _checked_by(option: str) -> Callable[[float], object]:
     module, _, name = option.partition(":")
     owner, _, field = name.partition(".")
     return lambda value: getattr(importlib.import_module(module), owner)(**{field: value})
+
+
+def _jobs(text: str) -> int:
+    """``--jobs``: a count of processes, or ``auto`` for the CPUs this process may use."""
+    if text == "auto":
+        from workbench.workers import usable_cpus
+
+        return usable_cpus()
+    try:
+        return _number(int, _checked_by("workbench.workers:LocalProcesses.jobs"))(text)
+    except argparse.ArgumentTypeError as error:
+        if "expected" in str(error):
+            raise argparse.ArgumentTypeError(f"expected an integer or auto, not {text!r}") from None
+        raise
 
 
 def _in_range(allowed: Range) -> Callable[[float], object]:
@@ -558,7 +587,7 @@ def _report_json(scene, report) -> dict:
 
 
 def _bench(args, terminal: Terminal) -> int:
-    from workbench.bench import BenchOptions, run_bench
+    from workbench.bench import BenchInterrupted, BenchOptions, run_sweep
     from workbench.cases import load_cases
 
     case_file = load_cases(args.cases)
@@ -571,26 +600,50 @@ def _bench(args, terminal: Terminal) -> int:
     stages = _stages(args.stages)
     settings = _settings(args.settings)
     sweep_key, sweep_values = _sweep(args.sweep)
+    workers = _workers(args)
     results_path = _output_file(args.json, "--json") if args.json else None
     found = _assets(args, terminal)
-    runs = []
-    for value in sweep_values:
-        options = BenchOptions(
+    variants = [
+        BenchOptions(
             stages=stages,
             seeds=args.seeds,
             time_limit=args.time_limit,
             settings=settings + (((sweep_key, value),) if sweep_key else ()),
             reachability_restarts=args.reachability,
         )
-        label = f"{sweep_key}={value}" if sweep_key else Path(args.cases).name
-        with _progress(terminal) as progress:
-            task = progress.add_task(label, total=len(cases) * args.seeds)
+        for value in sweep_values
+    ]
+    labels = [
+        f"{sweep_key}={value}" if sweep_key else Path(args.cases).name for value in sweep_values
+    ]
+    with _progress(terminal) as progress:
+        task = progress.add_task(
+            Path(args.cases).name, total=len(variants) * len(cases) * args.seeds
+        )
 
-            def on_progress(done, total, name, task=task, progress=progress, label=label):
-                progress.update(task, completed=done, description=f"{label}: {name}")
+        def on_progress(done, total, name):
+            progress.update(task, completed=done, description=name)
 
-            runs.append(run_bench(cases, found.package_dir, options, on_progress))
-        _print_bench(terminal, runs[-1], label)
+        def on_started(about: dict):
+            if about["slots"] > 1:
+                startup = about["startup_seconds"]
+                terminal.err.print(
+                    f"running {len(variants) * len(cases) * args.seeds} runs, {about['slots']} "
+                    f"at a time ({_scheduler(about)}"
+                    + (f", started in {startup:.1f} s)" if startup else ")")
+                )
+
+        try:
+            runs = run_sweep(
+                cases, found.package_dir, variants, on_progress, workers, args.offline, on_started
+            )
+        except BenchInterrupted as interrupted:
+            runs = interrupted.reports
+    partial = any(run["partial"] for run in runs)
+    if not partial:
+        for run, label in zip(runs, labels):
+            _print_bench(terminal, run, label)
+        _warn_about_parallel_timings(terminal, runs[0]["workers"])
     result = (
         runs[0]
         if not sweep_key
@@ -601,12 +654,70 @@ def _bench(args, terminal: Terminal) -> int:
     )
     if results_path is not None:
         _write_json(results_path, result)
-        terminal.out.print(f"results written to {escape(str(results_path))}")
+        shown = escape(str(results_path))
+        if partial:
+            terminal.err.print(f"partial results (the runs that finished) written to {shown}")
+        else:
+            terminal.out.print(f"results written to {shown}")
+    if partial:
+        finished = sum(len(run["cases"]) for run in runs)
+        planned = sum(run["runs_planned"] for run in runs)
+        terminal.err.print(
+            f"[red]interrupted[/red]: {finished} of {planned} runs finished, the workers stopped"
+            + ("" if results_path is not None else "; nothing written")
+        )
+        return EXIT_INTERRUPTED
     errors = sum(run["summary"]["errors"] for run in runs)
     unverified = [claim for run in runs for claim in _unverified(run)]
     for claim in unverified:
         terminal.error("check failed", f"{claim} said ok but did not pass its verify function")
     return EXIT_FAILED if errors or unverified else 0
+
+
+def _workers(args):
+    """Where the runs run, from --jobs and --ray (checked before any work: Ray installed)."""
+    from workbench.bench import InThisProcess
+
+    if args.ray is not None:
+        from workbench.workers import RayCluster, RayMissing, import_ray
+
+        if args.ray != "local" and args.jobs is not None:
+            raise UsageError(
+                f"--jobs with --ray {args.ray}: a cluster runs as many runs at a time as it "
+                "has CPUs (--jobs sets those of a local instance, --ray without an address)"
+            )
+        try:
+            import_ray()
+        except RayMissing as error:
+            raise UsageError(str(error)) from None
+        return RayCluster(None if args.ray == "local" else args.ray, args.jobs)
+    if args.jobs is None or args.jobs == 1:
+        return InThisProcess()
+    from workbench.workers import LocalProcesses
+
+    return LocalProcesses(args.jobs)
+
+
+def _scheduler(workers: dict) -> str:
+    if workers["scheduler"] == "ray":
+        return f"Ray, {workers['address']}"
+    return "local worker processes" if workers["scheduler"] == "processes" else "this process"
+
+
+def _warn_about_parallel_timings(terminal: Terminal, workers: dict) -> None:
+    """Parallel runs share the machine (and its memory bandwidth, caches, turbo): say
+    where they ran and that their timings are not a serial run's."""
+    if workers["slots"] <= 1:
+        return
+    load = workers["load_average_at_start"]
+    terminal.warn(
+        "timings",
+        f"{workers['slots']} runs at a time ({_scheduler(workers)}: {workers['processes']} "
+        f"worker processes on {', '.join(workers['hosts'])}; load average {load[0]:.2f} at "
+        "the start here): each run's seconds were measured in its worker, but runs that share "
+        "a loaded machine are slower, so these timings are not comparable with a serial "
+        "run's (--jobs 1)",
+    )
 
 
 def _unverified(result: dict) -> list[str]:

@@ -1,0 +1,181 @@
+"""Benchmarks in worker processes and on Ray (workbench/workers.py): the same report as a
+serial run, but for the timings and where each run ran; Ctrl-C stops the workers.
+
+The Ray test needs the cluster extra: CI installs it (.ci/run) and there the test must
+run; elsewhere, without Ray, it is skipped saying how to install it."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from workbench.bench import BenchInterrupted, BenchOptions, run_bench
+from workbench.cases import load_cases
+from workbench.cli import EXIT_INTERRUPTED, main
+from workbench.workers import LocalProcesses, RayCluster
+
+PROJECT = Path(__file__).resolve().parent.parent
+TWO_CASES = """scenario = "default"
+[[case]]
+name = "far"
+start = { xyz = [0.33, -0.3, 0.93], yaw = 0.0 }
+goal = { xyz = [1.2, 0.3, 0.93], yaw = 0.0 }
+[[case]]
+name = "lab-default"
+start = { xyz = [0.33, -0.3, 0.93], yaw = 0.0 }
+goal = { xyz = [0.4, 0.11, 0.93], yaw = 0.0 }
+"""
+WHERE_AND_HOW_LONG = re.compile(r"seconds|wall_s|real_time_factor|^host$|^pid$")
+"""The keys of an entry that may differ between two runs of the same case and seed."""
+SEARCHES_FOR_MINUTES = ["plan.lift=0", "plan.max_iterations=1000000", "plan.time_limit=120"]
+"""The lab's task with no room above the wall: the carry's search goes on until stopped."""
+
+
+@pytest.fixture(scope="module")
+def case_file(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("cases") / "two.toml"
+    path.write_text(TWO_CASES, encoding="utf-8")
+    return path
+
+
+def bench(case_file: Path, assets_dir: Path, out: Path, *more: str) -> dict:
+    argv = ["bench", "--cases", str(case_file), "--stages", "plan", "--seeds", "2"]
+    argv += ["--json", str(out), "--assets", str(assets_dir), "--offline", *more]
+    assert main(argv) == 0
+    return json.loads(out.read_text())
+
+
+@pytest.fixture(scope="module")
+def serial(case_file, assets_dir, tmp_path_factory) -> dict:
+    return bench(case_file, assets_dir, tmp_path_factory.mktemp("serial") / "out.json")
+
+
+def without_timings(value):
+    """The report with every timing (and host, pid) left out: what must not depend on where
+    and in which order the runs ran."""
+    if isinstance(value, dict):
+        return {
+            key: without_timings(v)
+            for key, v in value.items()
+            if not WHERE_AND_HOW_LONG.search(key)
+        }
+    if isinstance(value, list):
+        return [without_timings(v) for v in value]
+    return value
+
+
+def check_same_runs(parallel: dict, serial: dict) -> None:
+    assert [(e["name"], e["seed"]) for e in parallel["cases"]] == [
+        ("far", 0),
+        ("far", 1),
+        ("lab-default", 0),
+        ("lab-default", 1),
+    ]
+    assert serial["cases"][2]["plan"]["verified"] and serial["cases"][3]["plan"]["verified"]
+    assert without_timings(parallel["cases"]) == without_timings(serial["cases"])
+    assert without_timings(parallel["summary"]) == without_timings(serial["summary"])
+    assert parallel["partial"] is False
+    workers = parallel["workers"]
+    assert workers["slots"] == 2 and 1 <= workers["processes"] <= 2
+    assert workers["hosts"] == [socket.gethostname()]
+    assert {e["pid"] for e in parallel["cases"]} != {os.getpid()}  # not run in this process
+
+
+def test_worker_processes_give_the_serial_report(case_file, assets_dir, serial, tmp_path, capsys):
+    parallel = bench(case_file, assets_dir, tmp_path / "out.json", "--jobs", "2")
+    check_same_runs(parallel, serial)
+    assert parallel["workers"]["scheduler"] == "processes"
+    err = capsys.readouterr().err
+    assert "running 4 runs, 2 at a time (local worker processes)" in err
+    assert "not comparable with a serial run's (--jobs 1)" in err  # the timings' warning
+
+
+def needs_ray():
+    """Ray, or a skip saying how to install it; in CI (which installs the extra) a failure."""
+    try:
+        import ray
+    except ImportError:
+        if os.environ.get("CI"):
+            pytest.fail("CI installs the cluster extra (.ci/run), but Ray is not importable")
+        pytest.skip("needs Ray: python -m pip install -e '.[cluster]'")
+    return ray
+
+
+@pytest.mark.cluster
+def test_ray_tasks_give_the_serial_report(case_file, assets_dir, serial, tmp_path, capsys):
+    ray = needs_ray()
+    parallel = bench(case_file, assets_dir, tmp_path / "out.json", "--ray", "--jobs", "2")
+    check_same_runs(parallel, serial)
+    workers = parallel["workers"]
+    assert workers["scheduler"] == "ray" and workers["address"] == "local"
+    assert workers["startup_seconds"] > 0
+    assert not ray.is_initialized()  # the local instance was stopped
+    assert "(Ray, local, started in" in capsys.readouterr().err
+
+
+def test_ctrl_c_stops_the_worker_processes(case_file, assets_dir):
+    """Ctrl-C once the quick case's runs are in: the searches of the other case, which would
+    go on for minutes, stop at their next check, and the workers exit."""
+    cases = load_cases(case_file).cases
+    options = BenchOptions(stages=("plan",), seeds=2, settings=settings(SEARCHES_FOR_MINUTES))
+
+    def interrupt_when_the_quick_runs_are_in(done, total, name):
+        if done == 2:
+            raise KeyboardInterrupt  # what Ctrl-C raises in this process
+
+    started = time.perf_counter()
+    with pytest.raises(BenchInterrupted) as interrupted:
+        run_bench(
+            cases, assets_dir, options, interrupt_when_the_quick_runs_are_in, LocalProcesses(2)
+        )
+    assert time.perf_counter() - started < 60  # not the searches' 120 s: they were stopped
+    (report,) = interrupted.value.reports
+    assert report["partial"] is True and report["runs_planned"] == 4
+    assert [(e["name"], e["seed"]) for e in report["cases"]] == [("far", 0), ("far", 1)]
+    assert multiprocessing.active_children() == []
+
+
+def settings(pairs: list[str]) -> tuple[tuple[str, str], ...]:
+    return tuple(tuple(pair.split("=", 1)) for pair in pairs)
+
+
+def test_ctrl_c_at_the_command_line_writes_a_partial_report(case_file, assets_dir, tmp_path):
+    out = tmp_path / "out.json"
+    command = Path(sys.executable).with_name("workbench")
+    argv = [str(command), "bench", "--cases", str(case_file), "--stages", "plan", "--jobs", "2"]
+    argv += ["--json", str(out), "--assets", str(assets_dir), "--offline"]
+    for setting in SEARCHES_FOR_MINUTES:
+        argv += ["--set", setting]
+    bench = subprocess.Popen(
+        argv,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    first = bench.stderr.readline()  # the workers are started
+    assert first.startswith("running 2 runs, 2 at a time"), first
+    bench.send_signal(signal.SIGINT)
+    printed, err = bench.communicate(timeout=60)
+    assert bench.returncode == EXIT_INTERRUPTED, first + printed + err
+    assert "Traceback" not in err and printed == ""
+    assert "interrupted: " in err and " of 2 runs finished, the workers stopped" in err
+    report = json.loads(out.read_text())
+    assert report["partial"] is True and report["runs_planned"] == 2
+
+
+def test_ray_and_jobs_check_their_values():
+    with pytest.raises(ValueError, match="at least 1"):
+        LocalProcesses(0)
+    with pytest.raises(ValueError, match="its own CPUs"):
+        RayCluster("auto", cpus=2)
