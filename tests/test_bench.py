@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from workbench.assets import ENV_VAR, AssetsNotFound
 from workbench.bench import (
     BenchInterrupted,
     BenchOptions,
@@ -77,6 +78,18 @@ def test_a_worker_builds_one_scene_per_environment(two_cases, assets_dir):
     box = Obstacle("box", (0.05, 0.05, 0.05), Placement((0.6, 0.4, 0.9)))
     moved = dataclasses.replace(lab, obstacles=(*lab.obstacles, box))
     assert worker.scene(moved, assets_dir) is not scene
+
+
+def test_a_worker_without_the_starting_machines_folder_finds_its_own(
+    tmp_path, assets_dir, monkeypatch
+):
+    """On another machine the folder the benchmark started with may not exist: the worker
+    finds the model files there as the command line does (here: WORKBENCH_ASSETS)."""
+    monkeypatch.setenv(ENV_VAR, str(assets_dir))
+    assert BenchWorker().package_dir(str(tmp_path / "not-here"), offline=True) == assets_dir
+    monkeypatch.setenv(ENV_VAR, str(tmp_path))
+    with pytest.raises(AssetsNotFound, match=f"{tmp_path} named by {ENV_VAR}"):
+        BenchWorker().package_dir(str(tmp_path / "not-here"), offline=True)
 
 
 def test_a_run_that_raises_is_an_entry_and_the_others_go_on(two_cases, tmp_path):

@@ -48,8 +48,8 @@ def case_file(tmp_path_factory) -> Path:
     return path
 
 
-def bench(case_file: Path, assets_dir: Path, out: Path, *more: str) -> dict:
-    argv = ["bench", "--cases", str(case_file), "--stages", "plan", "--seeds", "2"]
+def bench(case_file: Path, assets_dir: Path, out: Path, *more: str, stages="plan") -> dict:
+    argv = ["bench", "--cases", str(case_file), "--stages", stages, "--seeds", "2"]
     argv += ["--json", str(out), "--assets", str(assets_dir), "--offline", *more]
     assert main(argv) == 0
     return json.loads(out.read_text())
@@ -98,6 +98,19 @@ def test_worker_processes_give_the_serial_report(case_file, assets_dir, serial, 
     err = capsys.readouterr().err
     assert "running 4 runs, 2 at a time (local worker processes)" in err
     assert "not comparable with a serial run's (--jobs 1)" in err  # the timings' warning
+
+
+def test_sweeps_and_reachability_run_in_the_worker_processes(case_file, assets_dir, tmp_path):
+    def sweep(jobs: str) -> list[dict]:
+        more = ["--reachability", "5", "--sweep", "grasp.restarts=0,2", "--jobs", jobs]
+        out = tmp_path / f"{jobs}.json"
+        return bench(case_file, assets_dir, out, *more, stages="grasp")["runs"]
+
+    serial, parallel = sweep("1"), sweep("2")
+    assert {run["workers"]["scheduler"] for run in parallel} == {"processes"}
+    cases = [run["cases"] for run in parallel]
+    assert without_timings(cases) == without_timings([run["cases"] for run in serial])
+    assert cases[0][0]["grasp"]["goal"]["reachable"] is False  # the far goal, by 5 restarts
 
 
 def needs_ray():

@@ -262,7 +262,8 @@ class StartedWorkers:
     """Workers ready for runs (see `Workers`)."""
 
     about: dict
-    """JSON-able: the scheduler, how many runs at a time (``slots``), start-up seconds..."""
+    """JSON-able: the scheduler, how many runs at a time (``slots``), the seconds it took to
+    start (``startup_seconds``; None when the workers start with their first runs)..."""
     results: Callable[[Sequence[BenchRun]], Iterator[tuple[int, dict]]]
     """Runs them all and yields (index in the runs, entry) as each finishes, in any order."""
 

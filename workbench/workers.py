@@ -78,7 +78,8 @@ class LocalProcesses:
                 futures = {pool.submit(run_in_worker_process, run): i for i, run in enumerate(runs)}
             yield from _as_finished(futures, runs)
 
-        about = {"scheduler": "processes", "slots": self.jobs, "startup_seconds": 0.0}
+        # The processes start (import, build their Scenes) with their first runs.
+        about = {"scheduler": "processes", "slots": self.jobs, "startup_seconds": None}
         try:
             yield StartedWorkers(about, results)
         except BaseException:
