@@ -182,7 +182,7 @@ def test_ctrl_c_at_the_command_line_writes_a_partial_report(case_file, assets_di
     printed, err = bench.communicate(timeout=60)
     assert bench.returncode == EXIT_INTERRUPTED, first + printed + err
     assert "Traceback" not in err and printed == ""
-    assert "interrupted: " in err and " of 2 runs finished, the workers stopped" in err
+    assert "interrupted: " in err and " of 2 runs finished, the others stopped" in err
     report = json.loads(out.read_text())
     assert report["partial"] is True and report["runs_planned"] == 2
 

@@ -616,10 +616,9 @@ def _bench(args, terminal: Terminal) -> int:
     labels = [
         f"{sweep_key}={value}" if sweep_key else Path(args.cases).name for value in sweep_values
     ]
+    total = len(variants) * len(cases) * args.seeds
     with _progress(terminal) as progress:
-        task = progress.add_task(
-            Path(args.cases).name, total=len(variants) * len(cases) * args.seeds
-        )
+        task = progress.add_task(Path(args.cases).name, total=total)
 
         def on_progress(done, total, name):
             progress.update(task, completed=done, description=name)
@@ -628,8 +627,7 @@ def _bench(args, terminal: Terminal) -> int:
             if about["slots"] > 1:
                 startup = about["startup_seconds"]
                 terminal.err.print(
-                    f"running {len(variants) * len(cases) * args.seeds} runs, {about['slots']} "
-                    f"at a time ({_scheduler(about)}"
+                    f"running {total} runs, {about['slots']} at a time ({_scheduler(about)}"
                     + (f", started in {startup:.1f} s)" if startup else ")")
                 )
 
@@ -663,7 +661,7 @@ def _bench(args, terminal: Terminal) -> int:
         finished = sum(len(run["cases"]) for run in runs)
         planned = sum(run["runs_planned"] for run in runs)
         terminal.err.print(
-            f"[red]interrupted[/red]: {finished} of {planned} runs finished, the workers stopped"
+            f"[red]interrupted[/red]: {finished} of {planned} runs finished, the others stopped"
             + ("" if results_path is not None else "; nothing written")
         )
         return EXIT_INTERRUPTED

@@ -178,8 +178,10 @@ def _new_processes_ignore_interrupts():
 
 
 def _as_finished(futures: dict[Future, int], runs: Sequence[BenchRun]):
-    """(index, entry) as each future finishes; a worker that died (or a task Ray gave up
-    on) is that run's error, and the others go on."""
+    """(index, entry) as each future finishes. A run whose worker did not answer is an
+    entry with the error: a process that died breaks a process pool (its run and those not
+    yet done fail with BrokenProcessPool; the report is still written), while Ray retries
+    a task whose worker died (3 times, its default) and the other runs go on."""
     for future in as_completed(futures):
         index = futures[future]
         try:
