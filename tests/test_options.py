@@ -10,13 +10,14 @@ import pytest
 from workbench.bench import BenchOptions, apply_setting
 from workbench.control import ControlOptions
 from workbench.grasp import GraspOptions
+from workbench.joint_path import JointPathOptions
 from workbench.options import OptionError, Range
 from workbench.pipeline import PipelineOptions
-from workbench.joint_path import JointPathOptions
 from workbench.planner import PlanOptions
 from workbench.sim import SimOptions
 from workbench.task import TaskOptions
 from workbench.trajectory import TrajectoryOptions
+from workbench.workers import LocalProcesses, RayCluster
 
 EVERY_OPTIONS_CLASS = (
     GraspOptions,
@@ -28,6 +29,8 @@ EVERY_OPTIONS_CLASS = (
     SimOptions,
     PipelineOptions,
     BenchOptions,
+    LocalProcesses,
+    RayCluster,
 )
 
 
@@ -60,6 +63,8 @@ def test_the_defaults_are_in_range_and_nan_is_refused_everywhere(options):
         (SimOptions, "dt", 0.0, "must be more than 0, not 0.0"),
         (PipelineOptions, "stage_time_limit", math.inf, "must be a finite number, not inf"),
         (BenchOptions, "seeds", 0, "must be at least 1, not 0"),
+        (LocalProcesses, "jobs", 0, "must be at least 1, not 0"),
+        (RayCluster, "cpus", 0, "must be at least 1, not 0"),
     ],
 )
 def test_a_value_out_of_range_is_refused_naming_the_field(options, field, value, problem):

@@ -187,8 +187,6 @@ def test_ctrl_c_at_the_command_line_writes_a_partial_report(case_file, assets_di
     assert report["partial"] is True and report["runs_planned"] == 2
 
 
-def test_ray_and_jobs_check_their_values():
-    with pytest.raises(ValueError, match="at least 1"):
-        LocalProcesses(0)
+def test_a_cluster_has_its_own_cpus():  # (the ranges: tests/test_options.py)
     with pytest.raises(ValueError, match="its own CPUs"):
         RayCluster("auto", cpus=2)
