@@ -19,11 +19,14 @@ from workbench.bench import (
     BenchOptions,
     BenchWorker,
     InThisProcess,
+    apply_setting,
     bench_runs,
     run_bench,
     run_sweep,
 )
 from workbench.cases import load_cases
+from workbench.options import OptionError
+from workbench.pipeline import PipelineOptions
 from workbench.scenario import Obstacle, Placement, scenario_from_dict
 
 if sys.version_info >= (3, 11):
@@ -139,3 +142,16 @@ def test_ctrl_c_keeps_the_runs_that_finished_marked_partial(two_cases, assets_di
     assert report["partial"] is True and report["runs_planned"] == 4
     assert [(entry["name"], entry["seed"]) for entry in report["cases"]] == [("far", 0)]
     assert report["summary"]["grasp"]["runs"] == 2  # the two ends of the one finished run
+
+
+def test_nested_options_can_be_set_by_their_dotted_path():
+    """task.approach is the joint-space search of the approach and retreat: its wall-clock
+    limit is what a loaded machine trips first (see the README's big benchmarks)."""
+    options = apply_setting(PipelineOptions(), "task.approach.time_limit", "60")
+    assert options.task.approach.time_limit == 60.0
+    assert options.task.approach.max_iterations == PipelineOptions().task.approach.max_iterations
+    with pytest.raises(OptionError, match="task.approach.time_limit: must be more than 0"):
+        apply_setting(PipelineOptions(), "task.approach.time_limit", "-1")
+    for unknown in ("task.nosuch.time_limit", "task.lift_height.x", "plan", "stage_time_limit"):
+        with pytest.raises(OptionError, match=f"{unknown}: unknown setting"):
+            apply_setting(PipelineOptions(), unknown, "1")

@@ -94,20 +94,30 @@ def pipeline_options(settings: Sequence[tuple[str, str]], time_limit: float | No
 
 
 def apply_setting(options: PipelineOptions, key: str, text: str) -> PipelineOptions:
-    """Set `stage.field` of the pipeline options from text, converted to the field's type
-    and checked by the stage's options themselves. Raises `OptionError` naming `key`."""
-    stage, _, name = key.partition(".")
-    group = getattr(options, stage, None)
-    if not dataclasses.is_dataclass(group) or name not in {
-        f.name for f in dataclasses.fields(group)
-    }:
+    """Set `stage.field` of the pipeline options from text (`stage.group.field` for nested
+    options: task.approach.time_limit), converted to the field's type and checked by the
+    options themselves. Raises `OptionError` naming `key`."""
+    *groups, name = key.split(".")
+    chain = [options]
+    for part in groups:
+        group = getattr(chain[-1], part) if part in _field_names(chain[-1]) else None
+        if not dataclasses.is_dataclass(group):
+            break
+        chain.append(group)
+    if not groups or len(chain) <= len(groups) or name not in _field_names(chain[-1]):
         raise OptionError(key, "unknown setting (expected stage.field, e.g. plan.max_iterations)")
-    value = _convert(text, getattr(group, name), key)
+    value = _convert(text, getattr(chain[-1], name), key)
     try:
-        changed = dataclasses.replace(group, **{name: value})
+        changed = dataclasses.replace(chain[-1], **{name: value})
     except OptionError as error:
         raise OptionError(key, error.problem) from None
-    return dataclasses.replace(options, **{stage: changed})
+    for parent, part in zip(reversed(chain[:-1]), reversed(groups)):
+        changed = dataclasses.replace(parent, **{part: changed})
+    return changed
+
+
+def _field_names(options) -> set[str]:
+    return {field.name for field in dataclasses.fields(options)}
 
 
 def _convert(text: str, current, key: str):
