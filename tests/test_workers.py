@@ -88,7 +88,7 @@ def check_same_runs(parallel: dict, serial: dict) -> None:
     workers = parallel["workers"]
     assert workers["slots"] == 2 and 1 <= workers["processes"] <= 2
     assert workers["hosts"] == [socket.gethostname()]
-    assert {e["pid"] for e in parallel["cases"]} != {os.getpid()}  # not run in this process
+    assert os.getpid() not in {e["pid"] for e in parallel["cases"]}  # ran elsewhere
 
 
 def test_worker_processes_give_the_serial_report(case_file, assets_dir, serial, tmp_path, capsys):
