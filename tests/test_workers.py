@@ -22,7 +22,13 @@ import pytest
 from workbench.bench import BenchInterrupted, BenchOptions, run_bench
 from workbench.cases import load_cases
 from workbench.cli import EXIT_INTERRUPTED, main
-from workbench.workers import LocalProcesses, RayCluster
+from workbench.workers import (
+    RAY_LOCAL_ONLY,
+    LocalProcesses,
+    RayCluster,
+    RayMissing,
+    check_ray_installed,
+)
 
 PROJECT = Path(__file__).resolve().parent.parent
 TWO_CASES = """scenario = "default"
@@ -113,27 +119,30 @@ def test_sweeps_and_reachability_run_in_the_worker_processes(case_file, assets_d
     assert cases[0][0]["grasp"]["goal"]["reachable"] is False  # the far goal, by 5 restarts
 
 
-def needs_ray():
-    """Ray, or a skip saying how to install it; in CI (which installs the extra) a failure."""
+def needs_ray() -> None:
+    """A skip saying how to install Ray when it is missing; in CI (which installs the
+    extra) a failure. Ray itself is first imported by the command, as a user's would be."""
     try:
-        import ray
-    except ImportError:
+        check_ray_installed()
+    except RayMissing:
         if os.environ.get("CI"):
             pytest.fail("CI installs the cluster extra (.ci/run), but Ray is not importable")
         pytest.skip("needs Ray: python -m pip install -e '.[cluster]'")
-    return ray
 
 
 @pytest.mark.cluster
 def test_ray_tasks_give_the_serial_report(case_file, assets_dir, serial, tmp_path, capsys):
-    ray = needs_ray()
+    needs_ray()
     parallel = bench(case_file, assets_dir, tmp_path / "out.json", "--ray", "--jobs", "2")
     check_same_runs(parallel, serial)
     workers = parallel["workers"]
     assert workers["scheduler"] == "ray" and workers["address"] == "local"
     assert workers["startup_seconds"] > 0
-    assert not ray.is_initialized()  # the local instance was stopped
     assert "(Ray, local, started in" in capsys.readouterr().err
+    import ray
+
+    assert not ray.is_initialized()  # the local instance was stopped
+    assert os.environ.get(RAY_LOCAL_ONLY) == "0"  # and it listened on loopback only
 
 
 def test_ctrl_c_stops_the_worker_processes(case_file, assets_dir):

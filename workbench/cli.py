@@ -677,7 +677,7 @@ def _workers(args):
     from workbench.bench import InThisProcess
 
     if args.ray is not None:
-        from workbench.workers import RayCluster, RayMissing, import_ray
+        from workbench.workers import RayCluster, RayMissing, check_ray_installed
 
         if args.ray != "local" and args.jobs is not None:
             raise UsageError(
@@ -685,7 +685,7 @@ def _workers(args):
                 "has CPUs (--jobs sets those of a local instance, --ray without an address)"
             )
         try:
-            import_ray()
+            check_ray_installed()
         except RayMissing as error:
             raise UsageError(str(error)) from None
         return RayCluster(None if args.ray == "local" else args.ray, args.jobs)

@@ -23,6 +23,7 @@ import logging
 import multiprocessing
 import os
 import signal
+import sys
 import time
 from collections.abc import Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -39,6 +40,11 @@ from workbench.options import AT_LEAST_ONE, check_ranges
 
 INSTALL_RAY = "python -m pip install 'nextage-workbench[cluster]' (in a checkout: -e '.[cluster]')"
 """How to get Ray, for the message of a --ray without it."""
+
+
+RAY_LOCAL_ONLY = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+"""Ray's environment variable that, set to 0, keeps its instances on the loopback address
+(the default on Windows and macOS; see `import_ray`)."""
 
 
 class RayMissing(ImportError):
@@ -106,7 +112,7 @@ class RayCluster:
 
     @contextlib.contextmanager
     def started(self) -> Iterator[StartedWorkers]:
-        ray = import_ray()
+        ray = import_ray(loopback_only=self.address is None)
         submitted = []
         try:
             startup = self._join(ray)
@@ -150,10 +156,21 @@ class RayCluster:
         return time.perf_counter() - clock
 
 
-def import_ray():
-    """The `ray` module, or `RayMissing` saying how to install it."""
+def check_ray_installed() -> None:
+    """Raise `RayMissing`, saying how to install it, unless Ray can be imported."""
     if importlib.util.find_spec("ray") is None:
         raise RayMissing(f"--ray needs Ray, which is not installed: {INSTALL_RAY}")
+
+
+def import_ray(loopback_only: bool = False):
+    """The `ray` module (or `RayMissing`). With `loopback_only`, when Ray is imported here
+    for the first time, its instances listen on 127.0.0.1 only: a local instance is this
+    benchmark's own, and on Linux Ray would otherwise use (and open its ports on) this
+    machine's network address. Ray's switch for that, read once when it is imported,
+    also means that this process cannot join a cluster on another machine afterwards."""
+    check_ray_installed()
+    if loopback_only and "ray" not in sys.modules:
+        os.environ.setdefault(RAY_LOCAL_ONLY, "0")
     import ray
 
     return ray
