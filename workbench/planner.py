@@ -6,9 +6,9 @@ from the start and one from the goal, take turns to extend toward a random place
 connect to the new node. Every edge is walked in small steps (`translation_step`,
 `rotation_step`), and at each step the grasp is projected by warm-started IK from the
 previous step's configuration and checked (hands on hooks, limits, robot and cube free of
-collision, and the motion from the previous step free at a quarter, half and three
-quarters of the way). Each verified step becomes a tree node, so the trees, and any path
-through them, are dense sequences of verified grasps. Steps whose IK jumps (a joint moving
+collision, and the motion from the previous step free halfway). Each verified step
+becomes a tree node, so the trees, and any path through them, are dense sequences of
+verified grasps. Steps whose IK jumps (a joint moving
 more than `joint_step`) are halved a few times before the edge gives up.
 
 Once the trees meet, the path is shortcut (random pairs of waypoints joined by a direct
@@ -59,10 +59,12 @@ REASONS = (
     "not_verified",
 )
 
-BETWEEN = (0.5, 0.25, 0.75)
+BETWEEN = (0.5,)
 """Where the motion between two consecutive waypoints is checked for collisions (the
-planner's steps and `verify_path`): halfway alone let a wrist graze its own upper arm
-between two waypoints of a carry (0.6 to 0.8 of the way), where the trajectory follows."""
+planner's steps and `verify_path`). Halfway only: checking a quarter and three quarters
+of the way too costs the carry 30% of its time (lab task, 20 seeds: 0.135 s median against
+0.106 s) for the few paths that graze something elsewhere between two waypoints, which
+the task plan finds anyway by checking its held phases every 3 mrad, and plans again."""
 
 # The planner's own IK: no random restarts (they would jump away from the warm start),
 # no pair names (a full pass over every collision pair) in the hot loop.
