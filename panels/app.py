@@ -85,11 +85,11 @@ class WorkbenchApp:
         self.requested_port = port
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         # The robot, the table top and the cubes, left of the panel (which covers the right):
-        # from the front right, above, 1.5 m from a point beside the cubes toward the robot.
+        # from the front right, above, 1.2 m from a point beside the cubes toward the robot.
         cubes = (np.array(scenario.cube_start.xyz) + scenario.cube_goal.xyz) / 2
         look_at = (cubes + scenario.robot_base.xyz) / 2 + np.array([0.2, 0.25, 0.05])
         self.server.initial_camera.look_at = tuple(look_at)
-        self.server.initial_camera.position = tuple(look_at + np.array([0.88, -1.0, 0.68]))
+        self.server.initial_camera.position = tuple(look_at + np.array([0.7, -0.8, 0.55]))
         self.notifier = Notifier(self.server, self.state)
         self.jobs = JobRunner(name="workbench-previews")
         self.scene_panel = ScenePanel(self)
