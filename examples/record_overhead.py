@@ -28,7 +28,8 @@ import numpy as np
 from workbench.assets import ensure_assets
 from workbench.control import ControlMetrics, ControlResult
 from workbench.events import SimSteps, StageFinished, StageStarted
-from workbench.record import Recorder, RecorderOptions, load_robot_visuals
+from workbench.record import Recorder, RecorderOptions
+from workbench.robot_visuals import load_robot_visuals
 from workbench.scenario import Placement, load_scenario
 from workbench.scene import Scene
 from workbench.task import PHASES

@@ -38,7 +38,7 @@ from panels.runner import PipelineRunner
 from panels.scene_panel import ScenePanel
 from panels.state import WorkbenchState
 from workbench.cases import SCENARIOS_DIR
-from workbench.record import default_recordings_dir
+from workbench.recordings import default_recordings_dir
 from workbench.scenario import Scenario, load_scenario
 from workbench.scene import Scene
 

@@ -20,7 +20,7 @@ import trimesh
 import viser
 from pinocchio.visualize import ViserVisualizer
 
-from workbench.scene import Scene
+from workbench.scene import Scene, scene_box
 
 
 class _TintedVisualizer(ViserVisualizer):
@@ -45,10 +45,9 @@ def robot_only(
 ) -> pin.GeometryModel:
     """A copy of `geometry_model` without the table, obstacle and cube boxes of the scene
     (and, with `moving_only`, without the robot's fixed base and waist either)."""
-    environment = {"table", "cube", *(f"obstacle:{o.name}" for o in scene.scenario.obstacles)}
     robot = pin.GeometryModel()
     for geometry in geometry_model.geometryObjects:
-        if geometry.name in environment or (moving_only and geometry.parentJoint == 0):
+        if scene_box(geometry.name) is not None or (moving_only and geometry.parentJoint == 0):
             continue
         robot.addGeometryObject(geometry)
     return robot

@@ -17,30 +17,11 @@ import threading
 import numpy as np
 import viser
 
-TREE_COLORS = ((40, 110, 230), (235, 120, 30))
-"""Tree 0 (from the start) blue, tree 1 (from the goal) orange."""
+from workbench.palette import TREES as TREE_COLORS
+from workbench.tree_edges import TreeEdges
+
 CHUNK_EDGES = 1000
 """Edges per line-segments object."""
-
-
-class _Edges:
-    def __init__(self, capacity: int = 1024):
-        self.positions = np.zeros((capacity, 3), dtype=np.float32)
-        self.segments = np.zeros((capacity, 2, 3), dtype=np.float32)
-        self.edge_count = 0
-
-    def add(self, parent: int, node: int, position: np.ndarray):
-        if node >= len(self.positions):
-            grown = max(node + 1, 2 * len(self.positions))
-            self.positions = np.resize(self.positions, (grown, 3))
-        self.positions[node] = position
-        if parent < 0:
-            return
-        if self.edge_count == len(self.segments):
-            self.segments = np.concatenate([self.segments, np.zeros_like(self.segments)])
-        self.segments[self.edge_count, 0] = self.positions[parent]
-        self.segments[self.edge_count, 1] = position
-        self.edge_count += 1
 
 
 class TreeBuffer:
@@ -50,16 +31,14 @@ class TreeBuffer:
     def __init__(self, tree_count: int = 2):
         self._condition = threading.Condition()
         self._tree_count = tree_count
-        self._trees = [_Edges() for _ in range(tree_count)]
-        self._nodes = 0
+        self._trees = [TreeEdges() for _ in range(tree_count)]
         self._iteration = 0
         self._version = 0
         self._generation = 0
 
     def reset(self) -> None:
         with self._condition:
-            self._trees = [_Edges() for _ in range(self._tree_count)]
-            self._nodes = 0
+            self._trees = [TreeEdges() for _ in range(self._tree_count)]
             self._iteration = 0
             self._version += 1
             self._generation += 1
@@ -67,7 +46,6 @@ class TreeBuffer:
     def add(self, tree: int, parent: int, node: int, position, iteration: int = 0) -> None:
         with self._condition:
             self._trees[tree].add(parent, node, position)
-            self._nodes += 1
             self._iteration = iteration
             self._version += 1
             self._condition.notify_all()
@@ -75,23 +53,23 @@ class TreeBuffer:
     def set_segments(self, segments_per_tree) -> None:
         """Replace everything with final trees: (n, 2, 3) segment arrays, one per tree."""
         with self._condition:
-            self._trees = [_Edges(max(1, len(s))) for s in segments_per_tree]
-            for edges, segments in zip(self._trees, segments_per_tree):
-                edges.segments[: len(segments)] = segments
-                edges.edge_count = len(segments)
-            self._nodes = sum(len(s) + 1 for s in segments_per_tree if len(s))
+            self._trees = [  # a tree of n edges has n + 1 nodes
+                TreeEdges.whole(s, len(s) + 1 if len(s) else 0) for s in segments_per_tree
+            ]
             self._version += 1
             self._generation += 1
 
     @property
     def node_count(self) -> int:
         with self._condition:
-            return self._nodes
+            return sum(tree.node_count for tree in self._trees)
 
     def wait_for_nodes(self, count: int, timeout: float) -> bool:
         """Block until the trees hold `count` nodes (scripts, tests); False on timeout."""
         with self._condition:
-            return self._condition.wait_for(lambda: self._nodes >= count, timeout)
+            return self._condition.wait_for(
+                lambda: sum(tree.node_count for tree in self._trees) >= count, timeout
+            )
 
     @property
     def iteration(self) -> int:
@@ -106,7 +84,7 @@ class TreeBuffer:
         with self._condition:
             if self._version == version:
                 return None
-            trees = [t.segments[: t.edge_count] for t in self._trees]
+            trees = [tree.segments for tree in self._trees]
             return self._version, self._generation, trees
 
 

@@ -15,7 +15,7 @@ import pytest
 
 from workbench import assets as wa
 from workbench.cli import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE, main
-from workbench.record import list_recordings
+from workbench.recordings import list_recordings
 
 PROJECT = Path(__file__).resolve().parent.parent
 LAB_CASES = str(PROJECT / "assets" / "cases" / "lab.toml")

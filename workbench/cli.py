@@ -611,7 +611,7 @@ def _first_interrupt_cancels(cancel: threading.Event, terminal: Terminal):
 
 
 def _recordings_dir(directory: str | None) -> Path:
-    from workbench.record import default_recordings_dir
+    from workbench.recordings import default_recordings_dir
 
     return Path(directory) if directory is not None else default_recordings_dir()
 
@@ -998,7 +998,7 @@ def _robots(args, terminal: Terminal) -> int:
 
 
 def _recordings(args, terminal: Terminal) -> int:
-    from workbench.record import format_recordings, list_recordings
+    from workbench.recordings import format_recordings, list_recordings
 
     folder = _recordings_dir(args.dir)
     if not folder.is_dir():

@@ -19,3 +19,5 @@ PHASES = {
     "retreat": (160, 100, 200),
 }
 """The hands' paths of the task's phases but the carry (drawn as the carried cube's trail)."""
+TREES = ((40, 110, 230), (235, 120, 30))
+"""The planner's trees: tree 0 (grown from the start) blue, tree 1 (from the goal) orange."""

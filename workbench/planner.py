@@ -43,6 +43,7 @@ from workbench.options import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, ch
 from workbench.path import Path
 from workbench.scenario import Placement
 from workbench.scene import Scene, format_pairs
+from workbench.tree_edges import tree_segments
 
 REASONS = (
     "ok",
@@ -157,8 +158,7 @@ class Tree:
 
     def segments(self) -> np.ndarray:
         """(n - 1, 2, 3) cube-position segments from each node's parent to it."""
-        child = np.flatnonzero(self.parents >= 0)
-        return np.stack([self.positions[self.parents[child]], self.positions[child]], axis=1)
+        return tree_segments(self.positions, self.parents)
 
 
 @dataclass(frozen=True)

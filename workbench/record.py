@@ -1,4 +1,4 @@
-"""Rerun recordings of runs: one `.rrd` file per run, a JSON sidecar, and a listing.
+"""Rerun recordings of runs: one `.rrd` file per run and its JSON sidecar.
 
 A `Recorder` is an event sink (`recorder(event)`, called from the pipeline's worker thread).
 It writes everything a run emits to its own `rr.RecordingStream` (never rerun's global
@@ -12,7 +12,8 @@ is taken), written as ``<name>.rrd.part`` and renamed when the recording is clos
 leaves a file that looks whole. A run that did not get to its end (interrupted, cancelled,
 closed early) is kept as ``<name>.incomplete.rrd`` with ``<name>.incomplete.json``: what it
 recorded can still be opened, and its name says it is not the whole run.
-`list_recordings` reads the sidecars.
+workbench/recordings.py names, reserves and lists them (without rerun); the robot's meshes
+and link transforms come from workbench/robot_visuals.py.
 
 Timelines:
 
@@ -91,7 +92,6 @@ import dataclasses
 import json
 import math
 import os
-import re
 import shutil
 import socket
 import sys
@@ -100,7 +100,7 @@ import time
 import urllib.parse
 import uuid
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -117,28 +117,32 @@ from workbench.events import (
     StageStarted,
     TreeExtended,
 )
-from workbench.files import PROJECT_DIR, write_text_atomically
+from workbench.files import write_text_atomically
 from workbench.palette import CARRIED, GOAL, START
 from workbench.palette import PHASES as PHASE_COLORS
-from workbench.scene import Scene
+from workbench.palette import TREES as TREE_COLORS
+from workbench.quaternions import quaternion_angle
+from workbench.recordings import (
+    SIDECAR_FORMAT,
+    StageVerdict,
+    default_recordings_dir,
+    incomplete_path,
+    recording_name,
+    reserve_path,
+)
+from workbench.results import STAGES
+from workbench.robot_visuals import LinkVisual, RobotTransforms, load_robot_visuals
+from workbench.scene import Scene, scene_box
 from workbench.task import PHASES
+from workbench.tree_edges import TreeEdges
 
 APPLICATION_ID = "nextage_workbench"
-STAGES = ("grasp", "plan", "trajectory", "control")
-"""The pipeline's stages, in order; the recording closes itself when the last one finishes."""
-SIDECAR_FORMAT = 1
 DEFAULT_VIEWER_PORT = 9876
 
 PLAN_TIMELINE = "plan_iteration"
 PATH_TIMELINE = "path_waypoint"
 SIM_TIMELINE = "sim_time"
 
-_NAME = re.compile(
-    r"^(?P<scenario>.+)-(?P<time>\d{8}T\d{6}Z)-(?P<seed>\d+)(?:_\d+)?(?:\.incomplete)?$"
-)
-INCOMPLETE = ".incomplete"
-"""Marks the name of a recording whose run did not get to its end."""
-_TIME_FORMAT = "%Y%m%dT%H%M%SZ"
 _PALETTE = (
     (31, 119, 180),
     (255, 127, 14),
@@ -157,12 +161,6 @@ _PALETTE = (
     (123, 65, 115),
 )
 """One color per joint (in the model's order), so a joint keeps its color in every plot."""
-_TREE_COLORS = ((60, 170, 90), (150, 90, 200), (90, 140, 220), (220, 160, 40))
-
-
-def default_recordings_dir() -> Path:
-    """``recordings/`` in the project root (the parent of the workbench package's folder)."""
-    return PROJECT_DIR / "recordings"
 
 
 # ---------------------------------------------------------------------------- options
@@ -199,147 +197,6 @@ class RecorderOptions:
     entity whatever its rows, ~45 entities: ~12 ms a flush, measured)."""
     viewer_timeout_s: float = 0.5
     """How long to wait for a viewer to accept a connection before streaming without it."""
-
-
-@dataclass(frozen=True)
-class StageVerdict:
-    """What a stage said about its own result."""
-
-    name: str
-    ok: bool
-    reason: str
-    message: str
-
-
-@dataclass(frozen=True)
-class RecordingInfo:
-    """One recording in a folder, from its sidecar (or from its file name when that is bad)."""
-
-    path: Path
-    scenario: str | None
-    seed: int | None
-    utc_time: str | None
-    """ISO 8601, e.g. 2026-01-31T12:00:00Z."""
-    stages: tuple[StageVerdict, ...] = ()
-    duration_s: float | None = None
-    """Wall time of the run, first event to close."""
-    sim_duration_s: float | None = None
-    size_bytes: int = 0
-    planned: tuple[str, ...] = STAGES
-    """The stages the run was to run."""
-    problem: str | None = None
-    """Why the sidecar could not be used ("no sidecar", "corrupt sidecar: ..."), else None."""
-
-    @property
-    def ok(self) -> bool:
-        """Every planned stage ran and succeeded."""
-        done = {s.name: s.ok for s in self.stages}
-        return all(done.get(name, False) for name in self.planned)
-
-    @property
-    def incomplete(self) -> bool:
-        """The run did not get to its end (its file is named ``<name>.incomplete.rrd``)."""
-        return self.path.stem.endswith(INCOMPLETE)
-
-    @property
-    def verdict(self) -> str:
-        """A short verdict: "ok", the first failing stage and its reason, or "incomplete"
-        (with the stage that was cut short, when one was)."""
-        failed = next((stage for stage in self.stages if not stage.ok), None)
-        if self.incomplete:
-            return "incomplete" + (f" ({failed.name}: {failed.reason})" if failed else "")
-        if failed is not None:
-            return f"{failed.name}: {failed.reason}"
-        if self.ok:
-            return "ok"
-        return "unknown" if self.problem else "incomplete"
-
-
-@dataclass(frozen=True)
-class LinkVisual:
-    """One mesh of the robot, ready to log: the link it moves with and its triangles."""
-
-    joint: int
-    """The joint the mesh moves with (0: fixed to the world)."""
-    frame: str
-    """The mesh's link (its pinocchio frame)."""
-    name: str
-    placement: pin.SE3
-    """Placement of the mesh in its joint's frame (in the world's for joint 0)."""
-    vertices: np.ndarray = field(repr=False)
-    triangles: np.ndarray = field(repr=False)
-    normals: np.ndarray = field(repr=False)
-    color: tuple[int, int, int, int] = (229, 229, 229, 255)
-
-
-def load_robot_visuals(scene: Scene) -> tuple[LinkVisual, ...]:
-    """The robot's meshes from the scene's visual model (trimesh reads the .dae files).
-
-    About 0.2 s for the Nextage: a caller that records many runs of one scene loads them
-    once and passes them to each `Recorder`. Meshes that cannot be read are left out.
-    """
-    import trimesh  # only recording needs it
-
-    model = scene.model
-    visuals = []
-    for geometry in scene.visual_model.geometryObjects:
-        mesh_path = geometry.meshPath
-        if _scene_box(geometry.name) or not mesh_path or not Path(mesh_path).is_file():
-            continue
-        try:
-            mesh = trimesh.load(mesh_path, force="mesh")
-        except Exception:  # a mesh trimesh cannot read is skipped, not fatal
-            continue
-        vertices = np.asarray(mesh.vertices, dtype=np.float32) * np.asarray(
-            geometry.meshScale, dtype=np.float32
-        )
-        visuals.append(
-            LinkVisual(
-                joint=geometry.parentJoint,
-                frame=model.frames[geometry.parentFrame].name,
-                name=geometry.name,
-                placement=geometry.placement.copy(),
-                vertices=vertices,
-                triangles=np.asarray(mesh.faces, dtype=np.uint32),
-                normals=_vertex_normals(mesh),
-                color=_mesh_color(mesh, geometry.meshColor),
-            )
-        )
-    return tuple(visuals)
-
-
-def _vertex_normals(mesh) -> np.ndarray:
-    """Area-weighted vertex normals. trimesh's own need scipy, without which they take
-    seconds per mesh (and print tracebacks)."""
-    faces = np.asarray(mesh.faces)
-    vertices = np.asarray(mesh.vertices, dtype=float)
-    # The cross product's length is twice the face's area: a face weighs by its area.
-    weighted = np.cross(
-        vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]]
-    )
-    normals = np.zeros_like(vertices)
-    for corner in range(3):
-        np.add.at(normals, faces[:, corner], weighted)
-    lengths = np.linalg.norm(normals, axis=1, keepdims=True)
-    return (normals / np.where(lengths > 0, lengths, 1.0)).astype(np.float32)
-
-
-def _scene_box(name: str) -> str | None:
-    """ "table", "cube" or an obstacle's name for the boxes the Scene adds to its models
-    ("table", "cube", "obstacle:<name>"); None for the robot's own geometry."""
-    if name in ("table", "cube"):
-        return name
-    return name.partition(":")[2] if name.startswith("obstacle:") else None
-
-
-def _mesh_color(mesh, fallback) -> tuple[int, int, int, int]:
-    material = getattr(mesh.visual, "material", None)
-    color = getattr(material, "main_color", None)
-    if color is None and getattr(mesh.visual, "kind", None) == "vertex":
-        color = np.asarray(mesh.visual.vertex_colors).reshape(-1, 4).mean(axis=0)
-    if color is None:
-        color = np.asarray(fallback) * 255
-    return tuple(int(round(c)) for c in np.asarray(color, dtype=float)[:4])
 
 
 # ---------------------------------------------------------------------------- blueprint
@@ -414,110 +271,12 @@ def build_blueprint(groups: Sequence[str], look_target=(0.4, 0.0, 1.0)) -> rrb.B
 # ---------------------------------------------------------------------------- recorder
 
 
-class _Tree:
-    """The edges of one planner tree, grown as its nodes arrive."""
-
-    def __init__(self):
-        self.positions = np.zeros((256, 3))
-        self.known = np.zeros(256, dtype=bool)
-        self.segments = np.zeros((256, 2, 3))
-        self.edges = 0
-        self.nodes = 0
-
-    def add(self, parent: int, node: int, position: np.ndarray):
-        if node >= len(self.positions):
-            size = max(2 * len(self.positions), node + 1)
-            self.positions = np.resize(self.positions, (size, 3))
-            self.known = np.concatenate([self.known, np.zeros(size - len(self.known), bool)])
-        self.positions[node] = position
-        if not self.known[node]:
-            self.nodes += 1
-        self.known[node] = True
-        if 0 <= parent < len(self.known) and self.known[parent]:
-            if self.edges == len(self.segments):
-                self.segments = np.resize(self.segments, (2 * self.edges, 2, 3))
-            self.segments[self.edges] = (self.positions[parent], position)
-            self.edges += 1
-
-
 @dataclass(frozen=True)
 class _Group:
     name: str
     joints: tuple[str, ...]
     iq: np.ndarray
     iv: np.ndarray
-
-
-class _RobotTransforms:
-    """The robot's link entities, nested as its kinematic tree (``world/robot/<link>/...``),
-    and each link's placement in its parent's frame as columns computed from q samples.
-
-    A 1-dof joint's motion is a rotation about, or a translation along, a fixed axis of its
-    placement (found with pinocchio once), so the columns of every sample are a few numpy
-    operations per joint, and the viewer composes the tree: 1.8 ms for 500 samples of the
-    Nextage against 23 ms for pinocchio's forward kinematics sample by sample (measured),
-    which remains for any other kind of joint.
-    """
-
-    def __init__(self, model: pin.Model):
-        self.model = model
-        self.data = model.createData()
-        bodies = {}
-        for frame in model.frames:
-            if frame.type == pin.FrameType.BODY and frame.parentJoint not in bodies:
-                bodies[frame.parentJoint] = frame.name  # a joint's child link comes first
-        self.entities = {0: "world/robot"}
-        self.motions = []
-        neutral = pin.neutral(model)
-        for joint in range(1, model.njoints):
-            name = bodies.get(joint, model.names[joint])
-            self.entities[joint] = f"{self.entities[model.parents[joint]]}/{name}"
-            self.motions.append(self._motion(joint, neutral))
-
-    def _motion(self, joint: int, neutral: np.ndarray):
-        """(joint, idx_q, kind, q0, base pose, axis): kind "revolute", "prismatic", "other"."""
-        model, data = self.model, self.data
-        jmodel = model.joints[joint]
-        pin.forwardKinematics(model, data, neutral)
-        base = data.liMi[joint].copy()
-        kind, axis = "other", None
-        if jmodel.nq == 1 and jmodel.nv == 1:
-            moved = neutral.copy()
-            moved[jmodel.idx_q] += 1.0
-            pin.forwardKinematics(model, data, moved)
-            motion = pin.log6(base.actInv(data.liMi[joint]))
-            angular, linear = motion.angular, motion.linear
-            if np.linalg.norm(linear) < 1e-9 and abs(np.linalg.norm(angular) - 1) < 1e-9:
-                kind, axis = "revolute", angular.copy()
-            elif np.linalg.norm(angular) < 1e-9 and abs(np.linalg.norm(linear) - 1) < 1e-9:
-                kind, axis = "prismatic", base.rotation @ linear
-        q0 = float(neutral[jmodel.idx_q])
-        return joint, jmodel.idx_q, kind, q0, _xyzquat(base), axis
-
-    def visual_entity(self, visual: LinkVisual) -> str:
-        if visual.joint == 0:
-            return f"world/robot/{visual.frame}/{visual.name}"
-        return f"{self.entities[visual.joint]}/{visual.name}"
-
-    def transforms(self, q: np.ndarray):
-        """(entity, translations (k, 3), quaternions xyzw (k, 4)) of every moving link."""
-        q = np.atleast_2d(np.asarray(q, dtype=float))
-        k = len(q)
-        for joint, index, kind, q0, base, axis in self.motions:
-            entity = self.entities[joint]
-            delta = q[:, index] - q0
-            if kind == "revolute":
-                half = delta / 2
-                relative = np.column_stack([np.outer(np.sin(half), axis), np.cos(half)])
-                yield entity, np.tile(base[:3], (k, 1)), _quaternion_product(base[3:], relative)
-            elif kind == "prismatic":
-                yield entity, base[:3] + np.outer(delta, axis), np.tile(base[3:], (k, 1))
-            else:
-                poses = np.empty((k, 7))
-                for row, configuration in enumerate(q):
-                    pin.forwardKinematics(self.model, self.data, configuration)
-                    poses[row] = pin.SE3ToXYZQUAT(self.data.liMi[joint])
-                yield entity, poses[:, :3], poses[:, 3:]
 
 
 class Recorder:
@@ -565,7 +324,7 @@ class Recorder:
         if not self._rec.is_enabled():
             self._warnings.append("rerun is disabled (RERUN=off): nothing is recorded")
         elif options.save:
-            self._final = _reserve_path(self._target_path())
+            self._final = reserve_path(self._target_path())
             self._partial = self._final.with_name(self._final.name + ".part")
             sinks.append(rr.FileSink(self._partial))
         viewer = self._viewer_url() if self._rec.is_enabled() else None
@@ -576,8 +335,8 @@ class Recorder:
         """The viewer address the run streams to, or None."""
 
         self._groups = _joint_groups(scene)
-        self._robot = _RobotTransforms(scene.model)
-        self._trees: dict[int, _Tree] = {}
+        self._robot = RobotTransforms(scene.model)
+        self._trees: dict[int, TreeEdges] = {}
         self._plan_iteration = 0
         self._last_snapshot = 0
         self._pending: list[SimSteps] = []
@@ -803,9 +562,9 @@ class Recorder:
             )
         for geometry in scene.visual_model.geometryObjects:
             name = geometry.name
-            if _scene_box(name) in (None, "cube") or not hasattr(geometry.geometry, "halfSide"):
+            if scene_box(name) in (None, "cube") or not hasattr(geometry.geometry, "halfSide"):
                 continue
-            entity = "world/table" if name == "table" else f"world/obstacles/{_scene_box(name)}"
+            entity = "world/table" if name == "table" else f"world/obstacles/{scene_box(name)}"
             rec.log(
                 entity,
                 _boxes(geometry.placement, geometry.geometry.halfSide, geometry.meshColor),
@@ -828,7 +587,7 @@ class Recorder:
         # Index 0 of every timeline: the rest posture, the cube at its start.
         zero = _indexes(plan=[0], path=[0], sim=[0.0])
         self._log_robot(zero, scene.q_rest[None])
-        self._log_cubes("world/cube", zero, [_xyzquat(scenario.cube_start.se3())])
+        self._log_cubes("world/cube", zero, [pin.SE3ToXYZQUAT(scenario.cube_start.se3())])
         self._log_report()
 
     def _log_joint_limits(self):
@@ -872,7 +631,7 @@ class Recorder:
             "plan/tree_nodes",
             rr.SeriesLines(
                 names=["tree 0 (from the start)", "tree 1 (from the goal)"],
-                colors=list(_TREE_COLORS[:2]),
+                colors=list(TREE_COLORS[:2]),
             ),
             static=True,
         )
@@ -919,7 +678,7 @@ class Recorder:
     def _on_tree_extended(self, event: TreeExtended):
         tree = self._trees.get(event.tree)
         if tree is None:
-            tree = self._trees[event.tree] = _Tree()
+            tree = self._trees[event.tree] = TreeEdges()
         tree.add(event.parent_index, event.node_index, event.placement.translation)
         self._plan_iteration = max(self._plan_iteration, int(event.iteration))
         interval = max(self.options.tree_every, self._last_snapshot // 10)
@@ -975,7 +734,7 @@ class Recorder:
         if trees:
             self._trees = {}
             for index, tree in enumerate(trees):
-                self._trees[index] = _tree_from_arrays(tree.positions, tree.parents)
+                self._trees[index] = TreeEdges.whole(tree.segments(), len(tree))
         self._log_trees(final)
         phases = getattr(result, "phases", ())
         self._metrics["plan"]["waypoints"] = sum(len(phase.path) for phase in phases)
@@ -1021,12 +780,12 @@ class Recorder:
         rec = self._rec
         rec.set_time(PLAN_TIMELINE, sequence=int(iteration))
         for index, tree in sorted(self._trees.items()):
-            color = _TREE_COLORS[index % len(_TREE_COLORS)]
+            color = TREE_COLORS[index % len(TREE_COLORS)]
             rec.log(
                 f"world/plan/trees/{index}",
-                rr.LineStrips3D(tree.segments[: tree.edges], radii=0.0025, colors=color),
+                rr.LineStrips3D(tree.segments, radii=0.0025, colors=color),
             )
-        counts = [tree.nodes for _, tree in sorted(self._trees.items())]
+        counts = [tree.node_count for _, tree in sorted(self._trees.items())]
         rec.log("plan/tree_nodes", rr.Scalars(counts))
         rec.reset_time()
 
@@ -1056,7 +815,7 @@ class Recorder:
         for group in self._groups:
             self._send_scalars(f"plan/path/joints/{group.name}/q", indexes, q[:, group.iq])
         self._log_robot(indexes, q)
-        self._log_cubes("world/cube", indexes, [_xyzquat(p) for p in path.placements])
+        self._log_cubes("world/cube", indexes, [pin.SE3ToXYZQUAT(p) for p in path.placements])
         names = [p.name for p in plan.phases]
         self._rec.send_columns(
             "plan/phase",
@@ -1093,9 +852,9 @@ class Recorder:
         hands = steps.hand_errors
         self._send_scalars("sim/hands/position_error", indexes, hands[:, [0, 2]])
         self._send_scalars("sim/hands/rotation_error", indexes, hands[:, [1, 3]])
-        goal = _xyzquat(self.scene.scenario.cube_goal.se3())
+        goal = pin.SE3ToXYZQUAT(self.scene.scenario.cube_goal.se3())
         goal_position = np.linalg.norm(steps.cube[:, :3] - goal[:3], axis=1)
-        goal_rotation = _quaternion_angle(steps.cube[:, 3:], goal[3:])
+        goal_rotation = quaternion_angle(steps.cube[:, 3:], goal[3:])
         ref_position = np.linalg.norm(steps.cube[:, :3] - steps.cube_ref[:, :3], axis=1)
         self._send_scalars("sim/cube/goal_position_error", indexes, goal_position[:, None])
         self._send_scalars("sim/cube/goal_rotation_error", indexes, goal_rotation[:, None])
@@ -1281,94 +1040,6 @@ class _SimStats:
         }
 
 
-# ---------------------------------------------------------------------------- listing
-
-
-def recording_name(scenario: str, started: datetime, seed: int) -> str:
-    """`<scenario>-<UTC time>-<seed>`, the scenario's name made safe for a file name."""
-    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", scenario).strip("._") or "scenario"
-    return f"{safe}-{started.astimezone(timezone.utc).strftime(_TIME_FORMAT)}-{int(seed)}"
-
-
-def list_recordings(directory: str | Path | None = None) -> list[RecordingInfo]:
-    """The finished recordings in `directory` (default `default_recordings_dir()`), oldest
-    first. A recording whose sidecar is missing or unreadable is listed with what its file
-    name tells, and `problem` says why; unfinished `.part` files are not listed."""
-    directory = Path(directory) if directory is not None else default_recordings_dir()
-    if not directory.is_dir():
-        return []
-    infos = [_recording_info(path) for path in directory.glob("*.rrd") if path.is_file()]
-    return sorted(infos, key=lambda info: (info.utc_time or "", info.path.name))
-
-
-def format_recordings(infos: Sequence[RecordingInfo]) -> str:
-    """A plain table of recordings, for `workbench recordings`."""
-    if not infos:
-        return "no recordings"
-    rows = [("file", "scenario", "seed", "utc time", "duration", "verdict")]
-    for info in infos:
-        rows.append(
-            (
-                info.path.name,
-                info.scenario or "?",
-                "?" if info.seed is None else str(info.seed),
-                info.utc_time or "?",
-                "?" if info.duration_s is None else f"{info.duration_s:.1f} s",
-                info.verdict + (f" ({info.problem})" if info.problem else ""),
-            )
-        )
-    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
-    return "\n".join(
-        "  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip() for row in rows
-    )
-
-
-def _recording_info(path: Path) -> RecordingInfo:
-    match = _NAME.match(path.stem)
-    known = {"scenario": None, "seed": None, "utc_time": None}
-    if match:
-        stamp = datetime.strptime(match["time"], _TIME_FORMAT).replace(tzinfo=timezone.utc)
-        known = {
-            "scenario": match["scenario"],
-            "seed": int(match["seed"]),
-            "utc_time": stamp.strftime("%Y-%m-%dT%H:%M:%SZ"),
-        }
-    size = path.stat().st_size
-    sidecar = path.with_suffix(".json")
-    try:
-        data = json.loads(sidecar.read_text(encoding="utf-8"))
-        if not isinstance(data, dict):
-            raise ValueError("not a JSON object")
-        stages = tuple(
-            StageVerdict(str(name), bool(v["ok"]), str(v["reason"]), str(v.get("message", "")))
-            for name, v in dict(data.get("stages") or {}).items()
-        )
-        return RecordingInfo(
-            path=path,
-            scenario=_typed(data.get("scenario"), str, known["scenario"]),
-            seed=_typed(data.get("seed"), int, known["seed"]),
-            utc_time=_typed(data.get("utc_time"), str, known["utc_time"]),
-            stages=stages,
-            duration_s=_typed(data.get("duration_s"), float, None),
-            sim_duration_s=_typed(data.get("sim_duration_s"), float, None),
-            size_bytes=size,
-            planned=tuple(str(n) for n in data.get("planned_stages") or STAGES),
-        )
-    except FileNotFoundError:
-        problem = "no sidecar"
-    except (OSError, ValueError, TypeError, KeyError, AttributeError) as error:
-        problem = f"corrupt sidecar: {type(error).__name__}: {error}"
-    return RecordingInfo(path=path, size_bytes=size, problem=problem, **known)
-
-
-def _typed(value, kind, default):
-    if kind is float and isinstance(value, (int, float)) and not isinstance(value, bool):
-        return float(value)
-    if kind is int and isinstance(value, bool):
-        return default
-    return value if isinstance(value, kind) else default
-
-
 # ---------------------------------------------------------------------------- helpers
 
 
@@ -1407,30 +1078,13 @@ def _take(steps: SimSteps, rows: np.ndarray) -> SimSteps:
     return SimSteps(**{name: getattr(steps, name)[rows] for name in SimSteps.__dataclass_fields__})
 
 
-def _tree_from_arrays(positions, parents) -> _Tree:
-    tree = _Tree()
-    positions = np.asarray(positions, dtype=float).reshape(-1, 3)
-    parents = np.asarray(parents, dtype=np.int64).reshape(-1)
-    tree.positions = positions.copy()
-    tree.known = np.ones(len(positions), dtype=bool)
-    tree.nodes = len(positions)
-    children = np.flatnonzero(parents >= 0)
-    tree.segments = np.stack([positions[parents[children]], positions[children]], axis=1)
-    tree.edges = len(children)
-    return tree
-
-
-def _xyzquat(placement: pin.SE3) -> np.ndarray:
-    return np.asarray(pin.SE3ToXYZQUAT(placement), dtype=float)
-
-
 def _transform(placement: pin.SE3) -> rr.Transform3D:
-    pose = _xyzquat(placement)
+    pose = pin.SE3ToXYZQUAT(placement)
     return rr.Transform3D(translation=pose[:3], quaternion=pose[3:])
 
 
 def _boxes(placement: pin.SE3, half_size, color, solid: bool = True) -> rr.Boxes3D:
-    pose = _xyzquat(placement)
+    pose = pin.SE3ToXYZQUAT(placement)
     color = np.asarray(color, dtype=float)
     if color.max() <= 1.0:
         color = color * 255
@@ -1442,49 +1096,6 @@ def _boxes(placement: pin.SE3, half_size, color, solid: bool = True) -> rr.Boxes
         fill_mode=rr.components.FillMode.Solid if solid else rr.components.FillMode.MajorWireframe,
         radii=None if solid else [0.002],
     )
-
-
-def _quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a * b of a quaternion (4,) and quaternions (k, 4), all xyzw."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = np.asarray(b).T
-    return np.column_stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
-
-
-def _quaternion_angle(quaternions: np.ndarray, reference: np.ndarray) -> np.ndarray:
-    """Angle (rad) between each quaternion (k, 4) and a reference (4,), both xyzw."""
-    norms = np.linalg.norm(quaternions, axis=1) * np.linalg.norm(reference)
-    cosine = np.abs(quaternions @ reference) / np.where(norms > 0, norms, 1.0)
-    return 2.0 * np.arccos(np.clip(cosine, 0.0, 1.0))
-
-
-def incomplete_path(path: Path) -> Path:
-    """Where the recording `path` is kept when its run did not get to its end."""
-    return path.with_name(f"{path.stem}{INCOMPLETE}{path.suffix}")
-
-
-def _reserve_path(path: Path) -> Path:
-    """`path`, or `<stem>_2<suffix>`, `_3`... when it (or its incomplete name) is taken;
-    its partial file (`<name>.part`) is created here, exclusively, so that two recorders
-    started in the same second (threads or processes) never write to the same file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    candidate, number = path, 1
-    while True:
-        if not candidate.exists() and not incomplete_path(candidate).exists():
-            try:
-                with open(candidate.with_name(candidate.name + ".part"), "x"):
-                    return candidate
-            except FileExistsError:
-                pass
-        number += 1
-        candidate = path.with_name(f"{path.stem}_{number}{path.suffix}")
 
 
 def _reachable(url: str, timeout_s: float) -> bool:

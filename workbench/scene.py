@@ -370,6 +370,15 @@ def format_pairs(pairs, most: int | None = None) -> str:
     return ", ".join(f"{a}-{b}" for a, b in shown) + (" ..." if len(shown) < len(pairs) else "")
 
 
+def scene_box(geometry_name: str) -> str | None:
+    """ "table", "cube" or an obstacle's name for the boxes a Scene adds to the robot's
+    models (named "table", "cube", "obstacle:<name>"); None for the robot's own geometry."""
+    if geometry_name in ("table", "cube"):
+        return geometry_name
+    prefix, _, name = geometry_name.partition(":")
+    return name if prefix == "obstacle" and name else None
+
+
 def _se3(placement: pin.SE3 | Placement) -> pin.SE3:
     return placement.se3() if isinstance(placement, Placement) else placement
 
