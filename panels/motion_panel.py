@@ -20,9 +20,11 @@ import threading
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pinocchio as pin
 
 from panels import timeline as timelines
 from panels.plots import TimePlot
+from panels.poses import wxyz_of_xyzw
 from panels.runner import Ticket
 from panels.state import Snapshot
 from panels.widgets import failure, said_once, set_disabled
@@ -200,7 +202,7 @@ class MotionPanel:
         if source == "path":
             return timelines.from_path(result.path)
         if source == "trajectory":
-            resting = timelines.pose_of(snapshot.scenario.cube_start.se3())
+            resting = pin.SE3ToXYZQUAT(snapshot.scenario.cube_start.se3())
             return timelines.from_trajectory(result.trajectory, resting)
         return timelines.from_steps(result.steps)
 
@@ -244,7 +246,7 @@ class MotionPanel:
         self.cube.visible = cube is not None
         if cube is not None:
             self.cube.position = cube[:3]
-            self.cube.wxyz = cube[[6, 3, 4, 5]]
+            self.cube.wxyz = wxyz_of_xyzw(cube[3:])
 
     def _advance(self, now: float) -> None:
         line = self.timelines.get(self.source.value)

@@ -21,9 +21,9 @@ import time
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pinocchio as pin
 import trimesh
 
+from panels.poses import wxyz
 from panels.runner import JOBS, Ticket
 from panels.state import Snapshot, StageInputs
 from panels.tree_view import TreeBuffer, TreeView
@@ -209,7 +209,7 @@ class PlannerPanel:
             return
         positions = path.cube_positions
         picks = np.unique(np.linspace(0, len(path) - 1, min(len(path), TRAIL_CUBES)).astype(int))
-        wxyzs = np.array([_wxyz(path.placements[i].rotation) for i in picks])
+        wxyzs = wxyz(np.array([path.placements[i].rotation for i in picks]))
         box = trimesh.creation.box(extents=snapshot.scenario.cube.size)
         scene = self.app.server.scene
         self._trail = scene.add_batched_meshes_simple(
@@ -255,7 +255,3 @@ def _stats(snapshot: Snapshot) -> str:
     if snapshot.busy in ("plan", "run") and snapshot.stage == "grasp":
         return "Checking the grasps..."
     return ""
-
-
-def _wxyz(rotation: np.ndarray) -> np.ndarray:
-    return pin.Quaternion(rotation).coeffs()[[3, 0, 1, 2]]

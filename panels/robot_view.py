@@ -20,6 +20,7 @@ import trimesh
 import viser
 from pinocchio.visualize import ViserVisualizer
 
+from panels.poses import wxyz
 from workbench.scene import Scene, scene_box
 
 
@@ -134,9 +135,4 @@ class RobotView:
         for frame, frame_id in zip(self._hand_frames, self._hand_ids):
             placement = pin.updateFramePlacement(self.model, data, frame_id)
             frame.position = placement.translation
-            frame.wxyz = se3_wxyz(placement)
-
-
-def se3_wxyz(placement: pin.SE3) -> np.ndarray:
-    """The rotation of `placement` as viser's (w, x, y, z) quaternion."""
-    return pin.Quaternion(placement.rotation).coeffs()[[3, 0, 1, 2]]
+            frame.wxyz = wxyz(placement.rotation)

@@ -24,22 +24,20 @@ code puts every gizmo where the scenario says.
 from __future__ import annotations
 
 import dataclasses
-import math
 import threading
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pinocchio as pin
 import viser
 
 from panels.jobs import Job
-from panels.robot_view import RobotView, se3_wxyz
+from panels.poses import wxyz, yaw_of, yaw_wxyz
+from panels.robot_view import RobotView
 from panels.state import UNDO_DEPTH, GraspPreview, Snapshot, same_world, scene_for
 from panels.widgets import failure, set_disabled
 from workbench import palette
 from workbench.grasp import GraspOptions, solve_grasp
 from workbench.scenario import (
-    TABLE_TOP_CENTER_Z,
     TABLE_TOP_SIZE,
     Placement,
     Scenario,
@@ -66,16 +64,6 @@ DRAG_GRASP = GraspOptions(restarts=0)
 RELEASE_GRASP = GraspOptions()
 """At release: the grasp stage's own solve (from the rest posture, restarts included)."""
 POSE_TOLERANCE = 1e-6
-
-
-def placement_wxyz(placement: Placement) -> np.ndarray:
-    return np.array([math.cos(placement.yaw / 2), 0.0, 0.0, math.sin(placement.yaw / 2)])
-
-
-def yaw_of(wxyz) -> float:
-    """The yaw of a viser (w, x, y, z) quaternion (its tilt is dropped)."""
-    w, x, y, z = (float(v) for v in wxyz)
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def world_key(scenario: Scenario) -> tuple:
@@ -176,7 +164,7 @@ class ScenePanel:
     def _place(self, gizmo, placement: Placement) -> None:
         """Set a gizmo to `placement` when it is not there already."""
         position, wxyz = np.asarray(gizmo.position), np.asarray(gizmo.wxyz)
-        target = placement_wxyz(placement)
+        target = yaw_wxyz(placement.yaw)
         turned = min(np.abs(wxyz - target).max(), np.abs(wxyz + target).max())
         if np.abs(position - placement.xyz).max() > POSE_TOLERANCE or turned > POSE_TOLERANCE:
             gizmo.position = placement.xyz
@@ -197,14 +185,14 @@ class ScenePanel:
         for handle in self._environment:
             handle.remove()
         self._generation += 1
-        table_top = scenario.table.se3() * pin.SE3(np.eye(3), np.array([0, 0, TABLE_TOP_CENTER_Z]))
+        table_top = scenario.table_top
         self._environment = [
             server.scene.add_box(
                 "/env/table",
                 dimensions=TABLE_TOP_SIZE,
                 color=COLORS["table"],
                 position=table_top.translation,
-                wxyz=se3_wxyz(table_top),
+                wxyz=wxyz(table_top.rotation),
             )
         ]
         self.obstacle_gizmos, self.obstacle_boxes = [], []
@@ -239,7 +227,7 @@ class ScenePanel:
                         axes_length=0.05,
                         axes_radius=0.003,
                         position=offset.translation,
-                        wxyz=se3_wxyz(offset),
+                        wxyz=wxyz(offset.rotation),
                         visible=False,
                     )
                 )
@@ -254,7 +242,7 @@ class ScenePanel:
             active_axes=(True, True, False),
             depth_test=False,
             position=placement.xyz,
-            wxyz=placement_wxyz(placement),
+            wxyz=yaw_wxyz(placement.yaw),
         )
         _lock_gizmo(gizmo, locked)
         return gizmo

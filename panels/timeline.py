@@ -41,17 +41,12 @@ class Timeline:
         return self.q[i], self.cube[i]
 
 
-def pose_of(placement: pin.SE3) -> np.ndarray:
-    """x, y, z, qx, qy, qz, qw of a placement."""
-    return np.concatenate([placement.translation, pin.Quaternion(placement.rotation).coeffs()])
-
-
 def from_path(path) -> Timeline:
     count = len(path)
     return Timeline(
         t=np.arange(count) / PATH_RATE_HZ,
         q=np.asarray(path.q, dtype=float),
-        cube=np.array([pose_of(p) for p in path.placements]).reshape(count, 7),
+        cube=np.array([pin.SE3ToXYZQUAT(p) for p in path.placements]).reshape(count, 7),
     )
 
 

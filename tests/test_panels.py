@@ -27,7 +27,8 @@ from panels import (
     serve,
 )
 from panels.plots import with_cursor
-from panels.scene_panel import COLORS, placement_wxyz, yaw_of
+from panels.poses import yaw_of, yaw_wxyz
+from panels.scene_panel import COLORS
 from panels.state import UNDO_DEPTH
 from panels.tree_view import TreeBuffer, TreeView
 from panels.widgets import said_once
@@ -640,7 +641,7 @@ def test_a_redraw_sends_the_chunks_that_grew_not_the_whole_tree(app):
 
 
 def test_placement_wxyz_is_a_unit_yaw_quaternion():
-    wxyz = placement_wxyz(Placement((0, 0, 0), np.pi / 2))
+    wxyz = yaw_wxyz(Placement((0, 0, 0), np.pi / 2).yaw)
     np.testing.assert_allclose(wxyz, [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)])
     assert yaw_of(wxyz) == pytest.approx(np.pi / 2)
 

@@ -31,6 +31,7 @@ import pinocchio as pin
 
 from workbench.events import EventSink, Progress, SimSteps
 from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, check_ranges
+from workbench.quaternions import rotation_matrices
 from workbench.scenario import Placement, Scenario
 from workbench.scene import Scene
 from workbench.sim import GRAVITY, SimWorld
@@ -329,7 +330,7 @@ def _run(scene, sim: SimWorld, reference: TaskTrajectory, options, on_event, can
 
 def _hand_errors(hand_positions, hand_rotations, cube_poses, hook_offsets) -> np.ndarray:
     """(k, 4) distance and angle from each hand to its hook on the simulated cube."""
-    cube_rotations = _quaternion_matrices(cube_poses[:, 3:])
+    cube_rotations = rotation_matrices(cube_poses[:, 3:])
     errors = np.empty((len(cube_poses), 4))
     for side, offset in enumerate(hook_offsets):
         hook_positions = cube_poses[:, :3] + cube_rotations @ offset.translation
@@ -339,19 +340,6 @@ def _hand_errors(hand_positions, hand_rotations, cube_poses, hook_offsets) -> np
         trace = np.einsum("kij,kij->k", hand_rotations[:, side], hook_rotations)
         errors[:, 2 * side + 1] = np.arccos(np.clip((trace - 1) / 2, -1.0, 1.0))
     return errors
-
-
-def _quaternion_matrices(quaternions: np.ndarray) -> np.ndarray:
-    """(k, 3, 3) rotation matrices of (k, 4) unit quaternions qx, qy, qz, qw."""
-    x, y, z, w = quaternions.T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
 
 
 def _empty_steps(nq: int) -> SimSteps:

@@ -22,6 +22,8 @@ import numpy as np
 import pyarrow as pa
 from rerun.chunk import RrdReader
 
+from workbench.quaternions import rotation_matrices
+
 SIM_TIMELINE = "sim_time"
 PLAN_TIMELINE = "plan_iteration"
 _CONTENTS = [
@@ -71,7 +73,11 @@ class Box:
             + [[-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]],
             dtype=float,
         )
-        return self.center + (signs * self.half_size) @ _rotation(self.quaternion).T
+        return (
+            self.center
+            + (signs * self.half_size)
+            @ rotation_matrices(self.quaternion / np.linalg.norm(self.quaternion)).T
+        )
 
 
 @dataclass(frozen=True)
@@ -286,14 +292,3 @@ def _phase_spans(rows: list[tuple[float, str]], end: float | None):
         stop = rows[i + 1][0] if i + 1 < len(rows) else end
         spans.append((name, float(start), float(max(stop, start))))
     return tuple(spans)
-
-
-def _rotation(quaternion: np.ndarray) -> np.ndarray:
-    x, y, z, w = np.asarray(quaternion, dtype=float) / np.linalg.norm(quaternion)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )

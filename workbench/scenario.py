@@ -137,6 +137,11 @@ class Scenario:
     source: str = field(default="<scenario>", compare=False)
 
     @property
+    def table_top(self) -> pin.SE3:
+        """The placement of the table top box's centre (edges `TABLE_TOP_SIZE`)."""
+        return self.table.se3() * pin.SE3(np.eye(3), np.array([0.0, 0.0, TABLE_TOP_CENTER_Z]))
+
+    @property
     def table_surface_z(self) -> float:
         return self.table.xyz[2] + TABLE_TOP_CENTER_Z + TABLE_TOP_SIZE[2] / 2
 

@@ -34,7 +34,7 @@ import pinocchio as pin
 
 from workbench.assets import ModelFileError
 from workbench.robot import RobotProfile, load_profile
-from workbench.scenario import TABLE_TOP_CENTER_Z, TABLE_TOP_SIZE, Placement, Scenario
+from workbench.scenario import TABLE_TOP_SIZE, Placement, Scenario
 
 CLEARANCE = 0.002
 """Security margin (m) between the robot or the cube and the table or obstacles: a grasp
@@ -133,7 +133,7 @@ class Scene:
         """(group name, joint names) of the torso (joints of neither arm alone), the left
         arm and the right arm, each in model order; empty groups left out."""
 
-        self.table_id = self._add_box("table", TABLE_TOP_SIZE, _table_top(scenario.table))
+        self.table_id = self._add_box("table", TABLE_TOP_SIZE, scenario.table_top)
         self.obstacle_ids = [
             self._add_box(f"obstacle:{o.name}", o.size, o.placement.se3())
             for o in scenario.obstacles
@@ -538,10 +538,6 @@ def _joint_groups(model: pin.Model, hand_frames) -> tuple[tuple[str, tuple[str, 
         group = "left_arm" if joint in left else "right_arm" if joint in right else "torso"
         members[group].append(model.names[joint])
     return tuple((name, tuple(names)) for name, names in members.items() if names)
-
-
-def _table_top(table: Placement) -> pin.SE3:
-    return table.se3() * pin.SE3(np.eye(3), np.array([0.0, 0.0, TABLE_TOP_CENTER_Z]))
 
 
 def _loaded(path: Path, load):
