@@ -413,12 +413,12 @@ def test_sidecar_and_report(recorded, run):
         "reason": "ok",
         "message": "delivered",
     }
-    assert sidecar["metrics"]["plan"]["carry"]["stats"]["ik_calls"] == 100
+    assert sidecar["metrics"]["plan"]["ik_calls"] == 100  # the carry's
     assert sidecar["metrics"]["plan"]["carry_waypoints"] == 11
     assert sidecar["metrics"]["plan"]["waypoints"] == run.plan.waypoints
     assert list(sidecar["metrics"]["plan"]["phases"]) == list(PHASES)
     assert sidecar["metrics"]["trajectory"]["duration_s"] == CARRY_S
-    assert sidecar["metrics"]["control"]["metrics"]["final_position_error_m"] == 0.004
+    assert sidecar["metrics"]["control"]["final_position_error_m"] == 0.004
     recorded_sim = sidecar["metrics"]["control"]["recorded"]
     assert recorded_sim["steps"] == STEPS
     assert recorded_sim["max_tracking_error_rad"] == pytest.approx(0.01)
@@ -428,7 +428,7 @@ def test_sidecar_and_report(recorded, run):
     assert sidecar["duration_s"] >= 0
     report = recording.static("report", "TextDocument:text")
     assert "| control | yes | ok | delivered |" in report
-    assert "plan.carry.stats.ik_calls: 100" in report
+    assert "plan.ik_calls: 100" in report
 
 
 def test_list_recordings_reads_sidecars_and_survives_bad_ones(recorded, tmp_path):
@@ -494,8 +494,8 @@ def record_a_failed_plan(scene, grasps, visuals, directory, reason: str) -> Reco
     recorder(StageStarted("grasp"))
     recorder(StageFinished("grasp", GraspStageResult(True, "ok", "", start, goal, 0.01)))
     recorder(StageStarted("plan"))
-    failed = PlanResult(False, reason, reason, None, (), PlanStats(iterations=500))
-    recorder(StageFinished("plan", failed))
+    carry = PlanResult(False, reason, reason, None, (), PlanStats(iterations=500))
+    recorder(StageFinished("plan", TaskPlan(False, reason, reason, carry=carry)))
     return recorder
 
 

@@ -55,12 +55,7 @@ if TYPE_CHECKING:  # the names, for type checkers and readers
     )
     from workbench.joint_path import JointPathOptions, JointPathResult, plan_joint_path
     from workbench.path import Path
-    from workbench.pipeline import (
-        STAGES,
-        PipelineOptions,
-        RunReport,
-        run_pipeline,
-    )
+    from workbench.pipeline import PipelineOptions, RunReport, run_pipeline
     from workbench.planner import (
         PathVerdict,
         PlanOptions,
@@ -69,6 +64,7 @@ if TYPE_CHECKING:  # the names, for type checkers and readers
         plan_transport,
         verify_path,
     )
+    from workbench.results import STAGES, StageResult
     from workbench.scenario import (
         Obstacle,
         Placement,
@@ -128,7 +124,6 @@ _MODULES = {
     "JointPathResult": "workbench.joint_path",
     "plan_joint_path": "workbench.joint_path",
     "Path": "workbench.path",
-    "STAGES": "workbench.pipeline",
     "PipelineOptions": "workbench.pipeline",
     "RunReport": "workbench.pipeline",
     "run_pipeline": "workbench.pipeline",
@@ -138,6 +133,8 @@ _MODULES = {
     "plan_straight": "workbench.planner",
     "plan_transport": "workbench.planner",
     "verify_path": "workbench.planner",
+    "STAGES": "workbench.results",
+    "StageResult": "workbench.results",
     "Obstacle": "workbench.scenario",
     "Placement": "workbench.scenario",
     "Scenario": "workbench.scenario",
@@ -197,6 +194,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "Scene",
+    "StageResult",
     "SimOptions",
     "SimWorld",
     "TaskOptions",

@@ -47,7 +47,6 @@ from workbench.control import DeliveryTolerances, verify_delivery
 from workbench.grasp import GraspOptions, solve_grasp, verify_grasp
 from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, OptionError, check_ranges
 from workbench.pipeline import PipelineOptions, RunReport, run_pipeline, stages_through
-from workbench.planner import PlanStats
 from workbench.scenario import Scenario, scenario_from_dict, scenario_to_toml
 from workbench.scene import Scene
 from workbench.task import verify_task_plan
@@ -401,9 +400,10 @@ def _reports(planned, entries, variants, about: dict, load) -> list[dict]:
 def stage_summaries(
     scene: Scene, report: RunReport, options: BenchOptions | None = None, seed: int = 0
 ) -> dict:
-    """JSON-able figures of each stage of a run, each with `verified`: the stage's result
-    checked again by its verify function. With bench options, grasps also get a timed warm
-    start and (when asked) a reachability verdict."""
+    """JSON-able figures of each stage of a run: its verdict (`ok`, `reason`, `message`),
+    its `figures()`, and `verified`: the stage's result checked again by its verify
+    function. The grasp stage has one such entry per end (``start``, ``goal``); with bench
+    options, grasps also get a timed warm start and (when asked) a reachability verdict."""
     summaries = {}
     for name in report.stages:
         result = report.results.get(name)
@@ -411,39 +411,33 @@ def stage_summaries(
             summaries[name] = {"ok": False, "verified": False, "reason": "not_run"}
         elif name == "grasp":
             summaries[name] = _grasp_summary(scene, result, options, seed)
-        elif name == "plan":
-            summaries[name] = _plan_summary(scene, result, report)
-        elif name == "trajectory":
-            summaries[name] = _trajectory_summary(scene, result, report)
-        elif name == "control":
-            summaries[name] = _control_summary(scene, result, report)
+        else:
+            summaries[name] = {
+                "ok": result.ok,
+                "verified": bool(_VERIFIED[name](scene, result, report)),
+                "reason": result.reason,
+                "message": result.message,
+                **result.figures(),
+            }
     return summaries
 
 
 def _grasp_summary(scene: Scene, result, options: BenchOptions | None, seed: int) -> dict:
-    summary = {}
+    summary = result.figures()
     scenario = scene.scenario
     rng = np.random.default_rng(seed)
     for end, grasp, placement in (
         ("start", result.start, scenario.cube_start),
         ("goal", result.goal, scenario.cube_goal),
     ):
-        entry = {
-            "ok": grasp.ok,
-            "verified": verify_grasp(scene, grasp.q, placement).ok if grasp.ok else False,
-            "reason": grasp.reason,
-            "message": grasp.message,
-            "seconds": grasp.seconds,
-            "iterations": grasp.iterations,
-        }
+        entry = summary[end]
+        entry["verified"] = verify_grasp(scene, grasp.q, placement).ok if grasp.ok else False
         if options is None:
-            summary[end] = entry
             continue
         if grasp.ok:
             entry.update(_warm_start(scene, placement.se3(), rng))
         if options.reachability_restarts > 0:
             entry["reachable"] = grasp.ok or _reachable(scene, placement, options, seed)
-        summary[end] = entry
     return summary
 
 
@@ -467,93 +461,31 @@ def _reachable(scene: Scene, placement, options: BenchOptions, seed: int) -> boo
     ).ok
 
 
-def _plan_summary(scene: Scene, result, report: RunReport) -> dict:
-    """The task plan's figures; the carry's search figures (iterations, first path, ...)
-    under their old names, and each phase's time and waypoints."""
+def _plan_verified(scene: Scene, plan, report: RunReport) -> bool:
     scenario = scene.scenario
-    verified = result.ok and (
-        verify_task_plan(scene, result, scenario.cube_start, scenario.cube_goal).ok
-    )
-    carry = result.carry
-    stats = carry.stats if carry is not None else PlanStats()
-    carry_path = carry.path if carry is not None else None
-    candidates = {}
-    for candidate in result.candidates:
-        candidates[candidate.reason] = candidates.get(candidate.reason, 0) + 1
-    return {
-        "ok": result.ok,
-        "verified": verified,
-        "reason": result.reason,
-        "message": result.message,
-        "seconds": result.seconds,
-        "carry_ok": carry is not None and carry.ok,
-        "carry_seconds": stats.seconds,
-        "first_path_seconds": stats.first_path_seconds,
-        "iterations": stats.iterations,
-        "waypoints": result.waypoints,
-        "carry_waypoints": len(carry_path) if carry_path is not None else 0,
-        "path_length_m": carry_path.length_m if carry_path is not None else None,
-        "nodes": stats.nodes,
-        "ik_calls": stats.ik_calls,
-        "collision_checks": stats.collision_checks,
-        "phases": {
-            phase.name: {
-                "seconds": phase.seconds,
-                "waypoints": len(phase.path),
-                "message": phase.message,
-            }
-            for phase in result.phases
-        },
-        "pregrasp_candidates": candidates,
-    }
+    return plan.ok and verify_task_plan(scene, plan, scenario.cube_start, scenario.cube_goal).ok
 
 
-def _trajectory_summary(scene: Scene, result, report: RunReport) -> dict:
-    plan = report.results["plan"]
-    options = report.options.trajectory
-    verified = (
+def _trajectory_verified(scene: Scene, result, report: RunReport) -> bool:
+    return (
         result.trajectory is not None
-        and verify_task_trajectory(scene, result.trajectory, plan, options).ok
+        and verify_task_trajectory(
+            scene, result.trajectory, report.results["plan"], report.options.trajectory
+        ).ok
     )
-    return {
-        "ok": result.ok,
-        "verified": verified,
-        "reason": result.reason,
-        "message": result.message,
-        "seconds": result.seconds,
-        "duration_s": result.duration_s,
-        "phase_durations_s": result.phase_durations,
-        "uniform_duration_s": result.uniform_duration_s,
-        "max_hand_deviation_m": result.max_hand_deviation_m,
-        "max_velocity_ratio": result.max_velocity_ratio,
-        "max_acceleration_ratio": result.max_acceleration_ratio,
-    }
 
 
-def _control_summary(scene: Scene, result, report: RunReport) -> dict:
+def _control_verified(scene: Scene, result, report: RunReport) -> bool:
     tolerances = DeliveryTolerances.for_task(report.options.task)
-    verified = (
-        len(result.steps) > 0 and verify_delivery(scene.scenario, result, scene, tolerances).ok
-    )
-    metrics = result.metrics
-    return {
-        "ok": result.ok,
-        "verified": verified,
-        "reason": result.reason,
-        "message": result.message,
-        "seconds": metrics.wall_s,
-        "final_position_error_m": metrics.final_position_error_m,
-        "final_yaw_error_rad": metrics.final_yaw_error_rad,
-        "lifted_m": metrics.lifted_m,
-        "max_slip_m": metrics.max_slip_m,
-        "obstacle_contacts": metrics.obstacle_contacts,
-        "tracking_rms_rad": metrics.tracking_rms_rad,
-        "tracking_max_rad": metrics.tracking_max_rad,
-        "duration_s": metrics.duration_s,
-        "wall_s": metrics.wall_s,
-        "simulation_wall_s": metrics.simulation_wall_s,
-        "real_time_factor": metrics.real_time_factor,
-    }
+    return len(result.steps) > 0 and verify_delivery(scene.scenario, result, scene, tolerances).ok
+
+
+_VERIFIED = {
+    "plan": _plan_verified,
+    "trajectory": _trajectory_verified,
+    "control": _control_verified,
+}
+"""Each stage's independent check of its result (the grasp's is per end, above)."""
 
 
 # ---------------------------------------------------------------------------- summaries

@@ -18,6 +18,7 @@ import argparse
 import contextlib
 import importlib
 import json
+import math
 import shlex
 import signal
 import sys
@@ -633,54 +634,59 @@ def _recorder(args, scene, stages):
 
 
 def _print_stage(console: Console, name: str, result) -> None:
+    """A stage's verdict, and its figures (`figures()`) as people read them."""
     mark = "[green]ok[/green]" if result.ok else f"[red]{result.reason}[/red]"
     console.print(f"[bold]{name:10s}[/bold] {mark}  {result.message}")
+    figures = result.figures()
     if name == "grasp":
         for end in ("start", "goal"):
-            grasp = getattr(result, end)
-            errors = grasp.hand_errors
+            grasp = figures[end]
+            errors = grasp["hand_errors"]
+            position = max(errors["left_position"], errors["right_position"])
+            rotation = max(errors["left_rotation"], errors["right_rotation"])
             console.print(
-                f"  {end:5s} {'verified' if grasp.ok else grasp.reason:13s} "
-                f"{grasp.iterations:3d} iterations, {grasp.seconds * 1e3:6.2f} ms, "
-                f"hands off hooks by {errors.worst_position * 1e3:.3f} mm / "
-                f"{errors.worst_rotation * 1e3:.3f} mrad"
+                f"  {end:5s} {'verified' if grasp['ok'] else grasp['reason']:13s} "
+                f"{grasp['iterations']:3d} iterations, {grasp['seconds'] * 1e3:6.2f} ms, "
+                f"hands off hooks by {position * 1e3:.3f} mm / {rotation * 1e3:.3f} mrad"
             )
     elif name == "plan":
-        for phase in result.phases:
+        for phase, done in figures["phases"].items():
             console.print(
-                f"  {phase.name:9s} {len(phase.path):4d} waypoints {phase.seconds:7.3f} s  "
-                f"{phase.message}"
+                f"  {phase:9s} {done['waypoints']:4d} waypoints {done['seconds']:7.3f} s  "
+                f"{done['message']}"
             )
-        if result.carry is not None:
-            stats = result.carry.stats
-            first = "-" if stats.first_path_seconds is None else f"{stats.first_path_seconds:.3f} s"
+        if figures["nodes"]:  # the carry's search ran (its trees have their roots at least)
+            first = figures["first_path_seconds"]
             console.print(
-                f"  carry: {stats.iterations} iterations, {stats.nodes} nodes, "
-                f"{stats.ik_calls} IK calls, {stats.collision_checks} collision checks; first "
-                f"path {first}, search {stats.search_seconds:.3f} s, shortcut "
-                f"{stats.shortcut_seconds:.3f} s, densify {stats.densify_seconds:.3f} s"
+                f"  carry: {figures['iterations']} iterations, {figures['nodes']} nodes, "
+                f"{figures['ik_calls']} IK calls, {figures['collision_checks']} collision "
+                f"checks; first path {'-' if first is None else f'{first:.3f} s'}, search "
+                f"{figures['search_seconds']:.3f} s, shortcut {figures['shortcut_seconds']:.3f} "
+                f"s, densify {figures['densify_seconds']:.3f} s"
             )
-        console.print(f"  task planned in {result.seconds:.3f} s")
-    elif name == "trajectory" and result.trajectory is not None:
-        phases = ", ".join(f"{k} {v:.2f}" for k, v in result.phase_durations.items())
+        console.print(f"  task planned in {figures['seconds']:.3f} s")
+    elif name == "trajectory" and math.isfinite(figures["duration_s"]):
+        phases = ", ".join(f"{k} {v:.2f}" for k, v in figures["phase_durations_s"].items())
         console.print(
-            f"  {result.duration_s:.2f} s long ({phases} s), hands within "
-            f"{result.max_hand_deviation_m * 1e3:.2f} mm of the grasp, peak velocity "
-            f"{result.max_velocity_ratio:.0%} and acceleration {result.max_acceleration_ratio:.0%} "
-            f"of the limits; built in {result.seconds:.2f} s"
+            f"  {figures['duration_s']:.2f} s long ({phases} s), hands within "
+            f"{figures['max_hand_deviation_m'] * 1e3:.2f} mm of the grasp, peak velocity "
+            f"{figures['max_velocity_ratio']:.0%} and acceleration "
+            f"{figures['max_acceleration_ratio']:.0%} of the limits; built in "
+            f"{figures['seconds']:.2f} s"
         )
-    elif name == "control" and len(result.steps):
-        m = result.metrics
+    elif name == "control" and figures["duration_s"] > 0:  # it simulated steps
+        f = figures
         console.print(
-            f"  cube {m.final_position_error_m * 1e3:.1f} mm / {m.final_yaw_error_rad:.3f} rad "
-            f"from the goal, lifted {m.lifted_m * 100:.1f} cm, slipped "
-            f"{m.max_slip_m * 1e3:.1f} mm, {m.obstacle_contacts} steps touching an obstacle"
+            f"  cube {f['final_position_error_m'] * 1e3:.1f} mm / "
+            f"{f['final_yaw_error_rad']:.3f} rad from the goal, lifted {f['lifted_m'] * 100:.1f} "
+            f"cm, slipped {f['max_slip_m'] * 1e3:.1f} mm, {f['obstacle_contacts']} steps "
+            "touching an obstacle"
         )
         console.print(
-            f"  tracking RMS {m.tracking_rms_rad * 1e3:.2f} mrad, max "
-            f"{m.tracking_max_rad * 1e3:.2f} mrad; {m.duration_s:.1f} s simulated in "
-            f"{m.simulation_wall_s:.1f} s ({m.real_time_factor:.1f}x real time; the stage "
-            f"{m.wall_s:.1f} s)"
+            f"  tracking RMS {f['tracking_rms_rad'] * 1e3:.2f} mrad, max "
+            f"{f['tracking_max_rad'] * 1e3:.2f} mrad; {f['duration_s']:.1f} s simulated in "
+            f"{f['simulation_wall_s']:.1f} s ({f['real_time_factor']:.1f}x real time; the "
+            f"stage {f['wall_s']:.1f} s)"
         )
 
 

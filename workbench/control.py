@@ -157,6 +157,25 @@ class ControlResult:
     steps: SimSteps = field(repr=False)
     metrics: ControlMetrics
 
+    def figures(self) -> dict:
+        """Where the cube ended, how the robot tracked, how fast it simulated
+        (`ControlMetrics`); ``seconds`` is the stage's wall time."""
+        metrics = self.metrics
+        return {
+            "seconds": metrics.wall_s,
+            "final_position_error_m": metrics.final_position_error_m,
+            "final_yaw_error_rad": metrics.final_yaw_error_rad,
+            "lifted_m": metrics.lifted_m,
+            "max_slip_m": metrics.max_slip_m,
+            "obstacle_contacts": metrics.obstacle_contacts,
+            "tracking_rms_rad": metrics.tracking_rms_rad,
+            "tracking_max_rad": metrics.tracking_max_rad,
+            "duration_s": metrics.duration_s,
+            "wall_s": metrics.wall_s,
+            "simulation_wall_s": metrics.simulation_wall_s,
+            "real_time_factor": metrics.real_time_factor,
+        }
+
 
 # ---------------------------------------------------------------------------- the law
 

@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.path import Path
+from workbench.results import StageResult
 
 
 @dataclass(frozen=True)
@@ -24,8 +25,8 @@ class StageStarted:
 @dataclass(frozen=True)
 class StageFinished:
     name: str
-    result: object
-    """The stage's frozen result dataclass (it has `ok`, `reason`, `message`)."""
+    result: StageResult
+    """The stage's frozen result dataclass."""
 
 
 @dataclass(frozen=True)

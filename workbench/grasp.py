@@ -10,6 +10,7 @@ an independent check.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -127,6 +128,14 @@ class GraspResult:
     iterations: int
     seconds: float
     collision_pairs: tuple[tuple[str, str], ...] = ()
+
+    def figures(self) -> dict:
+        """The solve's time and iterations, and how far each hand ended from its hook."""
+        return {
+            "seconds": self.seconds,
+            "iterations": self.iterations,
+            "hand_errors": dataclasses.asdict(self.hand_errors),
+        }
 
 
 def solve_grasp(

@@ -21,15 +21,13 @@ from workbench.events import EventSink, StageFinished, StageStarted
 from workbench.grasp import GraspOptions, GraspResult, solve_grasp
 from workbench.options import POSITIVE, check_ranges
 from workbench.planner import PlanOptions
+from workbench.results import STAGES, StageResult, stages_through
 from workbench.scenario import Scenario
 from workbench.scene import Scene
 from workbench.sim import SimOptions, SimWorld
 from workbench.task import TaskOptions, plan_task
 from workbench.task_trajectory import build_task_trajectory
 from workbench.trajectory import TrajectoryOptions
-
-STAGES = ("grasp", "plan", "trajectory", "control")
-"""Every stage, in the order they run."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +58,14 @@ class GraspStageResult:
     goal: GraspResult
     seconds: float
 
+    def figures(self) -> dict:
+        """Each end's verdict and figures (`GraspResult.figures`), under "start" and "goal"."""
+        return {
+            end: {"ok": grasp.ok, "reason": grasp.reason, "message": grasp.message}
+            | grasp.figures()
+            for end, grasp in (("start", self.start), ("goal", self.goal))
+        }
+
 
 @dataclass(frozen=True)
 class RunReport:
@@ -69,7 +75,7 @@ class RunReport:
     seed: int
     stages: tuple[str, ...]
     """The stages asked for (with the ones they imply)."""
-    results: dict[str, object] = field(default_factory=dict)
+    results: dict[str, StageResult] = field(default_factory=dict)
     seconds: float = 0.0
     options: PipelineOptions = PipelineOptions()
     """The options the stages ran with (their verifiers need the same)."""
@@ -91,15 +97,6 @@ class RunReport:
         if stage is None:
             return "ok"
         return self.results[stage].reason if stage in self.results else "not_run"
-
-
-def stages_through(last: str | list[str] | tuple[str, ...]) -> tuple[str, ...]:
-    """The stages to run for `last` (a name, or several: the latest counts)."""
-    names = [last] if isinstance(last, str) else list(last)
-    unknown = [name for name in names if name not in STAGES]
-    if unknown or not names:
-        raise ValueError(f"unknown stage {unknown or names}: choose from {', '.join(STAGES)}")
-    return STAGES[: max(STAGES.index(name) for name in names) + 1]
 
 
 class _Deadline:
@@ -139,7 +136,7 @@ def run_pipeline(
     seed = scene.scenario.seed if seed is None else seed
     rng = np.random.default_rng(seed)
     emit = on_event or (lambda event: None)
-    results: dict[str, object] = {}
+    results: dict[str, StageResult] = {}
     for name in stages:
         emit(StageStarted(name))
         token = _Deadline(cancel, options.stage_time_limit)

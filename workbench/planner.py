@@ -202,6 +202,23 @@ class PlanResult:
     trees: tuple[Tree, ...]
     stats: PlanStats
 
+    def figures(self) -> dict:
+        """The search's counts and times (`PlanStats`), and the path's waypoints and length."""
+        stats = self.stats
+        return {
+            "seconds": stats.seconds,
+            "first_path_seconds": stats.first_path_seconds,
+            "search_seconds": stats.search_seconds,
+            "shortcut_seconds": stats.shortcut_seconds,
+            "densify_seconds": stats.densify_seconds,
+            "iterations": stats.iterations,
+            "nodes": stats.nodes,
+            "ik_calls": stats.ik_calls,
+            "collision_checks": stats.collision_checks,
+            "waypoints": len(self.path) if self.path is not None else 0,
+            "path_length_m": float(self.path.length_m) if self.path is not None else None,
+        }
+
 
 # ---------------------------------------------------------------------------- verification
 

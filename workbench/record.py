@@ -103,6 +103,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -135,6 +136,12 @@ from workbench.robot_visuals import LinkVisual, RobotTransforms, load_robot_visu
 from workbench.scene import Scene, scene_box
 from workbench.task import PHASES
 from workbench.tree_edges import TreeEdges
+
+if TYPE_CHECKING:
+    from workbench.control import ControlResult
+    from workbench.pipeline import GraspStageResult
+    from workbench.task import TaskPlan
+    from workbench.task_trajectory import TaskTrajectoryResult
 
 APPLICATION_ID = "nextage_workbench"
 DEFAULT_VIEWER_PORT = 9876
@@ -409,7 +416,7 @@ class Recorder:
             self._guarded(self._handle, event)
             if isinstance(event, StageFinished):
                 last = event.name == self.stages[-1]
-                close = last or not bool(getattr(event.result, "ok", True))
+                close = last or not event.result.ok
         if close:
             self._guarded(self.close)
 
@@ -696,15 +703,9 @@ class Recorder:
 
     def _on_stage_finished(self, event: StageFinished):
         name, result = event.name, event.result
-        verdict = StageVerdict(
-            name,
-            bool(getattr(result, "ok", False)),
-            str(getattr(result, "reason", "unknown")),
-            str(getattr(result, "message", "")),
-        )
+        verdict = StageVerdict(name, bool(result.ok), str(result.reason), str(result.message))
         self._verdicts[name] = verdict
-        # The result's scalar fields (nested dataclasses too) are the stage's metrics.
-        self._metrics[name] = _metrics(result, top=True)
+        self._metrics[name] = _plain(result.figures())
         handler = {
             "grasp": self._on_grasp,
             "plan": self._on_plan,
@@ -718,52 +719,39 @@ class Recorder:
         self._log_text(f"{name}: {verdict.reason}: {verdict.message}", level)
         self._log_report()
 
-    def _on_grasp(self, result):
-        start = getattr(result, "start", None)
-        if start is not None and getattr(start, "ok", False):
+    def _on_grasp(self, result: GraspStageResult):
+        if result.start.ok:
             # The planner starts from the start grasp: pose the robot there.
-            self._log_robot(_indexes(plan=[0], path=[0]), np.asarray(start.q)[None])
+            self._log_robot(_indexes(plan=[0], path=[0]), np.asarray(result.start.q)[None])
 
-    def _on_plan(self, result):
-        carry = getattr(result, "carry", None)
-        stats = getattr(carry, "stats", None)
-        iterations = int(getattr(stats, "iterations", 0) or 0)
-        final = max(self._plan_iteration, iterations)
+    def _on_plan(self, result: TaskPlan):
+        carry = result.carry
+        final = max(self._plan_iteration, carry.stats.iterations if carry is not None else 0)
         self._plan_iteration = final
-        trees = getattr(carry, "trees", None)
-        if trees:
-            self._trees = {}
-            for index, tree in enumerate(trees):
-                self._trees[index] = TreeEdges.whole(tree.segments(), len(tree))
+        if carry is not None and carry.trees:
+            self._trees = {
+                index: TreeEdges.whole(tree.segments(), len(tree))
+                for index, tree in enumerate(carry.trees)
+            }
         self._log_trees(final)
-        phases = getattr(result, "phases", ())
-        self._metrics["plan"]["waypoints"] = sum(len(phase.path) for phase in phases)
-        self._metrics["plan"]["phases"] = {
-            phase.name: {"waypoints": len(phase.path), "seconds": phase.seconds} for phase in phases
-        }
         everywhere = _indexes(plan=[final], path=[0], sim=[0.0])
-        for phase in phases:
+        for phase in result.phases:
             # On every timeline: seen as the planner's result, along the path, and in the sim.
             if phase.name == "carry":
-                path = phase.path
-                self._metrics["plan"].update(carry_waypoints=len(path), path_length_m=path.length_m)
-                self._log_path("world/plan/path", path, everywhere)
+                self._log_path("world/plan/path", phase.path, everywhere)
             else:
                 self._log_hands(f"world/plan/hands/{phase.name}", phase, everywhere)
-        if phases:
+        if result.phases:
             self._log_along_path(result)
 
-    def _on_trajectory(self, result):
-        trajectory = getattr(result, "trajectory", None)
-        if trajectory is not None:
-            self._metrics["trajectory"]["duration_s"] = float(trajectory.duration)
-            # Logged once the simulation says where its carry phase starts (or at close).
-            self._trajectory_result = trajectory
+    def _on_trajectory(self, result: TaskTrajectoryResult):
+        # Logged once the simulation says where its carry phase starts (or at close).
+        self._trajectory_result = result.trajectory
 
-    def _on_control(self, result):
+    def _on_control(self, result: ControlResult):
         self._flush_sim()
-        steps = getattr(result, "steps", None)
-        if steps is not None and len(steps):
+        steps = result.steps
+        if len(steps):
             unlogged = np.flatnonzero(steps.t > self._sim_last_t)
             if len(unlogged):
                 self._log_sim(_take(steps, unlogged))
@@ -1122,31 +1110,18 @@ def _cannot_spawn() -> str | None:
     return None
 
 
-def _metrics(value, top: bool = False):
-    """The scalar leaves of a result, as plain JSON data: numbers (non-finite ones as None),
-    bools and strings; dataclasses and dicts become objects; arrays, sequences and other
-    objects (paths, trees, trajectories, steps) are left out. At the top, `ok`, `reason`
-    and `message` are left out too: they are the stage's verdict."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        value = {f.name: getattr(value, f.name) for f in dataclasses.fields(value)}
-    if not isinstance(value, dict):
-        return {}
-    metrics = {}
-    for key, item in value.items():
-        if top and key in ("ok", "reason", "message"):
-            continue
-        if isinstance(item, (bool, str, np.bool_)):
-            metrics[str(key)] = item if isinstance(item, str) else bool(item)
-        elif isinstance(item, (int, float, np.integer, np.floating)):
-            number = item.item() if isinstance(item, np.generic) else item
-            metrics[str(key)] = number if math.isfinite(number) else None
-        elif item is None:
-            metrics[str(key)] = None
-        elif dataclasses.is_dataclass(item) or isinstance(item, dict):
-            nested = _metrics(item)
-            if nested:
-                metrics[str(key)] = nested
-    return metrics
+def _plain(figures):
+    """A stage's figures as strict JSON for the sidecar: numpy scalars as Python numbers,
+    non-finite numbers as None (JSON has no NaN)."""
+    if isinstance(figures, dict):
+        return {str(key): _plain(value) for key, value in figures.items()}
+    if isinstance(figures, (list, tuple)):
+        return [_plain(value) for value in figures]
+    if isinstance(figures, np.generic):
+        figures = figures.item()
+    if isinstance(figures, float) and not math.isfinite(figures):
+        return None
+    return figures
 
 
 def _flatten(value, prefix: str = "") -> dict:

@@ -19,8 +19,9 @@ from pathlib import Path
 from workbench.files import PROJECT_DIR
 from workbench.results import STAGES
 
-SIDECAR_FORMAT = 1
-"""The sidecar's layout (its "format")."""
+SIDECAR_FORMAT = 2
+"""The sidecar's layout (its "format"): 2 since its "metrics" are each stage's `figures()`
+(the benchmark's names: ``plan.ik_calls``, not ``plan.carry.stats.ik_calls``)."""
 INCOMPLETE = ".incomplete"
 """Marks the name of a recording whose run did not get to its end."""
 _NAME = re.compile(

@@ -60,6 +60,7 @@ from workbench.planner import (
     PathTolerances,
     PlanOptions,
     PlanResult,
+    PlanStats,
     plan_straight,
     plan_transport,
     verify_path,
@@ -253,6 +254,39 @@ class TaskPlan:
 
     def phase(self, name: str) -> Phase | None:
         return next((p for p in self.phases if p.name == name), None)
+
+    def figures(self) -> dict:
+        """The task's time and waypoints, each phase's, the pre-grasp candidates' verdicts
+        (counted by reason), and the carry's search figures (`PlanResult.figures`) under
+        the names the benchmark reports have always had (``carry_seconds``...)."""
+        searched = self.carry or PlanResult(False, "not_run", "", None, (), PlanStats())
+        carry = searched.figures()
+        candidates = collections.Counter(candidate.reason for candidate in self.candidates)
+        return {
+            "seconds": self.seconds,
+            "carry_ok": self.carry is not None and self.carry.ok,
+            "carry_seconds": carry["seconds"],
+            "first_path_seconds": carry["first_path_seconds"],
+            "search_seconds": carry["search_seconds"],
+            "shortcut_seconds": carry["shortcut_seconds"],
+            "densify_seconds": carry["densify_seconds"],
+            "iterations": carry["iterations"],
+            "waypoints": self.waypoints,
+            "carry_waypoints": carry["waypoints"],
+            "path_length_m": carry["path_length_m"],
+            "nodes": carry["nodes"],
+            "ik_calls": carry["ik_calls"],
+            "collision_checks": carry["collision_checks"],
+            "phases": {
+                phase.name: {
+                    "seconds": phase.seconds,
+                    "waypoints": len(phase.path),
+                    "message": phase.message,
+                }
+                for phase in self.phases
+            },
+            "pregrasp_candidates": dict(candidates),
+        }
 
     @property
     def waypoints(self) -> int:

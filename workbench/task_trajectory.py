@@ -167,6 +167,19 @@ class TaskTrajectoryResult:
     uniform_duration_s: float = math.nan
     """What uniform time scaling would have needed for the carry."""
 
+    def figures(self) -> dict:
+        """The task's duration (and each phase's), its peaks against the limits, the
+        build's time."""
+        return {
+            "seconds": self.seconds,
+            "duration_s": self.duration_s,
+            "phase_durations_s": dict(self.phase_durations),
+            "uniform_duration_s": self.uniform_duration_s,
+            "max_hand_deviation_m": self.max_hand_deviation_m,
+            "max_velocity_ratio": self.max_velocity_ratio,
+            "max_acceleration_ratio": self.max_acceleration_ratio,
+        }
+
 
 def build_task_trajectory(
     scene: Scene,

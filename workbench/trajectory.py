@@ -311,6 +311,18 @@ class TrajectoryResult:
     uniform_duration_s: float = math.nan
     """The duration that uniform time scaling of the first timing would have needed."""
 
+    def figures(self) -> dict:
+        """The trajectory's duration, its peaks against the limits, the build's time."""
+        return {
+            "seconds": self.seconds,
+            "duration_s": self.duration_s,
+            "segments": self.segments,
+            "uniform_duration_s": self.uniform_duration_s,
+            "max_hand_deviation_m": self.max_hand_deviation_m,
+            "max_velocity_ratio": self.max_velocity_ratio,
+            "max_acceleration_ratio": self.max_acceleration_ratio,
+        }
+
 
 def limits(scene: Scene, options: TrajectoryOptions) -> tuple[np.ndarray, np.ndarray]:
     """The joint velocity and acceleration limits in force (rad/s, rad/s^2)."""
