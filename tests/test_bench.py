@@ -19,14 +19,13 @@ from workbench.bench import (
     BenchOptions,
     BenchWorker,
     InThisProcess,
-    apply_setting,
     bench_runs,
     run_bench,
     run_sweep,
 )
 from workbench.cases import load_cases
 from workbench.options import OptionError
-from workbench.pipeline import PipelineOptions
+from workbench.pipeline import PipelineOptions, apply_setting
 from workbench.scenario import Obstacle, Placement, scenario_from_dict
 
 if sys.version_info >= (3, 11):

@@ -13,12 +13,12 @@ from workbench.cases import (
     Case,
     PlacementRegion,
     load_cases,
-    main,
     random_cases,
     random_placement,
     save_cases,
     scenario_path,
 )
+from workbench.cli import EXIT_USAGE, main
 from workbench.grasp import solve_grasp
 from workbench.scenario import (
     Box,
@@ -33,8 +33,7 @@ PROJECT = Path(__file__).resolve().parent.parent
 CASES = PROJECT / "assets" / "cases"
 SCENARIOS = PROJECT / "assets" / "scenarios"
 RANDOM_COMMAND = (
-    "python -m workbench.cases random --scenario default --count 200 --seed 0 "
-    "--out assets/cases/random.toml"
+    "workbench cases random --scenario default --count 200 --seed 0 --out assets/cases/random.toml"
 )
 START = "start = { xyz = [0.33, -0.3, 0.93], yaw = 0.0 }\n"
 GOAL = "goal = { xyz = [0.4, 0.11, 0.93], yaw = 0.0 }\n"
@@ -131,11 +130,25 @@ def test_random_file_is_what_the_documented_command_writes(tmp_path):
     shipped = (CASES / "random.toml").read_text(encoding="utf-8")
     assert RANDOM_COMMAND in shipped.splitlines()[4]
     out = tmp_path / "random.toml"
-    argv = RANDOM_COMMAND.split()[3:]
+    argv = RANDOM_COMMAND.split()[1:]
     argv[argv.index("--out") + 1] = str(out)
     assert main(argv) == 0
     produced = out.read_text(encoding="utf-8")
     assert produced.replace(str(out.resolve()), "assets/cases/random.toml") == shipped
+
+
+def test_a_goal_region_of_its_own_is_said_in_the_header_and_rewritten_exactly(tmp_path):
+    """baxter.toml: the goal's y range differs from the start's, grasps unchecked."""
+    shipped = (CASES / "baxter.toml").read_text(encoding="utf-8")
+    command = shipped.splitlines()[4].removeprefix("#   ")
+    assert command.startswith("workbench cases random ") and "--goal-y" in command
+    assert "start y in [-0.25, -0.15], goal y in [0.15, 0.25]" in shipped.splitlines()[1]
+    out = tmp_path / "baxter.toml"
+    argv = command.split()[1:]
+    argv[argv.index("--out") + 1] = str(out)
+    assert main(argv) == 0
+    produced = out.read_text(encoding="utf-8")
+    assert produced.replace(str(out.resolve()), "assets/cases/baxter.toml") == shipped
 
 
 # ------------------------------------------------------------------------ reading
@@ -404,7 +417,7 @@ def test_random_placement_gives_up_on_a_region_inside_an_obstacle(default_scenar
 def test_random_command_records_a_non_default_region(tmp_path, capsys):
     out = tmp_path / "r.toml"
     code = main(
-        ["random", "--scenario", "tall_obstacle", "--count", "3", "--seed", "5"]
+        ["cases", "random", "--scenario", "tall_obstacle", "--count", "3", "--seed", "5"]
         + ["--out", str(out), "--x", "0.3", "0.5", "--prefix", "tall"]
     )
     assert code == 0
@@ -417,12 +430,12 @@ def test_random_command_records_a_non_default_region(tmp_path, capsys):
     assert cases[0].scenario.name == "tall_obstacle"
     assert (
         main(
-            ["random", "--scenario", "nowhere", "--count", "3", "--seed", "0"]
+            ["cases", "random", "--scenario", "nowhere", "--count", "3", "--seed", "0"]
             + [
                 "--out",
                 str(tmp_path / "x.toml"),
             ]
         )
-        == 2
+        == EXIT_USAGE
     )
     assert "nowhere" in capsys.readouterr().err

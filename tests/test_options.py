@@ -7,12 +7,12 @@ import math
 
 import pytest
 
-from workbench.bench import BenchOptions, apply_setting
+from workbench.bench import BenchOptions
 from workbench.control import ControlOptions
 from workbench.grasp import GraspOptions
 from workbench.joint_path import JointPathOptions
 from workbench.options import OptionError, Range
-from workbench.pipeline import PipelineOptions
+from workbench.pipeline import PipelineOptions, apply_setting
 from workbench.planner import PlanOptions
 from workbench.sim import SimOptions
 from workbench.task import TaskOptions

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from workbench.events import StageFinished, StageStarted
 from workbench.pipeline import STAGES, PipelineOptions, run_pipeline, stages_through
+from workbench.results import StageResult
 from workbench.scenario import Placement
 
 
@@ -43,3 +46,15 @@ def test_the_run_stops_at_the_first_failure(scene, default_scenario):
 def test_a_stage_over_its_time_limit_fails_with_timeout(scene):
     report = run_pipeline(scene, "plan", PipelineOptions(stage_time_limit=1e-9))
     assert report.failed_stage == "plan" and report.reason == "timeout"
+
+
+def test_every_stage_result_keeps_the_protocol_and_its_figures_are_json(scene):
+    report = run_pipeline(scene, "trajectory", seed=0)
+    assert report.ok and list(report.results) == list(STAGES[:3])
+    for name, result in report.results.items():
+        assert isinstance(result, StageResult), name
+        figures = result.figures()
+        assert not {"ok", "reason", "message"} & set(figures), name
+        assert json.loads(json.dumps(figures)) == figures, name
+    assert report.results["plan"].figures()["waypoints"] == report.results["plan"].waypoints
+    assert report.results["grasp"].figures()["start"]["ok"] is True

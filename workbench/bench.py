@@ -24,7 +24,6 @@ entry say where it ran.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import functools
 import os
 import signal
@@ -45,8 +44,8 @@ from workbench.assets import check_assets, ensure_assets
 from workbench.cases import Case
 from workbench.control import DeliveryTolerances, verify_delivery
 from workbench.grasp import GraspOptions, solve_grasp, verify_grasp
-from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, OptionError, check_ranges
-from workbench.pipeline import PipelineOptions, RunReport, run_pipeline, stages_through
+from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, check_ranges
+from workbench.pipeline import RunReport, pipeline_options, run_pipeline, stages_through
 from workbench.scenario import Scenario, scenario_from_dict, scenario_to_toml
 from workbench.scene import Scene
 from workbench.task import verify_task_plan
@@ -78,60 +77,6 @@ class BenchOptions:
 
 
 ProgressCallback = Callable[[int, int, str], None]
-
-
-def pipeline_options(settings: Sequence[tuple[str, str]], time_limit: float | None):
-    """PipelineOptions with `settings` applied ("stage.field", "text value")."""
-    options = PipelineOptions(stage_time_limit=time_limit)
-    if time_limit is not None:
-        options = dataclasses.replace(
-            options, plan=dataclasses.replace(options.plan, time_limit=time_limit)
-        )
-    for key, text in settings:
-        options = apply_setting(options, key, text)
-    return options
-
-
-def apply_setting(options: PipelineOptions, key: str, text: str) -> PipelineOptions:
-    """Set `stage.field` of the pipeline options from text (`stage.group.field` for nested
-    options: task.approach.time_limit), converted to the field's type and checked by the
-    options themselves. Raises `OptionError` naming `key`."""
-    *groups, name = key.split(".")
-    chain = [options]
-    for part in groups:
-        group = getattr(chain[-1], part) if part in _field_names(chain[-1]) else None
-        if not dataclasses.is_dataclass(group):
-            break
-        chain.append(group)
-    if not groups or len(chain) <= len(groups) or name not in _field_names(chain[-1]):
-        raise OptionError(key, "unknown setting (expected stage.field, e.g. plan.max_iterations)")
-    value = _convert(text, getattr(chain[-1], name), key)
-    try:
-        changed = dataclasses.replace(chain[-1], **{name: value})
-    except OptionError as error:
-        raise OptionError(key, error.problem) from None
-    for parent, part in zip(reversed(chain[:-1]), reversed(groups)):
-        changed = dataclasses.replace(parent, **{part: changed})
-    return changed
-
-
-def _field_names(options) -> set[str]:
-    return {field.name for field in dataclasses.fields(options)}
-
-
-def _convert(text: str, current, key: str):
-    try:
-        if isinstance(current, bool):
-            if text.lower() not in ("true", "false", "1", "0", "yes", "no"):
-                raise ValueError
-            return text.lower() in ("true", "1", "yes")
-        if isinstance(current, int):
-            return int(text)
-        if isinstance(current, float):
-            return float(text)
-    except ValueError:
-        raise OptionError(key, f"cannot use {text!r} for a {type(current).__name__}") from None
-    raise OptionError(key, "cannot be set from the command line")
 
 
 @dataclass(frozen=True)

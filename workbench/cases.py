@@ -20,13 +20,12 @@ is the name of a file in the project's ``assets/scenarios/``. A case without ``s
 placement that does not rest on the table or overlaps an obstacle is an error at load
 time, not a failure deep inside a benchmark.
 
-`random_cases` draws placements for benchmarks; ``python -m workbench.cases random ...``
-writes them to a file whose first lines say how to regenerate it.
+`random_cases` draws placements for benchmarks; ``workbench cases random ...``
+(`write_random_cases`) writes them to a file whose first lines say how to regenerate it.
 """
 
 from __future__ import annotations
 
-import argparse
 import collections
 import dataclasses
 import json
@@ -359,69 +358,44 @@ def random_cases(
     return cases
 
 
-# ---------------------------------------------------------------------------- command line
+# ---------------------------------------------------------------------------- random files
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m workbench.cases random --scenario NAME --count N --seed S --out FILE``."""
-    parser = argparse.ArgumentParser(prog="python -m workbench.cases", description=__doc__)
-    commands = parser.add_subparsers(dest="command", required=True)
-    random_command = commands.add_parser("random", help="write a case file of random placements")
-    random_command.add_argument(
-        "--scenario", default="default", help="a scenario name or .toml path"
+def write_random_cases(
+    scenario_reference: str,
+    count: int,
+    seed: int,
+    out: str | Path,
+    prefix: str = "random",
+    region: PlacementRegion = PlacementRegion(),
+    goal_region: PlacementRegion | None = None,
+    graspable: bool = False,
+) -> list[Case]:
+    """What ``workbench cases random`` does: `count` random cases in the scenario
+    `scenario_reference` (a name or a path, `scenario_path`), seeded by `seed`, written to
+    `out` under a header that names the command that writes them again. `graspable` keeps
+    only placements with a verified grasp (it needs the model files)."""
+    if count < 1:
+        raise ValueError("--count must be at least 1")
+    if seed < 0:
+        raise ValueError("--seed must be at least 0")
+    goal_region = region if goal_region is None else goal_region
+    scenario = load_scenario(scenario_path(scenario_reference, Path.cwd()))
+    cases = random_cases(
+        scenario,
+        count,
+        np.random.default_rng(seed),
+        region,
+        prefix,
+        goal_region,
+        _graspable(scenario) if graspable else None,
     )
-    random_command.add_argument("--count", type=int, required=True)
-    random_command.add_argument("--seed", type=int, required=True)
-    random_command.add_argument("--out", type=Path, required=True)
-    random_command.add_argument("--prefix", default="random", help="case names are PREFIX-000...")
-    default = PlacementRegion()
-    for name in ("x", "y", "yaw"):
-        random_command.add_argument(
-            f"--{name}",
-            type=float,
-            nargs=2,
-            metavar=("LOW", "HIGH"),
-            default=getattr(default, name),
-            help=f"range of {name} (default: {getattr(default, name)})",
-        )
-    random_command.add_argument(
-        "--goal-y",
-        type=float,
-        nargs=2,
-        metavar=("LOW", "HIGH"),
-        help="range of the goal's y, when it differs from the start's (--y)",
-    )
-    random_command.add_argument(
-        "--graspable",
-        action="store_true",
-        help="keep only placements with a verified grasp (needs the model files)",
-    )
-    args = parser.parse_args(argv)
-    try:
-        region = PlacementRegion(tuple(args.x), tuple(args.y), tuple(args.yaw))
-        goal_region = (
-            region if args.goal_y is None else dataclasses.replace(region, y=tuple(args.goal_y))
-        )
-        scenario = load_scenario(scenario_path(args.scenario, Path.cwd()))
-        if args.count < 1:
-            raise ValueError("--count must be at least 1")
-        if args.seed < 0:
-            raise ValueError("--seed must be at least 0")
-        cases = random_cases(
-            scenario,
-            args.count,
-            np.random.default_rng(args.seed),
-            region,
-            args.prefix,
-            goal_region,
-            _graspable(scenario) if args.graspable else None,
-        )
-        save_cases(cases, args.out, _random_header(args, region, goal_region))
-    except (ScenarioError, ValueError, OSError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    print(f"wrote {len(cases)} cases to {args.out}")
-    return 0
+    command = ["workbench cases random", f"--scenario {_shown(scenario_reference)}"]
+    command += [f"--count {count}", f"--seed {seed}", f"--out {_shown(out)}"]
+    if prefix != "random":
+        command.append(f"--prefix {prefix}")
+    save_cases(cases, out, _random_header(command, count, region, goal_region, graspable))
+    return cases
 
 
 def _graspable(scenario: Scenario) -> Callable[[Placement], bool]:
@@ -436,13 +410,13 @@ def _graspable(scenario: Scenario) -> Callable[[Placement], bool]:
 
 
 def _random_header(
-    args: argparse.Namespace, region: PlacementRegion, goal_region: PlacementRegion
+    command: list[str],
+    count: int,
+    region: PlacementRegion,
+    goal_region: PlacementRegion,
+    graspable: bool,
 ) -> str:
     """The comment of a random case file: what it holds and the command that rewrites it."""
-    command = ["python -m workbench.cases random", f"--scenario {_shown(args.scenario)}"]
-    command += [f"--count {args.count}", f"--seed {args.seed}", f"--out {_shown(args.out)}"]
-    if args.prefix != "random":
-        command.append(f"--prefix {args.prefix}")
     for name in ("x", "y", "yaw"):
         if getattr(region, name) != getattr(PlacementRegion(), name):
             low, high = getattr(region, name)
@@ -450,17 +424,17 @@ def _random_header(
     where = f"x in {list(region.x)}, y in {list(region.y)}"
     if goal_region != region:
         command.append(f"--goal-y {goal_region.y[0]!r} {goal_region.y[1]!r}")
-    if args.graspable:
-        command.append("--graspable")
         where = (
             f"x in {list(region.x)}, start y in {list(region.y)}, goal y in {list(goal_region.y)}"
         )
+    if graspable:
+        command.append("--graspable")
     return "\n".join(
         [
-            f"{args.count} random cube placements (start and goal drawn independently), resting",
+            f"{count} random cube placements (start and goal drawn independently), resting",
             f"on the table clear of the obstacles: {where},",
             f"yaw in {list(region.yaw)}. "
-            + ("Each has a verified grasp. " if args.graspable else "Grasps are not checked. ")
+            + ("Each has a verified grasp. " if graspable else "Grasps are not checked. ")
             + "Generated, do not edit; from the",
             "project root:",
             "  " + " ".join(command),
@@ -477,7 +451,3 @@ def _shown(path: str | Path) -> str:
     if resolved.is_relative_to(PROJECT_DIR):
         return resolved.relative_to(PROJECT_DIR).as_posix()
     return str(resolved)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

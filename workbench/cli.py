@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import importlib
 import json
 import math
@@ -261,12 +262,46 @@ def _parser() -> argparse.ArgumentParser:
     recordings.add_argument("--dir", default=None, metavar="DIR", help="recordings folder")
     recordings.set_defaults(handler=_recordings)
 
-    cases = commands.add_parser(
-        "cases", help="generate case files (see python -m workbench.cases --help)"
-    )
-    cases.add_argument("arguments", nargs=argparse.REMAINDER)
-    cases.set_defaults(handler=_cases)
+    _add_cases_command(commands)
     return parser
+
+
+def _add_cases_command(commands) -> None:
+    cases = commands.add_parser("cases", help="generate case files")
+    actions = cases.add_subparsers(title="actions", metavar="ACTION")
+    random = actions.add_parser(
+        "random",
+        help="write a case file of random placements",
+        description="A case file of random start and goal placements of the cube, resting on "
+        "the table clear of the obstacles; its first lines name the command that writes it "
+        "again.",
+    )
+    random.add_argument("--scenario", default="default", help="a scenario name or .toml path")
+    random.add_argument("--count", type=int, required=True, help="how many cases")
+    random.add_argument("--seed", type=int, required=True, help="the random generator's seed")
+    random.add_argument("--out", required=True, metavar="FILE", help="the case file to write")
+    random.add_argument("--prefix", default="random", help="case names are PREFIX-000...")
+    for name, unit in (("x", "m"), ("y", "m"), ("yaw", "rad")):
+        random.add_argument(
+            f"--{name}",
+            type=float,
+            nargs=2,
+            metavar=("LOW", "HIGH"),
+            help=f"range of {name} ({unit}; default: workbench.cases.PlacementRegion's)",
+        )
+    random.add_argument(
+        "--goal-y",
+        type=float,
+        nargs=2,
+        metavar=("LOW", "HIGH"),
+        help="range of the goal's y, when it differs from the start's (--y)",
+    )
+    random.add_argument(
+        "--graspable",
+        action="store_true",
+        help="keep only placements with a verified grasp (needs the model files)",
+    )
+    random.set_defaults(handler=_cases_random)
 
 
 def _number(kind: type, check: Callable[[float], object]) -> Callable[[str], float]:
@@ -343,8 +378,7 @@ def _sweep(text: str | None) -> tuple[str | None, list[str | None]]:
 def _check_setting(key: str, value: str, shown: str) -> None:
     """Apply one setting to the default options, which check it: the same check as the
     page's and the API's. Raises `UsageError` starting with `shown`."""
-    from workbench.bench import apply_setting
-    from workbench.pipeline import PipelineOptions
+    from workbench.pipeline import PipelineOptions, apply_setting
 
     try:
         apply_setting(PipelineOptions(), key, value)
@@ -494,9 +528,8 @@ def _scenario(reference: str):
 
 
 def _run(args, terminal: Terminal) -> int:
-    from workbench.bench import pipeline_options
     from workbench.events import StageFinished, StageStarted
-    from workbench.pipeline import run_pipeline
+    from workbench.pipeline import pipeline_options, run_pipeline
     from workbench.scene import Scene
 
     scenario = _scenario(args.scenario)
@@ -1014,10 +1047,24 @@ def _recordings(args, terminal: Terminal) -> int:
     return 0
 
 
-def _cases(args, terminal: Terminal) -> int:
-    from workbench.cases import main as cases_main
+def _cases_random(args, terminal: Terminal) -> int:
+    from workbench.cases import PlacementRegion, write_random_cases
 
-    return cases_main(args.arguments)
+    given = {name: tuple(getattr(args, name)) for name in ("x", "y", "yaw") if getattr(args, name)}
+    region = PlacementRegion(**given)
+    goal_region = None if args.goal_y is None else dataclasses.replace(region, y=tuple(args.goal_y))
+    cases = write_random_cases(
+        args.scenario,
+        args.count,
+        args.seed,
+        args.out,
+        args.prefix,
+        region,
+        goal_region,
+        args.graspable,
+    )
+    terminal.out.print(f"wrote {len(cases)} cases to {escape(args.out)}")
+    return 0
 
 
 def _write_json(path: str | Path, data: dict) -> None:
