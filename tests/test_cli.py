@@ -415,3 +415,30 @@ def test_bench_sweep_runs_once_per_value(tmp_path, assets_args):
     capped, free = (run["cases"][0]["plan"] for run in data["runs"])
     assert capped["reason"] == "max_iterations"
     assert free["verified"]
+
+
+HEAVY = ("numpy", "pinocchio", "pybullet", "coal", "rerun")
+"""What `workbench --help` and `workbench recordings` must not wait for."""
+
+
+@pytest.mark.parametrize(
+    "code",
+    [
+        "import workbench.cli",
+        "from workbench.cli import main; main(['recordings', '--dir', {folder!r}])",
+    ],
+)
+def test_the_help_and_the_listing_load_none_of_the_stages(code, tmp_path):
+    """The stages, rerun and numpy are imported by the commands that use them."""
+    check = f"import sys; {code.format(folder=str(tmp_path))}; print(sorted(m for m in "
+    check += f"{HEAVY!r} if m in sys.modules))"
+    done = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_a_bad_scenario_is_called_a_scenario_error(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = 3\n")
+    assert main(["run", str(bad), "--no-record"]) == EXIT_USAGE
+    assert outputs(capsys)[1].startswith(f"scenario error: {bad}: ")

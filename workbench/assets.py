@@ -27,13 +27,10 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import http.client
 import os
 import secrets
 import shutil
 import tempfile
-import urllib.parse
-import urllib.request
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from importlib import resources
@@ -348,6 +345,9 @@ def _refuse_foreign(dest: Path, manifest: tuple[ManifestEntry, ...]) -> None:
 
 def _download(base_url: str, entry: ManifestEntry, into: Path) -> None:
     """Fetch one file into `into`, hashing as it streams; raise `FetchError` naming the file."""
+    import http.client  # only a fetch needs them (ssl among them: 15 ms at every start)
+    import urllib.request
+
     url = f"{base_url.rstrip('/')}/{urllib.parse.quote(repository_path(entry))}"
     target = into / entry.path
     target.parent.mkdir(parents=True, exist_ok=True)

@@ -28,17 +28,21 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from workbench import assets as model_files
-from workbench.cases import scenario_path
 from workbench.files import write_text_atomically
 from workbench.options import NON_NEGATIVE, OptionError, Range
-from workbench.scenario import ScenarioError, load_scenario
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
+
+# What a command needs (the stages: pinocchio, coal, pybullet; rerun; rich's tables and
+# progress bars) is imported in its handler, so that `workbench --help` and `workbench
+# recordings` start at once; tests/test_cli.py checks that importing this module loads none.
 
 EXIT_FAILED = 1
 """A stage or a check failed."""
@@ -85,9 +89,6 @@ def main(argv: list[str] | None = None) -> int:
     args.argv = list(sys.argv[1:] if argv is None else argv)  # quoted in what it writes
     try:
         return args.handler(args, terminal)
-    except ScenarioError as error:
-        terminal.error("scenario error", str(error))
-        return EXIT_USAGE
     except model_files.AssetsCorrupt as error:
         terminal.error("model files do not verify", str(error))
         return EXIT_USAGE
@@ -97,8 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     except model_files.AssetsNotFound as error:
         terminal.error("model files not found", str(error))
         return EXIT_USAGE
-    except ValueError as error:  # OptionError and UsageError among them
-        terminal.error("error", str(error))
+    except ValueError as error:  # ScenarioError, OptionError and UsageError among them
+        terminal.error("scenario error" if _is_scenario_error(error) else "error", str(error))
         return EXIT_USAGE
     except OSError as error:  # e.g. the disk filled up while writing a result
         terminal.error("error", str(error))
@@ -106,6 +107,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         terminal.err.print("interrupted")
         return EXIT_INTERRUPTED
+
+
+def _is_scenario_error(error: Exception) -> bool:
+    """Whether `error` is a `ScenarioError`, without importing workbench.scenario (and
+    pinocchio) for the question: when that module was never imported, none was raised."""
+    scenario = sys.modules.get("workbench.scenario")
+    return scenario is not None and isinstance(error, scenario.ScenarioError)
 
 
 # ---------------------------------------------------------------------------- arguments
@@ -478,7 +486,7 @@ def _writable_folder(folder: Path, option: str) -> Path:
 
 
 def _stages(text: str | None):
-    from workbench.pipeline import STAGES, stages_through
+    from workbench.results import STAGES, stages_through
 
     if text is None:
         return STAGES
@@ -509,6 +517,14 @@ def _assets(args, terminal: Terminal) -> model_files.Assets:
 
 
 def _progress(terminal: Terminal) -> Progress:
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
     return Progress(
         TextColumn("{task.description}"),
         BarColumn(),
@@ -521,6 +537,9 @@ def _progress(terminal: Terminal) -> Progress:
 
 
 def _scenario(reference: str):
+    from workbench.cases import scenario_path
+    from workbench.scenario import load_scenario
+
     return load_scenario(scenario_path(reference, Path.cwd()))
 
 
@@ -889,6 +908,8 @@ def _unverified(result: dict) -> list[str]:
 
 
 def _print_bench(terminal: Terminal, result: dict, title: str) -> None:
+    from rich.table import Table
+
     console = terminal.out
     stages = result["stages"]
     table = Table(title=title, show_lines=False)
@@ -966,6 +987,9 @@ def _verdict_cell(entry: dict) -> str:
 
 
 def _serve(args, terminal: Terminal) -> int:
+    from workbench.cases import scenario_path
+    from workbench.scenario import load_scenario
+
     scenario_file = scenario_path(args.scenario, Path.cwd())
     load_scenario(scenario_file)  # a bad file fails here, with its message
     found = _assets(args, terminal)
