@@ -21,7 +21,7 @@ import pinocchio as pin
 
 from workbench.options import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, check_ranges
 from workbench.scenario import Placement
-from workbench.scene import Scene
+from workbench.scene import Scene, format_pairs
 
 REASONS = ("ok", "unreachable", "joint_limits", "collision", "not_converged")
 
@@ -358,9 +358,12 @@ def verify_grasp(
         if not explain:
             return GraspVerdict(False, "collision", "collision", errors)
         pairs = tuple(scene.collision_pairs(q, cube))
-        described = ", ".join(f"{a}-{b}" for a, b in pairs[:4]) + (" ..." if len(pairs) > 4 else "")
         return GraspVerdict(
-            False, "collision", f"collision: {described}", errors, collision_pairs=pairs
+            False,
+            "collision",
+            f"collision: {format_pairs(pairs, most=4)}",
+            errors,
+            collision_pairs=pairs,
         )
     return GraspVerdict(
         True, "ok", "both hands on their hooks, within limits, collision free", errors

@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from workbench.assets import Assets
 from workbench.options import AT_LEAST_ONE, POSITIVE, check_ranges
 from workbench.robot import ModelFiles, RobotProfile, load_profile
 from workbench.scenario import Box, Placement, Scenario
@@ -132,7 +133,7 @@ class SimWorld:
         package_dir = Path(package_dir)
         robot = load_profile(scenario.robot)
         files = robot.model_files(package_dir)
-        table_urdf = package_dir / "table" / "table_tallerscaled.urdf"
+        table_urdf = Assets(package_dir).table_urdf
         if not table_urdf.is_file():
             raise FileNotFoundError(f"model file missing: {table_urdf}")
         self.scenario = scenario
