@@ -67,9 +67,11 @@ class PlannerPanel:
         self._last_redraw = 0.0
         self._plan_started: float | None = None
         self._drawn_plan = None
-        self._trail = None
+        self.trail = None
+        """The carried cube along the carry as drawn (batched boxes), None without a plan."""
         self._trail_line = None
-        self._hands = []
+        self.hand_paths: list = []
+        """The hands' paths drawn, one line-segments object per phase but the carry."""
         self.option_inputs: dict = {}
         with server.gui.add_folder("Planner"):
             # The options in plain sight: a collapsed folder of them looks like an empty input.
@@ -175,9 +177,9 @@ class PlannerPanel:
 
     def _show_hands(self, plan, snapshot: Snapshot) -> None:
         """The hands' paths (left and right) of each phase of the task but the carry."""
-        for handle in self._hands:
+        for handle in self.hand_paths:
             handle.remove()
-        self._hands = []
+        self.hand_paths = []
         if plan is None:
             return
         scene = snapshot.scene
@@ -190,7 +192,7 @@ class PlannerPanel:
             segments = np.concatenate(
                 [np.stack([hands[:-1, side], hands[1:, side]], axis=1) for side in (0, 1)]
             )
-            self._hands.append(
+            self.hand_paths.append(
                 self.app.server.scene.add_line_segments(
                     f"/plan/hands/{phase.name}",
                     points=segments,
@@ -201,10 +203,10 @@ class PlannerPanel:
             )
 
     def _show_trail(self, path, snapshot: Snapshot) -> None:
-        for handle in (self._trail, self._trail_line):
+        for handle in (self.trail, self._trail_line):
             if handle is not None:
                 handle.remove()
-        self._trail = self._trail_line = None
+        self.trail = self._trail_line = None
         if path is None or len(path) == 0:
             return
         positions = path.cube_positions
@@ -212,7 +214,7 @@ class PlannerPanel:
         wxyzs = wxyz(np.array([path.placements[i].rotation for i in picks]))
         box = trimesh.creation.box(extents=snapshot.scenario.cube.size)
         scene = self.app.server.scene
-        self._trail = scene.add_batched_meshes_simple(
+        self.trail = scene.add_batched_meshes_simple(
             "/plan/trail",
             box.vertices,
             box.faces,

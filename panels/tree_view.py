@@ -97,7 +97,8 @@ class TreeView:
         self._name = name
         self._version = -1
         self._generation = -1
-        self._chunks: list[list] = [[] for _ in TREE_COLORS]
+        self.chunks: list[list] = [[] for _ in TREE_COLORS]
+        """Each tree's line-segments objects, `CHUNK_EDGES` edges each (hidden when empty)."""
         self._sent: list[list[int]] = [[] for _ in TREE_COLORS]
         """Edges sent in each chunk of each tree."""
         self.edges_drawn = [0] * len(TREE_COLORS)
@@ -113,7 +114,7 @@ class TreeView:
         self._version, generation, trees = changed
         if generation != self._generation:
             self._generation = generation
-            self._sent = [[-1] * len(chunks) for chunks in self._chunks]  # resend all
+            self._sent = [[-1] * len(chunks) for chunks in self.chunks]  # resend all
         for index, segments in enumerate(trees[: len(TREE_COLORS)]):
             self._draw_tree(index, segments)
             self.edges_drawn[index] = len(segments)
@@ -121,7 +122,7 @@ class TreeView:
         return True
 
     def _draw_tree(self, index: int, segments: np.ndarray) -> None:
-        chunks, sent = self._chunks[index], self._sent[index]
+        chunks, sent = self.chunks[index], self._sent[index]
         needed = -(-len(segments) // CHUNK_EDGES)
         while len(chunks) < needed:
             chunks.append(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -22,17 +24,36 @@ def test_lab_placements_are_verified(scene, default_scenario, end):
     assert verify_grasp(scene, result.q, placement).ok
 
 
-def test_lab_case_file_reachable_placements_are_verified(scene):
-    """Every placement of the lab's case file that the report could grasp, we grasp too
-    (or we say why, naming the collision)."""
-    cases = load_cases(PROJECT_DIR / "assets" / "cases" / "lab.toml").cases
+def documented_grasps(case_file) -> dict[str, tuple[str, str]]:
+    """Each case's "Here:" comment in a case file: the start's and the goal's grasp reason."""
+    documented = {}
+    for block in case_file.read_text(encoding="utf-8").split("[[case]]")[1:]:
+        name = re.search(r'^name = "([^"]+)"', block, re.MULTILINE).group(1)
+        comment = " ".join(line.lstrip("# ") for line in block.splitlines() if line[:1] == "#")
+        if "Here: both grasps ok." in comment:
+            documented[name] = ("ok", "ok")
+        else:
+            ends = [re.search(rf"{end} grasp (\w+)", comment) for end in ("start", "goal")]
+            documented[name] = tuple(end.group(1) for end in ends)
+    return documented
+
+
+def test_lab_case_file_grasps_are_what_the_file_says(scene):
+    """Every placement of the lab's case file gets the verdict its comment documents (ok,
+    or the reason why not), and the verdict is the verifier's; the placements the report
+    found no grasp for (`expect`) get none."""
+    case_file = PROJECT_DIR / "assets" / "cases" / "lab.toml"
+    documented = documented_grasps(case_file)
+    cases = load_cases(case_file).cases
+    assert sorted(documented) == sorted(case.name for case in cases)
+    assert all(case.scenario.obstacles == scene.scenario.obstacles for case in cases)
     for case in cases:
-        if case.scenario.obstacles != scene.scenario.obstacles:
-            continue
-        for placement in (case.start, case.goal):
-            result = solve_grasp(scene, placement)
-            assert result.ok or result.reason in ("unreachable", "joint_limits", "collision")
+        results = [solve_grasp(scene, placement) for placement in (case.start, case.goal)]
+        assert tuple(r.reason for r in results) == documented[case.name], case.name
+        for result, placement in zip(results, (case.start, case.goal)):
             assert result.ok == verify_grasp(scene, result.q, placement).ok
+        if case.expect is not None:
+            assert not all(result.ok for result in results), case.name
 
 
 def test_far_placement_is_unreachable(scene):

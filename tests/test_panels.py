@@ -425,9 +425,14 @@ def test_plan_finds_a_verified_path_in_the_worker_and_draws_it(fresh):
     panel = fresh.planner_panel
     trees = result.carry.trees
     assert sum(panel.trees.edges_drawn) == sum(len(t) - 1 for t in trees if len(t))
-    assert panel._trail is not None
+    # The trail: boxes on the carry's cube path, from its start to its end.
+    carried = result.phase("carry").path.cube_positions
+    drawn = np.asarray(panel.trail.batched_positions)
+    np.testing.assert_allclose(drawn[[0, -1]], carried[[0, -1]], atol=1e-6)
+    assert np.abs(drawn[:, None] - carried[None]).max(axis=2).min(axis=1).max() < 1e-6
     # The hands' paths of every phase around the carry are drawn too.
-    assert len(panel._hands) == len(result.phases) - 1
+    phases = [p.name for p in result.phases if p.name != "carry"]
+    assert [h.name for h in panel.hand_paths] == [f"/plan/hands/{name}" for name in phases]
     assert "Task planned" in panel.stats.content
     assert "Task planned" in fresh.notifier.status.content
     assert "path" in fresh.motion_panel.source.options
@@ -455,7 +460,7 @@ def test_clearing_the_results_leaves_nothing_of_them_on_the_page(fresh):
     snapshot = fresh.state.snapshot()
     assert fresh.notifier.status.content == "Ready."
     assert fresh.planner_panel.stats.content == "" and motion.verdict.content == ""
-    assert fresh.planner_panel._trail is None and sum(fresh.planner_panel.trees.edges_drawn) == 0
+    assert fresh.planner_panel.trail is None and sum(fresh.planner_panel.trees.edges_drawn) == 0
     assert not motion.cube.visible and motion.time_slider.disabled
     np.testing.assert_allclose(fresh.scene_panel.robot.q, snapshot.start.q)
     assert motion.trajectory_button.disabled and motion.simulate_button.disabled
@@ -637,7 +642,7 @@ def test_a_redraw_sends_the_chunks_that_grew_not_the_whole_tree(app):
     assert not view.redraw()
     buffer.set_segments([np.zeros((1500, 2, 3)), np.zeros((0, 2, 3))])  # a new generation
     assert view.redraw() and view.edges_sent == 5010 + 1500
-    assert [chunk.visible for chunk in view._chunks[0]] == [True, True] + [False] * 4
+    assert [chunk.visible for chunk in view.chunks[0]] == [True, True] + [False] * 4
 
 
 def test_placement_wxyz_is_a_unit_yaw_quaternion():

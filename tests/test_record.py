@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import socket
+import time
 from collections import defaultdict
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -425,7 +426,7 @@ def test_sidecar_and_report(recorded, run):
     assert recorded_sim["max_carry_hand_position_error_m"] == pytest.approx(3e-3)
     assert sidecar["metrics"]["grasp"]["start"]["hand_errors"]["left_position"] < 1e-3
     assert sidecar["sim_duration_s"] == pytest.approx((STEPS - 1) * DT)
-    assert sidecar["duration_s"] >= 0
+    assert sidecar["duration_s"] > 0  # bounded above in test_the_duration_is_..._to_close
     report = recording.static("report", "TextDocument:text")
     assert "| control | yes | ok | delivered |" in report
     assert "plan.ik_calls: 100" in report
@@ -530,6 +531,21 @@ def test_a_cancelled_run_is_kept_under_a_name_that_says_it_is_incomplete(
     # The next recorder of that name in the same second does not take over the file.
     again = Recorder(scene, options=options(tmp_path), visuals=visuals, started=recorder.started)
     assert again.close() == tmp_path / f"{recorder.name}_2.incomplete.rrd"
+
+
+def test_the_duration_is_the_runs_wall_time_from_its_first_event_to_close(
+    scene, grasps, visuals, tmp_path
+):
+    """Not the recorder's own setup (its meshes, the scene): only the run's time."""
+    recorder = Recorder(scene, options=options(tmp_path), visuals=visuals)
+    started = time.monotonic()
+    start, goal = grasps
+    recorder(StageStarted("grasp"))
+    recorder(StageFinished("grasp", GraspStageResult(True, "ok", "", start, goal, 0.01)))
+    recorder.close()
+    elapsed = time.monotonic() - started
+    duration = json.loads(recorder.sidecar_path.read_text())["duration_s"]
+    assert 0 < duration <= elapsed
 
 
 def test_close_without_events_and_twice(scene, visuals, tmp_path):
