@@ -77,6 +77,12 @@ class BenchOptions:
 
 
 ProgressCallback = Callable[[int, int, str], None]
+WARM_START_OFFSET_M = 0.01
+"""A warm start is timed from the grasp of a placement this far away in a random
+direction: one translation step of the planner (`PlanOptions.translation_step`)."""
+_REACHABILITY_SEEDS = 10_000
+"""The reachability restarts of a run with seed s draw from seed s + this: not the
+run's own draws, and the same for the same seed wherever it runs."""
 
 
 @dataclass(frozen=True)
@@ -387,10 +393,11 @@ def _grasp_summary(scene: Scene, result, options: BenchOptions | None, seed: int
 
 
 def _warm_start(scene: Scene, placement: pin.SE3, rng) -> dict:
-    """Time a warm start: from the grasp of a placement 1 cm away (random direction)."""
+    """Time a warm start: from the grasp of a placement `WARM_START_OFFSET_M` away."""
     direction = rng.normal(size=3)
     nearby = pin.SE3(
-        placement.rotation, placement.translation + 0.01 * direction / np.linalg.norm(direction)
+        placement.rotation,
+        placement.translation + WARM_START_OFFSET_M * direction / np.linalg.norm(direction),
     )
     near = solve_grasp(scene, nearby, options=GraspOptions(check_collisions=False))
     if not near.ok:
@@ -402,7 +409,7 @@ def _warm_start(scene: Scene, placement: pin.SE3, rng) -> dict:
 def _reachable(scene: Scene, placement, options: BenchOptions, seed: int) -> bool:
     restarts = GraspOptions(restarts=options.reachability_restarts, explain=False)
     return solve_grasp(
-        scene, placement, options=restarts, rng=np.random.default_rng(10_000 + seed)
+        scene, placement, options=restarts, rng=np.random.default_rng(_REACHABILITY_SEEDS + seed)
     ).ok
 
 

@@ -26,6 +26,9 @@ from workbench.scene import Scene, format_pairs
 REASONS = ("ok", "unreachable", "joint_limits", "collision", "not_converged")
 
 REDUNDANT_TURNS = (0.3, -0.3, 0.6, -0.6, 0.9, -0.9)
+_STALL_PROGRESS = 0.01
+"""A solve has stalled when its error fell by less than this share over the last
+`GraspOptions.stall_window` iterations (then a restart does better than more steps)."""
 """Turns (rad) of the profile's redundant joints (`Scene.redundant_direction`: the Nextage's
 chest) that the first restarts try, from the first attempt's solution."""
 
@@ -268,7 +271,7 @@ def _iterate(scene: Scene, targets, q_init, options: GraspOptions):
         history.append(error_norm)
         if (
             len(history) > options.stall_window
-            and error_norm > 0.99 * history[-options.stall_window - 1]
+            and error_norm > (1.0 - _STALL_PROGRESS) * history[-options.stall_window - 1]
         ):
             return q, iteration, error_norm, True
         jacobian[:6] = pin.getFrameJacobian(model, data, left, pin.LOCAL)

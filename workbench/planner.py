@@ -67,6 +67,27 @@ of the way too costs the carry 30% of its time (lab task, 20 seeds: 0.135 s medi
 0.106 s) for the few paths that graze something elsewhere between two waypoints, which
 the task plan finds anyway by checking its held phases every 3 mrad, and plans again."""
 
+STEP_SPACING = 0.95
+"""Straight walks (`plan_straight`) and densified paths put their waypoints this share of a
+step apart: whole steps of exactly the limit would round to a hair above it, and
+`verify_path` would refuse them."""
+_HALVINGS = 4
+"""A walk halves a step whose IK or check fails at most this many times (down to 1/16 of
+a step) before it gives up there: each halving costs an IK call, and past a sixteenth of a
+step what blocks it is an obstacle or a limit, not the step's length."""
+_STEP_BUDGET = 8
+"""A walk of n steps takes at most this many times n: halved steps are shorter, so there
+are more of them; a bound, so that a walk that keeps halving never loops forever."""
+_JOIN_SPACING = 0.8
+"""Re-grasping in place (`_Planner.join`) interpolates q in steps of this share of the
+joint step: the IK of each step moves the joints off the interpolation, and the step must
+still be within the joint step after it (`_Planner.close`)."""
+_PROBE_STEPS = 0.25
+"""How far `_Planner.why_blocked` looks ahead of a blocked walk, in translation steps: a
+quarter step, short enough that what it meets is what blocked the walk."""
+_PROGRESS_EVERY = 20
+"""Iterations between the search's `Progress` events (the page's status line)."""
+
 # The planner's own IK: no random restarts (they would jump away from the warm start),
 # no pair names (a full pass over every collision pair) in the hot loop.
 _STEP_GRASP = GraspOptions(restarts=0, explain=False)
@@ -319,12 +340,10 @@ def plan_straight(
     interpolated), walked in verified grasp steps from the grasp `q_start`, as the
     planner's edges are: the task's lift and set-down. `ok` only when `verify_path`
     accepts the path; `blocked` when a step fails (the message says where)."""
-    # Steps just under the limits, as the carry's densified waypoints are: whole steps of
-    # exactly the limit would round to a hair above it.
     within = dataclasses.replace(
         options,
-        translation_step=0.95 * options.translation_step,
-        rotation_step=0.95 * options.rotation_step,
+        translation_step=STEP_SPACING * options.translation_step,
+        rotation_step=STEP_SPACING * options.rotation_step,
     )
     planner = _Planner(
         scene, within, np.random.default_rng(0), None, cancel, (_LINE_GRASP, _STEP_GRASP)
@@ -453,11 +472,11 @@ class _Planner:
         pose, q = pose_from, q_from
         velocity = None  # joint motion per unit of `done`: a first-order guess for the IK
         done = 0.0
-        for _ in range(8 * count):  # halvings may add steps; never loop forever
+        for _ in range(_STEP_BUDGET * count):
             if self.cancel is not None and self.cancel.is_set():
                 raise _Cancelled
             step = 1.0 / count
-            for _halving in range(4):
+            for _halving in range(_HALVINGS):
                 fraction = min(1.0, done + step)
                 candidate = pose_from + difference * fraction
                 guess = None if velocity is None else q + velocity * (fraction - done)
@@ -479,7 +498,7 @@ class _Planner:
         """Move the robot from one grasp of `pose` to another (the grasp is redundant: the
         chest can turn while the hands stay on the hooks), in verified joint steps."""
         gap = float(np.max(np.abs(q_to - q_from)))
-        count = math.ceil(gap / (0.8 * self.options.joint_step))
+        count = math.ceil(gap / (_JOIN_SPACING * self.options.joint_step))
         q = q_from
         for index in range(1, count):
             q_next = self.project(pose, q, pose, q_from + (q_to - q_from) * (index / count))
@@ -535,7 +554,8 @@ class _Planner:
         joints' jump to it."""
         difference = pose_to - pose
         length = math.hypot(*difference[:3], self.yaw_weight * difference[3])
-        target = pose + difference * min(1.0, 0.25 * self.options.translation_step / length)
+        ahead = _PROBE_STEPS * self.options.translation_step
+        target = pose + difference * min(1.0, ahead / length)
         grasp = solve_grasp(self.scene, _pose_se3(target), q, GraspOptions(restarts=0))
         if not grasp.ok:
             return grasp.message
@@ -612,7 +632,7 @@ class _Planner:
                     return finish(False, "timeout", f"no path in {options.time_limit:g} s")
                 meeting = self._iterate(trees, low, high, start_pose, goal_pose, ends)
                 self.iteration += 1
-                if self.iteration % 20 == 0:
+                if self.iteration % _PROGRESS_EVERY == 0:
                     self.emit(Progress("plan", None, f"{self.iteration} iterations"))
             stats["search_seconds"] = time.perf_counter() - started
             path = self._path(trees, meeting, ends)
@@ -794,7 +814,7 @@ class _Planner:
             ]
         )
         arc = np.concatenate([[0.0], np.cumsum(steps)])
-        count = max(2, math.ceil(arc[-1] / 0.95) + 1)
+        count = max(2, math.ceil(arc[-1] / STEP_SPACING) + 1)
         samples = np.linspace(0.0, arc[-1], count)
         waypoints = [(poses[0], path.q[0])]
         for s in samples[1:-1]:

@@ -99,6 +99,10 @@ RESTING_MARGIN = 0.001
 collision margins; measured 0.99 mm): where the hands take and leave it."""
 
 _STEP_GRASP = GraspOptions(restarts=0, explain=False)
+_DISTINCT_GRASP = 0.05
+"""Two grasps of one placement are different pre-grasp candidates when some joint differs
+by more than this (rad, the planner's default joint step): closer ones would plan the same
+motions again."""
 
 
 @dataclass(frozen=True)
@@ -595,7 +599,7 @@ class _TaskPlanner:
             starts.append(scene.q_rest + self.rng.normal(0.0, spread, scene.model.nq))
         for start in starts:
             other = solve_grasp(scene, resting, start, _STEP_GRASP)
-            if other.ok and all(np.abs(other.q - q).max() > 0.05 for q in found):
+            if other.ok and all(np.abs(other.q - q).max() > _DISTINCT_GRASP for q in found):
                 found.append(other.q)
                 yield other.q
 

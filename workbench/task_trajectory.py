@@ -32,8 +32,8 @@ from threadpoolctl import threadpool_limits
 from workbench.curves import Bezier, PiecewiseBezier, fit_spline, segment_demand
 from workbench.scene import Scene, format_pairs
 from workbench.task import PHASES, Phase, TaskPlan
-from workbench.trajectory import REASONS as TRAJECTORY_REASONS
 from workbench.trajectory import (
+    LIMIT_SLACK,
     Trajectory,
     TrajectoryOptions,
     TrajectoryTolerances,
@@ -44,8 +44,12 @@ from workbench.trajectory import (
     time_scale_for,
     verify_trajectory,
 )
+from workbench.trajectory import REASONS as TRAJECTORY_REASONS
 
 REASONS = (*TRAJECTORY_REASONS, "bad_plan", "phases", "discontinuous", "grip")
+_EASE_BISECTIONS = 40
+"""Halvings of [0, 1] that find the eased times of `dense_motion`: 2^-40 (1e-12) of the
+motion, below what a time can tell."""
 """The held phases' reasons (`trajectory.REASONS`), and the task's own."""
 
 
@@ -267,7 +271,7 @@ def dense_motion(scene: Scene, q: np.ndarray, options: TrajectoryOptions) -> Tra
     count = len(q) - 1
     fractions = np.arange(count + 1) / count
     low, high = np.zeros_like(fractions), np.ones_like(fractions)
-    for _ in range(40):  # bisection on the quintic, vectorised
+    for _ in range(_EASE_BISECTIONS):  # bisection on the quintic, vectorised
         middle = (low + high) / 2
         below = 10 * middle**3 - 15 * middle**4 + 6 * middle**5 < fractions
         low, high = np.where(below, middle, low), np.where(below, high, middle)
@@ -368,7 +372,7 @@ def _verify_free_motion(scene, motion, segment, where, velocity, acceleration, t
         return TrajectoryVerdict(
             False, "joint_limits", f"{where}: outside the limits at t = {times[k]:.3f} s", **ratios
         )
-    slack = 1.0 + 1e-6
+    slack = 1.0 + LIMIT_SLACK
     if ratios["max_velocity_ratio"] > slack:
         return TrajectoryVerdict(False, "velocity", f"{where}: too fast", **ratios)
     if ratios["max_acceleration_ratio"] > slack:

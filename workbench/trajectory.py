@@ -65,6 +65,17 @@ from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, Range, check
 from workbench.path import Path
 from workbench.scene import Scene, format_pairs
 
+LIMIT_SLACK = 1e-6
+"""The share by which a trajectory may exceed a velocity or acceleration limit and still
+pass its check: the exact time scaling meets the limits to rounding, not below them."""
+_CUBE_END_TOLERANCE = 1e-6
+"""How far (m, rad: the largest component of the SE3 log) the trajectory's cube may start
+and end from the path's first and last placements."""
+_PROFILE_POINTS = 16
+"""Grid points per spline segment of the phase-plane time profile (`_profiled_times`): its
+corners are smoothed by the spline fitted to it, and the exact time scaling after that
+restores the limits, so it only needs to follow how the limits' demand varies along a
+segment."""
 CONTROL_STEP_S = 1e-3
 """The controller's time step (s): where the trajectory is sampled, and how long a motion
 that does not move holds still."""
@@ -424,10 +435,10 @@ def _profiled_times(
     the velocity limits and by the turning term (|Q''| x <= share * a), then bounds its
     slope forwards and backwards by what the acceleration limits leave after turning
     (|Q'| |x'| / 2 <= a - |Q''| x), from rest to rest: the classic phase-plane profile,
-    computed on a grid of 16 points per segment. Its corners are not C2; the spline fitted
+    computed on a grid of `_PROFILE_POINTS` per segment. Its corners are not C2; the spline fitted
     to these times smooths them, and the exact time scaling after it restores the limits.
     """
-    grid = np.linspace(0.0, 1.0, 16 * len(shape.segments) + 1)
+    grid = np.linspace(0.0, 1.0, _PROFILE_POINTS * len(shape.segments) + 1)
     step = grid[1] - grid[0]
     slope = np.abs(shape.derivative(1)(grid))
     turn = np.abs(shape.derivative(2)(grid))
@@ -672,7 +683,7 @@ def verify_trajectory(
         return TrajectoryVerdict(False, "endpoints", "the trajectory carries no cube")
     for pose, placement in zip(cube_ends, (path.placements[0], path.placements[-1])):
         error = pin.log6(pin.XYZQUATToSE3(pose).actInv(placement)).vector
-        if np.abs(error).max() > 1e-6:
+        if np.abs(error).max() > _CUBE_END_TOLERANCE:
             return TrajectoryVerdict(
                 False, "endpoints", "the cube does not start and end at the path's placements"
             )
@@ -693,7 +704,7 @@ def verify_trajectory(
             f"outside the limits of {', '.join(names)} at t = {times[k]:.3f} s",
             **ratios,
         )
-    slack = 1.0 + 1e-6
+    slack = 1.0 + LIMIT_SLACK
     if velocity_ratio > slack:
         return TrajectoryVerdict(
             False, "velocity", f"joint velocity at {velocity_ratio:.3f} x its limit", **ratios
