@@ -24,7 +24,7 @@ import pinocchio as pin
 
 from panels import timeline as timelines
 from panels.plots import TimePlot
-from panels.poses import wxyz_of_xyzw
+from panels.rotations import wxyz_of_xyzw
 from panels.runner import Ticket
 from panels.state import Snapshot
 from panels.widgets import failure, said_once, set_disabled
@@ -158,15 +158,15 @@ class MotionPanel:
         if control is not self._drawn_control:
             self._drawn_control = control
             self._plot(snapshot)
-        self._draw_pose(snapshot)
+        self._draw_placement(snapshot)
 
     def tick(self, now: float, snapshot: Snapshot) -> None:
         """Advance the playback, draw the running simulation, move the plots' line."""
         if self._playing:
             self._advance(now)
-            self._draw_pose(snapshot)
+            self._draw_placement(snapshot)
         elif snapshot.stage == "control":
-            self._draw_pose(snapshot)
+            self._draw_placement(snapshot)
         if now - self._cursor_at >= 1.0 / CURSOR_HZ:
             self._cursor_at = now
             at = float(self.time_slider.value) if self.source.value == "simulation" else 0.0
@@ -225,7 +225,7 @@ class MotionPanel:
             self.time_slider.step = 0.01
             self.time_slider.value = 0.0
 
-    def _draw_pose(self, snapshot: Snapshot) -> None:
+    def _draw_placement(self, snapshot: Snapshot) -> None:
         """The robot and the cube: the running simulation, else the chosen timeline at the
         slider's time, else the start cube's grasp (and no carried cube)."""
         robot = self.app.scene_panel.robot

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import trimesh
 
-from panels.poses import wxyz
+from panels.rotations import wxyz
 from panels.runner import JOBS, Ticket
 from panels.state import Snapshot, StageInputs
 from panels.tree_view import TreeBuffer, TreeView

@@ -20,7 +20,7 @@ import trimesh
 import viser
 from pinocchio.visualize import ViserVisualizer
 
-from panels.poses import wxyz
+from panels.rotations import wxyz
 from workbench.scene import Scene, scene_box
 
 

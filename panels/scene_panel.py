@@ -31,8 +31,8 @@ import numpy as np
 import viser
 
 from panels.jobs import Job
-from panels.poses import wxyz, yaw_of, yaw_wxyz
 from panels.robot_view import RobotView
+from panels.rotations import wxyz, yaw_of, yaw_wxyz
 from panels.state import UNDO_DEPTH, GraspPreview, Snapshot, same_world, scene_for
 from panels.widgets import failure, set_disabled
 from workbench import palette
@@ -291,7 +291,7 @@ class ScenePanel:
             self.app.renderer.invalidate()
 
     def _snap(self, position, wxyz) -> Placement:
-        """The gizmo's pose as a cube resting on the table: its xy and yaw, the rest height."""
+        """The gizmo's placement as a cube resting on the table: its xy and yaw, the rest height."""
         rest_z = self.app.state.snapshot().scenario.cube_rest_z
         return Placement((float(position[0]), float(position[1]), rest_z), yaw_of(wxyz))
 

@@ -1,7 +1,7 @@
 """Timelines to scrub: the robot and the cube at sampled times, whatever they came from.
 
 A planned path, a timed trajectory and a simulated run are all turned into the same
-`Timeline` (times, configurations, cube poses) once, when they arrive; the time slider
+`Timeline` (times, configurations, cube placements) once, when they arrive; the time slider
 and the play loop then only look up the sample at or before t.
 """
 
@@ -26,7 +26,7 @@ class Timeline:
     q: np.ndarray = field(repr=False)
     """(k, nq) robot configurations."""
     cube: np.ndarray = field(repr=False)
-    """(k, 7) cube poses: x, y, z, qx, qy, qz, qw."""
+    """(k, 7) cube placements as xyzquat: x, y, z, qx, qy, qz, qw."""
 
     @property
     def duration(self) -> float:
@@ -36,7 +36,7 @@ class Timeline:
         return int(np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.t) - 1))
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(q, cube pose) of the sample at or before t."""
+        """(q, cube placement) of the sample at or before t."""
         i = self.index(t)
         return self.q[i], self.cube[i]
 
@@ -51,19 +51,19 @@ def from_path(path) -> Timeline:
 
 
 def from_trajectory(trajectory, resting_cube: np.ndarray) -> Timeline:
-    """Sample `trajectory` (duration, evaluate, cube_poses); `resting_cube` when it
+    """Sample `trajectory` (duration, evaluate, cube_placements); `resting_cube` when it
     carries none."""
     count = max(2, math.ceil(trajectory.duration * SAMPLE_RATE_HZ) + 1)
     t = np.linspace(0.0, trajectory.duration, count)
     q = np.asarray(trajectory.evaluate(t)[0], dtype=float)
-    cube = trajectory.cube_poses(t)
+    cube = trajectory.cube_placements(t)
     if cube is None:
         cube = np.tile(resting_cube, (count, 1))
     return Timeline(t=t, q=q, cube=np.asarray(cube, dtype=float))
 
 
 def from_steps(steps) -> Timeline:
-    """Every step of a simulated run at about SAMPLE_RATE_HZ (the simulated cube pose)."""
+    """Every step of a simulated run at about SAMPLE_RATE_HZ (the simulated cube placement)."""
     if len(steps) == 0:
         raise ValueError("the simulation recorded no steps")
     dt = float(np.median(np.diff(steps.t))) if len(steps) > 1 else 1.0

@@ -30,7 +30,7 @@ from PIL import Image
 from playwright.sync_api import expect, sync_playwright
 
 from panels import WorkbenchApp
-from panels.poses import yaw_of
+from panels.rotations import yaw_of
 from workbench.planner import PlanOptions
 from workbench.scenario import Placement, load_scenario
 from workbench.task import verify_task_plan

@@ -285,7 +285,7 @@ def workbench_command() -> str:
             "plan",
         ),
         # Long holds: the simulation is still running when the signal comes.
-        ("control", ["trajectory.settle_s=30"], "trajectory ", "control"),
+        ("control", ["trajectory.settle=30"], "trajectory ", "control"),
     ],
 )
 def test_an_interrupted_run_keeps_its_recording_under_an_incomplete_name(

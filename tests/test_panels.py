@@ -27,7 +27,7 @@ from panels import (
     serve,
 )
 from panels.plots import with_cursor
-from panels.poses import yaw_of, yaw_wxyz
+from panels.rotations import yaw_of, yaw_wxyz
 from panels.scene_panel import COLORS
 from panels.state import UNDO_DEPTH
 from panels.tree_view import TreeBuffer, TreeView

@@ -117,9 +117,9 @@ def test_gravity_torques_hold_the_robot_still(robot):
 
 def test_objects_are_where_the_scenario_says(default_scenario, world):
     client = world._client
-    base = world.body_pose(world.robot)
+    base = world.body_placement(world.robot)
     assert np.allclose(base.translation, default_scenario.robot_base.xyz)
-    table = world.body_pose(world.table)
+    table = world.body_placement(world.table)
     assert np.allclose(table.homogeneous, default_scenario.table.se3().homogeneous, atol=1e-9)
     low, high = (np.array(v) for v in pybullet.getAABB(world.table, physicsClientId=client))
     assert high[2] == pytest.approx(default_scenario.table_surface_z, abs=2e-3)
@@ -128,7 +128,7 @@ def test_objects_are_where_the_scenario_says(default_scenario, world):
         (low[2] + high[2]) / 2, abs=2e-3
     )
     for body, obstacle in zip(world.obstacles, default_scenario.obstacles, strict=True):
-        assert np.allclose(world.body_pose(body).translation, obstacle.placement.xyz)
+        assert np.allclose(world.body_placement(body).translation, obstacle.placement.xyz)
         low, high = (np.array(v) for v in pybullet.getAABB(body, physicsClientId=client))
         assert np.allclose(high - low, obstacle.size, atol=4e-3)  # yaw 0: AABB = box
     world.place_cube(default_scenario.cube_start)

@@ -64,7 +64,7 @@ def test_the_grip_changes_only_while_standing_still(built):
 def test_the_cube_follows_the_plan(built, plan):
     trajectory = built.trajectory
     start, end = trajectory.phase_times()["carry"]
-    cube = trajectory.cube_poses(np.array([0.0, start, end, trajectory.duration]))
+    cube = trajectory.cube_placements(np.array([0.0, start, end, trajectory.duration]))
     carry = plan.phase("carry").path
     np.testing.assert_allclose(cube[0, :3], plan.phases[0].path.placements[0].translation)
     np.testing.assert_allclose(cube[1, :3], carry.placements[0].translation, atol=1e-9)

@@ -171,7 +171,7 @@ def test_trajectory_ends_at_the_path_ends_at_rest(path, built):
     np.testing.assert_allclose(q, path.q[[0, -1]], atol=1e-12)
     np.testing.assert_allclose(dq, 0.0, atol=1e-12)
     np.testing.assert_allclose(ddq, 0.0, atol=1e-12)
-    cube = trajectory.cube_poses(np.array([0.0, trajectory.duration]))
+    cube = trajectory.cube_placements(np.array([0.0, trajectory.duration]))
     np.testing.assert_allclose(cube[0], pin.SE3ToXYZQUAT(path.placements[0]), atol=1e-12)
     np.testing.assert_allclose(cube[1], pin.SE3ToXYZQUAT(path.placements[-1]), atol=1e-12)
 
@@ -181,7 +181,7 @@ def test_hands_follow_the_cube_independently_measured(scene, built):
     times = np.linspace(0.0, trajectory.duration, 401)
     q = trajectory.evaluate(times)[0]
     worst = 0.0
-    for configuration, pose in zip(q, trajectory.cube_poses(times)):
+    for configuration, pose in zip(q, trajectory.cube_placements(times)):
         hands = scene.hand_placements(configuration)
         hooks = scene.hook_placements(pin.XYZQUATToSE3(pose))
         for hand, hook in zip(hands, hooks):
@@ -283,7 +283,7 @@ def test_joint_motion_ends_at_rest_within_limits(scene):
     q_to[3] += 0.6
     q_to[10] -= 0.2
     motion = joint_motion(scene, scene.q_rest, q_to, options)
-    assert motion.cube is None and motion.cube_poses(0.0) is None
+    assert motion.cube is None and motion.cube_placements(0.0) is None
     q, dq, ddq = motion.evaluate(np.array([0.0, motion.duration]))
     np.testing.assert_allclose(q, [scene.q_rest, q_to], atol=1e-12)
     np.testing.assert_allclose(dq, 0.0, atol=1e-12)

@@ -313,7 +313,7 @@ def _run(scene, sim: SimWorld, reference: TaskTrajectory, options, on_event, can
         hand_positions, hand_rotations = np.empty((k, 2, 3)), np.empty((k, 2, 3, 3))
         for i in range(k):
             q, dq = sim.state()
-            cube_log[i] = sim.cube_pose()
+            cube_log[i] = sim.cube_xyzquat()
             tau = law.torque(q, dq, q_ref[i], dq_ref[i], ddq_ref[i], force[i])
             left, right = placements[law.left], placements[law.right]
             hand_positions[i, 0], hand_positions[i, 1] = left.translation, right.translation
@@ -347,12 +347,12 @@ def _run(scene, sim: SimWorld, reference: TaskTrajectory, options, on_event, can
     return steps, stopped
 
 
-def _hand_errors(hand_positions, hand_rotations, cube_poses, hook_offsets) -> np.ndarray:
+def _hand_errors(hand_positions, hand_rotations, cube_placements, hook_offsets) -> np.ndarray:
     """(k, 4) distance and angle from each hand to its hook on the simulated cube."""
-    cube_rotations = rotation_matrices(cube_poses[:, 3:])
-    errors = np.empty((len(cube_poses), 4))
+    cube_rotations = rotation_matrices(cube_placements[:, 3:])
+    errors = np.empty((len(cube_placements), 4))
     for side, offset in enumerate(hook_offsets):
-        hook_positions = cube_poses[:, :3] + cube_rotations @ offset.translation
+        hook_positions = cube_placements[:, :3] + cube_rotations @ offset.translation
         hook_rotations = cube_rotations @ offset.rotation
         errors[:, 2 * side] = np.linalg.norm(hook_positions - hand_positions[:, side], axis=1)
         # trace(R_hand^T R_hook) = 1 + 2 cos(angle)

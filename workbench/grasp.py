@@ -48,6 +48,7 @@ class GraspOptions:
     """Tuning of the IK iterations; the defaults suit both cold and warm starts."""
 
     max_iterations: int = 100
+    """Newton steps of one attempt."""
     damping: float = 1e-6
     """Levenberg-Marquardt damping added to J J^T; keeps steps bounded near singularities."""
     max_step: float = 0.4

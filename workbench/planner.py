@@ -1,6 +1,7 @@
 """Grasp-constrained planning: carry the cube from its start to its goal placement.
 
-The search runs over cube placements (x, y, z, yaw) with RRT-Connect: two trees, one
+The search runs over the cube's upright poses (x, y, z, yaw: the word's one meaning, see
+workbench/scenario.py) with RRT-Connect: two trees, one
 from the start and one from the goal, take turns to extend toward a random placement
 (or, with `goal_bias`, toward the other tree's root), and the other tree then tries to
 connect to the new node. Every edge is walked in small steps (`translation_step`,
@@ -104,6 +105,7 @@ class PlanOptions:
     `translation_step / rotation_step`, so that one step of either counts the same."""
 
     max_iterations: int = 5000
+    """Iterations of the search (each extends the trees toward one random sample)."""
     time_limit: float = 10.0
     """Seconds for the search (shortcutting and densifying come on top, bounded below)."""
     translation_step: float = 0.01
@@ -158,8 +160,11 @@ class PathTolerances:
 
     grasp: GraspTolerances = GraspTolerances()
     translation_step: float = 0.01
+    """Largest cube translation (m) between consecutive waypoints."""
     rotation_step: float = 0.035
+    """Largest cube rotation (rad) between consecutive waypoints."""
     joint_step: float = 0.05
+    """Largest joint motion (rad) between consecutive waypoints."""
     endpoint: float = 1e-6
     """How close (m, rad) the first and last waypoints must be to the start and goal."""
 
@@ -848,6 +853,7 @@ def _end_poses(start, goal) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _pose_se3(pose: np.ndarray) -> pin.SE3:
+    """The placement of the upright pose (x, y, z, yaw)."""
     c, s = math.cos(pose[3]), math.sin(pose[3])
     return pin.SE3(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), pose[:3].copy())
 

@@ -186,7 +186,7 @@ def read_recording(path: str | Path) -> RecordedRun:
     seed = run_properties.get("seed")
     ends = [s.t[-1] for name, s in series.items() if name.startswith("sim/") and len(s.t)]
     cube = None
-    if cube_rows and ends:  # without a simulation, only the start pose at time 0
+    if cube_rows and ends:  # without a simulation, only the start placement at time 0
         rows = np.concatenate(cube_rows)
         cube = rows[np.argsort(rows[:, 0], kind="stable")]
     return RecordedRun(

@@ -76,10 +76,10 @@ and head), ``left_arm``, ``right_arm`` (`Scene.joint_groups`); each scalar
 entity holds one instance per joint of its group, named after the joint (a joint keeps its
 color in every plot). Per-joint scalars are grouped so that a 1 kHz run costs few rows:
 rerun's cost is per row and per call (examples/record_overhead.py measures it). Every
-simulated step's scalars are kept; the 3D poses are kept at `RecorderOptions.transform_rate_hz`.
+simulated step's scalars are kept; the 3D placements are kept at `RecorderOptions.transform_rate`.
 
 Simulation data is logged incrementally from the `SimSteps` batches, buffered and sent in
-columns every `RecorderOptions.flush_every_s` of wall time, so that a live viewer follows
+columns every `RecorderOptions.flush_every` of wall time, so that a live viewer follows
 the run and a run that dies mid-simulation still has what it simulated; the control
 stage's final result only fills in steps that no batch carried (none, when the batches
 were all sent), so nothing is logged twice.
@@ -194,16 +194,17 @@ class RecorderOptions:
     """Log each planner tree whole every this many planner iterations, or every tenth of the
     iterations so far once that is longer (a long search costs ~10 snapshots per tenfold
     growth, not thousands), and at the end."""
-    transform_rate_hz: float = 50.0
-    """Rate of the robot's and the cube's poses in the 3D view (the scalars keep every step)."""
-    trajectory_rate_hz: float = 100.0
-    """Rate at which the timed trajectory is sampled."""
-    flush_every_s: float = 1.0
-    """Send the buffered simulation steps at most this often (wall clock), and at the end:
+    transform_rate: float = 50.0
+    """Rate (Hz) of the robot's and the cube's placements in the 3D view (the scalars keep every
+    step)."""
+    trajectory_rate: float = 100.0
+    """Rate (Hz) at which the timed trajectory is sampled."""
+    flush_every: float = 1.0
+    """Send the buffered simulation steps at most this often (s of wall clock), and at the end:
     a live viewer follows the run, and the calls stay few (a send costs ~0.25 ms of CPU per
     entity whatever its rows, ~45 entities: ~12 ms a flush, measured)."""
-    viewer_timeout_s: float = 0.5
-    """How long to wait for a viewer to accept a connection before streaming without it."""
+    viewer_timeout: float = 0.5
+    """How long (s) to wait for a viewer to accept a connection before streaming without it."""
 
 
 # ---------------------------------------------------------------------------- blueprint
@@ -543,7 +544,7 @@ class Recorder:
             url = f"rerun+http://127.0.0.1:{options.spawn_port}/proxy"
         else:
             return None
-        if not _reachable(url, options.viewer_timeout_s):
+        if not _reachable(url, options.viewer_timeout):
             self._warnings.append(f"no rerun viewer answers at {url}: not streaming to it")
             return None
         return url
@@ -697,7 +698,7 @@ class Recorder:
         now = time.monotonic()
         if self._flushed_at is None:
             self._flushed_at = now
-        elif now - self._flushed_at >= self.options.flush_every_s:
+        elif now - self._flushed_at >= self.options.flush_every:
             self._flush_sim()
             self._flushed_at = now
 
@@ -825,7 +826,7 @@ class Recorder:
             self._log_sim(steps)
 
     def _log_sim(self, steps: SimSteps):
-        """Every step's scalars in columns, the 3D poses at `transform_rate_hz`."""
+        """Every step's scalars in columns, the 3D placements at `transform_rate`."""
         k = len(steps)
         indexes = _indexes(sim=steps.t)
         error = steps.q_ref - steps.q
@@ -851,11 +852,11 @@ class Recorder:
         self._send_scalars("sim/contacts", indexes, np.asarray(steps.contacts, dtype=float))
         self._log_phases(steps)
 
-        frames = np.floor(steps.t * self.options.transform_rate_hz).astype(np.int64)
+        frames = np.floor(steps.t * self.options.transform_rate).astype(np.int64)
         chosen = np.flatnonzero(np.diff(frames, prepend=self._frame_last) != 0)
         self._frame_last = int(frames[-1])
         if len(chosen):
-            self._log_poses(_take(steps, chosen))
+            self._log_placements(_take(steps, chosen))
 
         self._sim_last_t = float(steps.t[-1])
         self._sim_last_step = _take(steps, np.array([k - 1]))
@@ -875,7 +876,7 @@ class Recorder:
             columns=rr.TextLog.columns(text=names, level=["INFO"] * len(names)),
         )
 
-    def _log_poses(self, steps: SimSteps):
+    def _log_placements(self, steps: SimSteps):
         indexes = _indexes(sim=steps.t)
         self._log_robot(indexes, steps.q)
         self._log_cubes("world/cube", indexes, steps.cube)
@@ -885,7 +886,7 @@ class Recorder:
         """The run's last step in 3D, when decimation skipped it."""
         last = self._sim_last_step
         if last is not None and self._sim_frame_logged_t != self._sim_last_t:
-            self._log_poses(last)
+            self._log_placements(last)
             self._sim_frame_logged_t = self._sim_last_t
 
     def _log_trajectory(self):
@@ -893,7 +894,7 @@ class Recorder:
         if trajectory is None:
             return
         duration = float(trajectory.duration)
-        count = max(2, int(math.ceil(duration * self.options.trajectory_rate_hz)) + 1)
+        count = max(2, int(math.ceil(duration * self.options.trajectory_rate)) + 1)
         times = np.linspace(0.0, duration, count)
         q, dq, ddq = (np.asarray(a, dtype=float) for a in trajectory.evaluate(times))
         indexes = _indexes(sim=times)
@@ -902,7 +903,7 @@ class Recorder:
             self._send_scalars(f"{prefix}/q", indexes, q[:, group.iq])
             self._send_scalars(f"{prefix}/dq", indexes, dq[:, group.iv])
             self._send_scalars(f"{prefix}/ddq", indexes, ddq[:, group.iv])
-        cube = trajectory.cube_poses(times)
+        cube = trajectory.cube_placements(times)
         if cube is None:  # a free motion of the arms: no cube to draw
             return
         cube = np.asarray(cube, dtype=float)
@@ -943,9 +944,10 @@ class Recorder:
         ]
         self._rec.send_columns(entity, indexes=indexes, columns=columns)
 
-    def _log_cubes(self, entity: str, indexes, poses):
-        poses = np.asarray(poses, dtype=float).reshape(-1, 7)
-        self._send_transforms(entity, indexes, poses[:, :3], poses[:, 3:])
+    def _log_cubes(self, entity: str, indexes, placements):
+        """Cube placements as xyzquat rows (k, 7)."""
+        placements = np.asarray(placements, dtype=float).reshape(-1, 7)
+        self._send_transforms(entity, indexes, placements[:, :3], placements[:, 3:])
 
     def _log_text(self, text: str, level: str = "INFO"):
         # On every timeline, where the run has got to, so that the Events view lists it
@@ -1067,19 +1069,19 @@ def _take(steps: SimSteps, rows: np.ndarray) -> SimSteps:
 
 
 def _transform(placement: pin.SE3) -> rr.Transform3D:
-    pose = pin.SE3ToXYZQUAT(placement)
-    return rr.Transform3D(translation=pose[:3], quaternion=pose[3:])
+    xyzquat = pin.SE3ToXYZQUAT(placement)
+    return rr.Transform3D(translation=xyzquat[:3], quaternion=xyzquat[3:])
 
 
 def _boxes(placement: pin.SE3, half_size, color, solid: bool = True) -> rr.Boxes3D:
-    pose = pin.SE3ToXYZQUAT(placement)
+    xyzquat = pin.SE3ToXYZQUAT(placement)
     color = np.asarray(color, dtype=float)
     if color.max() <= 1.0:
         color = color * 255
     return rr.Boxes3D(
-        centers=[pose[:3]],
+        centers=[xyzquat[:3]],
         half_sizes=[np.asarray(half_size, dtype=float)],
-        quaternions=[pose[3:]],
+        quaternions=[xyzquat[3:]],
         colors=[tuple(int(round(c)) for c in color)],
         fill_mode=rr.components.FillMode.Solid if solid else rr.components.FillMode.MajorWireframe,
         radii=None if solid else [0.002],

@@ -124,7 +124,8 @@ class RobotTransforms:
             self.motions.append(self._motion(joint, neutral))
 
     def _motion(self, joint: int, neutral: np.ndarray):
-        """(joint, idx_q, kind, q0, base pose, axis): kind "revolute", "prismatic", "other"."""
+        """(joint, idx_q, kind, q0, base placement as xyzquat, axis), of kind "revolute",
+        "prismatic" or "other"."""
         model, data = self.model, self.data
         jmodel = model.joints[joint]
         pin.forwardKinematics(model, data, neutral)
@@ -162,8 +163,8 @@ class RobotTransforms:
             elif kind == "prismatic":
                 yield entity, base[:3] + np.outer(delta, axis), np.tile(base[3:], (k, 1))
             else:
-                poses = np.empty((k, 7))
+                placements = np.empty((k, 7))
                 for row, configuration in enumerate(q):
                     pin.forwardKinematics(self.model, self.data, configuration)
-                    poses[row] = pin.SE3ToXYZQUAT(self.data.liMi[joint])
-                yield entity, poses[:, :3], poses[:, 3:]
+                    placements[row] = pin.SE3ToXYZQUAT(self.data.liMi[joint])
+                yield entity, placements[:, :3], placements[:, 3:]

@@ -29,6 +29,12 @@ box that suits it. Placements in files are a position and a yaw about the vertic
 table, the obstacles and the cube all stand upright. Loading checks everything and
 raises `ScenarioError` naming the file, the field and the problem, so that a bad file
 never reaches the planner.
+
+Words, the same in every module: a *placement* is where a body is, a `pin.SE3` (a
+`Placement` in files: xyz and yaw, upright), or the same as a 7-array in pinocchio's
+layout x, y, z, qx, qy, qz, qw (`pin.SE3ToXYZQUAT`), called *xyzquat*; a *pose* is the
+planner's cube as a 4-array x, y, z, yaw (upright: workbench/planner.py searches over
+them); a *configuration* is the robot's q.
 """
 
 from __future__ import annotations

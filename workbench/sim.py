@@ -93,6 +93,7 @@ BOX_INERTIA_SCALING = 3.0
 @dataclass(frozen=True)
 class SimOptions:
     dt: float = DT
+    """The simulation's time step (s): the controller's."""
     gui: bool = False
     """Open pybullet's own window (one per process) instead of running headless."""
     solver_iterations: int = 50
@@ -289,23 +290,23 @@ class SimWorld:
 
     # ------------------------------------------------------------------ the cube
 
-    def cube_pose(self) -> np.ndarray:
-        """The cube's placement as x, y, z, qx, qy, qz, qw (pin.SE3ToXYZQUAT layout)."""
+    def cube_xyzquat(self) -> np.ndarray:
+        """The cube's placement as x, y, z, qx, qy, qz, qw (`pin.SE3ToXYZQUAT`'s xyzquat)."""
         position, orientation = pybullet.getBasePositionAndOrientation(
             self.cube, physicsClientId=self._client
         )
         return np.array((*position, *orientation))
 
     def cube_placement(self) -> pin.SE3:
-        return pin.XYZQUATToSE3(self.cube_pose())
+        return pin.XYZQUATToSE3(self.cube_xyzquat())
 
     def place_cube(self, placement: pin.SE3 | Placement):
         """Put the cube at `placement`, at rest."""
         placement = placement.se3() if isinstance(placement, Placement) else placement
-        pose = pin.SE3ToXYZQUAT(placement)
+        xyzquat = pin.SE3ToXYZQUAT(placement)
         client = self._client
         pybullet.resetBasePositionAndOrientation(
-            self.cube, pose[:3].tolist(), pose[3:].tolist(), physicsClientId=client
+            self.cube, xyzquat[:3].tolist(), xyzquat[3:].tolist(), physicsClientId=client
         )
         pybullet.resetBaseVelocity(self.cube, [0.0] * 3, [0.0] * 3, physicsClientId=client)
 
@@ -381,7 +382,7 @@ class SimWorld:
         )
         return np.array(state[4])
 
-    def body_pose(self, body: int) -> pin.SE3:
+    def body_placement(self, body: int) -> pin.SE3:
         position, orientation = pybullet.getBasePositionAndOrientation(
             body, physicsClientId=self._client
         )
@@ -470,5 +471,5 @@ def _mesh_path(filename: str, files: ModelFiles) -> Path:
 
 
 def _position_orientation(placement: Placement) -> tuple[list[float], list[float]]:
-    pose = pin.SE3ToXYZQUAT(placement.se3())
-    return pose[:3].tolist(), pose[3:].tolist()
+    xyzquat = pin.SE3ToXYZQUAT(placement.se3())
+    return xyzquat[:3].tolist(), xyzquat[3:].tolist()

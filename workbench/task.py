@@ -175,7 +175,9 @@ class TaskTolerances:
     path: PathTolerances = PathTolerances()
     """The held phases (lift, carry, set down), as `planner.verify_path` checks paths."""
     clearance: float = 0.001
+    """Clearance (m) the free phases must keep from the table and obstacles."""
     hands_clearance: float = 0.003
+    """How far (m) the hands must keep from the cube while they do not hold it."""
     collision_step: float = 0.003
     """Largest joint change (rad) between the checks of the free motions."""
     line: float = 0.001

@@ -13,7 +13,7 @@ changes):
   hooks of the interpolated cube within the limits.
 
 Between the close and the lift the robot holds still while the grip ramps up
-(`grip_ramp_s`) and the contacts settle (`settle_s`); before the release, the reverse. The
+(`grip_ramp`) and the contacts settle (`settle`); before the release, the reverse. The
 grip is 0 (open) to 1 (squeezing); the controller scales it by its squeezing force.
 
 `verify_task_trajectory` checks the result by sampling, independently of how it was built.
@@ -134,7 +134,9 @@ class TaskTrajectory:
             start, end = segment.grip
             grip[rows] = start + (end - start) * (3 * s**2 - 2 * s**3)
             cube[rows] = (
-                segment.cube if segment.cube is not None else segment.trajectory.cube_poses(local)
+                segment.cube
+                if segment.cube is not None
+                else segment.trajectory.cube_placements(local)
             )
         return Reference(phase, q, dq, ddq, grip, cube)
 
@@ -145,7 +147,7 @@ class TaskTrajectory:
             return reference.q[0], reference.dq[0], reference.ddq[0]
         return reference.q, reference.dq, reference.ddq
 
-    def cube_poses(self, t) -> np.ndarray:
+    def cube_placements(self, t) -> np.ndarray:
         """(k, 7) where the plan has the cube at times t; (7,) for a scalar."""
         cube = self.sample(t).cube
         return cube[0] if np.ndim(t) == 0 else cube
@@ -253,9 +255,9 @@ def build_task_trajectory(
 def _grip_change(phase, q, grip, resting, options: TrajectoryOptions) -> list[TaskSegment]:
     """Hold still at q while the grip ramps (grip = (from, to)) and the contacts settle:
     after the ramp when closing, before it when releasing."""
-    ramp = TaskSegment(phase, hold(q, options.grip_ramp_s), grip, resting)
+    ramp = TaskSegment(phase, hold(q, options.grip_ramp), grip, resting)
     squeezing = (1.0, 1.0)
-    settle = TaskSegment(phase, hold(q, options.settle_s), squeezing, resting)
+    settle = TaskSegment(phase, hold(q, options.settle), squeezing, resting)
     return [ramp, settle] if grip[1] > grip[0] else [settle, ramp]
 
 
@@ -296,8 +298,8 @@ def verify_task_trajectory(
       at rest; the grip is 1 in the held phases, 0 in the approach and retreat, and changes
       only while the robot stands still;
     - held phases pass `trajectory.verify_trajectory` against their paths;
-    - free phases start and end at their plan's ends; every `sample_step_s` within the
-      limits of position, velocity and acceleration; every `collision_step_s` no actual
+    - free phases start and end at their plan's ends; every `sample_step` within the
+      limits of position, velocity and acceleration; every `collision_step` no actual
       contact (the hands may touch the cube only while closing and releasing).
     """
     phases = phases.phases if isinstance(phases, TaskPlan) else tuple(phases)
@@ -360,7 +362,7 @@ def verify_task_trajectory(
 
 
 def _verify_free_motion(scene, motion, segment, where, velocity, acceleration, tolerances):
-    times = np.append(np.arange(0.0, motion.duration, tolerances.sample_step_s), motion.duration)
+    times = np.append(np.arange(0.0, motion.duration, tolerances.sample_step), motion.duration)
     q, dq, ddq = motion.evaluate(times)
     ratios = {
         "max_velocity_ratio": float((np.abs(dq) / velocity).max()),
@@ -379,9 +381,7 @@ def _verify_free_motion(scene, motion, segment, where, velocity, acceleration, t
         return TrajectoryVerdict(False, "acceleration", f"{where}: accelerates too hard", **ratios)
     cube = pin.XYZQUATToSE3(segment.cube)
     hands = None if segment.phase in ("close", "release") else 0.0
-    coarse = np.append(
-        np.arange(0.0, motion.duration, tolerances.collision_step_s), motion.duration
-    )
+    coarse = np.append(np.arange(0.0, motion.duration, tolerances.collision_step), motion.duration)
     for t, configuration in zip(coarse, motion.evaluate(coarse)[0]):
         if scene.collides(configuration, cube, 0.0, hands):
             pairs = format_pairs(scene.collision_pairs(configuration, cube, 0.0, hands))

@@ -14,7 +14,7 @@ The curves and the fit are `workbench.curves` (why a spline and why cubic: see t
 
 Why the penalty is searched: forced through a corner, an unpenalised spline rings; a heavy
 penalty rounds the corner too far. The builder takes the largest penalty (decade scan, then
-bisection) whose hands stay within `target_deviation_m` (2 mm) of the hooks of the
+bisection) whose hands stay within `target_deviation` (2 mm) of the hooks of the
 interpolated cube, measured by FK at 4 samples per waypoint interval. Rounding the corners
 as far as the tolerance allows is what lowers the accelerations there, hence the duration.
 The data are the path's joint-space polyline sampled 4 times per waypoint interval (its
@@ -125,10 +125,10 @@ class CubeMotion:
         alpha = (t - times[index]) / (times[index + 1] - times[index])
         return [self.placements[i] * pin.exp6(a * self._twists[i]) for i, a in zip(index, alpha)]
 
-    def poses(self, t) -> np.ndarray:
+    def xyzquat(self, t) -> np.ndarray:
         """(k, 7) x, y, z, qx, qy, qz, qw at (k,) times; (7,) for a scalar time."""
-        poses = np.array([pin.SE3ToXYZQUAT(p) for p in self.placements_at(t)])
-        return poses[0] if np.ndim(t) == 0 else poses
+        rows = np.array([pin.SE3ToXYZQUAT(p) for p in self.placements_at(t)])
+        return rows[0] if np.ndim(t) == 0 else rows
 
     def time_scaled(self, factor: float) -> CubeMotion:
         return CubeMotion(self.times[0] + factor * (self.times - self.times[0]), self.placements)
@@ -139,7 +139,7 @@ class Trajectory:
     """q(t) on [0, duration] (a piecewise Bezier starting at t = 0), and the cube's motion
     along it when it carries the cube (None for free motions of the arms).
 
-    The interface the controller uses: `duration`, `evaluate(t)`, `cube_poses(t)`.
+    The interface the controller uses: `duration`, `evaluate(t)`, `cube_placements(t)`.
     """
 
     positions: PiecewiseBezier
@@ -190,10 +190,10 @@ class Trajectory:
         nq = self.nq
         return values[..., :nq], values[..., nq : 2 * nq], values[..., 2 * nq :]
 
-    def cube_poses(self, t) -> np.ndarray | None:
+    def cube_placements(self, t) -> np.ndarray | None:
         """(k, 7) cube placements (x, y, z, qx, qy, qz, qw) at (k,) times, (7,) for a
         scalar; None when the trajectory carries no cube."""
-        return None if self.cube is None else self.cube.poses(t)
+        return None if self.cube is None else self.cube.xyzquat(t)
 
     def time_scaled(self, factor: float) -> Trajectory:
         """The same motion `factor` times slower (factor > 1) or faster (factor < 1)."""
@@ -208,22 +208,27 @@ class Trajectory:
 
 @dataclass(frozen=True)
 class TrajectoryOptions:
-    """How the timed trajectory is built: the limits it is timed to, and the fit."""
+    """How the timed trajectory is built: the limits it is timed to, and the fit.
+
+    Like every options class, its fields carry no unit in their names (``--set`` names
+    them); each one's docstring says its unit. Results and reports, which travel as JSON
+    without docstrings, say theirs in the name (`TrajectoryResult.duration_s`)."""
 
     velocity_scale: float = 1.0
     """Fraction of the URDF joint velocity limits to use: < 1 slows the motion down."""
     acceleration_scale: float = 1.0
     """Fraction of the robot profile's joint acceleration limits to use (URDFs give none)."""
-    target_deviation_m: float = 0.002
+    target_deviation: float = 0.002
     """The builder adds segments until the hands stay this close to the hooks (m)."""
     max_segments: int = 2000
+    """Most segments the builder may add."""
     profiled_timing: bool = True
     """Try the non-uniform time scaling (speed profile along the path) and keep it when it
     is faster than uniform time scaling and as close to the path; False: uniform only."""
     turning_share: float = 0.7
     """Share of the acceleration limit the speed profile gives to following the path's
     turns; the rest is left for speeding up and slowing down along it."""
-    knot_spacing_s: float = 0.02
+    knot_spacing: float = 0.02
     """Time between knots of the profiled fit (s): fine enough to follow the profile."""
     smoothing_steps: int = 4
     """Bisection steps on the smoothing weight within a decade (each a fit and a deviation
@@ -234,26 +239,26 @@ class TrajectoryOptions:
     """Points per waypoint interval of the path's joint-space polyline that the spline fits."""
     deviation_samples: int = 4
     """Samples per waypoint interval where the builder measures the hands."""
-    grip_ramp_s: float = 0.3
-    """Time for the grip to ramp up (after closing) or down (before releasing) in a task."""
-    settle_s: float = 0.2
-    """Hold, squeezing, before lifting and before releasing, for the contacts to settle."""
+    grip_ramp: float = 0.3
+    """Time (s) for the grip to ramp up (after closing) or down (before releasing) in a task."""
+    settle: float = 0.2
+    """Hold (s), squeezing, before lifting and before releasing, for the contacts to settle."""
 
     def __post_init__(self) -> None:
         check_ranges(
             self,
             acceleration_scale=Range(0.0, 1.0, low_open=True),
             velocity_scale=Range(0.0, 1.0, low_open=True),
-            target_deviation_m=POSITIVE,
+            target_deviation=POSITIVE,
             max_segments=Range(4),
             turning_share=Range(0.0, 1.0, low_open=True, high_open=True),
-            knot_spacing_s=POSITIVE,
+            knot_spacing=POSITIVE,
             smoothing_steps=NON_NEGATIVE,
             spans_per_waypoint=AT_LEAST_ONE,
             fit_samples=AT_LEAST_ONE,
             deviation_samples=AT_LEAST_ONE,
-            grip_ramp_s=POSITIVE,
-            settle_s=POSITIVE,
+            grip_ramp=POSITIVE,
+            settle=POSITIVE,
         )
 
 
@@ -261,18 +266,19 @@ class TrajectoryOptions:
 class TrajectoryTolerances:
     """What `verify_trajectory` accepts, and how finely it looks."""
 
-    max_deviation_m: float = 0.005
+    max_deviation: float = 0.005
     """Largest distance (m) of a hand from its hook while the cube is held."""
-    sample_step_s: float = CONTROL_STEP_S
-    """Time step at which limits and hands are sampled (the controller's)."""
-    collision_step_s: float = 0.01
-    """Time step of the collision checks."""
+    sample_step: float = CONTROL_STEP_S
+    """Time step (s) at which limits and hands are sampled (the controller's)."""
+    collision_step: float = 0.01
+    """Time step (s) of the collision checks."""
     check_collisions: bool = True
+    """Check the trajectory against the table, the obstacles and the robot itself."""
     clearance: float = 0.001
     """Clearance (m) the trajectory keeps from the table and obstacles: half the planner's
     (the fit's rounding may take the rest), and room for the controller's tracking error
     (~2 mrad, a millimetre at the hands), which pybullet would count as a touch."""
-    path_tolerance_m: float = 1e-3
+    path_tolerance: float = 1e-3
     """How far the cube's interpolated centre may stray from the path's polyline (m)."""
     end_tolerance: float = 1e-8
     """Endpoint position (rad), velocity and acceleration tolerance."""
@@ -280,11 +286,11 @@ class TrajectoryTolerances:
     def __post_init__(self) -> None:
         check_ranges(
             self,
-            max_deviation_m=POSITIVE,
-            sample_step_s=POSITIVE,
-            collision_step_s=POSITIVE,
+            max_deviation=POSITIVE,
+            sample_step=POSITIVE,
+            collision_step=POSITIVE,
             clearance=NON_NEGATIVE,
-            path_tolerance_m=POSITIVE,
+            path_tolerance=POSITIVE,
             end_tolerance=POSITIVE,
         )
 
@@ -382,7 +388,7 @@ def _smoothest_fit(
     tried = []
     for log_smoothing in np.arange(_SMOOTHING_RANGE[1], _SMOOTHING_RANGE[0] - 0.5, -1.0):
         tried.append(attempt(log_smoothing))
-        if tried[-1][1] <= options.target_deviation_m:
+        if tried[-1][1] <= options.target_deviation:
             break
     else:
         return min(tried, key=lambda t: t[1])
@@ -391,7 +397,7 @@ def _smoothest_fit(
     for _ in range(options.smoothing_steps if len(tried) > 1 else 0):
         middle = 0.5 * (low + high)
         candidate = attempt(middle)
-        if candidate[1] <= options.target_deviation_m:
+        if candidate[1] <= options.target_deviation:
             low, best = middle, candidate
         else:
             high = middle
@@ -542,7 +548,7 @@ def _build_trajectory(
         if verdict.reason not in ("joint_limits", "collision"):
             break
         fit_options = dataclasses.replace(
-            fit_options, target_deviation_m=fit_options.target_deviation_m / 3
+            fit_options, target_deviation=fit_options.target_deviation / 3
         )
     return TrajectoryResult(
         ok=verdict.ok,
@@ -578,12 +584,12 @@ def _fastest_fit(
     if options.profiled_timing:
         times = _profiled_times(shape, parameters, velocity, acceleration, options.turning_share)
         spans = min(
-            max(segments, math.ceil(times[-1] / options.knot_spacing_s)), options.max_segments
+            max(segments, math.ceil(times[-1] / options.knot_spacing)), options.max_segments
         )
         timed, deviation = _smoothest_fit(scene, times, path, spans, options)
         scale = time_scale_for(*segment_demand(timed.positions, velocity, acceleration))
         candidates.append((deviation, timed.time_scaled(scale)))
-    within = [c for c in candidates if c[0] <= options.target_deviation_m]
+    within = [c for c in candidates if c[0] <= options.target_deviation]
     _, trajectory = (
         min(within, key=lambda c: c[1].duration) if within else min(candidates, key=lambda c: c[0])
     )
@@ -650,15 +656,15 @@ def verify_trajectory(
     tolerances: TrajectoryTolerances = TrajectoryTolerances(),
 ) -> TrajectoryVerdict:
     """Check a trajectory against its path by sampling only its public interface
-    (`evaluate`, `cube_poses`), whatever built it, with the limits of `options` and the
+    (`evaluate`, `cube_placements`), whatever built it, with the limits of `options` and the
     `tolerances`:
 
     - it starts and ends at the path's end configurations, at rest (|dq|, |ddq| within
       `end_tolerance`), and carries the cube from the path's first placement to its last;
-    - every `sample_step_s`: joints within their limits, |dq_j| <= v_j and |ddq_j| <= a_j
+    - every `sample_step`: joints within their limits, |dq_j| <= v_j and |ddq_j| <= a_j
       (URDF velocity limits times `velocity_scale`, `acceleration_limit`), both hands within
-      `max_deviation_m` of the hooks of the trajectory's cube;
-    - every `collision_step_s`: the cube within `path_tolerance_m` of the path's polyline of
+      `max_deviation` of the hooks of the trajectory's cube;
+    - every `collision_step`: the cube within `path_tolerance` of the path's polyline of
       cube positions, and nothing within `clearance` (`scene.collides(q(t), cube(t),
       clearance)`: the rest of the planner's clearance is the room the fit's rounding may use).
 
@@ -678,17 +684,17 @@ def verify_trajectory(
             f"ends {end_position:.2g} rad from the path's ends, moving at up to "
             f"{end_motion:.2g} rad/s or rad/s^2",
         )
-    cube_ends = trajectory.cube_poses(np.array([0.0, duration]))
+    cube_ends = trajectory.cube_placements(np.array([0.0, duration]))
     if cube_ends is None:
         return TrajectoryVerdict(False, "endpoints", "the trajectory carries no cube")
-    for pose, placement in zip(cube_ends, (path.placements[0], path.placements[-1])):
-        error = pin.log6(pin.XYZQUATToSE3(pose).actInv(placement)).vector
+    for end, placement in zip(cube_ends, (path.placements[0], path.placements[-1])):
+        error = pin.log6(pin.XYZQUATToSE3(end).actInv(placement)).vector
         if np.abs(error).max() > _CUBE_END_TOLERANCE:
             return TrajectoryVerdict(
                 False, "endpoints", "the cube does not start and end at the path's placements"
             )
 
-    times = np.append(np.arange(0.0, duration, tolerances.sample_step_s), duration)
+    times = np.append(np.arange(0.0, duration, tolerances.sample_step), duration)
     q, dq, ddq = trajectory.evaluate(times)
     velocity_ratio = float((np.abs(dq) / velocity).max())
     acceleration_ratio = float((np.abs(ddq) / acceleration).max())
@@ -717,21 +723,21 @@ def verify_trajectory(
             **ratios,
         )
 
-    coarse = np.append(np.arange(0.0, duration, tolerances.collision_step_s), duration)
-    cube_coarse = trajectory.cube_poses(coarse)
+    coarse = np.append(np.arange(0.0, duration, tolerances.collision_step), duration)
+    cube_coarse = trajectory.cube_placements(coarse)
     stray = _distance_to_polyline(cube_coarse[:, :3], path.cube_positions).max()
-    if stray > tolerances.path_tolerance_m:
+    if stray > tolerances.path_tolerance:
         return TrajectoryVerdict(
             False,
             "off_path",
             f"the cube strays {stray * 1e3:.2f} mm from the path",
             **ratios,
         )
-    cubes = [pin.XYZQUATToSE3(pose) for pose in trajectory.cube_poses(times)]
+    cubes = [pin.XYZQUATToSE3(row) for row in trajectory.cube_placements(times)]
     deviations = _hand_deviations(scene, q, _hooks(scene, cubes))
     deviation = float(deviations.max())
     figures = dict(ratios, max_hand_deviation_m=deviation)
-    if deviation > tolerances.max_deviation_m:
+    if deviation > tolerances.max_deviation:
         return TrajectoryVerdict(
             False,
             "off_grasp",
@@ -741,8 +747,8 @@ def verify_trajectory(
         )
     if tolerances.check_collisions:
         q_coarse = trajectory.evaluate(coarse)[0]
-        for t, configuration, pose in zip(coarse, q_coarse, cube_coarse):
-            cube = pin.XYZQUATToSE3(pose)
+        for t, configuration, row in zip(coarse, q_coarse, cube_coarse):
+            cube = pin.XYZQUATToSE3(row)
             if scene.collides(configuration, cube, tolerances.clearance):
                 pairs = scene.collision_pairs(configuration, cube, tolerances.clearance)
                 pairs = format_pairs(pairs)

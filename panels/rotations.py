@@ -1,6 +1,6 @@
 """Placements as viser draws them: its (w, x, y, z) quaternions, by viser.transforms.
 
-Pinocchio's placements (`pin.SE3`) and pose arrays (x, y, z, qx, qy, qz, qw,
+Pinocchio's placements (`pin.SE3`, or as xyzquat arrays x, y, z, qx, qy, qz, qw:
 `pin.SE3ToXYZQUAT`) and the scenario's upright placements (a yaw) go to viser through these,
 and a gizmo's yaw comes back.
 """
@@ -17,7 +17,7 @@ def wxyz(rotation) -> np.ndarray:
 
 
 def wxyz_of_xyzw(quaternion) -> np.ndarray:
-    """(w, x, y, z) of pinocchio's (x, y, z, w) quaternion (the last four of a pose)."""
+    """(w, x, y, z) of pinocchio's (x, y, z, w) quaternion (the last four of an xyzquat)."""
     return vtf.SO3.from_quaternion_xyzw(np.asarray(quaternion, dtype=float)).wxyz
 
 
