@@ -16,8 +16,6 @@ from pathlib import Path
 
 from workbench.scenario import Scenario, load_scenario, save_scenario
 
-"""The project's own scenarios (assets/scenarios/ in the checkout)."""
-
 _PLAIN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 
 

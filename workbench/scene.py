@@ -65,8 +65,8 @@ class SceneData:
     """The mutable pinocchio and coal workspace of one thread."""
 
     model: pin.Data
-    checkers: dict[float, CollisionChecker]
-    """One per clearance asked for, made on first use."""
+    checkers: dict[tuple[float, float | None], CollisionChecker]
+    """One per (clearance, hands_clearance) asked for, made on first use."""
 
 
 class Scene:
