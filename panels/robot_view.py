@@ -20,7 +20,8 @@ import trimesh
 import viser
 from pinocchio.visualize import ViserVisualizer
 
-from workbench.scene import Scene
+from panels.rotations import wxyz
+from workbench.scene import Scene, scene_box
 
 
 class _TintedVisualizer(ViserVisualizer):
@@ -45,10 +46,9 @@ def robot_only(
 ) -> pin.GeometryModel:
     """A copy of `geometry_model` without the table, obstacle and cube boxes of the scene
     (and, with `moving_only`, without the robot's fixed base and waist either)."""
-    environment = {"table", "cube", *(f"obstacle:{o.name}" for o in scene.scenario.obstacles)}
     robot = pin.GeometryModel()
     for geometry in geometry_model.geometryObjects:
-        if geometry.name in environment or (moving_only and geometry.parentJoint == 0):
+        if scene_box(geometry.name) is not None or (moving_only and geometry.parentJoint == 0):
             continue
         robot.addGeometryObject(geometry)
     return robot
@@ -135,9 +135,4 @@ class RobotView:
         for frame, frame_id in zip(self._hand_frames, self._hand_ids):
             placement = pin.updateFramePlacement(self.model, data, frame_id)
             frame.position = placement.translation
-            frame.wxyz = se3_wxyz(placement)
-
-
-def se3_wxyz(placement: pin.SE3) -> np.ndarray:
-    """The rotation of `placement` as viser's (w, x, y, z) quaternion."""
-    return pin.Quaternion(placement.rotation).coeffs()[[3, 0, 1, 2]]
+            frame.wxyz = wxyz(placement.rotation)

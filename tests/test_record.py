@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import socket
+import time
 from collections import defaultdict
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -33,14 +34,9 @@ from workbench.grasp import solve_grasp
 from workbench.path import Path
 from workbench.pipeline import GraspStageResult
 from workbench.planner import PlanResult, PlanStats, Tree
-from workbench.record import (
-    Recorder,
-    RecorderOptions,
-    format_recordings,
-    list_recordings,
-    load_robot_visuals,
-    recording_name,
-)
+from workbench.record import Recorder, RecorderOptions
+from workbench.recordings import format_recordings, list_recordings, recording_name
+from workbench.robot_visuals import load_robot_visuals
 from workbench.task import PHASES, Phase, TaskPlan
 from workbench.trajectory import CubeMotion, Trajectory, TrajectoryResult
 
@@ -418,22 +414,22 @@ def test_sidecar_and_report(recorded, run):
         "reason": "ok",
         "message": "delivered",
     }
-    assert sidecar["metrics"]["plan"]["carry"]["stats"]["ik_calls"] == 100
+    assert sidecar["metrics"]["plan"]["ik_calls"] == 100  # the carry's
     assert sidecar["metrics"]["plan"]["carry_waypoints"] == 11
     assert sidecar["metrics"]["plan"]["waypoints"] == run.plan.waypoints
     assert list(sidecar["metrics"]["plan"]["phases"]) == list(PHASES)
     assert sidecar["metrics"]["trajectory"]["duration_s"] == CARRY_S
-    assert sidecar["metrics"]["control"]["metrics"]["final_position_error_m"] == 0.004
+    assert sidecar["metrics"]["control"]["final_position_error_m"] == 0.004
     recorded_sim = sidecar["metrics"]["control"]["recorded"]
     assert recorded_sim["steps"] == STEPS
     assert recorded_sim["max_tracking_error_rad"] == pytest.approx(0.01)
     assert recorded_sim["max_carry_hand_position_error_m"] == pytest.approx(3e-3)
     assert sidecar["metrics"]["grasp"]["start"]["hand_errors"]["left_position"] < 1e-3
     assert sidecar["sim_duration_s"] == pytest.approx((STEPS - 1) * DT)
-    assert sidecar["duration_s"] >= 0
+    assert sidecar["duration_s"] > 0  # bounded above in test_the_duration_is_..._to_close
     report = recording.static("report", "TextDocument:text")
     assert "| control | yes | ok | delivered |" in report
-    assert "plan.carry.stats.ik_calls: 100" in report
+    assert "plan.ik_calls: 100" in report
 
 
 def test_list_recordings_reads_sidecars_and_survives_bad_ones(recorded, tmp_path):
@@ -499,8 +495,8 @@ def record_a_failed_plan(scene, grasps, visuals, directory, reason: str) -> Reco
     recorder(StageStarted("grasp"))
     recorder(StageFinished("grasp", GraspStageResult(True, "ok", "", start, goal, 0.01)))
     recorder(StageStarted("plan"))
-    failed = PlanResult(False, reason, reason, None, (), PlanStats(iterations=500))
-    recorder(StageFinished("plan", failed))
+    carry = PlanResult(False, reason, reason, None, (), PlanStats(iterations=500))
+    recorder(StageFinished("plan", TaskPlan(False, reason, reason, carry=carry)))
     return recorder
 
 
@@ -535,6 +531,21 @@ def test_a_cancelled_run_is_kept_under_a_name_that_says_it_is_incomplete(
     # The next recorder of that name in the same second does not take over the file.
     again = Recorder(scene, options=options(tmp_path), visuals=visuals, started=recorder.started)
     assert again.close() == tmp_path / f"{recorder.name}_2.incomplete.rrd"
+
+
+def test_the_duration_is_the_runs_wall_time_from_its_first_event_to_close(
+    scene, grasps, visuals, tmp_path
+):
+    """Not the recorder's own setup (its meshes, the scene): only the run's time."""
+    recorder = Recorder(scene, options=options(tmp_path), visuals=visuals)
+    started = time.monotonic()
+    start, goal = grasps
+    recorder(StageStarted("grasp"))
+    recorder(StageFinished("grasp", GraspStageResult(True, "ok", "", start, goal, 0.01)))
+    recorder.close()
+    elapsed = time.monotonic() - started
+    duration = json.loads(recorder.sidecar_path.read_text())["duration_s"]
+    assert 0 < duration <= elapsed
 
 
 def test_close_without_events_and_twice(scene, visuals, tmp_path):

@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import importlib
 import json
+import math
 import shlex
 import signal
 import sys
@@ -26,17 +28,21 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from workbench import assets as model_files
-from workbench.cases import scenario_path
 from workbench.files import write_text_atomically
 from workbench.options import NON_NEGATIVE, OptionError, Range
-from workbench.scenario import ScenarioError, load_scenario
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
+
+# What a command needs (the stages: pinocchio, coal, pybullet; rerun; rich's tables and
+# progress bars) is imported in its handler, so that `workbench --help` and `workbench
+# recordings` start at once; tests/test_cli.py checks that importing this module loads none.
 
 EXIT_FAILED = 1
 """A stage or a check failed."""
@@ -83,9 +89,6 @@ def main(argv: list[str] | None = None) -> int:
     args.argv = list(sys.argv[1:] if argv is None else argv)  # quoted in what it writes
     try:
         return args.handler(args, terminal)
-    except ScenarioError as error:
-        terminal.error("scenario error", str(error))
-        return EXIT_USAGE
     except model_files.AssetsCorrupt as error:
         terminal.error("model files do not verify", str(error))
         return EXIT_USAGE
@@ -95,8 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     except model_files.AssetsNotFound as error:
         terminal.error("model files not found", str(error))
         return EXIT_USAGE
-    except ValueError as error:  # OptionError and UsageError among them
-        terminal.error("error", str(error))
+    except ValueError as error:  # ScenarioError, OptionError and UsageError among them
+        terminal.error("scenario error" if _is_scenario_error(error) else "error", str(error))
         return EXIT_USAGE
     except OSError as error:  # e.g. the disk filled up while writing a result
         terminal.error("error", str(error))
@@ -104,6 +107,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         terminal.err.print("interrupted")
         return EXIT_INTERRUPTED
+
+
+def _is_scenario_error(error: Exception) -> bool:
+    """Whether `error` is a `ScenarioError`, without importing workbench.scenario (and
+    pinocchio) for the question: when that module was never imported, none was raised."""
+    scenario = sys.modules.get("workbench.scenario")
+    return scenario is not None and isinstance(error, scenario.ScenarioError)
 
 
 # ---------------------------------------------------------------------------- arguments
@@ -260,12 +270,46 @@ def _parser() -> argparse.ArgumentParser:
     recordings.add_argument("--dir", default=None, metavar="DIR", help="recordings folder")
     recordings.set_defaults(handler=_recordings)
 
-    cases = commands.add_parser(
-        "cases", help="generate case files (see python -m workbench.cases --help)"
-    )
-    cases.add_argument("arguments", nargs=argparse.REMAINDER)
-    cases.set_defaults(handler=_cases)
+    _add_cases_command(commands)
     return parser
+
+
+def _add_cases_command(commands) -> None:
+    cases = commands.add_parser("cases", help="generate case files")
+    actions = cases.add_subparsers(title="actions", metavar="ACTION")
+    random = actions.add_parser(
+        "random",
+        help="write a case file of random placements",
+        description="A case file of random start and goal placements of the cube, resting on "
+        "the table clear of the obstacles; its first lines name the command that writes it "
+        "again.",
+    )
+    random.add_argument("--scenario", default="default", help="a scenario name or .toml path")
+    random.add_argument("--count", type=int, required=True, help="how many cases")
+    random.add_argument("--seed", type=int, required=True, help="the random generator's seed")
+    random.add_argument("--out", required=True, metavar="FILE", help="the case file to write")
+    random.add_argument("--prefix", default="random", help="case names are PREFIX-000...")
+    for name, unit in (("x", "m"), ("y", "m"), ("yaw", "rad")):
+        random.add_argument(
+            f"--{name}",
+            type=float,
+            nargs=2,
+            metavar=("LOW", "HIGH"),
+            help=f"range of {name} ({unit}; default: workbench.cases.PlacementRegion's)",
+        )
+    random.add_argument(
+        "--goal-y",
+        type=float,
+        nargs=2,
+        metavar=("LOW", "HIGH"),
+        help="range of the goal's y, when it differs from the start's (--y)",
+    )
+    random.add_argument(
+        "--graspable",
+        action="store_true",
+        help="keep only placements with a verified grasp (needs the model files)",
+    )
+    random.set_defaults(handler=_cases_random)
 
 
 def _number(kind: type, check: Callable[[float], object]) -> Callable[[str], float]:
@@ -342,8 +386,7 @@ def _sweep(text: str | None) -> tuple[str | None, list[str | None]]:
 def _check_setting(key: str, value: str, shown: str) -> None:
     """Apply one setting to the default options, which check it: the same check as the
     page's and the API's. Raises `UsageError` starting with `shown`."""
-    from workbench.bench import apply_setting
-    from workbench.pipeline import PipelineOptions
+    from workbench.pipeline import PipelineOptions, apply_setting
 
     try:
         apply_setting(PipelineOptions(), key, value)
@@ -443,7 +486,7 @@ def _writable_folder(folder: Path, option: str) -> Path:
 
 
 def _stages(text: str | None):
-    from workbench.pipeline import STAGES, stages_through
+    from workbench.results import STAGES, stages_through
 
     if text is None:
         return STAGES
@@ -474,6 +517,14 @@ def _assets(args, terminal: Terminal) -> model_files.Assets:
 
 
 def _progress(terminal: Terminal) -> Progress:
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
     return Progress(
         TextColumn("{task.description}"),
         BarColumn(),
@@ -486,6 +537,9 @@ def _progress(terminal: Terminal) -> Progress:
 
 
 def _scenario(reference: str):
+    from workbench.cases import scenario_path
+    from workbench.scenario import load_scenario
+
     return load_scenario(scenario_path(reference, Path.cwd()))
 
 
@@ -493,9 +547,8 @@ def _scenario(reference: str):
 
 
 def _run(args, terminal: Terminal) -> int:
-    from workbench.bench import pipeline_options
     from workbench.events import StageFinished, StageStarted
-    from workbench.pipeline import run_pipeline
+    from workbench.pipeline import pipeline_options, run_pipeline
     from workbench.scene import Scene
 
     scenario = _scenario(args.scenario)
@@ -611,7 +664,7 @@ def _first_interrupt_cancels(cancel: threading.Event, terminal: Terminal):
 
 
 def _recordings_dir(directory: str | None) -> Path:
-    from workbench.record import default_recordings_dir
+    from workbench.recordings import default_recordings_dir
 
     return Path(directory) if directory is not None else default_recordings_dir()
 
@@ -633,54 +686,59 @@ def _recorder(args, scene, stages):
 
 
 def _print_stage(console: Console, name: str, result) -> None:
+    """A stage's verdict, and its figures (`figures()`) as people read them."""
     mark = "[green]ok[/green]" if result.ok else f"[red]{result.reason}[/red]"
     console.print(f"[bold]{name:10s}[/bold] {mark}  {result.message}")
+    figures = result.figures()
     if name == "grasp":
         for end in ("start", "goal"):
-            grasp = getattr(result, end)
-            errors = grasp.hand_errors
+            grasp = figures[end]
+            errors = grasp["hand_errors"]
+            position = max(errors["left_position"], errors["right_position"])
+            rotation = max(errors["left_rotation"], errors["right_rotation"])
             console.print(
-                f"  {end:5s} {'verified' if grasp.ok else grasp.reason:13s} "
-                f"{grasp.iterations:3d} iterations, {grasp.seconds * 1e3:6.2f} ms, "
-                f"hands off hooks by {errors.worst_position * 1e3:.3f} mm / "
-                f"{errors.worst_rotation * 1e3:.3f} mrad"
+                f"  {end:5s} {'verified' if grasp['ok'] else grasp['reason']:13s} "
+                f"{grasp['iterations']:3d} iterations, {grasp['seconds'] * 1e3:6.2f} ms, "
+                f"hands off hooks by {position * 1e3:.3f} mm / {rotation * 1e3:.3f} mrad"
             )
     elif name == "plan":
-        for phase in result.phases:
+        for phase, done in figures["phases"].items():
             console.print(
-                f"  {phase.name:9s} {len(phase.path):4d} waypoints {phase.seconds:7.3f} s  "
-                f"{phase.message}"
+                f"  {phase:9s} {done['waypoints']:4d} waypoints {done['seconds']:7.3f} s  "
+                f"{done['message']}"
             )
-        if result.carry is not None:
-            stats = result.carry.stats
-            first = "-" if stats.first_path_seconds is None else f"{stats.first_path_seconds:.3f} s"
+        if figures["nodes"]:  # the carry's search ran (its trees have their roots at least)
+            first = figures["first_path_seconds"]
             console.print(
-                f"  carry: {stats.iterations} iterations, {stats.nodes} nodes, "
-                f"{stats.ik_calls} IK calls, {stats.collision_checks} collision checks; first "
-                f"path {first}, search {stats.search_seconds:.3f} s, shortcut "
-                f"{stats.shortcut_seconds:.3f} s, densify {stats.densify_seconds:.3f} s"
+                f"  carry: {figures['iterations']} iterations, {figures['nodes']} nodes, "
+                f"{figures['ik_calls']} IK calls, {figures['collision_checks']} collision "
+                f"checks; first path {'-' if first is None else f'{first:.3f} s'}, search "
+                f"{figures['search_seconds']:.3f} s, shortcut {figures['shortcut_seconds']:.3f} "
+                f"s, densify {figures['densify_seconds']:.3f} s"
             )
-        console.print(f"  task planned in {result.seconds:.3f} s")
-    elif name == "trajectory" and result.trajectory is not None:
-        phases = ", ".join(f"{k} {v:.2f}" for k, v in result.phase_durations.items())
+        console.print(f"  task planned in {figures['seconds']:.3f} s")
+    elif name == "trajectory" and math.isfinite(figures["duration_s"]):
+        phases = ", ".join(f"{k} {v:.2f}" for k, v in figures["phase_durations_s"].items())
         console.print(
-            f"  {result.duration_s:.2f} s long ({phases} s), hands within "
-            f"{result.max_hand_deviation_m * 1e3:.2f} mm of the grasp, peak velocity "
-            f"{result.max_velocity_ratio:.0%} and acceleration {result.max_acceleration_ratio:.0%} "
-            f"of the limits; built in {result.seconds:.2f} s"
+            f"  {figures['duration_s']:.2f} s long ({phases} s), hands within "
+            f"{figures['max_hand_deviation_m'] * 1e3:.2f} mm of the grasp, peak velocity "
+            f"{figures['max_velocity_ratio']:.0%} and acceleration "
+            f"{figures['max_acceleration_ratio']:.0%} of the limits; built in "
+            f"{figures['seconds']:.2f} s"
         )
-    elif name == "control" and len(result.steps):
-        m = result.metrics
+    elif name == "control" and figures["duration_s"] > 0:  # it simulated steps
+        f = figures
         console.print(
-            f"  cube {m.final_position_error_m * 1e3:.1f} mm / {m.final_yaw_error_rad:.3f} rad "
-            f"from the goal, lifted {m.lifted_m * 100:.1f} cm, slipped "
-            f"{m.max_slip_m * 1e3:.1f} mm, {m.obstacle_contacts} steps touching an obstacle"
+            f"  cube {f['final_position_error_m'] * 1e3:.1f} mm / "
+            f"{f['final_yaw_error_rad']:.3f} rad from the goal, lifted {f['lifted_m'] * 100:.1f} "
+            f"cm, slipped {f['max_slip_m'] * 1e3:.1f} mm, {f['obstacle_contacts']} steps "
+            "touching an obstacle"
         )
         console.print(
-            f"  tracking RMS {m.tracking_rms_rad * 1e3:.2f} mrad, max "
-            f"{m.tracking_max_rad * 1e3:.2f} mrad; {m.duration_s:.1f} s simulated in "
-            f"{m.simulation_wall_s:.1f} s ({m.real_time_factor:.1f}x real time; the stage "
-            f"{m.wall_s:.1f} s)"
+            f"  tracking RMS {f['tracking_rms_rad'] * 1e3:.2f} mrad, max "
+            f"{f['tracking_max_rad'] * 1e3:.2f} mrad; {f['duration_s']:.1f} s simulated in "
+            f"{f['simulation_wall_s']:.1f} s ({f['real_time_factor']:.1f}x real time; the "
+            f"stage {f['wall_s']:.1f} s)"
         )
 
 
@@ -850,6 +908,8 @@ def _unverified(result: dict) -> list[str]:
 
 
 def _print_bench(terminal: Terminal, result: dict, title: str) -> None:
+    from rich.table import Table
+
     console = terminal.out
     stages = result["stages"]
     table = Table(title=title, show_lines=False)
@@ -927,6 +987,9 @@ def _verdict_cell(entry: dict) -> str:
 
 
 def _serve(args, terminal: Terminal) -> int:
+    from workbench.cases import scenario_path
+    from workbench.scenario import load_scenario
+
     scenario_file = scenario_path(args.scenario, Path.cwd())
     load_scenario(scenario_file)  # a bad file fails here, with its message
     found = _assets(args, terminal)
@@ -998,7 +1061,7 @@ def _robots(args, terminal: Terminal) -> int:
 
 
 def _recordings(args, terminal: Terminal) -> int:
-    from workbench.record import format_recordings, list_recordings
+    from workbench.recordings import format_recordings, list_recordings
 
     folder = _recordings_dir(args.dir)
     if not folder.is_dir():
@@ -1008,10 +1071,24 @@ def _recordings(args, terminal: Terminal) -> int:
     return 0
 
 
-def _cases(args, terminal: Terminal) -> int:
-    from workbench.cases import main as cases_main
+def _cases_random(args, terminal: Terminal) -> int:
+    from workbench.cases import PlacementRegion, write_random_cases
 
-    return cases_main(args.arguments)
+    given = {name: tuple(getattr(args, name)) for name in ("x", "y", "yaw") if getattr(args, name)}
+    region = PlacementRegion(**given)
+    goal_region = None if args.goal_y is None else dataclasses.replace(region, y=tuple(args.goal_y))
+    cases = write_random_cases(
+        args.scenario,
+        args.count,
+        args.seed,
+        args.out,
+        args.prefix,
+        region,
+        goal_region,
+        args.graspable,
+    )
+    terminal.out.print(f"wrote {len(cases)} cases to {escape(args.out)}")
+    return 0
 
 
 def _write_json(path: str | Path, data: dict) -> None:

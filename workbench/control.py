@@ -31,6 +31,7 @@ import pinocchio as pin
 
 from workbench.events import EventSink, Progress, SimSteps
 from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, check_ranges
+from workbench.quaternions import rotation_matrices
 from workbench.scenario import Placement, Scenario
 from workbench.scene import Scene
 from workbench.sim import GRAVITY, SimWorld
@@ -155,6 +156,25 @@ class ControlResult:
     message: str
     steps: SimSteps = field(repr=False)
     metrics: ControlMetrics
+
+    def figures(self) -> dict:
+        """Where the cube ended, how the robot tracked, how fast it simulated
+        (`ControlMetrics`); ``seconds`` is the stage's wall time."""
+        metrics = self.metrics
+        return {
+            "seconds": metrics.wall_s,
+            "final_position_error_m": metrics.final_position_error_m,
+            "final_yaw_error_rad": metrics.final_yaw_error_rad,
+            "lifted_m": metrics.lifted_m,
+            "max_slip_m": metrics.max_slip_m,
+            "obstacle_contacts": metrics.obstacle_contacts,
+            "tracking_rms_rad": metrics.tracking_rms_rad,
+            "tracking_max_rad": metrics.tracking_max_rad,
+            "duration_s": metrics.duration_s,
+            "wall_s": metrics.wall_s,
+            "simulation_wall_s": metrics.simulation_wall_s,
+            "real_time_factor": metrics.real_time_factor,
+        }
 
 
 # ---------------------------------------------------------------------------- the law
@@ -293,7 +313,7 @@ def _run(scene, sim: SimWorld, reference: TaskTrajectory, options, on_event, can
         hand_positions, hand_rotations = np.empty((k, 2, 3)), np.empty((k, 2, 3, 3))
         for i in range(k):
             q, dq = sim.state()
-            cube_log[i] = sim.cube_pose()
+            cube_log[i] = sim.cube_xyzquat()
             tau = law.torque(q, dq, q_ref[i], dq_ref[i], ddq_ref[i], force[i])
             left, right = placements[law.left], placements[law.right]
             hand_positions[i, 0], hand_positions[i, 1] = left.translation, right.translation
@@ -327,31 +347,18 @@ def _run(scene, sim: SimWorld, reference: TaskTrajectory, options, on_event, can
     return steps, stopped
 
 
-def _hand_errors(hand_positions, hand_rotations, cube_poses, hook_offsets) -> np.ndarray:
+def _hand_errors(hand_positions, hand_rotations, cube_placements, hook_offsets) -> np.ndarray:
     """(k, 4) distance and angle from each hand to its hook on the simulated cube."""
-    cube_rotations = _quaternion_matrices(cube_poses[:, 3:])
-    errors = np.empty((len(cube_poses), 4))
+    cube_rotations = rotation_matrices(cube_placements[:, 3:])
+    errors = np.empty((len(cube_placements), 4))
     for side, offset in enumerate(hook_offsets):
-        hook_positions = cube_poses[:, :3] + cube_rotations @ offset.translation
+        hook_positions = cube_placements[:, :3] + cube_rotations @ offset.translation
         hook_rotations = cube_rotations @ offset.rotation
         errors[:, 2 * side] = np.linalg.norm(hook_positions - hand_positions[:, side], axis=1)
         # trace(R_hand^T R_hook) = 1 + 2 cos(angle)
         trace = np.einsum("kij,kij->k", hand_rotations[:, side], hook_rotations)
         errors[:, 2 * side + 1] = np.arccos(np.clip((trace - 1) / 2, -1.0, 1.0))
     return errors
-
-
-def _quaternion_matrices(quaternions: np.ndarray) -> np.ndarray:
-    """(k, 3, 3) rotation matrices of (k, 4) unit quaternions qx, qy, qz, qw."""
-    x, y, z, w = quaternions.T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
 
 
 def _empty_steps(nq: int) -> SimSteps:

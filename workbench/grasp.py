@@ -10,6 +10,7 @@ an independent check.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -20,11 +21,14 @@ import pinocchio as pin
 
 from workbench.options import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, check_ranges
 from workbench.scenario import Placement
-from workbench.scene import Scene
+from workbench.scene import Scene, format_pairs
 
 REASONS = ("ok", "unreachable", "joint_limits", "collision", "not_converged")
 
 REDUNDANT_TURNS = (0.3, -0.3, 0.6, -0.6, 0.9, -0.9)
+_STALL_PROGRESS = 0.01
+"""A solve has stalled when its error fell by less than this share over the last
+`GraspOptions.stall_window` iterations (then a restart does better than more steps)."""
 """Turns (rad) of the profile's redundant joints (`Scene.redundant_direction`: the Nextage's
 chest) that the first restarts try, from the first attempt's solution."""
 
@@ -44,6 +48,7 @@ class GraspOptions:
     """Tuning of the IK iterations; the defaults suit both cold and warm starts."""
 
     max_iterations: int = 100
+    """Newton steps of one attempt."""
     damping: float = 1e-6
     """Levenberg-Marquardt damping added to J J^T; keeps steps bounded near singularities."""
     max_step: float = 0.4
@@ -127,6 +132,14 @@ class GraspResult:
     iterations: int
     seconds: float
     collision_pairs: tuple[tuple[str, str], ...] = ()
+
+    def figures(self) -> dict:
+        """The solve's time and iterations, and how far each hand ended from its hook."""
+        return {
+            "seconds": self.seconds,
+            "iterations": self.iterations,
+            "hand_errors": dataclasses.asdict(self.hand_errors),
+        }
 
 
 def solve_grasp(
@@ -259,7 +272,7 @@ def _iterate(scene: Scene, targets, q_init, options: GraspOptions):
         history.append(error_norm)
         if (
             len(history) > options.stall_window
-            and error_norm > 0.99 * history[-options.stall_window - 1]
+            and error_norm > (1.0 - _STALL_PROGRESS) * history[-options.stall_window - 1]
         ):
             return q, iteration, error_norm, True
         jacobian[:6] = pin.getFrameJacobian(model, data, left, pin.LOCAL)
@@ -349,9 +362,12 @@ def verify_grasp(
         if not explain:
             return GraspVerdict(False, "collision", "collision", errors)
         pairs = tuple(scene.collision_pairs(q, cube))
-        described = ", ".join(f"{a}-{b}" for a, b in pairs[:4]) + (" ..." if len(pairs) > 4 else "")
         return GraspVerdict(
-            False, "collision", f"collision: {described}", errors, collision_pairs=pairs
+            False,
+            "collision",
+            f"collision: {format_pairs(pairs, most=4)}",
+            errors,
+            collision_pairs=pairs,
         )
     return GraspVerdict(
         True, "ok", "both hands on their hooks, within limits, collision free", errors

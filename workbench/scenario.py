@@ -29,6 +29,12 @@ box that suits it. Placements in files are a position and a yaw about the vertic
 table, the obstacles and the cube all stand upright. Loading checks everything and
 raises `ScenarioError` naming the file, the field and the problem, so that a bad file
 never reaches the planner.
+
+Words, the same in every module: a *placement* is where a body is, a `pin.SE3` (a
+`Placement` in files: xyz and yaw, upright), or the same as a 7-array in pinocchio's
+layout x, y, z, qx, qy, qz, qw (`pin.SE3ToXYZQUAT`), called *xyzquat*; a *pose* is the
+planner's cube as a 4-array x, y, z, yaw (upright: workbench/planner.py searches over
+them); a *configuration* is the robot's q.
 """
 
 from __future__ import annotations
@@ -135,6 +141,11 @@ class Scenario:
     """The robot profile (`workbench.robot`: a name in assets/robots/)."""
     cube: Box = Box()
     source: str = field(default="<scenario>", compare=False)
+
+    @property
+    def table_top(self) -> pin.SE3:
+        """The placement of the table top box's centre (edges `TABLE_TOP_SIZE`)."""
+        return self.table.se3() * pin.SE3(np.eye(3), np.array([0.0, 0.0, TABLE_TOP_CENTER_Z]))
 
     @property
     def table_surface_z(self) -> float:

@@ -34,7 +34,7 @@ import pinocchio as pin
 
 from workbench.assets import ModelFileError
 from workbench.robot import RobotProfile, load_profile
-from workbench.scenario import TABLE_TOP_CENTER_Z, TABLE_TOP_SIZE, Placement, Scenario
+from workbench.scenario import TABLE_TOP_SIZE, Placement, Scenario
 
 CLEARANCE = 0.002
 """Security margin (m) between the robot or the cube and the table or obstacles: a grasp
@@ -65,8 +65,8 @@ class SceneData:
     """The mutable pinocchio and coal workspace of one thread."""
 
     model: pin.Data
-    checkers: dict[float, CollisionChecker]
-    """One per clearance asked for, made on first use."""
+    checkers: dict[tuple[float, float | None], CollisionChecker]
+    """One per (clearance, hands_clearance) asked for, made on first use."""
 
 
 class Scene:
@@ -133,7 +133,7 @@ class Scene:
         """(group name, joint names) of the torso (joints of neither arm alone), the left
         arm and the right arm, each in model order; empty groups left out."""
 
-        self.table_id = self._add_box("table", TABLE_TOP_SIZE, _table_top(scenario.table))
+        self.table_id = self._add_box("table", TABLE_TOP_SIZE, scenario.table_top)
         self.obstacle_ids = [
             self._add_box(f"obstacle:{o.name}", o.size, o.placement.se3())
             for o in scenario.obstacles
@@ -370,6 +370,15 @@ def format_pairs(pairs, most: int | None = None) -> str:
     return ", ".join(f"{a}-{b}" for a, b in shown) + (" ..." if len(shown) < len(pairs) else "")
 
 
+def scene_box(geometry_name: str) -> str | None:
+    """ "table", "cube" or an obstacle's name for the boxes a Scene adds to the robot's
+    models (named "table", "cube", "obstacle:<name>"); None for the robot's own geometry."""
+    if geometry_name in ("table", "cube"):
+        return geometry_name
+    prefix, _, name = geometry_name.partition(":")
+    return name if prefix == "obstacle" and name else None
+
+
 def _se3(placement: pin.SE3 | Placement) -> pin.SE3:
     return placement.se3() if isinstance(placement, Placement) else placement
 
@@ -529,10 +538,6 @@ def _joint_groups(model: pin.Model, hand_frames) -> tuple[tuple[str, tuple[str, 
         group = "left_arm" if joint in left else "right_arm" if joint in right else "torso"
         members[group].append(model.names[joint])
     return tuple((name, tuple(names)) for name, names in members.items() if names)
-
-
-def _table_top(table: Placement) -> pin.SE3:
-    return table.se3() * pin.SE3(np.eye(3), np.array([0.0, 0.0, TABLE_TOP_CENTER_Z]))
 
 
 def _loaded(path: Path, load):

@@ -60,6 +60,7 @@ from workbench.planner import (
     PathTolerances,
     PlanOptions,
     PlanResult,
+    PlanStats,
     plan_straight,
     plan_transport,
     verify_path,
@@ -98,6 +99,10 @@ RESTING_MARGIN = 0.001
 collision margins; measured 0.99 mm): where the hands take and leave it."""
 
 _STEP_GRASP = GraspOptions(restarts=0, explain=False)
+_DISTINCT_GRASP = 0.05
+"""Two grasps of one placement are different pre-grasp candidates when some joint differs
+by more than this (rad, the planner's default joint step): closer ones would plan the same
+motions again."""
 
 
 @dataclass(frozen=True)
@@ -170,7 +175,9 @@ class TaskTolerances:
     path: PathTolerances = PathTolerances()
     """The held phases (lift, carry, set down), as `planner.verify_path` checks paths."""
     clearance: float = 0.001
+    """Clearance (m) the free phases must keep from the table and obstacles."""
     hands_clearance: float = 0.003
+    """How far (m) the hands must keep from the cube while they do not hold it."""
     collision_step: float = 0.003
     """Largest joint change (rad) between the checks of the free motions."""
     line: float = 0.001
@@ -253,6 +260,39 @@ class TaskPlan:
 
     def phase(self, name: str) -> Phase | None:
         return next((p for p in self.phases if p.name == name), None)
+
+    def figures(self) -> dict:
+        """The task's time and waypoints, each phase's, the pre-grasp candidates' verdicts
+        (counted by reason), and the carry's search figures (`PlanResult.figures`) under
+        the names the benchmark reports have always had (``carry_seconds``...)."""
+        searched = self.carry or PlanResult(False, "not_run", "", None, (), PlanStats())
+        carry = searched.figures()
+        candidates = collections.Counter(candidate.reason for candidate in self.candidates)
+        return {
+            "seconds": self.seconds,
+            "carry_ok": self.carry is not None and self.carry.ok,
+            "carry_seconds": carry["seconds"],
+            "first_path_seconds": carry["first_path_seconds"],
+            "search_seconds": carry["search_seconds"],
+            "shortcut_seconds": carry["shortcut_seconds"],
+            "densify_seconds": carry["densify_seconds"],
+            "iterations": carry["iterations"],
+            "waypoints": self.waypoints,
+            "carry_waypoints": carry["waypoints"],
+            "path_length_m": carry["path_length_m"],
+            "nodes": carry["nodes"],
+            "ik_calls": carry["ik_calls"],
+            "collision_checks": carry["collision_checks"],
+            "phases": {
+                phase.name: {
+                    "seconds": phase.seconds,
+                    "waypoints": len(phase.path),
+                    "message": phase.message,
+                }
+                for phase in self.phases
+            },
+            "pregrasp_candidates": dict(candidates),
+        }
 
     @property
     def waypoints(self) -> int:
@@ -561,7 +601,7 @@ class _TaskPlanner:
             starts.append(scene.q_rest + self.rng.normal(0.0, spread, scene.model.nq))
         for start in starts:
             other = solve_grasp(scene, resting, start, _STEP_GRASP)
-            if other.ok and all(np.abs(other.q - q).max() > 0.05 for q in found):
+            if other.ok and all(np.abs(other.q - q).max() > _DISTINCT_GRASP for q in found):
                 found.append(other.q)
                 yield other.q
 

@@ -13,7 +13,7 @@ changes):
   hooks of the interpolated cube within the limits.
 
 Between the close and the lift the robot holds still while the grip ramps up
-(`grip_ramp_s`) and the contacts settle (`settle_s`); before the release, the reverse. The
+(`grip_ramp`) and the contacts settle (`settle`); before the release, the reverse. The
 grip is 0 (open) to 1 (squeezing); the controller scales it by its squeezing force.
 
 `verify_task_trajectory` checks the result by sampling, independently of how it was built.
@@ -32,8 +32,8 @@ from threadpoolctl import threadpool_limits
 from workbench.curves import Bezier, PiecewiseBezier, fit_spline, segment_demand
 from workbench.scene import Scene, format_pairs
 from workbench.task import PHASES, Phase, TaskPlan
-from workbench.trajectory import REASONS as TRAJECTORY_REASONS
 from workbench.trajectory import (
+    LIMIT_SLACK,
     Trajectory,
     TrajectoryOptions,
     TrajectoryTolerances,
@@ -44,8 +44,12 @@ from workbench.trajectory import (
     time_scale_for,
     verify_trajectory,
 )
+from workbench.trajectory import REASONS as TRAJECTORY_REASONS
 
 REASONS = (*TRAJECTORY_REASONS, "bad_plan", "phases", "discontinuous", "grip")
+_EASE_BISECTIONS = 40
+"""Halvings of [0, 1] that find the eased times of `dense_motion`: 2^-40 (1e-12) of the
+motion, below what a time can tell."""
 """The held phases' reasons (`trajectory.REASONS`), and the task's own."""
 
 
@@ -130,7 +134,9 @@ class TaskTrajectory:
             start, end = segment.grip
             grip[rows] = start + (end - start) * (3 * s**2 - 2 * s**3)
             cube[rows] = (
-                segment.cube if segment.cube is not None else segment.trajectory.cube_poses(local)
+                segment.cube
+                if segment.cube is not None
+                else segment.trajectory.cube_placements(local)
             )
         return Reference(phase, q, dq, ddq, grip, cube)
 
@@ -141,7 +147,7 @@ class TaskTrajectory:
             return reference.q[0], reference.dq[0], reference.ddq[0]
         return reference.q, reference.dq, reference.ddq
 
-    def cube_poses(self, t) -> np.ndarray:
+    def cube_placements(self, t) -> np.ndarray:
         """(k, 7) where the plan has the cube at times t; (7,) for a scalar."""
         cube = self.sample(t).cube
         return cube[0] if np.ndim(t) == 0 else cube
@@ -166,6 +172,19 @@ class TaskTrajectoryResult:
     seconds: float = 0.0
     uniform_duration_s: float = math.nan
     """What uniform time scaling would have needed for the carry."""
+
+    def figures(self) -> dict:
+        """The task's duration (and each phase's), its peaks against the limits, the
+        build's time."""
+        return {
+            "seconds": self.seconds,
+            "duration_s": self.duration_s,
+            "phase_durations_s": dict(self.phase_durations),
+            "uniform_duration_s": self.uniform_duration_s,
+            "max_hand_deviation_m": self.max_hand_deviation_m,
+            "max_velocity_ratio": self.max_velocity_ratio,
+            "max_acceleration_ratio": self.max_acceleration_ratio,
+        }
 
 
 def build_task_trajectory(
@@ -236,9 +255,9 @@ def build_task_trajectory(
 def _grip_change(phase, q, grip, resting, options: TrajectoryOptions) -> list[TaskSegment]:
     """Hold still at q while the grip ramps (grip = (from, to)) and the contacts settle:
     after the ramp when closing, before it when releasing."""
-    ramp = TaskSegment(phase, hold(q, options.grip_ramp_s), grip, resting)
+    ramp = TaskSegment(phase, hold(q, options.grip_ramp), grip, resting)
     squeezing = (1.0, 1.0)
-    settle = TaskSegment(phase, hold(q, options.settle_s), squeezing, resting)
+    settle = TaskSegment(phase, hold(q, options.settle), squeezing, resting)
     return [ramp, settle] if grip[1] > grip[0] else [settle, ramp]
 
 
@@ -254,7 +273,7 @@ def dense_motion(scene: Scene, q: np.ndarray, options: TrajectoryOptions) -> Tra
     count = len(q) - 1
     fractions = np.arange(count + 1) / count
     low, high = np.zeros_like(fractions), np.ones_like(fractions)
-    for _ in range(40):  # bisection on the quintic, vectorised
+    for _ in range(_EASE_BISECTIONS):  # bisection on the quintic, vectorised
         middle = (low + high) / 2
         below = 10 * middle**3 - 15 * middle**4 + 6 * middle**5 < fractions
         low, high = np.where(below, middle, low), np.where(below, high, middle)
@@ -279,8 +298,8 @@ def verify_task_trajectory(
       at rest; the grip is 1 in the held phases, 0 in the approach and retreat, and changes
       only while the robot stands still;
     - held phases pass `trajectory.verify_trajectory` against their paths;
-    - free phases start and end at their plan's ends; every `sample_step_s` within the
-      limits of position, velocity and acceleration; every `collision_step_s` no actual
+    - free phases start and end at their plan's ends; every `sample_step` within the
+      limits of position, velocity and acceleration; every `collision_step` no actual
       contact (the hands may touch the cube only while closing and releasing).
     """
     phases = phases.phases if isinstance(phases, TaskPlan) else tuple(phases)
@@ -343,7 +362,7 @@ def verify_task_trajectory(
 
 
 def _verify_free_motion(scene, motion, segment, where, velocity, acceleration, tolerances):
-    times = np.append(np.arange(0.0, motion.duration, tolerances.sample_step_s), motion.duration)
+    times = np.append(np.arange(0.0, motion.duration, tolerances.sample_step), motion.duration)
     q, dq, ddq = motion.evaluate(times)
     ratios = {
         "max_velocity_ratio": float((np.abs(dq) / velocity).max()),
@@ -355,16 +374,14 @@ def _verify_free_motion(scene, motion, segment, where, velocity, acceleration, t
         return TrajectoryVerdict(
             False, "joint_limits", f"{where}: outside the limits at t = {times[k]:.3f} s", **ratios
         )
-    slack = 1.0 + 1e-6
+    slack = 1.0 + LIMIT_SLACK
     if ratios["max_velocity_ratio"] > slack:
         return TrajectoryVerdict(False, "velocity", f"{where}: too fast", **ratios)
     if ratios["max_acceleration_ratio"] > slack:
         return TrajectoryVerdict(False, "acceleration", f"{where}: accelerates too hard", **ratios)
     cube = pin.XYZQUATToSE3(segment.cube)
     hands = None if segment.phase in ("close", "release") else 0.0
-    coarse = np.append(
-        np.arange(0.0, motion.duration, tolerances.collision_step_s), motion.duration
-    )
+    coarse = np.append(np.arange(0.0, motion.duration, tolerances.collision_step), motion.duration)
     for t, configuration in zip(coarse, motion.evaluate(coarse)[0]):
         if scene.collides(configuration, cube, 0.0, hands):
             pairs = format_pairs(scene.collision_pairs(configuration, cube, 0.0, hands))
