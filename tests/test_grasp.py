@@ -10,8 +10,10 @@ import pytest
 
 from workbench.cases import load_cases
 from workbench.files import PROJECT_DIR
-from workbench.grasp import GraspOptions, solve_grasp, verify_grasp
+from workbench.grasp import GraspOptions, self_motion_grasps, solve_grasp, verify_grasp
+from workbench.planner import plan_straight
 from workbench.scenario import Placement
+from workbench.task import raised, resting_placement
 
 
 @pytest.mark.parametrize("end", ["cube_start", "cube_goal"])
@@ -103,3 +105,22 @@ def test_verify_rejects_each_failure(scene, default_scenario):
     beside_wall = Placement((0.43, 0.0, 0.93))
     q_wall = solve_grasp(scene, beside_wall).q
     assert verify_grasp(scene, q_wall, beside_wall).reason == "collision"
+
+
+def test_self_motion_finds_the_grasps_beyond_a_collision(scene, default_scenario):
+    """obstacles.toml's wall-to-chest goal, close to the chest: the IK's grasp (chest turned
+    0.43 rad) cannot lift the cube, its right upper arm meets the chest. Turning the chest
+    on, the hands on their hooks, the arms pass through the chest and come out at a grasp
+    (chest near 0.9 rad) that lifts it."""
+    resting = resting_placement(default_scenario, Placement((0.2, 0.3, 0.93), -0.5))
+    lifted = raised(resting, 0.03)
+    first = solve_grasp(scene, resting)
+    assert first.ok
+    lift = plan_straight(scene, resting, lifted, first.q)
+    assert not lift.ok and "CHEST_JOINT0_Link-RARM_JOINT3_Link" in lift.message
+    others = self_motion_grasps(scene, resting, first.q)
+    assert others
+    for q in others:
+        assert verify_grasp(scene, q, resting).ok
+        assert abs(q[0] - first.q[0]) > 0.2  # another stretch, not the grasp's own
+    assert any(plan_straight(scene, resting, lifted, q).ok for q in others)

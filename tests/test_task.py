@@ -15,6 +15,7 @@ from workbench.control import DeliveryTolerances, simulate_task
 from workbench.events import PathFound, PhaseStarted, TreeExtended
 from workbench.grasp import solve_hands
 from workbench.path import Path
+from workbench.planner import PlanOptions
 from workbench.scenario import Obstacle, Placement
 from workbench.scene import Scene
 from workbench.sim import SimWorld
@@ -246,3 +247,19 @@ def test_without_obstacles_the_cube_is_lifted_and_carried(default_scenario, asse
     )
     assert result.ok, result.message
     assert result.metrics.lifted_m >= TaskOptions().lift_height - 0.01
+
+
+def test_a_boxed_in_goal_says_what_stops_it(scene, default_scenario):
+    """across_wall.toml's across-013 goal, 12 cm from the chest: every grasp found there
+    lifts the cube by a few centimetres at most before the right upper arm meets the chest,
+    so the carry's goal tree cannot grow; the failure says so, and names the collision."""
+    plan = plan_task(
+        scene,
+        Placement((0.3595, -0.3379, 0.93), -0.1323),
+        Placement((0.2829, 0.111, 0.93), -0.2162),
+        rng=np.random.default_rng(0),
+        carry=PlanOptions(max_iterations=300),
+    )
+    assert not plan.ok and plan.reason == "max_iterations", plan.message
+    assert "the goal's tree" in plan.message and "above the lifted goal" in plan.message
+    assert "CHEST_JOINT0_Link-RARM_JOINT2_Link" in plan.message

@@ -26,11 +26,15 @@ from workbench.scene import Scene, format_pairs
 REASONS = ("ok", "unreachable", "joint_limits", "collision", "not_converged")
 
 REDUNDANT_TURNS = (0.3, -0.3, 0.6, -0.6, 0.9, -0.9)
+"""Turns (rad) of the profile's redundant joints (`Scene.redundant_direction`: the Nextage's
+chest) that the first restarts try, from the first attempt's solution."""
 _STALL_PROGRESS = 0.01
 """A solve has stalled when its error fell by less than this share over the last
 `GraspOptions.stall_window` iterations (then a restart does better than more steps)."""
-"""Turns (rad) of the profile's redundant joints (`Scene.redundant_direction`: the Nextage's
-chest) that the first restarts try, from the first attempt's solution."""
+SELF_MOTION_STEP = 0.03
+"""Step (rad, along the unit null-space direction) of `self_motion_grasps`."""
+SELF_MOTION_STEPS = 60
+"""Steps of `self_motion_grasps` each way: about a radian of the Nextage's chest."""
 
 
 @dataclass(frozen=True)
@@ -243,6 +247,54 @@ def solve_hands(
     return HandsResult(
         q, False, "joint_limits" if reason == "joint_limits" else "not_converged", message
     )
+
+
+_SELF_MOTION_IK = GraspOptions(restarts=0, posture_gain=0.0, explain=False)
+
+
+def self_motion_grasps(
+    scene: Scene,
+    cube: pin.SE3 | Placement,
+    q: np.ndarray,
+    step: float = SELF_MOTION_STEP,
+    steps: int = SELF_MOTION_STEPS,
+) -> list[np.ndarray]:
+    """Other grasps of the cube at `cube` on q's self-motion: the hands stay on their hooks
+    while the redundant joints turn (the null space of the hands' Jacobian, the still joints
+    left out, followed both ways from the grasp q and put back on the hooks by the IK every
+    step). The self-motion can leave the free space and come back into it: returned is the
+    first verified grasp of each collision-free stretch after a colliding one, q's own
+    stretch left out. The stretches between collide, so these are other grasps to try, not
+    motions from q. Near the chest a grasp's own stretch can be a narrow one from which the
+    cube cannot rise, while another stretch lifts it."""
+    cube = cube.se3() if isinstance(cube, Placement) else cube
+    model, data = scene.model, scene.data().model
+    moving = np.ones(model.nv, dtype=bool)
+    moving[scene.still_indices] = False
+    jacobian = np.empty((12, model.nv))
+    found = []
+    for sign in (1.0, -1.0):
+        current, previous, in_free = np.asarray(q, dtype=float), None, True
+        for _ in range(steps):
+            pin.computeJointJacobians(model, data, current)
+            pin.updateFramePlacements(model, data)
+            jacobian[:6] = pin.getFrameJacobian(model, data, scene.left_hand_id, pin.LOCAL)
+            jacobian[6:] = pin.getFrameJacobian(model, data, scene.right_hand_id, pin.LOCAL)
+            direction = np.zeros(model.nv)
+            direction[moving] = np.linalg.svd(jacobian[:, moving])[2][-1]
+            if previous is None:
+                direction *= sign if direction[np.argmax(np.abs(direction))] > 0 else -sign
+            elif direction @ previous < 0:
+                direction = -direction
+            result = solve_grasp(scene, cube, current + step * direction, _SELF_MOTION_IK)
+            if result.reason not in ("ok", "collision") or (
+                np.abs(result.q - current).max() > 4 * step
+            ):
+                break  # at a limit, or the IK jumped: the self-motion ends here
+            if result.ok and not in_free:
+                found.append(result.q)
+            current, previous, in_free = result.q, direction, result.ok
+    return found
 
 
 def _iterate(scene: Scene, targets, q_init, options: GraspOptions):

@@ -351,7 +351,7 @@ def plan_straight(
         rotation_step=STEP_SPACING * options.rotation_step,
     )
     planner = _Planner(
-        scene, within, np.random.default_rng(0), None, cancel, (_LINE_GRASP, _STEP_GRASP)
+        scene, within, np.random.default_rng(0), None, cancel, (_LINE_GRASP, _STEP_GRASP), True
     )
     return planner.straight(start, goal, q_start)
 
@@ -413,10 +413,16 @@ class _Cancelled(Exception):
 class _Planner:
     """One planning query: holds the counters and the event sink of a single run."""
 
-    def __init__(self, scene, options: PlanOptions, rng, on_event, cancel, step_grasps=None):
+    def __init__(
+        self, scene, options: PlanOptions, rng, on_event, cancel, step_grasps=None, retry=False
+    ):
         self.scene = scene
         self.step_grasps = (_STEP_GRASP,) if step_grasps is None else step_grasps
         """The IK options of each step, tried in turn until one gives a step."""
+        self.retry = retry
+        """Whether a step whose guess (extrapolated from the walk so far) fails is tried
+        again from the last waypoint. For the straight lines, where a failed step ends the
+        line; the search has other ways round, and a quarter more IK calls to lose."""
         self.options = options
         self.rng = rng
         self.emit: Callable = on_event or (lambda event: None)
@@ -433,14 +439,17 @@ class _Planner:
         `q_from`), or None. None too when it is more than a joint step from `q_from`, or
         when the motion from (pose_from, q_from) collides (`BETWEEN`): waypoints just clear of a
         surface can dip into it between them, and the trajectory passes there."""
-        guess = q_from if q_guess is None else q_guess
-        for options in self.step_grasps:
-            self.ik_calls += 1
-            result = solve_grasp(self.scene, _pose_se3(pose), guess, options)
-            if result.reason in ("ok", "collision"):
-                self.collision_checks += 1
-            if result.ok and self.close(pose_from, q_from, pose, result.q):
-                return result.q
+        guesses = [q_from if q_guess is None else q_guess]
+        if self.retry and q_guess is not None:
+            guesses.append(q_from)
+        for guess in guesses:
+            for options in self.step_grasps:
+                self.ik_calls += 1
+                result = solve_grasp(self.scene, _pose_se3(pose), guess, options)
+                if result.reason in ("ok", "collision"):
+                    self.collision_checks += 1
+                if result.ok and self.close(pose_from, q_from, pose, result.q):
+                    return result.q
         return None
 
     def close(self, pose_a, q_a, pose_b, q_b) -> bool:

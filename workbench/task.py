@@ -47,7 +47,13 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.events import EventSink, PathFound, PhaseStarted
-from workbench.grasp import GraspOptions, solve_grasp, solve_hands, verify_grasp
+from workbench.grasp import (
+    GraspOptions,
+    self_motion_grasps,
+    solve_grasp,
+    solve_hands,
+    verify_grasp,
+)
 from workbench.joint_path import (
     JointPathOptions,
     coarse_to_fine,
@@ -98,6 +104,10 @@ RESTING_MARGIN = 0.001
 """Height (m) of a resting cube's bottom above the table top in the simulator (pybullet's
 collision margins; measured 0.99 mm): where the hands take and leave it."""
 
+BOXED_IN_RISE = 0.05
+"""A failed carry's message names each tree that never rose this much (m) above its root,
+with what stops the cube straight above the root."""
+
 _STEP_GRASP = GraspOptions(restarts=0, explain=False)
 _DISTINCT_GRASP = 0.05
 """Two grasps of one placement are different pre-grasp candidates when some joint differs
@@ -125,10 +135,9 @@ class TaskOptions:
     grasps of the same placement, tried when the first grasp cannot be lifted or opened (a
     wrist at its limit cannot open)."""
     grasp_restarts: int = 64
-    """Random postures (the grasp IK's restarts) tried after the redundant turns, lazily: the
-    Nextage's chest turns back toward the first grasp's, a random start finds the other families
-    (the wall-to-chest goal lifts only with the chest turned by a radian: one random start
-    in 30 to 60 finds such a grasp)."""
+    """Random postures (the grasp IK's restarts) tried after the redundant turns and the
+    other free stretches of their self-motions, lazily: the IK turns the Nextage's chest
+    back toward the first grasp's, a random start finds the other families."""
     clearance: float = 0.001
     """Clearance (m) that the free phases keep from the table and obstacles. Less than the
     carry's: the hands leave the cube beside the wall, where the lab's goal grasp leaves
@@ -453,7 +462,8 @@ class _TaskPlanner:
             seconds += result.stats.seconds
             self.carry_result = result  # kept on failure too: its trees
             if not result.ok:
-                raise _Failed(result.reason, f"carry: {result.message}")
+                boxed = self.boxed_in(result, (lifted_start, lifted_goal))
+                raise _Failed(result.reason, f"carry: {result.message}{boxed}")
             if path_interpolation_is_free(self.scene, result.path, options.approach.step):
                 note = f" (attempt {attempt + 1})" if attempt else ""
                 return dataclasses.replace(result, message=result.message + note), seconds
@@ -463,12 +473,34 @@ class _TaskPlanner:
             f"its waypoints (checked every {options.approach.step * 1e3:.0f} mrad)",
         )
 
+    def boxed_in(self, result: PlanResult, lifted: tuple[Path, Path]) -> str:
+        """When the carry's search failed: each tree that never rose `BOXED_IN_RISE` above
+        its root (the lifted start or goal), with what stops its grasp straight above the
+        root, so that a person can check why (near the chest, the upper arms)."""
+        if result.reason not in ("max_iterations", "timeout"):
+            return ""
+        notes = []
+        for end, tree, path in zip(("start", "goal"), result.trees, lifted):
+            rise = float(tree.positions[:, 2].max() - tree.positions[0, 2]) if len(tree) else 0.0
+            if rise >= BOXED_IN_RISE:
+                continue
+            root = path.placements[-1]
+            up = plan_straight(
+                self.scene, root, raised(root, BOXED_IN_RISE), path.q[-1], self.carry_options
+            )
+            above = "" if up.ok else f" (straight up, its grasp {up.message})"
+            notes.append(
+                f"the {end}'s tree ({len(tree)} nodes) rose at most {rise * 100:.1f} cm above "
+                f"the lifted {end}{above}"
+            )
+        return "; " + "; ".join(notes) if notes else ""
+
     # ------------------------------------------------------------------ one end
 
     def end(self, end: str, resting: pin.SE3, q_rest, hint) -> _End:
         """Grasp, lift, pre-grasp and free motion at one end (see `_End`): for each grasp
         in turn, the lift, then its pre-grasps by cost, then the free motion to one."""
-        scene, options = self.scene, self.options
+        options = self.options
         names = (
             ("lift", "close", "approach") if end == "start" else ("set_down", "release", "retreat")
         )
@@ -478,7 +510,9 @@ class _TaskPlanner:
         lift_failures, search_failures, started_phases = [], [], set()
         for index, q_grasp in enumerate(self.grasps(end, resting, hint)):
             clock = time.perf_counter()
-            lift = plan_straight(scene, resting, lifted, q_grasp, self.carry_options, self.cancel)
+            lift = plan_straight(
+                self.scene, resting, lifted, q_grasp, self.carry_options, self.cancel
+            )
             if lift.reason == "cancelled":
                 raise _Failed("cancelled", "cancelled")
             lift_seconds = time.perf_counter() - clock
@@ -575,7 +609,9 @@ class _TaskPlanner:
 
     def grasps(self, end: str, resting: pin.SE3, hint):
         """The grasps of the resting cube to try, lazily: the IK's first, then the ones
-        with the redundant joints turned, then from random postures (distinct ones only)."""
+        with the redundant joints turned, then those on other free stretches of their
+        self-motions (`self_motion_grasps`), then from random postures, each followed by
+        the other stretches of its self-motion (distinct ones only)."""
         scene, options = self.scene, self.options
         first = solve_grasp(scene, resting, hint, rng=self.rng)
         if not first.ok and hint is not None:
@@ -592,18 +628,35 @@ class _TaskPlanner:
                 )
             raise _Failed(first.reason, message)
         found = [first.q]
+
+        def distinct(q) -> bool:
+            return all(np.abs(q - other).max() > _DISTINCT_GRASP for other in found)
+
         yield first.q
-        starts = []
-        for turn in options.redundant_turns:
-            starts.append(first.q + turn * scene.redundant_direction)
+        turned = [first.q + turn * scene.redundant_direction for turn in options.redundant_turns]
         spread = GraspOptions().restart_spread
-        for _ in range(options.grasp_restarts):
-            starts.append(scene.q_rest + self.rng.normal(0.0, spread, scene.model.nq))
-        for start in starts:
+        random = [
+            scene.q_rest + self.rng.normal(0.0, spread, scene.model.nq)
+            for _ in range(options.grasp_restarts)
+        ]
+        for start in turned:
             other = solve_grasp(scene, resting, start, _STEP_GRASP)
-            if other.ok and all(np.abs(other.q - q).max() > _DISTINCT_GRASP for q in found):
+            if other.ok and distinct(other.q):
                 found.append(other.q)
                 yield other.q
+        swept = 0  # how many of `found` have had their self-motions followed
+        for start in [*random, None]:
+            for q in found[swept:]:
+                swept += 1
+                for other in self_motion_grasps(scene, resting, q):
+                    if distinct(other):
+                        found.append(other)
+                        yield other
+            if start is not None:
+                other = solve_grasp(scene, resting, start, _STEP_GRASP)
+                if other.ok and distinct(other.q):
+                    found.append(other.q)
+                    yield other.q
 
     def opening(self, resting, q_grasp, standoff, raise_angle, tilt):
         """The hands' straight lines from the grasp out to one pre-grasp: (path from the
