@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
+from workbench.cases import load_cases
 from workbench.events import StageFinished, StageStarted
+from workbench.files import PROJECT_DIR
 from workbench.pipeline import STAGES, PipelineOptions, run_pipeline, stages_through
 from workbench.results import StageResult
 from workbench.scenario import Placement
+from workbench.scene import Scene
 
 
 def test_a_stage_implies_the_ones_before_it():
@@ -58,3 +62,23 @@ def test_every_stage_result_keeps_the_protocol_and_its_figures_are_json(scene):
         assert json.loads(json.dumps(figures)) == figures, name
     assert report.results["plan"].figures()["waypoints"] == report.results["plan"].waypoints
     assert report.results["grasp"].figures()["start"]["ok"] is True
+
+
+def test_a_run_does_not_depend_on_the_runs_before_it(default_scenario, assets_dir):
+    """A benchmark's worker plans case after case on one Scene: each must plan as it would
+    alone. (Coal's GJK used to start from each pair's last answer, so a verdict near a
+    margin, and the plan after it, depended on the queries before: this pair of
+    obstacles.toml cases planned with 78 or 84 iterations.)"""
+    obstacles = load_cases(PROJECT_DIR / "assets" / "cases" / "obstacles.toml")
+    cases = {c.name: c for c in obstacles.cases}
+    before, case = cases["post-in-the-way"].scenario, cases["post-turn-between"].scenario
+
+    def plan(scene):
+        plan = run_pipeline(scene, "plan", seed=0, scenario=case).results["plan"]
+        return plan.figures()["iterations"], plan.path.q
+
+    alone = plan(Scene(case, assets_dir))
+    shared = Scene(case, assets_dir)
+    run_pipeline(shared, "plan", seed=0, scenario=before)
+    after = plan(shared)
+    assert alone[0] == after[0] and np.array_equal(alone[1], after[1])

@@ -25,6 +25,7 @@ from __future__ import annotations
 import copy
 import math
 import threading
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -224,6 +225,13 @@ class Scene:
         for index, request in enumerate(geometry.collisionRequests):
             request.num_max_contacts = 1
             request.enable_contact = False
+            # Each GJK from its own default guess, not the pair's last answer: with cached
+            # guesses a verdict near a margin depended on the queries before it, so the
+            # same case and seed planned differently after other runs in the process.
+            # Pinocchio turns on coal's deprecated flag for this; only it turns it off.
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                request.enable_cached_gjk_guess = False
             if self._hand_cube_pair[index]:
                 if hands_clearance is None:
                     geometry.deactivateCollisionPair(index)
