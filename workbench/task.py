@@ -217,7 +217,8 @@ class Candidate:
     end: str
     """"start" or "goal"."""
     grasp: int
-    """Which grasp of the placement (0: the IK's first; then the redundant turns)."""
+    """Which grasp of the placement, in the order `_TaskPlanner.grasps` tries them (0: the
+    IK's first)."""
     standoff: float
     raise_angle: float
     tilt_angle: float
@@ -635,7 +636,7 @@ class _TaskPlanner:
         yield first.q
         turned = [first.q + turn * scene.redundant_direction for turn in options.redundant_turns]
         spread = GraspOptions().restart_spread
-        random = [
+        postures = [
             scene.q_rest + self.rng.normal(0.0, spread, scene.model.nq)
             for _ in range(options.grasp_restarts)
         ]
@@ -645,7 +646,7 @@ class _TaskPlanner:
                 found.append(other.q)
                 yield other.q
         swept = 0  # how many of `found` have had their self-motions followed
-        for start in [*random, None]:
+        for start in [*postures, None]:  # None: only the sweeps of the last grasps found
             for q in found[swept:]:
                 swept += 1
                 for other in self_motion_grasps(scene, resting, q):
