@@ -53,6 +53,8 @@ BATCH_SECONDS = 0.05
 NICENESS = 10
 """The worker's scheduling priority below the server's: on a machine with few cores the
 server (and a browser on the same machine) keeps the upper hand over a long plan."""
+AUTOGROUP_NICENESS = 19
+"""The same for the worker's own scheduling group (Linux autogroups: see `_yield_cpu`)."""
 CANCEL_GRACE_SECONDS = 1.0
 """A job still running this long after its cancel is stopped by replacing the worker
 (the trajectory stage, for one, has no cancel token to check)."""
@@ -325,9 +327,21 @@ def _last_row(steps: SimSteps) -> SimSteps:
 def worker_main(connection: Connection, cancelled, assets_dir: str) -> None:
     """The worker process's entry point."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the server's to handle
-    os.nice(NICENESS)
+    _yield_cpu()
     connection.send(Ready(os.getpid()))
     _Worker(connection, cancelled, Path(assets_dir)).loop()
+
+
+def _yield_cpu() -> None:
+    """Put the worker below the server and any browser on this machine. `os.nice` orders
+    the processes of one scheduling group; with Linux's autogroups (a group per session, on
+    by default) a browser started from another session shares the CPU with the worker's
+    whole group whatever its nice, and a plan took half the cores a new tab renders with.
+    So the worker leaves the server's session for its own group, at the lowest weight."""
+    os.nice(NICENESS)
+    with contextlib.suppress(OSError):  # not Linux, or no autogroups: nice alone
+        os.setsid()
+        Path("/proc/self/autogroup").write_text(f"{AUTOGROUP_NICENESS}\n")
 
 
 # ---------------------------------------------------------------------------- server side
