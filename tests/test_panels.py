@@ -32,6 +32,7 @@ from panels.scene_panel import COLORS
 from panels.state import UNDO_DEPTH
 from panels.tree_view import TreeBuffer, TreeView
 from panels.widgets import said_once
+from panels.worker import AUTOGROUP_NICENESS, NICENESS
 from workbench.grasp import verify_grasp
 from workbench.planner import PlanOptions
 from workbench.scenario import Placement, load_scenario
@@ -663,3 +664,15 @@ def test_the_plot_cursor_is_a_vertical_line_at_the_time_asked():
     assert list(x) == [0.0, 0.5, 0.75, 0.75, 1.0, 1.5, 2.0]
     np.testing.assert_allclose(y[2:4], 7.5)
     assert np.isnan(line[[0, 1, 4, 5, 6]]).all() and list(line[2:4]) == [0.0, 21.0]
+
+
+@pytest.mark.skipif(not Path("/proc/self/autogroup").exists(), reason="no Linux autogroups")
+def test_the_worker_yields_the_cpu_to_the_server_and_a_browser(fresh):
+    """Niced, and in a scheduling group of its own at the lowest weight: with autogroups,
+    nice alone does not rank the worker below a browser started from another session."""
+    ended = fresh.planner_panel.plan().wait(WAIT)  # the worker has started and answered
+    assert ended.state == "done", ended
+    pid = fresh.runner.worker.pid
+    assert os.getpriority(os.PRIO_PROCESS, pid) >= NICENESS
+    assert os.getsid(pid) == pid != os.getsid(0)
+    assert Path(f"/proc/{pid}/autogroup").read_text().split()[-1] == str(AUTOGROUP_NICENESS)
