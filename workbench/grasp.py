@@ -262,11 +262,12 @@ def self_motion_grasps(
     """Other grasps of the cube at `cube` on q's self-motion: the hands stay on their hooks
     while the redundant joints turn (the null space of the hands' Jacobian, the still joints
     left out, followed both ways from the grasp q and put back on the hooks by the IK every
-    step). The self-motion can leave the free space and come back into it: returned is the
-    first verified grasp of each collision-free stretch after a colliding one, q's own
-    stretch left out. The stretches between collide, so these are other grasps to try, not
-    motions from q. Near the chest a grasp's own stretch can be a narrow one from which the
-    cube cannot rise, while another stretch lifts it."""
+    step; held at a joint limit, it slides along it). The self-motion can leave the free
+    space and come back into it: returned is the first verified grasp of each
+    collision-free stretch after a colliding one, q's own stretch left out. The stretches
+    between collide, so these are other grasps to try, not motions from q. Near the chest a
+    grasp's own stretch can be a narrow one from which the cube cannot rise, while another
+    stretch lifts it."""
     cube = cube.se3() if isinstance(cube, Placement) else cube
     model, data = scene.model, scene.data().model
     moving = np.ones(model.nv, dtype=bool)
@@ -277,9 +278,7 @@ def self_motion_grasps(
         current, previous, in_free = np.asarray(q, dtype=float), None, True
         for _ in range(steps):
             pin.computeJointJacobians(model, data, current)
-            pin.updateFramePlacements(model, data)
-            jacobian[:6] = pin.getFrameJacobian(model, data, scene.left_hand_id, pin.LOCAL)
-            jacobian[6:] = pin.getFrameJacobian(model, data, scene.right_hand_id, pin.LOCAL)
+            _hands_jacobian(scene, data, jacobian)
             direction = np.zeros(model.nv)
             direction[moving] = np.linalg.svd(jacobian[:, moving])[2][-1]
             if previous is None:
@@ -290,7 +289,7 @@ def self_motion_grasps(
             if result.reason not in ("ok", "collision") or (
                 np.abs(result.q - current).max() > 4 * step
             ):
-                break  # at a limit, or the IK jumped: the self-motion ends here
+                break  # off the hooks, or the IK jumped: the self-motion ends here
             if result.ok and not in_free:
                 found.append(result.q)
             current, previous, in_free = result.q, direction, result.ok
@@ -327,8 +326,7 @@ def _iterate(scene: Scene, targets, q_init, options: GraspOptions):
             and error_norm > (1.0 - _STALL_PROGRESS) * history[-options.stall_window - 1]
         ):
             return q, iteration, error_norm, True
-        jacobian[:6] = pin.getFrameJacobian(model, data, left, pin.LOCAL)
-        jacobian[6:] = pin.getFrameJacobian(model, data, right, pin.LOCAL)
+        _hands_jacobian(scene, data, jacobian)
         # Damped least squares with a postural prior p: minimise |J dq - e|^2 + d |dq - p|^2,
         # i.e. dq = p + J^T (J J^T + d I)^-1 (e - J p), the posture step projected into the
         # null space of the hands' Jacobian (as d -> 0), at the cost of one 12x12 solve.
@@ -342,6 +340,13 @@ def _iterate(scene: Scene, targets, q_init, options: GraspOptions):
             step *= options.max_step / largest
         q = np.minimum(np.maximum(q + step, lower), upper)
     return q, options.max_iterations, error_norm, False  # pragma: no cover (loop returns)
+
+
+def _hands_jacobian(scene: Scene, data: pin.Data, out: np.ndarray) -> None:
+    """Both hands' frame Jacobians (local frames, left above right) into `out` (12 x nv),
+    from `data`'s joint Jacobians (`pin.computeJointJacobians` at the q in question)."""
+    out[:6] = pin.getFrameJacobian(scene.model, data, scene.left_hand_id, pin.LOCAL)
+    out[6:] = pin.getFrameJacobian(scene.model, data, scene.right_hand_id, pin.LOCAL)
 
 
 def _why_not_converged(scene: Scene, q, error_norm, stalled, iterations) -> tuple[str, str]:

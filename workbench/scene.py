@@ -113,7 +113,6 @@ class Scene:
             _frame_id(robot, model, hand.frame, f"hands.{side}.frame")
             for side, hand in zip(("left", "right"), robot.hands)
         )
-        self.hand_frames = (robot.left.frame, robot.right.frame)
         self.hook_offsets = tuple(
             hook * hand.grasp().inverse() for hook, hand in zip(scenario.cube.hooks(), robot.hands)
         )
@@ -278,6 +277,11 @@ class Scene:
     def hand_ids(self) -> tuple[int, int]:
         return self.left_hand_id, self.right_hand_id
 
+    @property
+    def hand_frames(self) -> tuple[str, str]:
+        """The names of the left and right hand frames (the profile's)."""
+        return tuple(hand.frame for hand in self.robot.hands)
+
     def hook_placements(self, cube: pin.SE3 | Placement) -> tuple[pin.SE3, pin.SE3]:
         """World placements of the left and right hooks of the cube at `cube`, as the hand
         frames hold them (`hook_offsets`): where the grasp puts the hand frames."""
@@ -432,12 +436,7 @@ def _arm_reach(model: pin.Model, hand_frame: int) -> _Reach | None:
 
     Joints whose next joint sits on their own axis do not move it: the shoulder is past
     them (the Nextage's JOINT0 turns its JOINT1 about the axis it sits on)."""
-    chain = []
-    joint = model.frames[hand_frame].parentJoint
-    while joint != 0:
-        chain.append(joint)
-        joint = model.parents[joint]
-    chain.reverse()
+    chain = _chain(model, hand_frame)
     axes = [_revolute_axis(model, joint) for joint in chain]
     if len(chain) < 2 or axes[0] is None:
         return None
@@ -530,16 +529,16 @@ def _frame_id(robot: RobotProfile, model: pin.Model, name: str, field_name: str)
     return model.getFrameId(name)
 
 
+def _chain(model: pin.Model, frame: int) -> list[int]:
+    """The joints that move `frame`, from the root: pinocchio's `supports` of its joint,
+    the universe left out."""
+    return list(model.supports[model.frames[frame].parentJoint])[1:]
+
+
 def _joint_groups(model: pin.Model, hand_frames) -> tuple[tuple[str, tuple[str, ...]], ...]:
     """The joints of the torso (those of both arms' chains, and of neither), of the left
     arm alone and of the right arm alone, by name in model order."""
-    chains = []
-    for frame in hand_frames:
-        chain, joint = set(), model.frames[frame].parentJoint
-        while joint != 0:
-            chain.add(joint)
-            joint = model.parents[joint]
-        chains.append(chain)
+    chains = [set(_chain(model, frame)) for frame in hand_frames]
     left, right = chains[0] - chains[1], chains[1] - chains[0]
     members = {"torso": [], "left_arm": [], "right_arm": []}
     for joint in range(1, model.njoints):
