@@ -2,19 +2,14 @@
 
 from __future__ import annotations
 
+from workbench.results import said_once
+
 
 def set_disabled(handle, disabled: bool) -> None:
     """Disable or enable a GUI element, sending nothing when it is already so (every
     assignment is a message to every open page)."""
     if handle.disabled != disabled:
         handle.disabled = disabled
-
-
-def said_once(word: str, message: str) -> str:
-    """`message` without a leading "`word`: " (a message that starts with its own reason
-    word, "collision: ...", reads "collision: collision: ..." after the reason)."""
-    head, colon, rest = message.partition(": ")
-    return rest if colon and head.strip().lower() == word.strip().lower() else message
 
 
 def failure(title: str, reason: str, message: str) -> str:

@@ -20,6 +20,7 @@ step by default (`contact_every`; one pybullet call, ~5 us). The run is then jud
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -163,16 +164,7 @@ class ControlResult:
         metrics = self.metrics
         return {
             "seconds": metrics.wall_s,
-            "final_position_error_m": metrics.final_position_error_m,
-            "final_yaw_error_rad": metrics.final_yaw_error_rad,
-            "lifted_m": metrics.lifted_m,
-            "max_slip_m": metrics.max_slip_m,
-            "obstacle_contacts": metrics.obstacle_contacts,
-            "tracking_rms_rad": metrics.tracking_rms_rad,
-            "tracking_max_rad": metrics.tracking_max_rad,
-            "duration_s": metrics.duration_s,
-            "wall_s": metrics.wall_s,
-            "simulation_wall_s": metrics.simulation_wall_s,
+            **dataclasses.asdict(metrics),
             "real_time_factor": metrics.real_time_factor,
         }
 
@@ -217,10 +209,6 @@ class ControlLaw:
             tau += jacobian_left.T @ (push + weight) + jacobian_right.T @ (weight - push)
         # (np.minimum/np.maximum: half the cost of np.clip on small vectors)
         return np.minimum(np.maximum(tau, -self.effort_limit), self.effort_limit)
-
-    def hands(self) -> tuple[pin.SE3, pin.SE3]:
-        """The hand placements of the last `torque` call."""
-        return self.data.oMf[self.left], self.data.oMf[self.right]
 
 
 # ---------------------------------------------------------------------------- the run
@@ -455,11 +443,8 @@ def _max_slip(scene: Scene, steps: SimSteps, rows: np.ndarray) -> float:
     its offset at the first of them."""
     if rows.size == 0:
         return math.inf
-    model, data = scene.model, scene.model.createData()
     offsets = np.empty((rows.size, 3))
     for row, index in enumerate(rows):
-        pin.forwardKinematics(model, data, steps.q[index])
-        left = pin.updateFramePlacement(model, data, scene.left_hand_id).translation
-        right = pin.updateFramePlacement(model, data, scene.right_hand_id).translation
-        offsets[row] = steps.cube[index, :3] - (left + right) / 2
+        left, right = scene.hand_placements(steps.q[index])
+        offsets[row] = steps.cube[index, :3] - (left.translation + right.translation) / 2
     return float(np.max(np.linalg.norm(offsets - offsets[0], axis=1)))

@@ -279,8 +279,9 @@ def segment_demand(
     where ddq vanishes)."""
     if curve.degree != 3:
         raise ValueError("exact peaks need a piecewise cubic")
-    acc = curve.derivative(2).control_points  # (m, 2, nq): the end values
-    vel = curve.derivative(1).control_points  # (m, 3, nq)
+    dq = curve.derivative(1)
+    vel = dq.control_points  # (m, 3, nq)
+    acc = dq.derivative(1).control_points  # (m, 2, nq): the end values
     c0, c1, c2 = vel[:, 0], vel[:, 1], vel[:, 2]
     curvature = c0 - 2.0 * c1 + c2
     with np.errstate(divide="ignore", invalid="ignore"):

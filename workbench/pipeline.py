@@ -22,7 +22,7 @@ from workbench.events import EventSink, StageFinished, StageStarted
 from workbench.grasp import GraspOptions, GraspResult, solve_grasp
 from workbench.options import POSITIVE, OptionError, check_ranges
 from workbench.planner import PlanOptions
-from workbench.results import STAGES, StageResult, stages_through
+from workbench.results import STAGES, StageResult, said_once, stages_through
 from workbench.scenario import Scenario
 from workbench.scene import Scene
 from workbench.sim import SimOptions, SimWorld
@@ -217,8 +217,8 @@ def _run_grasp(scene: Scene, results, options: PipelineOptions, rng, emit, cance
     failed = [(name, r) for name, r in (("start", start), ("goal", goal)) if not r.ok]
     if failed:  # the grasp's own reason word; the message says where, and the word once
         name, result = failed[0]
-        detail = result.message.removeprefix(f"{result.reason}: ")
-        reason, message = result.reason, f"no grasp at the {name}: {detail}"
+        reason = result.reason
+        message = f"no grasp at the {name}: {said_once(reason, result.message)}"
     else:
         reason, message = "ok", "verified grasps at the start and the goal"
     return GraspStageResult(not failed, reason, message, start, goal, time.perf_counter() - started)

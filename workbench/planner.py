@@ -42,6 +42,7 @@ from workbench.events import EventSink, PathFound, PathImproved, Progress, TreeE
 from workbench.grasp import GraspOptions, GraspTolerances, solve_grasp, verify_grasp
 from workbench.options import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, check_ranges
 from workbench.path import Path
+from workbench.results import said_once
 from workbench.scenario import Placement
 from workbench.scene import Scene, format_pairs
 from workbench.tree_edges import tree_segments
@@ -625,7 +626,7 @@ class _Planner:
                 solve_grasp(scene, placement) if q is None else verify_grasp(scene, q, placement)
             )
             if not check.ok:  # the grasp's own reason word; the message says where, once
-                detail = check.message.removeprefix(f"{check.reason}: ")
+                detail = said_once(check.reason, check.message)
                 return finish(False, check.reason, f"no grasp at the {name}: {detail}")
             q = check.q if q is None else q
             ends.append(np.asarray(q, dtype=float))

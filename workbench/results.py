@@ -43,6 +43,13 @@ class StageResult(Protocol):
         ...
 
 
+def said_once(word: str, message: str) -> str:
+    """`message` without a leading "`word`: " (a message that starts with its own reason
+    word, "collision: ...", reads "collision: collision: ..." after the reason)."""
+    head, colon, rest = message.partition(": ")
+    return rest if colon and head.strip().lower() == word.strip().lower() else message
+
+
 def stages_through(last: str | list[str] | tuple[str, ...]) -> tuple[str, ...]:
     """The stages to run for `last` (a name, or several: the latest counts)."""
     names = [last] if isinstance(last, str) else list(last)

@@ -24,8 +24,8 @@ and three times the inertia pybullet computes for it (the lab's cube URDF asks f
 `inertia_scaling`: it steadies a light box between two hands).
 
 Each world has its own physics client (DIRECT unless a GUI is asked for), so several can
-live in one process. The 1 kHz loop calls `state()` and `step(tau)` only: they are kept to
-one pybullet call each (plus the step).
+live in one process. The 1 kHz loop calls `state()`, `step(tau)`, `cube_xyzquat()` and
+`contact_counts()`: each is kept to one or two pybullet calls (plus the step).
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ from workbench.assets import Assets
 from workbench.options import AT_LEAST_ONE, POSITIVE, check_ranges
 from workbench.robot import ModelFiles, RobotProfile, load_profile
 from workbench.scenario import Box, Placement, Scenario
+from workbench.trajectory import CONTROL_STEP_S
 
 
 @contextlib.contextmanager
@@ -77,8 +78,8 @@ _LIBC = ctypes.CDLL(None)
 with _quiet():
     import pybullet
 
-DT = 1e-3
-"""Simulation time step (s): 1 kHz."""
+DT = CONTROL_STEP_S
+"""Simulation time step (s): the controller's, 1 kHz."""
 GRAVITY = 9.81
 """Gravity (m/s^2), pinocchio's default."""
 TOUCH = 0.0

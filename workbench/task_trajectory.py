@@ -47,10 +47,10 @@ from workbench.trajectory import (
 from workbench.trajectory import REASONS as TRAJECTORY_REASONS
 
 REASONS = (*TRAJECTORY_REASONS, "bad_plan", "phases", "discontinuous", "grip")
+"""The held phases' reasons (`trajectory.REASONS`), and the task's own."""
 _EASE_BISECTIONS = 40
 """Halvings of [0, 1] that find the eased times of `dense_motion`: 2^-40 (1e-12) of the
 motion, below what a time can tell."""
-"""The held phases' reasons (`trajectory.REASONS`), and the task's own."""
 
 
 @dataclass(frozen=True)
@@ -100,11 +100,6 @@ class TaskTrajectory:
     @property
     def duration(self) -> float:
         return float(self._starts[-1])
-
-    @property
-    def starts(self) -> np.ndarray:
-        """(n + 1,) start time of each segment, and the end."""
-        return self._starts.copy()
 
     def phase_times(self) -> dict[str, tuple[float, float]]:
         """(start, end) time of each phase."""
