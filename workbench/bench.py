@@ -28,7 +28,6 @@ import functools
 import os
 import signal
 import socket
-import sys
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -46,15 +45,10 @@ from workbench.control import DeliveryTolerances, verify_delivery
 from workbench.grasp import GraspOptions, solve_grasp, verify_grasp
 from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, check_ranges
 from workbench.pipeline import RunReport, pipeline_options, run_pipeline, stages_through
-from workbench.scenario import Scenario, scenario_from_dict, scenario_to_toml
+from workbench.scenario import Scenario, scenario_from_toml, scenario_to_toml
 from workbench.scene import Scene
 from workbench.task import verify_task_plan
 from workbench.task_trajectory import verify_task_trajectory
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 
 @dataclass(frozen=True)
@@ -143,17 +137,16 @@ class BenchWorker:
         entry = _entry_head(run)
         started = time.perf_counter()
         try:
-            scenario = scenario_from_dict(tomllib.loads(run.scenario_toml), source=run.source)
+            scenario = scenario_from_toml(run.scenario_toml, source=run.source)
             scene = self.scene(scenario, self.package_dir(run.assets_dir, run.offline))
+            scene = scene.with_cube(scenario.cube_start, scenario.cube_goal)
             report = run_pipeline(
                 scene,
                 stages_through(options.stages),
                 pipeline_options(options.settings, options.time_limit),
                 seed=run.seed,
                 cancel=self.cancel,
-                scenario=scenario,
             )
-            scene = scene.with_cube(scenario.cube_start, scenario.cube_goal)
             entry.update(stage_summaries(scene, report, options, run.seed))
         except Exception as error:  # noqa: BLE001 - a crashing case is a result, not the end
             entry["error"] = f"{type(error).__name__}: {error}"

@@ -681,8 +681,7 @@ def _recorder(args, scene, stages):
         connect=args.rerun_connect,
         spawn=args.rerun_spawn,
     )
-    seed = scene.scenario.seed if args.seed is None else args.seed
-    return Recorder(scene, seed=seed, stages=stages, options=options)
+    return Recorder(scene, seed=args.seed, stages=stages, options=options)
 
 
 def _print_stage(console: Console, name: str, result) -> None:

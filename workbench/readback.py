@@ -23,9 +23,8 @@ import pyarrow as pa
 from rerun.chunk import RrdReader
 
 from workbench.quaternions import rotation_matrices
+from workbench.recordings import PLAN_TIMELINE, SIM_TIMELINE
 
-SIM_TIMELINE = "sim_time"
-PLAN_TIMELINE = "plan_iteration"
 _CONTENTS = [
     "/sim/**",
     "/trajectory/**",

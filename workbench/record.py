@@ -124,7 +124,10 @@ from workbench.palette import PHASES as PHASE_COLORS
 from workbench.palette import TREES as TREE_COLORS
 from workbench.quaternions import quaternion_angle
 from workbench.recordings import (
+    PATH_TIMELINE,
+    PLAN_TIMELINE,
     SIDECAR_FORMAT,
+    SIM_TIMELINE,
     StageVerdict,
     default_recordings_dir,
     incomplete_path,
@@ -146,9 +149,6 @@ if TYPE_CHECKING:
 APPLICATION_ID = "nextage_workbench"
 DEFAULT_VIEWER_PORT = 9876
 
-PLAN_TIMELINE = "plan_iteration"
-PATH_TIMELINE = "path_waypoint"
-SIM_TIMELINE = "sim_time"
 
 _PALETTE = (
     (31, 119, 180),
@@ -398,10 +398,6 @@ class Recorder:
     def errors(self) -> tuple[str, ...]:
         """Problems met while recording (each also logged to ``log``)."""
         return tuple(self._errors)
-
-    @property
-    def verdicts(self) -> tuple[StageVerdict, ...]:
-        return tuple(self._verdicts.values())
 
     @property
     def sidecar_path(self) -> Path | None:

@@ -24,6 +24,11 @@ SIDECAR_FORMAT = 2
 (the benchmark's names: ``plan.ik_calls``, not ``plan.carry.stats.ik_calls``)."""
 INCOMPLETE = ".incomplete"
 """Marks the name of a recording whose run did not get to its end."""
+PLAN_TIMELINE = "plan_iteration"
+PATH_TIMELINE = "path_waypoint"
+SIM_TIMELINE = "sim_time"
+"""The recordings' timelines: the carry search's iterations, the task's waypoints, the
+simulated time (the recorder writes them, `readback` reads them)."""
 _NAME = re.compile(
     r"^(?P<scenario>.+)-(?P<time>\d{8}T\d{6}Z)-(?P<seed>\d+)(?:_\d+)?(?:\.incomplete)?$"
 )

@@ -176,11 +176,18 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(source, "file", f"cannot be read ({error.strerror or error})") from None
     except UnicodeDecodeError as error:
         raise ScenarioError(source, "file", f"is not UTF-8 text ({error.reason})") from None
+    return scenario_from_toml(text, source=source, default_name=path.stem)
+
+
+def scenario_from_toml(
+    text: str, source: str = "<scenario>", default_name: str = "scenario"
+) -> Scenario:
+    """Parse and validate a scenario's TOML text (`source` names it in errors)."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError(source, "file", f"is not valid TOML ({error})") from None
-    return scenario_from_dict(data, source=source, default_name=path.stem)
+    return scenario_from_dict(data, source=source, default_name=default_name)
 
 
 def scenario_from_dict(data: dict, source: str = "<scenario>", default_name: str = "scenario"):

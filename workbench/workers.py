@@ -90,10 +90,9 @@ class LocalProcesses:
             yield StartedWorkers(about, results)
         except BaseException:
             cancel.set()  # the running runs stop at their next check
-            pool.shutdown(wait=True, cancel_futures=True)
             raise
         finally:
-            pool.shutdown(wait=True)
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 @dataclass(frozen=True)
