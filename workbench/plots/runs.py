@@ -23,6 +23,7 @@ from matplotlib.collections import PolyCollection
 from matplotlib.ticker import MaxNLocator
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+from workbench.palette import GOAL, START, TABLE
 from workbench.plots.style import (
     FORMATS,
     envelope,
@@ -206,7 +207,7 @@ def path_figure(
         top.add_collection(
             PolyCollection(
                 [_outline(table.corners()[:, :2])],
-                facecolor="#d9c9a8",
+                facecolor=_hex(TABLE),
                 alpha=0.35,
                 edgecolor="none",
                 zorder=0,
@@ -214,7 +215,7 @@ def path_figure(
         )
         side.axhline(table_top, color="#a08050", lw=1.2, label="table top")
     for key, box in ends.items():
-        color = "#3cc85a" if key == "cube_start" else "#e0a800"
+        color = _hex(START if key == "cube_start" else GOAL)
         label = key.replace("cube_", "")
         corners = box.corners()
         for ax, axis in ((top, (0, 1)), (side, (0, 2))):
@@ -399,3 +400,8 @@ def run_figures(
     for name, draw in RUN_FIGURES.items():
         written += draw(run, out, f"{prefix}{name}", source, formats)
     return written
+
+
+def _hex(rgb: tuple[int, int, int]) -> str:
+    """A palette colour (RGB, 0-255) as matplotlib's hex."""
+    return "#{:02x}{:02x}{:02x}".format(*rgb)
