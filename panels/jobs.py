@@ -60,10 +60,6 @@ class Job:
         self._finished.wait(timeout)
         return self.outcome
 
-    @property
-    def finished(self) -> bool:
-        return self._finished.is_set()
-
     def _finish(self, outcome: JobOutcome):
         self.outcome = outcome
         self._finished.set()
@@ -114,12 +110,6 @@ class JobRunner:
             for pending_key in list(self._pending):
                 if key in (None, pending_key):
                     self._pending.pop(pending_key)._finish(JobOutcome(pending_key, "dropped"))
-
-    @property
-    def running(self) -> str | None:
-        """The key of the job running now, or None."""
-        with self._condition:
-            return self._running.key if self._running is not None else None
 
     def wait_idle(self, timeout: float | None = None) -> bool:
         """Block until nothing runs and nothing waits; False on timeout."""

@@ -191,7 +191,9 @@ class MotionPanel:
                 self._sources_of[source] = result
                 newest = source
         available = tuple(s for s in SOURCES if s in self.timelines)
-        self.source.options = available or ("path",)
+        options = available or ("path",)
+        if tuple(self.source.options) != options:  # viser sends every assignment of it
+            self.source.options = options
         if newest is not None:
             self.source.value = newest
         elif self.source.value not in available and available:

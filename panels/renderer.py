@@ -41,11 +41,6 @@ class Renderer:
         self._thread = threading.Thread(target=self._loop, name="renderer", daemon=True)
         self._thread.start()
 
-    @property
-    def native_id(self) -> int | None:
-        """The renderer thread's OS id (for measuring its CPU time)."""
-        return self._thread.native_id
-
     def invalidate(self) -> None:
         """Redraw everything at the next period even if the state did not change (a view
         option, the time slider)."""

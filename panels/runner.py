@@ -202,6 +202,8 @@ class PipelineRunner:
                 self.state.update(**{RESULT_FIELDS[event.name]: event.result})
 
     def _ended(self, ticket: Ticket, ended: JobEnded) -> None:
+        if ended.error:  # the worker's traceback: the page says only its first line
+            log.warning("%s failed in the worker:\n%s", JOBS[ticket.kind].name, ended.error)
         if not ticket.superseded:
             self.state.change(lambda snapshot: _ending(ticket.kind, ended, snapshot))
         with self._changed:

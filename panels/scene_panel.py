@@ -410,15 +410,20 @@ class ScenePanel:
             problem = failure(
                 f"Obstacle {obstacle.name}", "placement", f"{error.problem} ({error.field})"
             )
-            self.app.state.update(obstacle_problem=problem)
+            self._say_obstacle_problem(problem)
             return None
         if not final:
-            self.app.state.update(obstacle_problem="")
+            self._say_obstacle_problem("")
             return None
         self.apply_scenario(candidate, history=_pushed(self.app.state.snapshot().history, origin))
         return candidate
 
     # ------------------------------------------------------------------ whole scenarios
+
+    def _say_obstacle_problem(self, problem: str) -> None:
+        """Only when it changes: a drag sends many events, each would redraw every panel."""
+        if self.app.state.snapshot().obstacle_problem != problem:
+            self.app.state.update(obstacle_problem=problem)
 
     def apply_scenario(self, scenario: Scenario, **changes) -> None:
         """Make `scenario` current (its scene built here if the world changed), check both

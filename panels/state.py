@@ -122,10 +122,7 @@ def scene_for(scene: Scene, scenario: Scenario) -> Scene:
     cube's start and goal from `scene.scenario`); a new Scene when more changed."""
     if scene.scenario == scenario:
         return scene
-    cubes_moved = scene.scenario == dataclasses.replace(
-        scenario, cube_start=scene.scenario.cube_start, cube_goal=scene.scenario.cube_goal
-    )
-    if cubes_moved:
+    if same_world(scene.scenario, scenario):
         return scene.with_cube(scenario.cube_start, scenario.cube_goal)
     return Scene(scenario, scene.package_dir)
 

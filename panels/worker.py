@@ -344,6 +344,15 @@ def _yield_cpu() -> None:
         Path("/proc/self/autogroup").write_text(f"{AUTOGROUP_NICENESS}\n")
 
 
+def _let_end(process, connection: Connection) -> None:
+    """Wait for a worker told to stop (killed after 5 s), and close its pipe."""
+    process.join(5.0)
+    if process.is_alive():
+        process.kill()
+        process.join()
+    connection.close()
+
+
 # ---------------------------------------------------------------------------- server side
 
 
@@ -483,6 +492,7 @@ class StageWorker:
                 self._replace(process, cancelled=overdue and process.is_alive())
 
     def _received(self, message) -> None:
+        retired = None
         with self._changed:
             if isinstance(message, Ready):
                 self._ready = True
@@ -490,22 +500,21 @@ class StageWorker:
             if isinstance(message, JobEnded) and self._in_flight == message.job_id:
                 self._in_flight = self._cancel_deadline = None
                 if self._recording:
-                    self._retire()
+                    retired = self._retire()
         self._notify(message)
+        if retired is not None:  # after the lock and the notice: it can take seconds
+            _let_end(*retired)
 
-    def _retire(self) -> None:
+    def _retire(self):
         """(Lock held.) Replace a worker that recorded a run by a fresh one: rerun keeps
         two threads of each recording's in-memory blueprint for the life of the process
         (rerun-io/rerun#2116), so a long-lived worker that records would grow by two
-        threads a run."""
+        threads a run. Returns the old (process, connection), told to stop, for
+        `_let_end`."""
         process, connection = self._process, self._connection
         connection.send(Stop())
         self._start()
-        process.join(5.0)
-        if process.is_alive():
-            process.kill()
-            process.join()
-        connection.close()
+        return process, connection
 
     def _replace(self, process, cancelled: bool) -> None:
         if process.is_alive():
