@@ -67,8 +67,9 @@ POSE_TOLERANCE = 1e-6
 
 
 def world_key(scenario: Scenario) -> tuple:
-    """The part of a scenario the environment is drawn from (not the cubes)."""
-    return (scenario.robot_base, scenario.table, scenario.obstacles)
+    """The part of a scenario the environment is drawn from (not the cubes' placements):
+    the robot and its base, the table, the obstacles, the box's size and hooks."""
+    return (scenario.robot, scenario.robot_base, scenario.table, scenario.obstacles, scenario.cube)
 
 
 class ScenePanel:
@@ -111,7 +112,8 @@ class ScenePanel:
         self._warm_q: dict[str, np.ndarray | None] = {"start": None, "goal": None}
         self._drawn_world: tuple | None = None
         self._toggles: tuple | None = None
-        self._robot_base: Placement | None = None
+        self._robot_drawn: tuple | None = None
+        """(profile, base) of the robot views drawn."""
         self._generation = 0
         self.robot: RobotView | None = None
         self.ghost: RobotView | None = None
@@ -172,15 +174,16 @@ class ScenePanel:
 
     def _draw_world(self, scenario: Scenario, scene: Scene) -> None:
         """The table and the obstacles (new names each time: a page keeps the state of a
-        gizmo it knew under the same name), and the robots if the base moved."""
+        gizmo it knew under the same name), the robots if the robot or its base changed,
+        and the cubes' size and hooks."""
         server = self.app.server
-        if self._robot_base != scenario.robot_base or self.robot is None:
+        if self._robot_drawn != (scenario.robot, scenario.robot_base) or self.robot is None:
             for view in (self.robot, self.ghost):
                 if view is not None:
                     view.remove()
             self.robot = RobotView(server, scene, "robot")
             self.ghost = RobotView(server, scene, "ghost", tint=GHOST_TINT, moving_only=True)
-            self._robot_base = scenario.robot_base
+            self._robot_drawn = (scenario.robot, scenario.robot_base)
             self._warm_q = {"start": None, "goal": None}
         for handle in self._environment:
             handle.remove()
@@ -206,6 +209,10 @@ class ScenePanel:
             self._environment.append(gizmo)
             self.obstacle_gizmos.append(gizmo)
             self.obstacle_boxes.append(box)
+        for box in self.cube_boxes.values():  # none yet on the first call: _add_cubes
+            box.dimensions = scenario.cube.size
+        for frame, offset in zip(self.hook_frames, scene.hook_offsets * len(CUBES)):
+            frame.position, frame.wxyz = offset.translation, wxyz(offset.rotation)
         self._drawn_world = world_key(scenario)
 
     def _add_cubes(self, scenario: Scenario, scene: Scene) -> None:

@@ -676,3 +676,24 @@ def test_the_worker_yields_the_cpu_to_the_server_and_a_browser(fresh):
     assert os.getpriority(os.PRIO_PROCESS, pid) >= NICENESS
     assert os.getsid(pid) == pid != os.getsid(0)
     assert Path(f"/proc/{pid}/autogroup").read_text().split()[-1] == str(AUTOGROUP_NICENESS)
+
+
+def test_a_scenario_with_another_robot_and_box_redraws_them(
+    fresh, robots_extra, baxter_scenario, default_scenario
+):
+    """Loading Baxter's scenario into the Nextage's page: the cubes take its box's size
+    and hooks, the robot views its profile (they used to keep the Nextage's 10 cm cube)."""
+    panel = fresh.scene_panel
+    try:
+        panel.apply_scenario(baxter_scenario)
+        assert fresh.wait_idle(WAIT)
+        scene = fresh.state.snapshot().scene
+        for box in panel.cube_boxes.values():
+            assert tuple(box.dimensions) == baxter_scenario.cube.size
+        offsets = scene.hook_offsets * 2
+        for frame, offset in zip(panel.hook_frames, offsets):
+            assert np.allclose(frame.position, offset.translation)
+        assert scene.robot.name == "baxter" and panel.robot.model is scene.model
+    finally:
+        panel.apply_scenario(default_scenario)
+        assert fresh.wait_idle(WAIT)
