@@ -1,5 +1,6 @@
 """The task plan: every phase planned and verified, planted defects caught, yaw as an angle,
-pre-grasp failures explained, a scenario without obstacles lifted."""
+pre-grasp failures explained, a scenario without obstacles lifted, a goal by the chest
+planned from the grasp that can leave it."""
 
 from __future__ import annotations
 
@@ -13,17 +14,21 @@ import pytest
 
 from workbench.control import DeliveryTolerances, simulate_task
 from workbench.events import PathFound, PhaseStarted, TreeExtended
-from workbench.grasp import solve_hands
+from workbench.grasp import solve_grasp, solve_hands
 from workbench.path import Path
-from workbench.planner import PlanOptions
+from workbench.planner import PlanOptions, plan_straight
 from workbench.scenario import Obstacle, Placement
 from workbench.scene import Scene
 from workbench.sim import SimWorld
 from workbench.task import (
     HELD_PHASES,
+    LIFT_MARGIN,
     PHASES,
     TaskOptions,
+    TaskTolerances,
+    _TaskPlanner,
     plan_task,
+    raised,
     resting_placement,
     verify_task_plan,
 )
@@ -249,17 +254,72 @@ def test_without_obstacles_the_cube_is_lifted_and_carried(default_scenario, asse
     assert result.metrics.lifted_m >= TaskOptions().lift_height - 0.01
 
 
-def test_a_boxed_in_goal_says_what_stops_it(scene, default_scenario):
-    """across_wall.toml's across-013 goal, 12 cm from the chest: every grasp found there
-    lifts the cube by a few centimetres at most before the right upper arm meets the chest,
-    so the carry's goal tree cannot grow; the failure says so, and names the collision."""
+ACROSS_013 = (
+    Placement((0.3595, -0.3379, 0.93), -0.1323),
+    Placement((0.2829, 0.111, 0.93), -0.2162),
+)
+"""across_wall.toml's across-013, the goal 12 cm from the chest: the goal's first grasp
+lifts the cube 3 cm into a pocket it cannot leave (the right upper arm meets the chest),
+a grasp with the chest turned the other way lifts it 2-2.5 cm and carries it away."""
+
+
+def test_a_boxed_in_goal_says_what_stops_it(scene):
+    """With one carry allowed, the failure names the boxed-in tree and the collision."""
     plan = plan_task(
         scene,
-        Placement((0.3595, -0.3379, 0.93), -0.1323),
-        Placement((0.2829, 0.111, 0.93), -0.2162),
+        *ACROSS_013,
         rng=np.random.default_rng(0),
+        options=TaskOptions(carry_attempts=1),
         carry=PlanOptions(max_iterations=300),
     )
     assert not plan.ok and plan.reason == "max_iterations", plan.message
     assert "the goal's tree" in plan.message and "above the lifted goal" in plan.message
     assert "CHEST_JOINT0_Link-RARM_JOINT2_Link" in plan.message
+
+
+def test_a_boxed_in_goal_is_planned_again_from_another_grasp(scene):
+    """The next carry starts from another grasp of the goal, outside the pocket: the plan
+    is found, and verified, with a set-down that the arms stop short of 3 cm."""
+    plan = plan_task(
+        scene, *ACROSS_013, rng=np.random.default_rng(0), carry=PlanOptions(max_iterations=300)
+    )
+    assert plan.ok, plan.message
+    assert "another grasp at the goal's end" in plan.phase("carry").message
+    set_down = plan.phase("set_down").path.placements
+    drop = set_down[0].translation[2] - set_down[-1].translation[2]
+    assert TaskOptions().lift_height - LIFT_MARGIN <= drop < TaskOptions().lift_height
+    assert "stopped" in plan.phase("set_down").message
+
+
+def test_a_lift_stopped_short_counts_only_above_the_margin(scene, default_scenario):
+    """A line up that stops at 2.5 cm is a lift for a 3 cm lift height (the margin is 1 cm),
+    not for a 4 cm one; `verify_task_plan` asks as much of the plan's lift."""
+    pick = resting_placement(default_scenario, default_scenario.cube_start)
+    grasp = solve_grasp(scene, pick)
+    line = plan_straight(scene, pick, raised(pick, 0.025), grasp.q)
+    assert line.ok, line.message
+    stopped = dataclasses.replace(line, ok=False, reason="blocked", message="stopped: a test")
+    for height, accepted in ((0.03, True), (0.04, False)):
+        planner = _TaskPlanner(
+            scene, TaskOptions(lift_height=height), PlanOptions(), None, None, None
+        )
+        assert planner.stopped_short(stopped).ok is accepted
+
+
+def test_verify_catches_a_lift_off_the_vertical_or_too_low(scene, default_scenario, planned):
+    plan, _ = planned
+    start, goal = default_scenario.cube_start, default_scenario.cube_goal
+    too_high = TaskTolerances(lift=TaskOptions().lift_height + 0.005)
+    verdict = verify_task_plan(scene, plan, start, goal, tolerances=too_high)
+    assert not verdict.ok and verdict.reason == "lift" and verdict.phase == "lift"
+    assert "less than 3.5 cm" in verdict.message
+    # An inner waypoint of the lift moved 1 mm sideways (its grasp moved with it).
+    phases = list(plan.phases)
+    lift = phases[PHASES.index("lift")].path
+    placements = list(lift.placements)
+    placements[2] = pin.SE3(placements[2].rotation, placements[2].translation + [0.001, 0, 0])
+    moved = Path(tuple(placements), lift.q)
+    phases[PHASES.index("lift")] = dataclasses.replace(phases[PHASES.index("lift")], path=moved)
+    verdict = verify_task_plan(scene, tuple(phases), start, goal)
+    assert not verdict.ok and verdict.reason == "lift", verdict.message
+    assert "off the vertical line" in verdict.message

@@ -47,7 +47,7 @@ from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, check_ranges
 from workbench.pipeline import RunReport, pipeline_options, run_pipeline, stages_through
 from workbench.scenario import Scenario, scenario_from_toml, scenario_to_toml
 from workbench.scene import Scene
-from workbench.task import verify_task_plan
+from workbench.task import TaskTolerances, verify_task_plan
 from workbench.task_trajectory import verify_task_trajectory
 
 
@@ -408,7 +408,13 @@ def _reachable(scene: Scene, placement, options: BenchOptions, seed: int) -> boo
 
 def _plan_verified(scene: Scene, plan, report: RunReport) -> bool:
     scenario = scene.scenario
-    return plan.ok and verify_task_plan(scene, plan, scenario.cube_start, scenario.cube_goal).ok
+    tolerances = TaskTolerances.for_task(report.options.task)
+    return (
+        plan.ok
+        and verify_task_plan(
+            scene, plan, scenario.cube_start, scenario.cube_goal, tolerances=tolerances
+        ).ok
+    )
 
 
 def _trajectory_verified(scene: Scene, result, report: RunReport) -> bool:

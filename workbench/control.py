@@ -36,7 +36,7 @@ from workbench.quaternions import rotation_matrices
 from workbench.scenario import Placement, Scenario
 from workbench.scene import Scene
 from workbench.sim import GRAVITY, SimWorld
-from workbench.task import HELD_PHASES, PHASES, TaskOptions
+from workbench.task import HELD_PHASES, LIFT_MARGIN, PHASES, TaskOptions
 from workbench.task_trajectory import TaskTrajectory
 
 REASONS = (
@@ -55,8 +55,6 @@ HELD = [PHASES.index(name) for name in sorted(HELD_PHASES)]
 START_TOLERANCE = 0.01
 """Largest distance (m) between the reference's first cube placement and the scenario's
 start (where the simulated cube is put)."""
-LIFT_MARGIN = 0.01
-"""How much lower (m) than planned the cube may be carried and still count as lifted."""
 _STAGE = "control"
 
 
@@ -98,8 +96,8 @@ class DeliveryTolerances:
     yaw: float = 0.1
     """Largest yaw error (rad) of the cube's final placement."""
     lift: float = TaskOptions().lift_height - LIFT_MARGIN
-    """Smallest height (m) of the cube's bottom above the table during the carry: the
-    task's lift, less `LIFT_MARGIN` (`for_task`)."""
+    """How high (m) above where it rested the cube must get during the carry (so that it
+    was carried, not slid): the task's lift, less `LIFT_MARGIN` (`for_task`)."""
     slip: float = 0.02
     """Largest drift (m) of the cube's centre from the hands' midpoint while held."""
 

@@ -345,7 +345,8 @@ def plan_straight(
     """The cube carried on the straight line from `start` to `goal` (position and yaw
     interpolated), walked in verified grasp steps from the grasp `q_start`, as the
     planner's edges are: the task's lift and set-down. `ok` only when `verify_path`
-    accepts the path; `blocked` when a step fails (the message says where)."""
+    accepts the path; `blocked` when a step fails (the message says where; the result's
+    path is then the part walked, not verified)."""
     within = dataclasses.replace(
         options,
         translation_step=STEP_SPACING * options.translation_step,
@@ -549,6 +550,7 @@ class _Planner:
             )
         except _Cancelled:
             return finish(False, "cancelled", "cancelled")
+        path = Path.from_waypoints((_pose_se3(p), q) for p, q in waypoints)
         if not reached:
             done = np.linalg.norm(pose[:3] - start_pose[:3]) * 100
             return finish(
@@ -556,8 +558,8 @@ class _Planner:
                 "blocked",
                 f"stopped {done:.1f} cm along the line: "
                 f"{self.why_blocked(pose, q_last, goal_pose)}",
+                path,
             )
-        path = Path.from_waypoints((_pose_se3(p), q) for p, q in waypoints)
         verdict = verify_path(self.scene, path, _pose_se3(start_pose), _pose_se3(goal_pose))
         if not verdict.ok:
             return finish(False, "not_verified", f"the path failed its check: {verdict.message}")

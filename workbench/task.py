@@ -6,7 +6,8 @@ the recording show is what the simulated robot does (the controller only tracks 
 - approach (rest posture -> pre-grasp at the start): free, in joint space
   (`joint_path.plan_joint_path`: the straight line when it is free, else RRT-Connect);
 - close (pre-grasp -> grasp): both hands on straight lines onto their hooks;
-- lift: the cube straight up by `lift_height` (verified grasps every step, like the carry);
+- lift: the cube straight up by `lift_height` (verified grasps every step, like the carry),
+  or by at least `lift_height - LIFT_MARGIN` where the arms stop it (`_TaskPlanner.ends`);
 - carry: the grasp-constrained RRT-Connect (`planner.plan_transport`) between the lifted
   start and the lifted goal;
 - set_down, release, retreat: the goal's lift, close and approach, run backwards.
@@ -14,7 +15,11 @@ the recording show is what the simulated robot does (the controller only tracks 
 The cube is picked and placed where it lies on the table: at the scenario's placement,
 `RESTING_MARGIN` above the table top (the simulator's resting height), not the lab's 5 mm
 gap. The planner works out both ends first (they are small and can fail for simple
-reasons), then the carry between them.
+reasons), then the carry between them. Close in front of the chest, a grasp can lift the
+cube into a pocket of placements that its arms cannot leave (the upper arms against the
+chest) while another grasp of the same placement, on another stretch of the chest's
+self-motion, carries it away: when the carry's search finds an end's tree boxed in, that end
+is planned again from its next grasp outside the pocket (`TaskOptions.carry_attempts`).
 
 Pre-grasps are candidates, not one guess. For each grasp of the cube (the IK's first, then
 the redundant joints turned: the Nextage's chest), the hands open from their hooks along
@@ -41,6 +46,7 @@ import itertools
 import math
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -109,6 +115,12 @@ BOXED_IN_RISE = 0.05
 with what stops the cube straight above the root."""
 
 _STEP_GRASP = GraspOptions(restarts=0, explain=False)
+LIFT_MARGIN = 0.01
+"""How much short of `TaskOptions.lift_height` (m) a lift may stop, and the cube still count
+as lifted (`verify_task_plan`, `control.verify_delivery`)."""
+_POCKET = 0.1
+"""A grasp is in the pocket of a boxed-in tree when every joint is within this (rad, two
+joint steps) of one of the tree's grasps."""
 _DISTINCT_GRASP = 0.05
 """Two grasps of one placement are different pre-grasp candidates when some joint differs
 by more than this (rad, the planner's default joint step): closer ones would plan the same
@@ -154,10 +166,12 @@ class TaskOptions:
     the collision checks of every free motion)."""
     searched_candidates: int = 3
     """How many searches (on the pre-grasps in order of cost, in all over the grasps) each
-    end may run when no direct motion from the rest posture reaches a pre-grasp."""
+    end may run when no direct motion from the rest posture reaches a pre-grasp; as many
+    again each time the carry asks the end for another grasp."""
     carry_attempts: int = 3
-    """Carries planned in turn while the path found touches something between two
-    waypoints (checked every `approach.step` rad; the planner checks a few points)."""
+    """Carries planned in turn: again while the path found touches something between two
+    waypoints (checked every `approach.step` rad; the planner checks a few points), and
+    from another grasp of an end whose tree the search found boxed in (`BOXED_IN_RISE`)."""
 
     def __post_init__(self) -> None:
         check_ranges(
@@ -193,6 +207,13 @@ class TaskTolerances:
     """Largest distance (m) of a hand from its straight line while closing or releasing."""
     continuity: float = 1e-9
     """Largest jump (rad, m) between the end of a phase and the start of the next."""
+    lift: float = TaskOptions().lift_height - LIFT_MARGIN
+    """Smallest rise (m) of the lift and of the set-down, both straight up (`for_task`)."""
+
+    @staticmethod
+    def for_task(options: TaskOptions) -> TaskTolerances:
+        """The tolerances for a task planned with `options` (its lift height)."""
+        return TaskTolerances(lift=max(0.0, options.lift_height - LIFT_MARGIN))
 
 
 @dataclass(frozen=True)
@@ -380,6 +401,16 @@ class _End:
     close: Phase
     lift: Phase
 
+    def phases(self, end: str) -> dict[str, Phase]:
+        """The task's phases of this end (the goal's run backwards), by name."""
+        if end == "start":
+            return {"approach": self.free, "close": self.close, "lift": self.lift}
+        return {
+            "set_down": _reversed(self.lift, "set_down"),
+            "release": _reversed(self.close, "release"),
+            "retreat": _reversed(self.free, "retreat"),
+        }
+
 
 class _TaskPlanner:
     def __init__(self, scene, options: TaskOptions, carry: PlanOptions, rng, on_event, cancel):
@@ -392,6 +423,8 @@ class _TaskPlanner:
         """Time spent on the direct motions while choosing pre-grasps (the free phase's)."""
         self.moving = np.ones(scene.model.nq, dtype=bool)
         self.moving[scene.still_indices] = False  # e.g. a head: moves nothing that collides
+        self.pockets: dict[str, list[np.ndarray]] = {"start": [], "goal": []}
+        """Per end, the grasps (moving joints) of each of its trees found boxed in."""
 
     def run(self, start: Placement, goal: Placement, q_rest, hints) -> TaskPlan:
         started = time.perf_counter()
@@ -419,36 +452,50 @@ class _TaskPlanner:
             if scene.collides(q_rest, pick, options.clearance, options.hands_clearance):
                 pairs = format_pairs(scene.collision_pairs(q_rest, pick, options.clearance))
                 raise _Failed("rest_in_collision", f"the rest posture collides: {pairs}")
-            start_end = self.end("start", pick, q_rest, hints[0])
-            phases.update(approach=start_end.free, close=start_end.close, lift=start_end.lift)
-            goal_end = self.end("goal", place, q_rest, hints[1])
-            phases.update(
-                set_down=_reversed(goal_end.lift, "set_down"),
-                release=_reversed(goal_end.close, "release"),
-                retreat=_reversed(goal_end.free, "retreat"),
-            )
+            ends = {
+                "start": self.ends("start", pick, q_rest, hints[0]),
+                "goal": self.ends("goal", place, q_rest, hints[1]),
+            }
+            chosen = {}
+            for end, planned in ends.items():
+                chosen[end] = next(planned)
+                phases.update(chosen[end].phases(end))
             self.emit(PhaseStarted("carry"))
-            carry, carry_seconds = self.carry(start_end.lift.path, goal_end.lift.path)
+            carry, carry_seconds = self.carry(ends, chosen, phases)
             phases["carry"] = Phase("carry", carry.path, True, carry_seconds, carry.message)
         except _Failed as failure:
             return finish(failure.reason, failure.message)
 
         plan = finish("ok", "")
-        verdict = verify_task_plan(scene, plan.phases, start, goal, q_rest)
+        verdict = verify_task_plan(
+            scene, plan.phases, start, goal, q_rest, TaskTolerances.for_task(options)
+        )
         if not verdict.ok:
             return finish("not_verified", f"the task plan failed its check: {verdict.message}")
         summary = ", ".join(f"{p.name} {len(p.path)}" for p in plan.phases)
         return finish("ok", f"{plan.waypoints} waypoints ({summary})")
 
-    def carry(self, lifted_start: Path, lifted_goal: Path) -> tuple[PlanResult, float]:
-        """The carry between the ends' lifted grasps, planned again (up to `carry_attempts`
-        times, the generator running on) while its path grazes something between two
-        waypoints: the planner checks each step at a few points, the task every
-        `collision_step` rad (`path_interpolation_is_free`). Returns the result and the
-        time of all the attempts."""
+    def carry(self, ends, chosen, phases) -> tuple[PlanResult, float]:
+        """The carry between the `chosen` ends' lifted grasps, planned again (up to
+        `carry_attempts` times, the generator running on) while its path grazes something
+        between two waypoints (the planner checks each step at a few points, the task every
+        `collision_step` rad: `path_interpolation_is_free`), or from the next of an end's
+        planned `ends` when the search found that end's tree boxed in (near the chest, a
+        grasp's arms can hold the cube in a pocket of placements it cannot leave, while
+        another grasp of the same placement carries it away). `chosen` and `phases` follow
+        the ends replaced. Returns the result and the time of all the attempts."""
         options = self.options
         seconds = 0.0
+        replaced: list[str] = []  # the ends planned again, in turn
+
+        def note(attempt: int) -> str:
+            if not attempt:
+                return ""
+            again = f"; another grasp at the {', then the '.join(replaced)}" if replaced else ""
+            return f" (attempt {attempt + 1}{again})"
+
         for attempt in range(options.carry_attempts):
+            lifted_start, lifted_goal = chosen["start"].lift.path, chosen["goal"].lift.path
             result = plan_transport(
                 self.scene,
                 lifted_start.placements[-1],
@@ -463,15 +510,45 @@ class _TaskPlanner:
             seconds += result.stats.seconds
             self.carry_result = result  # kept on failure too: its trees
             if not result.ok:
+                if attempt + 1 < options.carry_attempts:
+                    again = self.replace_boxed(result, ends, chosen, phases)
+                    if again:
+                        replaced.append(" and the ".join(again) + "'s end")
+                        continue
                 boxed = self.boxed_in(result, (lifted_start, lifted_goal))
-                raise _Failed(result.reason, f"carry: {result.message}{boxed}")
+                raise _Failed(result.reason, f"carry: {result.message}{boxed}{note(attempt)}")
             if path_interpolation_is_free(self.scene, result.path, options.approach.step):
-                note = f" (attempt {attempt + 1})" if attempt else ""
-                return dataclasses.replace(result, message=result.message + note), seconds
+                message = result.message + note(attempt)
+                return dataclasses.replace(result, message=message), seconds
         raise _Failed(
             "not_verified",
             f"carry: each of {options.carry_attempts} paths touches something between two of "
             f"its waypoints (checked every {options.approach.step * 1e3:.0f} mrad)",
+        )
+
+    def replace_boxed(self, result: PlanResult, ends, chosen, phases) -> list[str]:
+        """Replace each chosen end whose tree the failed search left boxed in by the next
+        of its planned `ends`, which leave out the grasps lifted into that tree's pocket
+        (`in_pocket`); the names of the ends replaced."""
+        if result.reason not in ("max_iterations", "timeout"):
+            return []
+        replaced = []
+        for end, tree in zip(("start", "goal"), result.trees):
+            if len(tree) == 0 or _rise(tree) >= BOXED_IN_RISE:
+                continue
+            self.pockets[end].append(tree.q[:, self.moving])
+            other = next(ends[end], None)
+            if other is not None:
+                chosen[end] = other
+                phases.update(other.phases(end))
+                replaced.append(end)
+        return replaced
+
+    def in_pocket(self, end: str, q: np.ndarray) -> bool:
+        """Whether the lifted grasp q is in the pocket of one of the end's boxed-in trees."""
+        return any(
+            np.abs(pocket - q[self.moving]).max(axis=1).min() <= _POCKET
+            for pocket in self.pockets[end]
         )
 
     def boxed_in(self, result: PlanResult, lifted: tuple[Path, Path]) -> str:
@@ -482,7 +559,7 @@ class _TaskPlanner:
             return ""
         notes = []
         for end, tree, path in zip(("start", "goal"), result.trees, lifted):
-            rise = float(tree.positions[:, 2].max() - tree.positions[0, 2]) if len(tree) else 0.0
+            rise = _rise(tree) if len(tree) else 0.0
             if rise >= BOXED_IN_RISE:
                 continue
             root = path.placements[-1]
@@ -498,10 +575,12 @@ class _TaskPlanner:
 
     # ------------------------------------------------------------------ one end
 
-    def end(self, end: str, resting: pin.SE3, q_rest, hint) -> _End:
-        """Grasp, lift, pre-grasp and free motion at one end (see `_End`): for each grasp
-        in turn, the lift, then its pre-grasps by cost, then the free motion to one."""
+    def ends(self, end: str, resting: pin.SE3, q_rest, hint) -> Iterator[_End]:
+        """Grasp, lift, pre-grasp and free motion at one end (see `_End`), lazily, one
+        grasp after another: for each grasp in turn, the lift, then its pre-grasps by cost,
+        then the free motion to one. Raises `_Failed` (why) when no grasp gives any."""
         options = self.options
+        planned = 0
         names = (
             ("lift", "close", "approach") if end == "start" else ("set_down", "release", "retreat")
         )
@@ -509,6 +588,7 @@ class _TaskPlanner:
         self.emit(PhaseStarted(lift_name))
         lifted = raised(resting, options.lift_height)
         lift_failures, search_failures, started_phases = [], [], set()
+        searches = options.searched_candidates  # left for this end
         for index, q_grasp in enumerate(self.grasps(end, resting, hint)):
             clock = time.perf_counter()
             lift = plan_straight(
@@ -516,9 +596,12 @@ class _TaskPlanner:
             )
             if lift.reason == "cancelled":
                 raise _Failed("cancelled", "cancelled")
+            lift = self.stopped_short(lift)
             lift_seconds = time.perf_counter() - clock
             if not lift.ok:
                 lift_failures.append(lift.message)
+                continue
+            if self.in_pocket(end, lift.path.q[-1]):
                 continue
             for name in (close_name, free_name):
                 if name not in started_phases:
@@ -539,8 +622,9 @@ class _TaskPlanner:
                 )
                 self.settle(kept, chosen)
             else:
-                budget = options.searched_candidates - len(search_failures)
-                found = self.searched_motion(resting, q_rest, kept, budget, search_failures)
+                failed = len(search_failures)
+                found = self.searched_motion(resting, q_rest, kept, searches, search_failures)
+                searches -= len(search_failures) - failed
             if found is None:
                 continue
             chosen, free_path, free_message = found
@@ -565,7 +649,11 @@ class _TaskPlanner:
             for phase in (phases.lift, phases.close, phases.free):
                 path = phase.path if end == "start" else _reversed_path(phase.path)
                 self.emit(PathFound(path, 0, phase.seconds, phase.name))
-            return phases
+            planned += 1
+            yield phases
+            searches = options.searched_candidates
+        if planned:
+            return
         if not started_phases:
             reason = "lift_blocked" if end == "start" else "set_down_blocked"
             counts = collections.Counter(lift_failures)
@@ -584,6 +672,24 @@ class _TaskPlanner:
             f"no free {which} between the rest posture and a pre-grasp at the {end}: no "
             f"straight line reaches any, and the search failed ({'; '.join(search_failures)})",
         )
+
+    def stopped_short(self, lift: PlanResult) -> PlanResult:
+        """A lift that the arms stopped (the upper arms against the chest, close in front of
+        it) at least `lift_height - LIFT_MARGIN` up, as a lift to where it stopped, once
+        `verify_path` accepts that part; any other failed lift as it is. Near the chest a
+        grasp of the stretch of self-motion that leads away (and up) can be one that rises
+        2 cm straight up but not 3, while the grasps that rise 3 cm are boxed in there."""
+        path = lift.path
+        if lift.reason != "blocked" or path is None or len(path) < 2:
+            return lift
+        first, last = path.placements[0], path.placements[-1]
+        rise = float(last.translation[2] - first.translation[2])
+        if rise < self.options.lift_height - LIFT_MARGIN - 1e-9:
+            return lift
+        if not verify_path(self.scene, path, first, last).ok:
+            return lift
+        message = f"{len(path)} waypoints, {rise * 100:.1f} cm (the line up {lift.message})"
+        return dataclasses.replace(lift, ok=True, reason="ok", message=message)
 
     def pregrasps(self, end, grasp, resting, q_grasp, q_rest):
         """The pre-grasps of one grasp whose opening is free, by cost, as (kept, direct):
@@ -631,7 +737,8 @@ class _TaskPlanner:
         found = [first.q]
 
         def distinct(q) -> bool:
-            return all(np.abs(q - other).max() > _DISTINCT_GRASP for other in found)
+            # The still joints (a head) change nothing that the task plans.
+            return all(np.abs(q - other)[self.moving].max() > _DISTINCT_GRASP for other in found)
 
         yield first.q
         turned = [first.q + turn * scene.redundant_direction for turn in options.redundant_turns]
@@ -820,6 +927,11 @@ def _openings(options: TaskOptions):
     return [(s, r, t) for (_, s), (_, r), (_, t) in ordered]
 
 
+def _rise(tree) -> float:
+    """How far (m) a planner tree rose above its root."""
+    return float(tree.positions[:, 2].max() - tree.positions[0, 2])
+
+
 def _at_limits(scene: Scene, q: np.ndarray, margin: float = 1e-6) -> list[str]:
     return [
         name
@@ -903,6 +1015,10 @@ def verify_task_plan(
                 return TaskVerdict(
                     False, "wrong_end", "the set-down does not end at the goal", "set_down"
                 )
+            if phase.name in ("lift", "set_down"):
+                problem = _not_straight_up(phase.path, tolerances.lift)
+                if problem:
+                    return TaskVerdict(False, "lift", f"{phase.name}: {problem}", phase.name)
             verdict = verify_path(scene, phase.path, first, last, tolerances.path)
             if not verdict.ok:
                 return TaskVerdict(
@@ -920,6 +1036,28 @@ def verify_task_plan(
         if not verdict.ok:
             return verdict
     return TaskVerdict(True, "ok", "every phase verified")
+
+
+def _not_straight_up(path: Path, rise: float) -> str:
+    """What is wrong with a lift (or a set-down) that should carry the cube straight up (or
+    down) by at least `rise`: "" when nothing is."""
+    placements = (
+        path.placements
+        if path.placements[0].translation[2] <= path.placements[-1].translation[2]
+        else path.placements[::-1]
+    )
+    bottom = placements[0]
+    for index, placement in enumerate(placements):
+        offset = bottom.actInv(placement)
+        if (
+            np.abs(offset.translation[:2]).max() > 1e-6
+            or np.abs(pin.log3(offset.rotation)).max() > 1e-6
+        ):
+            return f"waypoint {index} is off the vertical line"
+    height = float(placements[-1].translation[2] - bottom.translation[2])
+    if height < rise - 1e-9:
+        return f"the cube rises {height * 100:.1f} cm, less than {rise * 100:.1f} cm"
+    return ""
 
 
 def _verify_free(scene: Scene, phase: Phase, resting: pin.SE3, tolerances: TaskTolerances):
