@@ -27,6 +27,7 @@ from workbench.workers import (
     LocalProcesses,
     RayCluster,
     RayMissing,
+    _new_processes_ignore_interrupts,
     check_ray_installed,
 )
 
@@ -169,6 +170,19 @@ def test_ctrl_c_stops_the_worker_processes(case_file, assets_dir):
 
 def settings(pairs: list[str]) -> tuple[tuple[str, str], ...]:
     return tuple(tuple(pair.split("=", 1)) for pair in pairs)
+
+
+def test_a_ctrl_c_while_the_workers_start_waits_until_they_have():
+    """A SIGINT that reaches this process (through another of its threads) while the pool
+    hands its new processes their start-up data is raised only once that is done: raised
+    at once, it left a worker dying of "EOFError: Ran out of input" (4 command-line runs in
+    10). Python runs the SIGINT handler in the main thread wherever it is at the time: here
+    called directly, as it would be."""
+    handed_over = False
+    with pytest.raises(KeyboardInterrupt), _new_processes_ignore_interrupts():
+        signal.getsignal(signal.SIGINT)(signal.SIGINT, None)
+        handed_over = True
+    assert handed_over
 
 
 def test_ctrl_c_at_the_command_line_writes_a_partial_report(case_file, assets_dir, tmp_path):

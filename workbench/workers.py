@@ -24,6 +24,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -177,20 +178,32 @@ def import_ray(loopback_only: bool = False):
 
 @contextlib.contextmanager
 def _new_processes_ignore_interrupts():
-    """Processes started in this block never get SIGINT: a Ctrl-C at the terminal signals
-    every process of the foreground group, and a worker still importing (before the pool's
-    initializer ignores SIGINT) would die of it with a traceback. The signal is blocked in
-    this thread meanwhile, a mask the new processes inherit (through exec too); this one
-    still gets a Ctrl-C of that moment, when the block ends (or at once, through another
-    thread). Where there are no signal masks (Windows), this does nothing."""
-    if not hasattr(signal, "pthread_sigmask"):
+    """Processes started in this block never get SIGINT, and a Ctrl-C meanwhile interrupts
+    this one only once they are started (KeyboardInterrupt at the end of the block).
+
+    A Ctrl-C at the terminal signals every process of the foreground group, and a worker
+    still importing (before the pool's initializer ignores SIGINT) would die of it with a
+    traceback: the signal is blocked in this thread meanwhile, a mask the new processes
+    inherit (through exec too). Blocked here, it still reaches this process through another
+    of its threads (the pool's), and Python would raise the KeyboardInterrupt at once, in
+    the middle of handing a new process its start-up data, which then dies reading it
+    ("EOFError: Ran out of input"): so the handler only notes it until the block ends.
+    Where there are no signal masks (Windows), or off the main thread, this does nothing."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not (
+        threading.main_thread()
+    ):
         yield
         return
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    interrupted = []
+    handler = signal.signal(signal.SIGINT, lambda signum, frame: interrupted.append(signum))
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        signal.signal(signal.SIGINT, handler)
+    if interrupted:
+        raise KeyboardInterrupt
 
 
 def _as_finished(futures: dict[Future, int], runs: Sequence[BenchRun]):
