@@ -517,7 +517,9 @@ class _TaskPlanner:
                         continue
                 boxed = self.boxed_in(result, (lifted_start, lifted_goal))
                 raise _Failed(result.reason, f"carry: {result.message}{boxed}{note(attempt)}")
-            if path_interpolation_is_free(self.scene, result.path, options.approach.step):
+            if path_interpolation_is_free(
+                self.scene, result.path, options.approach.step, options.clearance
+            ):
                 message = result.message + note(attempt)
                 return dataclasses.replace(result, message=message), seconds
         raise _Failed(
@@ -1024,7 +1026,9 @@ def verify_task_plan(
                 return TaskVerdict(
                     False, "held", f"{phase.name}: {verdict.message}", phase.name, verdict.index
                 )
-            if not path_interpolation_is_free(scene, phase.path, tolerances.collision_step):
+            if not path_interpolation_is_free(
+                scene, phase.path, tolerances.collision_step, tolerances.clearance
+            ):
                 return TaskVerdict(
                     False,
                     "collision",
@@ -1115,10 +1119,11 @@ def _verify_free(scene: Scene, phase: Phase, resting: pin.SE3, tolerances: TaskT
     return TaskVerdict(True, "ok", f"{name} verified", name)
 
 
-def path_interpolation_is_free(scene: Scene, path: Path, step: float) -> bool:
+def path_interpolation_is_free(scene: Scene, path: Path, step: float, clearance: float) -> bool:
     """Whether the motion between each two waypoints of a held path (joints and cube
-    interpolated) is free of actual contact, checked every `step` rad of the joint that
-    moves most, coarse to fine."""
+    interpolated) keeps `clearance` from the table and the obstacles (and touches nothing
+    else), checked every `step` rad of the joint that moves most, coarse to fine. The
+    trajectory, which runs close to these lines, is held to the same clearance."""
     for index in range(1, len(path)):
         q_a, q_b = path.q[index - 1], path.q[index]
         before = path.placements[index - 1]
@@ -1128,7 +1133,7 @@ def path_interpolation_is_free(scene: Scene, path: Path, step: float) -> bool:
             if fraction == 1.0:
                 continue  # the waypoint itself is verified
             q = q_a + fraction * (q_b - q_a)
-            if scene.collides(q, before * pin.exp6(fraction * twist), clearance=0.0):
+            if scene.collides(q, before * pin.exp6(fraction * twist), clearance):
                 return False
     return True
 
