@@ -27,6 +27,7 @@ from workbench.task import (
     TaskOptions,
     TaskTolerances,
     _TaskPlanner,
+    path_interpolation_is_free,
     plan_task,
     raised,
     resting_placement,
@@ -304,6 +305,15 @@ def test_a_lift_stopped_short_counts_only_above_the_margin(scene, default_scenar
             scene, TaskOptions(lift_height=height), PlanOptions(), None, None, None
         )
         assert planner.stopped_short(stopped).ok is accepted
+
+
+def test_held_paths_between_waypoints_keep_the_clearance_asked_for(planned, scene):
+    """The lab's set-down passes its right wrist 2.5 mm above the wall: clear at the task's
+    1 mm (what the trajectory is held to), not at 2.5 mm."""
+    plan, _ = planned
+    set_down = plan.phase("set_down").path
+    assert path_interpolation_is_free(scene, set_down, 0.003, TaskOptions().clearance)
+    assert not path_interpolation_is_free(scene, set_down, 0.003, 0.0025)
 
 
 def test_verify_catches_a_lift_off_the_vertical_or_too_low(scene, default_scenario, planned):
