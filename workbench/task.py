@@ -111,16 +111,18 @@ RESTING_MARGIN = 0.001
 collision margins; measured 0.99 mm): where the hands take and leave it."""
 
 BOXED_IN_RISE = 0.05
-"""A failed carry's message names each tree that never rose this much (m) above its root,
-with what stops the cube straight above the root."""
+"""A tree of a failed carry that never rose this much (m) above its root is boxed in: the
+task plans its end again from another grasp (`_TaskPlanner.replace_boxed`), and a final
+failure's message names each such tree, with what stops the cube straight above its root."""
 
-_STEP_GRASP = GraspOptions(restarts=0, explain=False)
 LIFT_MARGIN = 0.01
 """How much short of `TaskOptions.lift_height` (m) a lift may stop, and the cube still count
 as lifted (`verify_task_plan`, `control.verify_delivery`)."""
+
+_STEP_GRASP = GraspOptions(restarts=0, explain=False)
 _POCKET = 0.1
-"""A grasp is in the pocket of a boxed-in tree when every joint is within this (rad, two
-joint steps) of one of the tree's grasps."""
+"""A grasp is in the pocket of a boxed-in tree when each of its moving joints is within this
+(rad, two joint steps) of one of the tree's grasps."""
 _DISTINCT_GRASP = 0.05
 """Two grasps of one placement are different pre-grasp candidates when some joint differs
 by more than this (rad, the planner's default joint step): closer ones would plan the same
@@ -1045,20 +1047,15 @@ def verify_task_plan(
 def _not_straight_up(path: Path, rise: float) -> str:
     """What is wrong with a lift (or a set-down) that should carry the cube straight up (or
     down) by at least `rise`: "" when nothing is."""
-    placements = (
-        path.placements
-        if path.placements[0].translation[2] <= path.placements[-1].translation[2]
-        else path.placements[::-1]
-    )
-    bottom = placements[0]
-    for index, placement in enumerate(placements):
-        offset = bottom.actInv(placement)
+    first, last = path.placements[0], path.placements[-1]
+    for index, placement in enumerate(path.placements):
+        offset = first.actInv(placement)
         if (
             np.abs(offset.translation[:2]).max() > 1e-6
             or np.abs(pin.log3(offset.rotation)).max() > 1e-6
         ):
             return f"waypoint {index} is off the vertical line"
-    height = float(placements[-1].translation[2] - bottom.translation[2])
+    height = abs(float(last.translation[2] - first.translation[2]))
     if height < rise - 1e-9:
         return f"the cube rises {height * 100:.1f} cm, less than {rise * 100:.1f} cm"
     return ""
