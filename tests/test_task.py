@@ -316,6 +316,15 @@ def test_held_paths_between_waypoints_keep_the_clearance_asked_for(planned, scen
     assert not path_interpolation_is_free(scene, set_down, 0.003, 0.0025)
 
 
+def test_searches_go_to_the_first_searched_grasp_then_one_to_each_of_the_next(scene):
+    def budgets(searches: int) -> list[int]:
+        options = TaskOptions(searched_candidates=searches)
+        return _TaskPlanner(scene, options, PlanOptions(), None, None, None).search_budgets()
+
+    assert budgets(3) == [3, 1, 1]
+    assert budgets(0) == []  # no searches at all, as the option says
+
+
 def test_verify_catches_a_lift_off_the_vertical_or_too_low(scene, default_scenario, planned):
     plan, _ = planned
     start, goal = default_scenario.cube_start, default_scenario.cube_goal
