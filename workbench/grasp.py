@@ -35,6 +35,10 @@ SELF_MOTION_STEP = 0.03
 """Step (rad, along the unit null-space direction) of `self_motion_grasps`."""
 SELF_MOTION_STEPS = 60
 """Steps of `self_motion_grasps` each way: about a radian of the Nextage's chest."""
+SELF_MOTION_SPACING = 0.12
+"""Spacing (rad along the self-motion) of the grasps that the task takes from each free
+stretch of a grasp's self-motion (`self_motion_grasps`): about 0.1 rad of the Nextage's
+chest, where one grasp of a stretch has no free pre-grasp and its neighbour has."""
 
 
 @dataclass(frozen=True)
@@ -258,16 +262,19 @@ def self_motion_grasps(
     q: np.ndarray,
     step: float = SELF_MOTION_STEP,
     steps: int = SELF_MOTION_STEPS,
+    spacing: float | None = None,
 ) -> list[np.ndarray]:
     """Other grasps of the cube at `cube` on q's self-motion: the hands stay on their hooks
     while the redundant joints turn (the null space of the hands' Jacobian, the still joints
     left out, followed both ways from the grasp q and put back on the hooks by the IK every
     step; held at a joint limit, it slides along it). The self-motion can leave the free
     space and come back into it: returned is the first verified grasp of each
-    collision-free stretch after a colliding one, q's own stretch left out. The stretches
-    between collide, so these are other grasps to try, not motions from q. Near the chest a
-    grasp's own stretch can be a narrow one from which the cube cannot rise, while another
-    stretch lifts it."""
+    collision-free stretch after a colliding one, q's own stretch left out, and with
+    `spacing`, one every `spacing` (rad along the self-motion) further along each stretch,
+    q's own included. The stretches between collide, so these are other grasps to try, not
+    motions from q. Near the chest a grasp's own stretch can be a narrow one from which the
+    cube cannot rise, while another stretch lifts it, and only part of that one can open
+    the hands."""
     cube = cube.se3() if isinstance(cube, Placement) else cube
     model, data = scene.model, scene.data().model
     moving = np.ones(model.nv, dtype=bool)
@@ -276,6 +283,7 @@ def self_motion_grasps(
     found = []
     for sign in (1.0, -1.0):
         current, previous, in_free = np.asarray(q, dtype=float), None, True
+        along = 0.0  # since q or the last grasp returned
         for _ in range(steps):
             pin.computeJointJacobians(model, data, current)
             _hands_jacobian(scene, data, jacobian)
@@ -290,8 +298,10 @@ def self_motion_grasps(
                 np.abs(result.q - current).max() > 4 * step
             ):
                 break  # off the hooks, or the IK jumped: the self-motion ends here
-            if result.ok and not in_free:
+            along += step
+            if result.ok and (not in_free or (spacing is not None and along >= spacing - 1e-9)):
                 found.append(result.q)
+                along = 0.0
             current, previous, in_free = result.q, direction, result.ok
     return found
 

@@ -54,6 +54,7 @@ import pinocchio as pin
 
 from workbench.events import EventSink, PathFound, PhaseStarted
 from workbench.grasp import (
+    SELF_MOTION_SPACING,
     GraspOptions,
     self_motion_grasps,
     solve_grasp,
@@ -772,7 +773,7 @@ class _TaskPlanner:
         for start in [*postures, None]:  # None: only the sweeps of the last grasps found
             for q in found[swept:]:
                 swept += 1
-                for other in self_motion_grasps(scene, resting, q):
+                for other in self_motion_grasps(scene, resting, q, spacing=SELF_MOTION_SPACING):
                     if distinct(other):
                         found.append(other)
                         yield other
