@@ -124,3 +124,19 @@ def test_self_motion_finds_the_grasps_beyond_a_collision(scene, default_scenario
         assert verify_grasp(scene, q, resting).ok
         assert abs(q[0] - first.q[0]) > 0.2  # another stretch, not the grasp's own
     assert any(plan_straight(scene, resting, lifted, q).ok for q in others)
+
+
+def test_self_motion_with_a_spacing_gives_grasps_along_every_free_stretch(scene, default_scenario):
+    """With a spacing, the grasps come every so far along each free stretch too (here the
+    grasp's own is too short for one): verified, apart, the stretches' first among them."""
+    resting = resting_placement(default_scenario, Placement((0.2, 0.3, 0.93), -0.5))
+    first = solve_grasp(scene, resting)
+    starts = self_motion_grasps(scene, resting, first.q)
+    spaced = self_motion_grasps(scene, resting, first.q, spacing=0.12)
+    assert len(spaced) > len(starts)
+    for q in spaced:
+        assert verify_grasp(scene, q, resting).ok
+    chest = sorted(q[0] for q in spaced)
+    assert min(np.diff(chest)) > 0.02  # apart, not one grasp returned twice
+    for q in starts:
+        assert any(np.abs(q - other).max() < 1e-12 for other in spaced)
