@@ -213,7 +213,9 @@ def test_a_pre_grasp_failure_names_its_candidates(default_scenario, assets_dir):
     tried = [c for c in plan.candidates if c.end == "goal"]
     assert tried and all(c.reason == "collision" for c in tried)
     assert all("obstacle:post" in c.message for c in tried)
-    assert {c.grasp for c in tried} <= {0, 1}
+    # One opening allowed: one candidate per grasp tried (the IK's, the chest turned, and
+    # those along their self-motions), each named by its grasp.
+    assert len({c.grasp for c in tried}) == len(tried)
     # The start's end was planned: its candidate that was used is recorded.
     assert any(c.end == "start" and c.reason == "ok" for c in plan.candidates)
 
