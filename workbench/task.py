@@ -80,6 +80,7 @@ from workbench.planner import (
 )
 from workbench.scenario import Placement, Scenario
 from workbench.scene import Scene, format_pairs
+from workbench.trajectory import TrajectoryTolerances
 
 PHASES = ("approach", "close", "lift", "carry", "set_down", "release", "retreat")
 """The phases of a task, in order."""
@@ -208,6 +209,9 @@ class TaskTolerances:
     """The held phases (lift, carry, set down), as `planner.verify_path` checks paths."""
     clearance: float = 0.001
     """Clearance (m) the free phases must keep from the table and obstacles."""
+    held_clearance: float = TrajectoryTolerances.clearance
+    """Clearance (m) the held phases keep between waypoints (`path_interpolation_is_free`):
+    the trajectory's, which runs close to those lines."""
     hands_clearance: float = 0.003
     """How far (m) the hands must keep from the cube while they do not hold it."""
     collision_step: float = 0.003
@@ -433,7 +437,7 @@ class _TaskPlanner:
         self.moving = np.ones(scene.model.nq, dtype=bool)
         self.moving[scene.still_indices] = False  # e.g. a head: moves nothing that collides
         self.pockets: dict[str, list[np.ndarray]] = {"start": [], "goal": []}
-        """Per end, the grasps (moving joints) of each of its trees found boxed in."""
+        """Per end, the grasps of each of its trees found boxed in."""
 
     def run(self, start: Placement, goal: Placement, q_rest, hints) -> TaskPlan:
         started = time.perf_counter()
@@ -527,7 +531,7 @@ class _TaskPlanner:
                 boxed = self.boxed_in(result, (lifted_start, lifted_goal))
                 raise _Failed(result.reason, f"carry: {result.message}{boxed}{note(attempt)}")
             if path_interpolation_is_free(
-                self.scene, result.path, options.approach.step, options.clearance
+                self.scene, result.path, options.approach.step, TaskTolerances.held_clearance
             ):
                 message = result.message + note(attempt)
                 return dataclasses.replace(result, message=message), seconds
@@ -541,13 +545,9 @@ class _TaskPlanner:
         """Replace each chosen end whose tree the failed search left boxed in by the next
         of its planned `ends`, which leave out the grasps lifted into that tree's pocket
         (`in_pocket`); the names of the ends replaced."""
-        if result.reason not in ("max_iterations", "timeout"):
-            return []
         replaced = []
-        for end, tree in zip(("start", "goal"), result.trees):
-            if len(tree) == 0 or _rise(tree) >= BOXED_IN_RISE:
-                continue
-            self.pockets[end].append(tree.q[:, self.moving])
+        for end, tree in _boxed_trees(result):
+            self.pockets[end].append(tree.q)
             other = next(ends[end], None)
             if other is not None:
                 chosen[end] = other
@@ -557,30 +557,28 @@ class _TaskPlanner:
 
     def in_pocket(self, end: str, q: np.ndarray) -> bool:
         """Whether the lifted grasp q is in the pocket of one of the end's boxed-in trees."""
-        return any(
-            np.abs(pocket - q[self.moving]).max(axis=1).min() <= _POCKET
-            for pocket in self.pockets[end]
-        )
+        return any(self.gaps(q, pocket).min() <= _POCKET for pocket in self.pockets[end])
+
+    def gaps(self, q: np.ndarray, others) -> np.ndarray:
+        """The largest difference (rad) of a moving joint between q and each of `others`:
+        the still joints (a head) change nothing that the task plans."""
+        return np.abs(np.asarray(others) - q)[:, self.moving].max(axis=1)
 
     def boxed_in(self, result: PlanResult, lifted: tuple[Path, Path]) -> str:
         """When the carry's search failed: each tree that never rose `BOXED_IN_RISE` above
         its root (the lifted start or goal), with what stops its grasp straight above the
         root, so that a person can check why (near the chest, the upper arms)."""
-        if result.reason not in ("max_iterations", "timeout"):
-            return ""
         notes = []
-        for end, tree, path in zip(("start", "goal"), result.trees, lifted):
-            rise = _rise(tree) if len(tree) else 0.0
-            if rise >= BOXED_IN_RISE:
-                continue
+        for end, tree in _boxed_trees(result):
+            path = lifted[0] if end == "start" else lifted[1]
             root = path.placements[-1]
             up = plan_straight(
                 self.scene, root, raised(root, BOXED_IN_RISE), path.q[-1], self.carry_options
             )
             above = "" if up.ok else f" (straight up, its grasp {up.message})"
             notes.append(
-                f"the {end}'s tree ({len(tree)} nodes) rose at most {rise * 100:.1f} cm above "
-                f"the lifted {end}{above}"
+                f"the {end}'s tree ({len(tree)} nodes) rose at most {_rise(tree) * 100:.1f} cm "
+                f"above the lifted {end}{above}"
             )
         return "; " + "; ".join(notes) if notes else ""
 
@@ -754,8 +752,7 @@ class _TaskPlanner:
         found = [first.q]
 
         def distinct(q) -> bool:
-            # The still joints (a head) change nothing that the task plans.
-            return all(np.abs(q - other)[self.moving].max() > _DISTINCT_GRASP for other in found)
+            return bool(self.gaps(q, found).min() > _DISTINCT_GRASP)
 
         yield first.q
         turned = [first.q + turn * scene.redundant_direction for turn in options.redundant_turns]
@@ -949,6 +946,18 @@ def _rise(tree) -> float:
     return float(tree.positions[:, 2].max() - tree.positions[0, 2])
 
 
+def _boxed_trees(result: PlanResult):
+    """(end, tree) for each tree of a search that ran out of iterations or time without
+    rising `BOXED_IN_RISE` above its root."""
+    if result.reason not in ("max_iterations", "timeout"):
+        return []
+    return [
+        (end, tree)
+        for end, tree in zip(("start", "goal"), result.trees)
+        if len(tree) and _rise(tree) < BOXED_IN_RISE
+    ]
+
+
 def _at_limits(scene: Scene, q: np.ndarray, margin: float = 1e-6) -> list[str]:
     return [
         name
@@ -1042,7 +1051,7 @@ def verify_task_plan(
                     False, "held", f"{phase.name}: {verdict.message}", phase.name, verdict.index
                 )
             if not path_interpolation_is_free(
-                scene, phase.path, tolerances.collision_step, tolerances.clearance
+                scene, phase.path, tolerances.collision_step, tolerances.held_clearance
             ):
                 return TaskVerdict(
                     False,
@@ -1132,8 +1141,7 @@ def _verify_free(scene: Scene, phase: Phase, resting: pin.SE3, tolerances: TaskT
 def path_interpolation_is_free(scene: Scene, path: Path, step: float, clearance: float) -> bool:
     """Whether the motion between each two waypoints of a held path (joints and cube
     interpolated) keeps `clearance` from the table and the obstacles (and touches nothing
-    else), checked every `step` rad of the joint that moves most, coarse to fine. The
-    trajectory, which runs close to these lines, is held to the same clearance."""
+    else), checked every `step` rad of the joint that moves most, coarse to fine."""
     for index in range(1, len(path)):
         q_a, q_b = path.q[index - 1], path.q[index]
         before = path.placements[index - 1]
