@@ -344,3 +344,24 @@ def test_verify_catches_a_lift_off_the_vertical_or_too_low(scene, default_scenar
     verdict = verify_task_plan(scene, tuple(phases), start, goal)
     assert not verdict.ok and verdict.reason == "lift", verdict.message
     assert "off the vertical line" in verdict.message
+
+
+def test_the_carrys_time_limit_bounds_the_whole_task_plan_all_attempts_together(
+    scene, default_scenario
+):
+    """No way over the wall (no lift, wide margins): the plan ends at its time limit, the
+    ends and every carry attempt included, not at one limit per attempt (issue 25)."""
+    limit = 1.0
+    starts = []
+    plan = plan_task(
+        scene,
+        default_scenario.cube_start,
+        default_scenario.cube_goal,
+        rng=np.random.default_rng(0),
+        on_event=lambda event: starts.append(event) if event == PhaseStarted("carry") else None,
+        carry=PlanOptions(lift=0.0, margin_xy=0.3, max_iterations=1_000_000, time_limit=limit),
+    )
+    assert plan.reason == "timeout", plan.message
+    assert f"no path in {limit:g} s" in plan.message
+    assert plan.seconds < limit + 0.5, f"the plan took {plan.seconds:.2f} s for a {limit:g} s limit"
+    assert len(starts) == 1, "a carry attempt began after the time was up"

@@ -108,7 +108,9 @@ class PlanOptions:
     max_iterations: int = 5000
     """Iterations of the search (each extends the trees toward one random sample)."""
     time_limit: float = 10.0
-    """Seconds for the search (shortcutting and densifying come on top, bounded below)."""
+    """Seconds for the search (shortcutting and densifying come on top, bounded below).
+    In a task plan (`workbench.task`) it bounds the whole plan: the ends and every carry
+    attempt together."""
     translation_step: float = 0.01
     """Largest cube translation (m) between consecutive waypoints."""
     rotation_step: float = math.radians(2.0)

@@ -438,6 +438,9 @@ class _TaskPlanner:
         self.moving[scene.still_indices] = False  # e.g. a head: moves nothing that collides
         self.pockets: dict[str, list[np.ndarray]] = {"start": [], "goal": []}
         """Per end, the grasps of each of its trees found boxed in."""
+        self.deadline = time.perf_counter() + carry.time_limit
+        """The carry's `time_limit` bounds the whole task plan: what the user waits for,
+        the ends and every carry attempt together (each attempt gets what is left)."""
 
     def run(self, start: Placement, goal: Placement, q_rest, hints) -> TaskPlan:
         started = time.perf_counter()
@@ -509,13 +512,19 @@ class _TaskPlanner:
 
         for attempt in range(options.carry_attempts):
             lifted_start, lifted_goal = chosen["start"].lift.path, chosen["goal"].lift.path
+            left = self.deadline - time.perf_counter()
+            limit = self.carry_options.time_limit
+            if left <= 0:
+                raise _Failed("timeout", f"carry: no path in {limit:g} s{note(attempt)}")
+            if attempt:  # the page says which attempt runs (and times what is left)
+                self.emit(PhaseStarted("carry"))
             result = plan_transport(
                 self.scene,
                 lifted_start.placements[-1],
                 lifted_goal.placements[-1],
                 lifted_start.q[-1],
                 lifted_goal.q[-1],
-                self.carry_options,
+                dataclasses.replace(self.carry_options, time_limit=left),
                 self.rng,
                 self.emit,
                 self.cancel,
@@ -523,13 +532,15 @@ class _TaskPlanner:
             seconds += result.stats.seconds
             self.carry_result = result  # kept on failure too: its trees
             if not result.ok:
-                if attempt + 1 < options.carry_attempts:
+                timeout = result.reason == "timeout"
+                if attempt + 1 < options.carry_attempts and not timeout:
                     again = self.replace_boxed(result, ends, chosen, phases)
                     if again:
                         replaced.append(" and the ".join(again) + "'s end")
                         continue
+                said = f"no path in {limit:g} s" if timeout else result.message
                 boxed = self.boxed_in(result, (lifted_start, lifted_goal))
-                raise _Failed(result.reason, f"carry: {result.message}{boxed}{note(attempt)}")
+                raise _Failed(result.reason, f"carry: {said}{boxed}{note(attempt)}")
             if path_interpolation_is_free(
                 self.scene, result.path, options.approach.step, TaskTolerances.held_clearance
             ):
