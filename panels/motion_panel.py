@@ -143,7 +143,7 @@ class MotionPanel:
     # ------------------------------------------------------------------ drawing
 
     def render(self, snapshot: Snapshot) -> None:
-        idle = snapshot.busy is None
+        idle = snapshot.busy is None and not snapshot.refused
         plan, trajectory, control = snapshot.plan, snapshot.trajectory, snapshot.control
         set_disabled(self.trajectory_button, not (idle and plan is not None and plan.ok))
         set_disabled(self.simulate_button, not (idle and trajectory is not None and trajectory.ok))

@@ -27,7 +27,7 @@ from panels.rotations import wxyz
 from panels.runner import JOBS, Ticket
 from panels.state import Snapshot, StageInputs
 from panels.tree_view import TreeBuffer, TreeView
-from panels.widgets import failure, set_disabled
+from panels.widgets import failure, refused_note, set_disabled
 from workbench import palette
 from workbench.events import Event, StageStarted, TreeExtended
 from workbench.pipeline import PipelineOptions
@@ -80,6 +80,7 @@ class PlannerPanel:
                 "Seed", int(app.state.snapshot().seed), min=0, step=1
             )
             self.plan_button = server.gui.add_button("Plan")
+            self.refused = server.gui.add_markdown("")
             self.cancel_button = server.gui.add_button("Cancel", disabled=True)
             self.progress = server.gui.add_progress_bar(0.0, visible=False)
             self.stats = server.gui.add_markdown("")
@@ -117,7 +118,7 @@ class PlannerPanel:
             snapshot.scenario, PipelineOptions(plan=self.options(**overrides)), snapshot.seed
         )
 
-    def plan(self, **overrides) -> Ticket:
+    def plan(self, **overrides) -> Ticket | None:
         """Plan from the start to the goal (the grasp and plan stages, in the worker)."""
         return self.app.runner.start("plan", self.inputs(**overrides))
 
@@ -139,7 +140,8 @@ class PlannerPanel:
 
     def render(self, snapshot: Snapshot) -> None:
         busy = snapshot.busy is not None
-        set_disabled(self.plan_button, busy)
+        set_disabled(self.plan_button, busy or bool(snapshot.refused))
+        self.refused.content = refused_note("Plan", snapshot.refused)
         set_disabled(self.cancel_button, snapshot.busy not in JOBS)
         if int(self.seed_input.value) != snapshot.seed:
             self.seed_input.value = snapshot.seed

@@ -20,7 +20,7 @@ from panels.jobs import Job
 from panels.library import ScenarioAccessError
 from panels.runner import Ticket
 from panels.state import Notice, Snapshot
-from panels.widgets import failure, set_disabled
+from panels.widgets import failure, refused_note, set_disabled
 from workbench.pipeline import STAGES
 from workbench.scenario import ScenarioError, load_scenario
 
@@ -46,6 +46,7 @@ class RunPanel:
         """A name to list and select at the next tick (a scenario just saved)."""
         with server.gui.add_folder("Run"):
             self.run_button = server.gui.add_button("Run all", hint=f"Runs: {', '.join(STAGES)}")
+            self.refused = server.gui.add_markdown("")
             self.run_status = server.gui.add_markdown("")
             self.record_checkbox = server.gui.add_checkbox(
                 "Record runs (.rrd)",
@@ -103,7 +104,11 @@ class RunPanel:
 
     def save(self, name: str) -> Path | None:
         """Save the current scenario as `name` in the library's save folder."""
-        scenario = self.app.state.snapshot().scenario
+        snapshot = self.app.state.snapshot()
+        if snapshot.refused:  # the scenario holds the last valid placement, not the drop
+            self._refuse("Save", ScenarioAccessError(snapshot.refused), "placement")
+            return None
+        scenario = snapshot.scenario
         try:
             path = self.app.library.save(scenario, name)
         except ScenarioAccessError as error:
@@ -118,8 +123,8 @@ class RunPanel:
         self.app.state.update(notice=Notice("Saved", str(path), notify=True))
         return path
 
-    def _refuse(self, action: str, error: ScenarioAccessError):
-        self._note(failure(f"{action} refused", "not allowed", str(error)))
+    def _refuse(self, action: str, error: ScenarioAccessError, reason: str = "not allowed"):
+        self._note(failure(f"{action} refused", reason, str(error)))
         self.app.notifier.error(f"{action} refused", error, trace=False)
 
     def _note(self, text: str) -> None:
@@ -130,9 +135,10 @@ class RunPanel:
     # ------------------------------------------------------------------ drawing
 
     def render(self, snapshot: Snapshot) -> None:
-        busy = snapshot.busy is not None
-        set_disabled(self.run_button, busy)
-        set_disabled(self.save_button, busy)
+        busy, refused = snapshot.busy is not None, snapshot.refused
+        set_disabled(self.run_button, busy or bool(refused))
+        set_disabled(self.save_button, busy or bool(refused))
+        self.refused.content = refused_note("Run all and Save", refused)
         set_disabled(self.load_button, busy or self.scenario_dropdown.value == NO_SCENARIOS)
         self.run_status.content = _run_status(snapshot)
         self.recording.content = f"Recorded: `{snapshot.recording}`" if snapshot.recording else ""

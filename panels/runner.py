@@ -103,6 +103,10 @@ class PipelineRunner:
         if inputs is None:
             self.state.update(notice=Notice(JOBS[kind].name, "plan a path first", error=True))
             return None
+        refused = self.state.snapshot().refused
+        if refused:  # what the page shows is not what the scenario holds: use neither
+            self.state.update(notice=Notice(f"{JOBS[kind].name} refused", refused, error=True))
+            return None
         job = StageJob(
             next(self._ids),
             inputs.scenario,

@@ -134,10 +134,11 @@ class ScenePanel:
         if world_key(scenario) != self._drawn_world:
             self._draw_world(scenario, snapshot.scene)
         editing = bool(self.edit_obstacles.value)
+        dropped = dict([snapshot.obstacle_dropped] if snapshot.obstacle_dropped else [])
         for index, (gizmo, obstacle) in enumerate(zip(self.obstacle_gizmos, scenario.obstacles)):
             _lock_gizmo(gizmo, not editing)
-            if f"obstacle:{index}" not in self._dragged():
-                self._place(gizmo, obstacle.placement)
+            if f"obstacle:{index}" not in self._dragged():  # where the user left it
+                self._place(gizmo, dropped.get(index, obstacle.placement))
             refused = snapshot.obstacle_problem.startswith(f"**Obstacle {obstacle.name}**")
             self.obstacle_boxes[index].color = COLORS["invalid" if refused else "obstacle"]
         self.obstacle_status.content = snapshot.obstacle_problem
@@ -417,7 +418,7 @@ class ScenePanel:
             problem = failure(
                 f"Obstacle {obstacle.name}", "placement", f"{error.problem} ({error.field})"
             )
-            self._say_obstacle_problem(problem)
+            self._say_obstacle_problem(problem, (index, placement) if final else None)
             return None
         if not final:
             self._say_obstacle_problem("")
@@ -427,10 +428,12 @@ class ScenePanel:
 
     # ------------------------------------------------------------------ whole scenarios
 
-    def _say_obstacle_problem(self, problem: str) -> None:
-        """Only when it changes: a drag sends many events, each would redraw every panel."""
-        if self.app.state.snapshot().obstacle_problem != problem:
-            self.app.state.update(obstacle_problem=problem)
+    def _say_obstacle_problem(self, problem: str, dropped=None) -> None:
+        """Only when it changes: a drag sends many events, each would redraw every panel.
+        `dropped`: (index, placement) of a refused release, where the obstacle stays."""
+        snapshot = self.app.state.snapshot()
+        if (snapshot.obstacle_problem, snapshot.obstacle_dropped) != (problem, dropped):
+            self.app.state.update(obstacle_problem=problem, obstacle_dropped=dropped)
 
     def apply_scenario(self, scenario: Scenario, **changes) -> None:
         """Make `scenario` current (its scene built here if the world changed), check both
@@ -447,7 +450,12 @@ class ScenePanel:
             for which in CUBES
         }
         self.app.state.clear_results(
-            scenario=scenario, scene=scene, obstacle_problem="", **previews, **changes
+            scenario=scenario,
+            scene=scene,
+            obstacle_problem="",
+            obstacle_dropped=None,
+            **previews,
+            **changes,
         )
 
     def undo(self) -> Job:

@@ -101,9 +101,26 @@ class Snapshot:
     notice: Notice | None = None
     obstacle_problem: str = ""
     """Why the last obstacle move was refused ("" when it was not)."""
+    obstacle_dropped: tuple[int, Placement] | None = None
+    """(index, placement) of an obstacle dropped where it was refused: it stays there, red
+    (the scenario keeps its last valid placement), until it is moved, undone or loaded."""
     history: tuple[Scenario, ...] = ()
     """Scenarios before the last scene edits, latest last (Undo)."""
     version: int = 0
+
+    @property
+    def refused(self) -> str:
+        """Why the scene as dropped cannot be used ("" when it can): a cube dropped where it
+        may not rest (it stays there, red; the scenario keeps its last valid placement, which
+        nothing may use behind the user's back), or an obstacle being dragged into a refused
+        place. Plan, Run all, the later stages and Save are off meanwhile."""
+        for which, title in (("start", "the start cube"), ("goal", "the goal cube")):
+            preview = getattr(self, which)
+            if preview is not None and preview.reason == "placement":
+                return f"{title} is dropped where it may not rest: {preview.message}"
+        if self.obstacle_problem:
+            return "an obstacle is dropped where it may not be (see the Scene panel)"
+        return ""
 
 
 RESULTS_CLEARED = {

@@ -15,3 +15,10 @@ def set_disabled(handle, disabled: bool) -> None:
 def failure(title: str, reason: str, message: str) -> str:
     """Markdown for a failed check: the title, the reason word in red, the sentence."""
     return f"**{title}**: <span style='color:#d22'>{reason}</span>: {said_once(reason, message)}"
+
+
+def refused_note(actions: str, refused: str) -> str:
+    """Markdown beside buttons that a refused drop turned off: which, and why."""
+    if not refused:
+        return ""
+    return f"**{actions} off**: <span style='color:#d22'>{refused}</span>. Move it, or Undo."

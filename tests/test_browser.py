@@ -553,3 +553,36 @@ def test_recorded_runs_from_the_page_leave_threads_and_memory_flat(app, page, de
     assert counts[-1] <= counts[0], f"threads {counts}"
     assert memory[-1] - memory[0] < 20, f"resident memory (MB) {memory}"
     assert threads_of(app.runner.worker.pid) < 40
+
+
+# ---------------------------------------------------------------------------- issue 25
+
+
+def test_a_goal_dropped_in_the_wall_stays_refused_plan_run_all_and_save_are_off(
+    app, page, default_scenario
+):
+    """Dropped in the wall, the goal stays there, red; the scenario keeps its last valid
+    goal, which nothing may use: Plan, Run all and Save are off with the reason beside
+    them (before, Save wrote the last valid goal and Plan planned from it)."""
+    wall = default_scenario.obstacles[0].placement
+    onto = Placement((wall.xyz[0], wall.xyz[1] - 0.03, default_scenario.cube_rest_z), 0.0)
+    app.scene_panel.move_cube("goal", onto)
+    assert app.wait_idle(WAIT)
+    snapshot = app.state.snapshot()
+    assert snapshot.goal.reason == "placement" and snapshot.refused
+    for name in ("Plan", "Run all", "Save"):
+        expect(page.get_by_role("button", name=name, exact=True)).to_be_disabled(
+            timeout=WAIT * 1000
+        )
+    for note in ("Plan off", "Run all and Save off"):
+        expect(page.locator("p", has_text=note)).to_contain_text("overlaps obstacle")
+    np.testing.assert_allclose(app.scene_panel.cube_gizmos["goal"].position, onto.xyz)
+    assert app.run_panel.save("refused_goal") is None
+    assert not (app.library.save_folder / "refused_goal.toml").exists()
+    assert app.planner_panel.plan() is None and app.state.snapshot().plan is None
+    np.testing.assert_allclose(app.scene_panel.cube_gizmos["goal"].position, onto.xyz)
+    app.scene_panel.move_cube("goal", default_scenario.cube_goal)  # a valid drop: on again
+    assert app.wait_idle(WAIT)
+    expect(page.get_by_role("button", name="Plan", exact=True)).to_be_enabled(
+        timeout=WAIT * 1000
+    )

@@ -261,6 +261,25 @@ def test_moving_the_obstacle_rebuilds_the_scene_or_says_why_it_cannot(fresh, def
     np.testing.assert_allclose(panel.obstacle_gizmos[0].position, wall.placement.xyz)
 
 
+def test_an_obstacle_dropped_where_it_is_refused_stays_there_and_nothing_runs(
+    fresh, default_scenario
+):
+    panel = fresh.scene_panel
+    wall = default_scenario.obstacles[0]
+    onto_start = Placement((0.33, -0.3, wall.placement.xyz[2]), 0.0)
+    panel.move_obstacle(0, onto_start)
+    assert fresh.wait_idle(WAIT)
+    snapshot = fresh.state.snapshot()
+    assert snapshot.scenario.obstacles == default_scenario.obstacles  # never used
+    assert snapshot.refused
+    np.testing.assert_allclose(panel.obstacle_gizmos[0].position, onto_start.xyz)
+    assert fresh.planner_panel.plan() is None and fresh.run_panel.run_all() is None
+    assert fresh.planner_panel.plan_button.disabled and fresh.run_panel.save_button.disabled
+    panel.move_obstacle(0, wall.placement)  # back where it was: a valid drop
+    assert fresh.wait_idle(WAIT)
+    assert not fresh.state.snapshot().refused and not fresh.planner_panel.plan_button.disabled
+
+
 # ---------------------------------------------------------------------------- scenarios
 
 
