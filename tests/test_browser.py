@@ -583,6 +583,4 @@ def test_a_goal_dropped_in_the_wall_stays_refused_plan_run_all_and_save_are_off(
     np.testing.assert_allclose(app.scene_panel.cube_gizmos["goal"].position, onto.xyz)
     app.scene_panel.move_cube("goal", default_scenario.cube_goal)  # a valid drop: on again
     assert app.wait_idle(WAIT)
-    expect(page.get_by_role("button", name="Plan", exact=True)).to_be_enabled(
-        timeout=WAIT * 1000
-    )
+    expect(page.get_by_role("button", name="Plan", exact=True)).to_be_enabled(timeout=WAIT * 1000)
