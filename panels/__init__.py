@@ -19,7 +19,9 @@ _EXPORTS = {
     "JobOutcome": "panels.jobs",
     "JobRunner": "panels.jobs",
     "ScenarioAccessError": "panels.library",
+    "ScenarioExists": "panels.library",
     "ScenarioLibrary": "panels.library",
+    "default_scenarios_dir": "panels.library",
     "plain_name": "panels.library",
     "StageWorker": "panels.worker",
 }

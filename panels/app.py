@@ -28,7 +28,7 @@ import numpy as np
 import viser
 
 from panels.jobs import JobRunner
-from panels.library import ScenarioLibrary
+from panels.library import ScenarioLibrary, default_scenarios_dir
 from panels.motion_panel import MotionPanel
 from panels.notify import Notifier
 from panels.planner_panel import PlannerPanel
@@ -51,7 +51,8 @@ class WorkbenchApp:
 
     `scenario` is a Scenario, a Scene (its assets are used), or a path to a scenario file.
     `scenario_dirs` are the folders the page may load from and save to, before the
-    project's `assets/scenarios/` (saves go to the first).
+    project's `assets/scenarios/` (listed, never written); saves go to the first, by
+    default the user's scenarios folder (`panels.library.default_scenarios_dir`).
     """
 
     def __init__(
@@ -78,7 +79,7 @@ class WorkbenchApp:
             scene = Scene(scenario, assets_dir)
         self.assets_dir = Path(assets_dir)
         self.recordings_dir = Path(recordings_dir or default_recordings_dir())
-        self.library = ScenarioLibrary([*scenario_dirs, SCENARIOS_DIR])
+        self.library = scenario_library(scenario_dirs)
         self.state = WorkbenchState(scenario, scene)
 
         self.server = viser.ViserServer(host=host, port=port, label="Nextage Workbench")
@@ -153,6 +154,13 @@ class WorkbenchApp:
         self.stop()
 
 
+def scenario_library(scenario_dirs: Sequence[str | Path] = ()) -> ScenarioLibrary:
+    """The page's scenarios: `scenario_dirs` (default: the user's scenarios folder), saved
+    into the first, then the project's shipped ones, listed but never written."""
+    folders = list(scenario_dirs) or [default_scenarios_dir()]
+    return ScenarioLibrary([*folders, SCENARIOS_DIR], read_only=[SCENARIOS_DIR])
+
+
 def serve(
     scenario_path: str | Path,
     assets_dir: str | Path | None = None,
@@ -188,6 +196,7 @@ def serve(
             if app.port_taken:
                 console.print(f"port {port} is taken (another server?): using {app.port}")
             console.print(f"Nextage workbench at {app.url} (Ctrl-C to stop)")
+            console.print(f"scenarios are saved in {app.library.save_folder}")
         (stop or threading.Event()).wait()
     except KeyboardInterrupt:
         pass

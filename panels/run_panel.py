@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from panels.jobs import Job
-from panels.library import ScenarioAccessError
+from panels.library import ScenarioAccessError, ScenarioExists
 from panels.runner import Ticket
 from panels.state import Notice, Snapshot
 from panels.widgets import failure, refused_note, set_disabled
@@ -60,12 +60,21 @@ class RunPanel:
                 initial_value=current if current in names else names[0],
             )
             self.load_button = server.gui.add_button("Load", disabled=names == (NO_SCENARIOS,))
-            self.save_name = server.gui.add_text("Save as", current)
+            self.save_name = server.gui.add_text(
+                "Save as", current, hint=f"A file name in {app.library.save_folder}"
+            )
             self.save_button = server.gui.add_button("Save")
+            self.overwrite_button = server.gui.add_button(
+                "Overwrite", visible=False, color="red", hint="Replace the file of that name"
+            )
             self.library_status = server.gui.add_markdown(self._library_note)
+        self._asked: str | None = None
+        """The name whose file exists, which Save asked before overwriting."""
         self.run_button.on_click(lambda _: self.run_all())
         self.load_button.on_click(lambda _: self.load(self.scenario_dropdown.value))
         self.save_button.on_click(lambda _: self.save(self.save_name.value))
+        self.overwrite_button.on_click(lambda _: self.overwrite())
+        self.save_name.on_update(lambda _: self._ask(None))
 
     # ------------------------------------------------------------------ actions
 
@@ -102,15 +111,22 @@ class RunPanel:
         self.app.state.update(notice=Notice("Loaded", str(path), notify=True))
         return scenario
 
-    def save(self, name: str) -> Path | None:
-        """Save the current scenario as `name` in the library's save folder."""
+    def save(self, name: str, overwrite: bool = False) -> Path | None:
+        """Save the current scenario as `name` in the library's save folder. A file of
+        that name is not replaced unless `overwrite`: the panel asks (its Overwrite
+        button) and None is returned meanwhile."""
+        self._ask(None)
         snapshot = self.app.state.snapshot()
         if snapshot.refused:  # the scenario holds the last valid placement, not the drop
             self._refuse("Save", ScenarioAccessError(snapshot.refused), "placement")
             return None
         scenario = snapshot.scenario
         try:
-            path = self.app.library.save(scenario, name)
+            path = self.app.library.save(scenario, name, overwrite=overwrite)
+        except ScenarioExists as exists:
+            self._ask(exists.path.stem)
+            self._note(f"`{exists.path}` exists: **Overwrite** replaces it, or change the name")
+            return None
         except ScenarioAccessError as error:
             self._refuse("Save", error)
             return None
@@ -122,6 +138,17 @@ class RunPanel:
         self._note(f"Saved `{path}`")
         self.app.state.update(notice=Notice("Saved", str(path), notify=True))
         return path
+
+    def overwrite(self) -> Path | None:
+        """Save over the file Save asked about (None if it asked about none)."""
+        with self._lock:
+            asked = self._asked
+        return None if asked is None else self.save(asked, overwrite=True)
+
+    def _ask(self, name: str | None) -> None:
+        with self._lock:
+            self._asked = name
+        self.app.renderer.invalidate()
 
     def _refuse(self, action: str, error: ScenarioAccessError, reason: str = "not allowed"):
         self._note(failure(f"{action} refused", reason, str(error)))
@@ -147,6 +174,12 @@ class RunPanel:
             self.save_name.value = snapshot.scenario.name
         with self._lock:
             self.library_status.content = self._library_note
+            asked = self._asked
+        if self.overwrite_button.visible != (asked is not None):
+            self.overwrite_button.visible = asked is not None
+        if asked is not None and self.overwrite_button.label != f"Overwrite {asked}.toml":
+            self.overwrite_button.label = f"Overwrite {asked}.toml"
+        set_disabled(self.overwrite_button, busy or bool(refused))
 
     def tick(self, now: float, snapshot: Snapshot) -> None:
         with self._lock:

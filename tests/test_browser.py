@@ -584,3 +584,40 @@ def test_a_goal_dropped_in_the_wall_stays_refused_plan_run_all_and_save_are_off(
     app.scene_panel.move_cube("goal", default_scenario.cube_goal)  # a valid drop: on again
     assert app.wait_idle(WAIT)
     expect(page.get_by_role("button", name="Plan", exact=True)).to_be_enabled(timeout=WAIT * 1000)
+
+
+def test_save_goes_to_the_users_folder_never_the_shipped_scenarios_and_asks_to_overwrite(
+    app, page, default_scenario, tmp_path, monkeypatch
+):
+    """A plain app (no folders given) saves "default" into the user's scenarios folder,
+    leaves assets/scenarios/default.toml as it was, and asks before replacing a file."""
+    from panels.app import scenario_library
+    from workbench.cases import SCENARIOS_DIR
+
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))
+    shipped = (SCENARIOS_DIR / "default.toml").read_bytes()
+    monkeypatch.setattr(app, "library", scenario_library())  # as `workbench serve` has it
+    panel = app.run_panel
+    save = page.get_by_role("button", name="Save", exact=True)
+    expect(save).to_be_enabled(timeout=WAIT * 1000)
+    panel.save_name.value = "default"
+    save.click()
+    written = tmp_path / "nextage-workbench" / "scenarios" / "default.toml"
+    expect(page.locator("p", has_text="Saved").first).to_contain_text(
+        str(written), timeout=WAIT * 1000
+    )
+    assert (SCENARIOS_DIR / "default.toml").read_bytes() == shipped
+    text = written.read_text()
+    assert text.startswith("# Written by the Nextage Workbench page")
+    assert load_scenario(written).cube_goal == app.state.snapshot().scenario.cube_goal
+    before = written.stat().st_ino  # a save writes a new file and renames it into place
+    save.click()  # again: the file exists, the page asks
+    overwrite = page.get_by_role("button", name="Overwrite default.toml")
+    expect(overwrite).to_be_visible(timeout=WAIT * 1000)
+    expect(page.locator("p", has_text="exists")).to_contain_text("Overwrite")
+    assert written.stat().st_ino == before
+    overwrite.click()
+    expect(overwrite).to_be_hidden(timeout=WAIT * 1000)
+    assert written.stat().st_ino != before
+    assert panel.save("default") is None  # from code too: it asks, it does not write
+    assert (SCENARIOS_DIR / "default.toml").read_bytes() == shipped

@@ -157,7 +157,8 @@ def _parser() -> argparse.ArgumentParser:
         "--scenarios-dir",
         metavar="DIR",
         help="folder the page may load scenarios from and save them to "
-        "(default: assets/scenarios/)",
+        "(default: ~/.local/share/nextage-workbench/scenarios; assets/scenarios/ is listed, "
+        "never written)",
     )
     serve.add_argument(
         "--recordings-dir", metavar="DIR", help="where Run all records (default: recordings/)"
