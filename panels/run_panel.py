@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 from panels.jobs import Job
 from panels.library import ScenarioAccessError, ScenarioExists
+from panels.memory import release_freed_memory
 from panels.runner import Ticket
 from panels.state import Notice, Snapshot
 from panels.widgets import failure, refused_note, set_disabled
@@ -30,6 +31,8 @@ if TYPE_CHECKING:
 LIST_REFRESH_S = 2.0
 """How often the scenario list is re-read from its folders."""
 NO_SCENARIOS = "(none)"
+LOAD_DRAWN_S = 30.0
+"""How long a load waits for the page to draw it before it frees the old robot's memory."""
 
 
 class RunPanel:
@@ -109,6 +112,8 @@ class RunPanel:
         finally:
             self.app.state.update(busy=None)
         self.app.state.update(notice=Notice("Loaded", str(path), notify=True))
+        if self.app.renderer.wait_rendered(LOAD_DRAWN_S):  # the old robot is drawn no more:
+            release_freed_memory()  # its models and meshes go back to the system
         return scenario
 
     def save(self, name: str, overwrite: bool = False) -> Path | None:

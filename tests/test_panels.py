@@ -716,3 +716,31 @@ def test_a_scenario_with_another_robot_and_box_redraws_them(
     finally:
         panel.apply_scenario(default_scenario)
         assert fresh.wait_idle(WAIT)
+
+
+def resident_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise RuntimeError("no VmRSS")
+
+
+def test_loading_baxter_and_the_default_in_turn_gives_the_old_robots_memory_back(
+    fresh, robots_extra
+):
+    """Ten loads, Baxter and the default in turn: after each default the server is near
+    where it was before the first Baxter (before, +129, +227, +227, +267 MB: the dropped
+    robots' freed pages stayed with the allocator)."""
+    from panels.memory import release_freed_memory
+
+    release_freed_memory()
+    before = resident_mb(os.getpid())
+    grown = []
+    for name in ("baxter", "default") * 5:
+        assert fresh.run_panel.load(name).wait(WAIT).state == "done"
+        assert fresh.wait_idle(WAIT)
+        if name == "default":
+            grown.append(resident_mb(os.getpid()) - before)
+    assert np.median(grown) < 80, (
+        f"resident memory (MB) after each default, over {before:.0f}: {grown}"
+    )
