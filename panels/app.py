@@ -38,7 +38,7 @@ from panels.runner import PipelineRunner
 from panels.scene_panel import ScenePanel
 from panels.state import WorkbenchState
 from workbench.cases import SCENARIOS_DIR
-from workbench.recordings import default_recordings_dir
+from workbench.recordings import RecordingBudget, default_recordings_dir
 from workbench.scenario import Scenario, load_scenario
 from workbench.scene import Scene
 
@@ -50,6 +50,7 @@ class WorkbenchApp:
     see `port`, `url` and `port_taken`).
 
     `scenario` is a Scenario, a Scene (its assets are used), or a path to a scenario file.
+    `recording_budget` bounds what the recordings folder keeps (the oldest go).
     `scenario_dirs` are the folders the page may load from and save to, before the
     project's `assets/scenarios/` (listed, never written); saves go to the first, by
     default the user's scenarios folder (`panels.library.default_scenarios_dir`).
@@ -64,6 +65,7 @@ class WorkbenchApp:
         port: int = 8080,
         scenario_dirs: Sequence[str | Path] = (),
         recordings_dir: str | Path | None = None,
+        recording_budget: RecordingBudget = RecordingBudget(),
     ):
         if isinstance(scenario, Scene):
             scene = scenario
@@ -79,6 +81,7 @@ class WorkbenchApp:
             scene = Scene(scenario, assets_dir)
         self.assets_dir = Path(assets_dir)
         self.recordings_dir = Path(recordings_dir or default_recordings_dir())
+        self.recording_budget = recording_budget
         self.library = scenario_library(scenario_dirs)
         self.state = WorkbenchState(scenario, scene)
 
@@ -101,6 +104,7 @@ class WorkbenchApp:
             self.state,
             self.assets_dir,
             live=[self.planner_panel.on_event, self.motion_panel.on_event],
+            budget=recording_budget,
         )
         self.runner.prepare(scenario)
         panels = (self.scene_panel, self.planner_panel, self.motion_panel, self.run_panel)

@@ -54,7 +54,8 @@ class RunPanel:
             self.record_checkbox = server.gui.add_checkbox(
                 "Record runs (.rrd)",
                 False,
-                hint=f"Run all writes a rerun recording into {app.recordings_dir}",
+                hint=f"Run all writes a rerun recording into {app.recordings_dir}; the oldest "
+                f"go beyond {_bounds(app.recording_budget)}",
             )
             self.recording = server.gui.add_markdown("")
             self.scenario_dropdown = server.gui.add_dropdown(
@@ -173,7 +174,10 @@ class RunPanel:
         self.refused.content = refused_note("Run all and Save", refused)
         set_disabled(self.load_button, busy or self.scenario_dropdown.value == NO_SCENARIOS)
         self.run_status.content = _run_status(snapshot)
-        self.recording.content = f"Recorded: `{snapshot.recording}`" if snapshot.recording else ""
+        recorded = f"Recorded: `{snapshot.recording}`" if snapshot.recording else ""
+        if recorded and snapshot.pruned:
+            recorded += f"  \n{snapshot.pruned}"
+        self.recording.content = recorded
         if snapshot.scenario.name != self._shown_name:
             self._shown_name = snapshot.scenario.name
             self.save_name.value = snapshot.scenario.name
@@ -216,3 +220,10 @@ def _run_status(snapshot: Snapshot) -> str:
     if ended.state == "cancelled":
         return "**Run cancelled**"
     return f"**Run ok**: {', '.join(ended.stages)} in {ended.seconds:.1f} s"
+
+
+def _bounds(budget) -> str:
+    """A recording budget in words: "20 files and 500 MB"."""
+    bounds = [f"{budget.count} files"] if budget.count is not None else []
+    bounds += [f"{budget.megabytes:g} MB"] if budget.megabytes is not None else []
+    return " and ".join(bounds) or "no bound"

@@ -27,6 +27,7 @@ from panels.widgets import said_once
 from panels.worker import Events, JobEnded, StageJob, StageWorker, WorkerLost
 from workbench.events import Event, StageFinished, StageStarted
 from workbench.pipeline import STAGES
+from workbench.recordings import RecordingBudget, prune_recordings
 
 log = logging.getLogger(__name__)
 
@@ -85,8 +86,11 @@ class PipelineRunner:
         state: WorkbenchState,
         assets_dir: str | Path,
         live: Sequence[Callable[[Event], None]] = (),
+        budget: RecordingBudget = RecordingBudget(),
     ):
         self.state = state
+        self.budget = budget
+        """What a folder the page records into keeps: the oldest recordings go."""
         self._live = tuple(live)
         self._changed = threading.Condition()
         self._ids = itertools.count(1)
@@ -208,6 +212,8 @@ class PipelineRunner:
     def _ended(self, ticket: Ticket, ended: JobEnded) -> None:
         if ended.error:  # the worker's traceback: the page says only its first line
             log.warning("%s failed in the worker:\n%s", JOBS[ticket.kind].name, ended.error)
+        if ended.recording is not None:
+            self.state.update(pruned=self._prune(Path(ended.recording).parent))
         if not ticket.superseded:
             self.state.change(lambda snapshot: _ending(ticket.kind, ended, snapshot))
         with self._changed:
@@ -219,6 +225,22 @@ class PipelineRunner:
             else:
                 self.state.update(busy=None, stage=None)
             self._changed.notify_all()
+
+    def _prune(self, folder: Path) -> str:
+        """Keep the recordings folder to the budget; what was removed, in words."""
+        try:
+            removed = prune_recordings(folder, self.budget)
+        except OSError as error:
+            return f"could not remove old recordings: {error}"
+        if not removed:
+            return ""
+        freed = sum(info.size_bytes for info in removed) / 1e6
+        bounds = [f"{self.budget.count} files"] if self.budget.count is not None else []
+        bounds += [f"{self.budget.megabytes:g} MB"] if self.budget.megabytes is not None else []
+        return (
+            f"removed the {len(removed)} oldest ({freed:.1f} MB) to keep within "
+            f"{' and '.join(bounds)}"
+        )
 
 
 def _previews(scenario, result) -> dict:

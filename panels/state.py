@@ -98,6 +98,8 @@ class Snapshot:
     seed: int = 0
     recording: str | None = None
     """The .rrd file the last recorded run wrote."""
+    pruned: str = ""
+    """What the last recorded run removed of the oldest recordings (the budget), in words."""
     notice: Notice | None = None
     obstacle_problem: str = ""
     """Why the last obstacle move was refused ("" when it was not)."""

@@ -621,3 +621,37 @@ def test_save_goes_to_the_users_folder_never_the_shipped_scenarios_and_asks_to_o
     assert written.stat().st_ino != before
     assert panel.save("default") is None  # from code too: it asks, it does not write
     assert (SCENARIOS_DIR / "default.toml").read_bytes() == shipped
+
+
+def test_recordings_from_the_page_are_kept_to_a_budget_the_oldest_removed_saying_so(
+    app, page, default_scenario, monkeypatch
+):
+    """Three recorded Run alls with a budget of two: the oldest file (and its sidecar) goes,
+    and the page says so (before, every run's .rrd stayed: 343 MB after 20 runs)."""
+    from workbench.recordings import RecordingBudget, list_recordings
+
+    monkeypatch.setattr(app.runner, "budget", RecordingBudget(count=2, megabytes=None))
+    for old in list_recordings(app.recordings_dir):  # the folder holds only this test's
+        old.path.unlink()
+        old.path.with_suffix(".json").unlink(missing_ok=True)
+    app.scene_panel.move_cube("goal", Placement((*FAR, default_scenario.cube_rest_z), 0.0))
+    assert app.wait_idle(WAIT)
+    app.run_panel.record_checkbox.value = True
+    expect(page.get_by_role("checkbox", name="Record runs (.rrd)")).to_be_checked()
+    run_all = page.get_by_role("button", name="Run all", exact=True)
+    written = []
+    for _ in range(3):
+        expect(run_all).to_be_enabled(timeout=WAIT * 1000)
+        before = app.state.snapshot().recording
+        run_all.click(timeout=WAIT * 1000)
+        done = app.state.wait_for(lambda s, b=before: s.busy is None and s.recording != b, WAIT)
+        assert done is not None, "the run did not record"
+        written.append(Path(done.recording))
+    assert app.wait_idle(WAIT)
+    kept = [info.path for info in list_recordings(app.recordings_dir)]
+    assert kept == written[1:], (kept, written)
+    assert not written[0].with_suffix(".json").exists()
+    expect(page.locator("p", has_text="Recorded").first).to_contain_text(
+        "removed the 1 oldest", timeout=WAIT * 1000
+    )
+    app.run_panel.record_checkbox.value = False

@@ -46,3 +46,28 @@ def test_a_reserved_name_is_never_given_twice(tmp_path):
 def test_an_empty_folder_lists_nothing(tmp_path):
     assert list_recordings(tmp_path) == []
     assert format_recordings([]) == "no recordings"
+
+
+def test_prune_removes_the_oldest_beyond_the_count_or_the_size_with_their_sidecars(tmp_path):
+    from workbench.recordings import RecordingBudget, list_recordings, prune_recordings
+
+    names = [f"default-2026010{day}T120000Z-0" for day in range(1, 6)]
+    for name in names:
+        (tmp_path / f"{name}.rrd").write_bytes(b"x" * 1000)
+        (tmp_path / f"{name}.json").write_text("{}")
+    removed = prune_recordings(tmp_path, RecordingBudget(count=3, megabytes=None))
+    assert [info.path.stem for info in removed] == names[:2]
+    assert not (tmp_path / f"{names[0]}.json").exists()
+    removed = prune_recordings(tmp_path, RecordingBudget(count=None, megabytes=0.0025))
+    assert [info.path.stem for info in removed] == names[2:3]
+    assert [info.path.stem for info in list_recordings(tmp_path)] == names[3:]
+    assert prune_recordings(tmp_path, RecordingBudget()) == []
+
+
+def test_workbench_recordings_prune_on_the_command_line(tmp_path):
+    from workbench.cli import main
+
+    for day in range(1, 4):
+        (tmp_path / f"default-2026010{day}T120000Z-0.rrd").write_bytes(b"x")
+    assert main(["recordings", "--dir", str(tmp_path), "--prune", "--keep", "1"]) == 0
+    assert [p.name for p in tmp_path.glob("*.rrd")] == ["default-20260103T120000Z-0.rrd"]

@@ -269,6 +269,15 @@ def _parser() -> argparse.ArgumentParser:
 
     recordings = commands.add_parser("recordings", help="list the recordings")
     recordings.add_argument("--dir", default=None, metavar="DIR", help="recordings folder")
+    recordings.add_argument(
+        "--prune", action="store_true", help="remove the oldest beyond --keep and --max-mb"
+    )
+    recordings.add_argument(
+        "--keep", type=int, default=20, metavar="N", help="recordings --prune keeps (default 20)"
+    )
+    recordings.add_argument(
+        "--max-mb", type=float, default=500.0, metavar="MB", help="their size (default 500)"
+    )
     recordings.set_defaults(handler=_recordings)
 
     _add_cases_command(commands)
@@ -1067,6 +1076,16 @@ def _recordings(args, terminal: Terminal) -> int:
     if not folder.is_dir():
         problem = "no such folder" if not folder.exists() else "is not a folder"
         raise UsageError(f"--dir {folder}: {problem}")
+    if args.prune:
+        from workbench.recordings import RecordingBudget, prune_recordings
+
+        try:
+            budget = RecordingBudget(args.keep, args.max_mb)
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+        removed = prune_recordings(folder, budget)
+        freed = sum(info.size_bytes for info in removed) / 1e6
+        terminal.out.print(f"removed {len(removed)} recordings ({freed:.1f} MB)", markup=False)
     terminal.out.print(format_recordings(list_recordings(folder)), markup=False)
     return 0
 

@@ -199,3 +199,44 @@ def reserve_path(path: Path) -> Path:
                 pass
         number += 1
         candidate = path.with_name(f"{path.stem}_{number}{path.suffix}")
+
+
+@dataclass(frozen=True)
+class RecordingBudget:
+    """How many recordings a folder keeps: at most `count` of them and `megabytes` in all
+    (None: no bound). The oldest go first (`prune_recordings`)."""
+
+    count: int | None = 20
+    megabytes: float | None = 500.0
+
+    def __post_init__(self) -> None:
+        if self.count is not None and self.count < 0:
+            raise ValueError(f"RecordingBudget.count: must be 0 or more, not {self.count}")
+        if self.megabytes is not None and not self.megabytes >= 0:
+            raise ValueError(f"RecordingBudget.megabytes: must be 0 or more, not {self.megabytes}")
+
+
+def prune_recordings(directory: str | Path, budget: RecordingBudget) -> list[RecordingInfo]:
+    """Remove the oldest recordings of `directory` (each with its sidecar) until what is
+    left fits `budget`; the recordings removed, oldest first."""
+    infos = list_recordings(directory)
+    total = sum(info.size_bytes + _sidecar_bytes(info.path) for info in infos)
+    limit = None if budget.megabytes is None else budget.megabytes * 1e6
+    removed = []
+    while infos and (
+        (budget.count is not None and len(infos) > budget.count)
+        or (limit is not None and total > limit)
+    ):
+        oldest = infos.pop(0)
+        total -= oldest.size_bytes + _sidecar_bytes(oldest.path)
+        oldest.path.unlink(missing_ok=True)
+        oldest.path.with_suffix(".json").unlink(missing_ok=True)
+        removed.append(oldest)
+    return removed
+
+
+def _sidecar_bytes(path: Path) -> int:
+    try:
+        return path.with_suffix(".json").stat().st_size
+    except OSError:
+        return 0
