@@ -41,7 +41,8 @@ class Notifier:
         elif notice.error:
             self.status.content = f"**{notice.title}**: {_escape(notice.body)}"
         else:
-            self.status.content = f"**{notice.title}** {_escape(notice.body)}".strip()
+            body = _escape(notice.body)
+            self.status.content = f"**{notice.title}**: {body}" if body else f"**{notice.title}**"
         if notice is not self._shown:
             self._shown = notice
             if notice is not None and notice.notify:

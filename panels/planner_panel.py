@@ -29,7 +29,7 @@ from panels.state import Snapshot, StageInputs
 from panels.tree_view import TreeBuffer, TreeView
 from panels.widgets import failure, refused_note, set_disabled
 from workbench import palette
-from workbench.events import Event, StageStarted, TreeExtended
+from workbench.events import Event, PhaseStarted, StageStarted, TreeExtended
 from workbench.pipeline import PipelineOptions
 from workbench.planner import PlanOptions
 
@@ -66,6 +66,8 @@ class PlannerPanel:
         self.trees = TreeView(server, buffer=self.buffer)
         self._last_redraw = 0.0
         self._plan_started: float | None = None
+        self._attempt = 0
+        """The carry attempt running (1, 2...; 0 before the carry), from the events."""
         self._drawn_plan = None
         self.trail = None
         """The carried cube along the carry as drawn (batched boxes), None without a plan."""
@@ -135,6 +137,9 @@ class PlannerPanel:
         elif isinstance(event, StageStarted) and event.name == "plan":
             self.buffer.reset()
             self._plan_started = time.monotonic()
+            self._attempt = 0
+        elif isinstance(event, PhaseStarted) and event.name == "carry":
+            self._attempt += 1
 
     # ------------------------------------------------------------------ drawing
 
@@ -167,15 +172,18 @@ class PlannerPanel:
         if now - self._last_redraw < 1.0 / TREE_REDRAW_HZ:
             return
         self._last_redraw = now
-        drew = self.trees.redraw()
+        self.trees.redraw()
         started, inputs = self._plan_started, snapshot.inputs
-        if drew and snapshot.stage == "plan" and started is not None and inputs is not None:
+        if snapshot.stage == "plan" and started is not None and inputs is not None:
             options = inputs.options.plan
             fraction = max(
                 self.buffer.iteration / max(1, options.max_iterations),
                 (now - started) / max(1e-9, options.time_limit),
             )
             self.progress.value = float(min(99.0, 100.0 * fraction))
+            self.stats.content = _planning(
+                self._attempt, inputs.options.task.carry_attempts, now - started, options
+            )
 
     def _show_hands(self, plan, snapshot: Snapshot) -> None:
         """The hands' paths (left and right) of each phase of the task but the carry."""
@@ -243,7 +251,7 @@ def _stats(snapshot: Snapshot) -> str:
         return "Planning..."
     plan = snapshot.plan
     if plan is not None:
-        figures = f"task planned in {plan.seconds:.2f} s"
+        figures = f"{'planned' if plan.ok else 'gave up'} after {plan.seconds:.2f} s"
         if plan.carry is not None:
             stats = plan.carry.stats
             figures += (
@@ -259,3 +267,13 @@ def _stats(snapshot: Snapshot) -> str:
     if snapshot.busy in ("plan", "run") and snapshot.stage == "grasp":
         return "Checking the grasps..."
     return ""
+
+
+def _planning(attempt: int, attempts: int, elapsed: float, options: PlanOptions) -> str:
+    """The planner panel's line while a plan runs: the phase, the carry attempt, the time
+    left of the plan's time limit (which bounds the whole task plan)."""
+    left = max(0.0, options.time_limit - elapsed)
+    what = (
+        "the ends (grasps, approach)" if not attempt else f"carry attempt {attempt} of {attempts}"
+    )
+    return f"**Planning**: {what}; {left:.1f} s of the {options.time_limit:g} s limit left"

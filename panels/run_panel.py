@@ -216,7 +216,9 @@ def _run_status(snapshot: Snapshot) -> str:
     if ended.state == "failed":
         return failure("Run failed", ended.reason, ended.message)
     if ended.failed_stage is not None:
-        return failure(f"Run stopped at {ended.failed_stage}", ended.reason, ended.message)
+        return failure(
+            f"Run stopped at the {ended.failed_stage} stage", ended.reason, ended.message
+        )
     if ended.state == "cancelled":
         return "**Run cancelled**"
     return f"**Run ok**: {', '.join(ended.stages)} in {ended.seconds:.1f} s"

@@ -271,7 +271,7 @@ def _ending(kind: str, ended: JobEnded, snapshot) -> dict:
     elif ended.failed_stage is not None:
         changes["failure"] = Failure(ended.failed_stage, ended.reason, ended.message)
         changes["notice"] = Notice(
-            f"{name} stopped at {ended.failed_stage}",
+            f"{name} stopped at the {ended.failed_stage} stage",
             f"{ended.reason}: {ended.message}",
             about_results=True,
         )

@@ -533,7 +533,7 @@ def test_an_unreachable_goal_has_one_reason_in_the_scene_the_planner_and_run_all
     assert (ended.failed_stage, ended.reason) == ("grasp", reason)
     assert fresh.wait_idle(WAIT)
     status = fresh.run_panel.run_status.content
-    assert "Run stopped at grasp" in status and reason in status
+    assert "Run stopped at the grasp stage" in status and reason in status
     assert "Task planned" not in fresh.notifier.status.content
     assert fresh.state.snapshot().goal.reason == reason  # the grasp stage said the same
 

@@ -394,7 +394,29 @@ def plan_task(
         cancel,
     )
     q_rest = scene.q_rest if q_rest is None else np.asarray(q_rest, dtype=float)
-    return planner.run(start, goal, q_rest, grasp_hints)
+    plan = planner.run(start, goal, q_rest, grasp_hints)
+    if plan.reason == "cancelled" and planner.cancel.expired():  # the ends ran out of time
+        limit = f"{carry.time_limit:g} s"
+        message = f"no task plan in {limit}: the ends took it all (plan.time_limit bounds it)"
+        return dataclasses.replace(plan, reason="timeout", message=message)
+    return plan
+
+
+class _TimeUp:
+    """A cancel token that also trips at `deadline` (time.perf_counter)."""
+
+    def __init__(self, cancel, deadline: float):
+        self.cancel, self.deadline = cancel, deadline
+
+    def expired(self) -> bool:
+        return time.perf_counter() > self.deadline and not (
+            self.cancel is not None and self.cancel.is_set()
+        )
+
+    def is_set(self) -> bool:
+        return (
+            self.cancel is not None and self.cancel.is_set()
+        ) or time.perf_counter() > self.deadline
 
 
 class _Failed(Exception):
@@ -428,7 +450,14 @@ class _End:
 class _TaskPlanner:
     def __init__(self, scene, options: TaskOptions, carry: PlanOptions, rng, on_event, cancel):
         self.scene, self.options, self.carry_options = scene, options, carry
-        self.rng, self.cancel = rng, cancel
+        self.rng = rng
+        self.deadline = time.perf_counter() + carry.time_limit
+        """The carry's `time_limit` bounds the whole task plan: what the user waits for,
+        the ends and every carry attempt together (each attempt gets what is left)."""
+        self.cancel = _TimeUp(cancel, self.deadline)
+        """The ends' cancel token: the caller's, or the deadline (the carry's own search
+        stops at it by its time limit, and says what it grew meanwhile)."""
+        self.caller_cancel = cancel
         self.emit = on_event or (lambda event: None)
         self.candidates: list[Candidate] = []
         self.carry_result: PlanResult | None = None
@@ -438,9 +467,6 @@ class _TaskPlanner:
         self.moving[scene.still_indices] = False  # e.g. a head: moves nothing that collides
         self.pockets: dict[str, list[np.ndarray]] = {"start": [], "goal": []}
         """Per end, the grasps of each of its trees found boxed in."""
-        self.deadline = time.perf_counter() + carry.time_limit
-        """The carry's `time_limit` bounds the whole task plan: what the user waits for,
-        the ends and every carry attempt together (each attempt gets what is left)."""
 
     def run(self, start: Placement, goal: Placement, q_rest, hints) -> TaskPlan:
         started = time.perf_counter()
@@ -527,7 +553,7 @@ class _TaskPlanner:
                 dataclasses.replace(self.carry_options, time_limit=left),
                 self.rng,
                 self.emit,
-                self.cancel,
+                self.caller_cancel,
             )
             seconds += result.stats.seconds
             self.carry_result = result  # kept on failure too: its trees
