@@ -24,7 +24,6 @@ import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import numpy as np
 import viser
 
 from panels.jobs import JobRunner
@@ -88,15 +87,10 @@ class WorkbenchApp:
         self.server = viser.ViserServer(host=host, port=port, label="Nextage Workbench")
         self.requested_port = port
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
-        # The robot, the table top and the cubes, left of the panel (which covers the right):
-        # from the front right, above, 1.2 m from a point beside the cubes toward the robot.
-        cubes = (np.array(scenario.cube_start.xyz) + scenario.cube_goal.xyz) / 2
-        look_at = (cubes + scenario.robot_base.xyz) / 2 + np.array([0.2, 0.25, 0.05])
-        self.server.initial_camera.look_at = tuple(look_at)
-        self.server.initial_camera.position = tuple(look_at + np.array([0.7, -0.8, 0.55]))
         self.notifier = Notifier(self.server, self.state)
         self.jobs = JobRunner(name="workbench-previews")
         self.scene_panel = ScenePanel(self)
+        self.scene_panel.reset_view()  # the robot, the cubes, the goal in sight
         self.planner_panel = PlannerPanel(self)
         self.motion_panel = MotionPanel(self)
         self.run_panel = RunPanel(self)

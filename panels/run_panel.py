@@ -110,6 +110,7 @@ class RunPanel:
             self.app.scene_panel.apply_scenario(
                 scenario, seed=int(scenario.seed), history=(), recording=None
             )
+            self.app.scene_panel.reset_view()
         finally:
             self.app.state.update(busy=None)
         self.app.state.update(notice=Notice("Loaded", str(path), notify=True))

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import viser
 
+from panels.camera import View, framing
 from panels.jobs import Job
 from panels.robot_view import RobotView
 from panels.rotations import wxyz, yaw_of, yaw_wxyz
@@ -85,6 +86,9 @@ class ScenePanel:
             self.undo_button = server.gui.add_button(
                 "Undo", disabled=True, hint=f"Take back the last scene edit (up to {UNDO_DEPTH})"
             )
+            self.reset_view_button = server.gui.add_button(
+                "Reset view", hint="Frame the robot, the start and the goal (as at a Load)"
+            )
             self.edit_obstacles = server.gui.add_checkbox(
                 "Edit obstacles", False, hint="Drag the obstacles (the cubes are locked meanwhile)"
             )
@@ -95,6 +99,7 @@ class ScenePanel:
                 "Shadows", False, hint="Off by default: software-rendered pages run 2x faster"
             )
         self.undo_button.on_click(lambda _: self.undo())
+        self.reset_view_button.on_click(lambda _: self.reset_view())
         for toggle in (
             self.edit_obstacles,
             self.collisions_checkbox,
@@ -275,6 +280,17 @@ class ScenePanel:
         for frame in self.hook_frames:
             frame.visible = frames
         self.app.server.scene.configure_default_lights(cast_shadow=shadows)
+
+    def reset_view(self) -> View:
+        """Frame the robot, the start and the goal in every open page and in pages opened
+        later (panels.camera)."""
+        snapshot = self.app.state.snapshot()
+        view = framing(snapshot.scene, snapshot.scenario)
+        server = self.app.server
+        for camera in (server.initial_camera, *(c.camera for c in server.get_clients().values())):
+            camera.position = view.position  # viser moves look_at with it: then set it
+            camera.look_at = view.look_at
+        return view
 
     # ------------------------------------------------------------------ cubes
 

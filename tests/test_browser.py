@@ -682,3 +682,58 @@ def test_the_time_limit_bounds_the_whole_plan_clicked_in_the_page(app, page):
     expect(no_plan).to_contain_text("in 5 s", timeout=WAIT * 1000)
     expect(no_plan).to_contain_text("gave up after")
     expect(no_plan).not_to_contain_text("planned in")
+
+
+@pytest.mark.parametrize("name", ["tall_obstacle", "baxter", "default"])
+def test_a_load_frames_the_robot_and_the_cubes_left_of_the_panel_with_the_goal_in_sight(
+    app, page, name, robots_extra
+):
+    """After a Load the camera shows the whole robot (its head too), the start and the
+    goal, left of the panel, and no obstacle hides a cube; Reset view comes back to it.
+    (Before, the camera stayed where the Nextage wanted it: Baxter filled the view, the
+    head was cut off and the tall obstacle hid the goal.)"""
+    from panels.camera import PANEL_FRACTION, _hides, framed_points
+
+    load = page.get_by_role("button", name="Load", exact=True)
+    app.run_panel.scenario_dropdown.value = name
+    expect(load).to_be_enabled(timeout=WAIT * 1000)
+    load.click(timeout=WAIT * 1000)
+    loaded = app.state.wait_for(
+        lambda s: s.scenario.name == name and s.busy is None and s.goal is not None, WAIT
+    )
+    assert loaded is not None and app.wait_idle(WAIT)
+    view = framing_of(app)
+    camera = wait_for_view(app, view)
+    scenario = loaded.scenario
+    pixels = project(camera, framed_points(loaded.scene, scenario))
+    width, height = camera.image_width, camera.image_height
+    assert pixels[:, 0].min() > 0 and pixels[:, 0].max() < (1 - PANEL_FRACTION) * width, pixels
+    assert pixels[:, 1].min() > 0 and pixels[:, 1].max() < height, pixels
+    for obstacle in scenario.obstacles:
+        for cube in (scenario.cube_start, scenario.cube_goal):
+            assert not _hides(obstacle, np.array(camera.position), np.array(cube.xyz))
+    settle(page)
+    Image.fromarray(screenshot(page).astype(np.uint8)).save(ARTIFACTS / f"workbench-{name}.png")
+    camera.position = (3.0, 3.0, 3.0)  # the user turns away; Reset view comes back
+    page.get_by_role("button", name="Reset view", exact=True).click(timeout=WAIT * 1000)
+    wait_for_view(app, view)
+
+
+def wait_for_view(app, view):
+    """The page's camera once it reports `view` (it reports its camera when it moved)."""
+    deadline = time.monotonic() + WAIT
+    while time.monotonic() < deadline:
+        camera = camera_of(app)
+        if np.allclose(camera.position, view.position, atol=1e-3) and np.allclose(
+            camera.look_at, view.look_at, atol=1e-3
+        ):
+            return camera
+        time.sleep(0.05)
+    raise AssertionError(f"the page's camera {camera.position}, {camera.look_at}; asked {view}")
+
+
+def framing_of(app):
+    from panels.camera import framing
+
+    snapshot = app.state.snapshot()
+    return framing(snapshot.scene, snapshot.scenario)
