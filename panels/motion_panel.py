@@ -27,8 +27,9 @@ from panels.plots import TimePlot
 from panels.rotations import wxyz_of_xyzw
 from panels.runner import Ticket
 from panels.state import Snapshot
-from panels.widgets import failure, said_once, set_disabled
+from panels.widgets import failure, in_mm, said_once, set_disabled
 from workbench import palette
+from workbench.control import HELD
 from workbench.events import Event, Progress, SimSteps, StageStarted
 
 if TYPE_CHECKING:
@@ -98,7 +99,12 @@ class MotionPanel:
                 "torque": TimePlot(
                     server.gui, "Torque, max |tau|", "N m", ("left arm", "right arm", "torso")
                 ),
-                "hands": TimePlot(server.gui, "Hand-to-hook error", "mm", ("left", "right")),
+                "hands": TimePlot(
+                    server.gui,
+                    "Hand-to-hook error while holding (lift, carry, set down)",
+                    "mm",
+                    ("left", "right"),
+                ),
             }
         self.trajectory_button.on_click(lambda _: self.trajectory())
         self.simulate_button.on_click(lambda _: self.simulate())
@@ -152,7 +158,7 @@ class MotionPanel:
             self.cube.dimensions = size
         simulating = snapshot.stage == "control"
         self.progress.visible = simulating
-        self.verdict.content = _verdict(snapshot)
+        self.verdict.content = in_mm(_verdict(snapshot))
         self._update_timelines(snapshot)
         self.play_button.label = "Pause" if self._playing else "Play"
         if control is not self._drawn_control:
@@ -222,10 +228,9 @@ class MotionPanel:
         usable = line is not None
         self.time_slider.disabled = not usable
         self.play_button.disabled = not usable
-        if usable:
-            self.time_slider.max = max(math.ceil(line.duration * 100) / 100, 0.01)
-            self.time_slider.step = 0.01
-            self.time_slider.value = 0.0
+        self.time_slider.value = 0.0  # no result: no range of one either
+        self.time_slider.max = max(math.ceil(line.duration * 100) / 100, 0.01) if usable else 1.0
+        self.time_slider.step = 0.01
 
     def _draw_placement(self, snapshot: Snapshot) -> None:
         """The robot and the cube: the running simulation, else the chosen timeline at the
@@ -288,7 +293,10 @@ class MotionPanel:
             np.max(np.abs(steps.tau[rows][:, g]), axis=1) if g else np.zeros(len(rows))
             for g in groups
         ]
-        hands = steps.hand_errors[rows]
+        # While the hands hold the cube only: the ~300 mm of the approach hid the few mm
+        # that matter (gaps elsewhere: uPlot does not join them).
+        held = np.isin(steps.phase[rows], HELD)
+        hands = np.where(held[:, None], steps.hand_errors[rows], np.nan)
         self.plots["tracking"].show(t, tracking)
         self.plots["torque"].show(t, *torque)
         self.plots["hands"].show(t, hands[:, 0] * 1e3, hands[:, 2] * 1e3)

@@ -13,6 +13,7 @@ import logging
 import viser
 
 from panels.state import Notice, Snapshot, WorkbenchState
+from panels.widgets import in_mm
 
 log = logging.getLogger("panels")
 
@@ -39,9 +40,9 @@ class Notifier:
         if notice is None:
             self.status.content = "Ready."
         elif notice.error:
-            self.status.content = f"**{notice.title}**: {_escape(notice.body)}"
+            self.status.content = f"**{notice.title}**: {_escape(in_mm(notice.body))}"
         else:
-            body = _escape(notice.body)
+            body = _escape(in_mm(notice.body))
             self.status.content = f"**{notice.title}**: {body}" if body else f"**{notice.title}**"
         if notice is not self._shown:
             self._shown = notice

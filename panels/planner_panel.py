@@ -27,7 +27,7 @@ from panels.rotations import wxyz
 from panels.runner import JOBS, Ticket
 from panels.state import Snapshot, StageInputs
 from panels.tree_view import TreeBuffer, TreeView
-from panels.widgets import failure, refused_note, set_disabled
+from panels.widgets import failure, in_mm, legend, refused_note, set_disabled
 from workbench import palette
 from workbench.events import Event, PhaseStarted, StageStarted, TreeExtended
 from workbench.pipeline import PipelineOptions
@@ -42,20 +42,23 @@ chunks that grew: panels.tree_view)."""
 TRAIL_CUBES = 24
 """At most this many cubes along the drawn path (plus the centre line through all)."""
 LABELS = {
-    "max_iterations": "Iteration cap",
-    "time_limit": "Time limit (s)",
-    "translation_step": "Translation step (m)",
-    "rotation_step": "Rotation step (rad)",
-    "joint_step": "Joint step (rad)",
-    "extend_distance": "Extend distance (m)",
-    "goal_bias": "Goal bias (0-1)",
-    "bidirectional": "Two trees (RRT-Connect)",
-    "lift": "Lift above rest (m)",
-    "margin_xy": "Margin xy (m)",
-    "margin_yaw": "Margin yaw (rad)",
-    "shortcut_attempts": "Shortcut attempts",
+    "max_iterations": "Most iterations",
+    "time_limit": "Time limit, whole plan (s)",
+    "translation_step": "Cube step (m)",
+    "rotation_step": "Cube turn step (deg)",
+    "joint_step": "Joint step (deg)",
+    "extend_distance": "Reach per extension (m)",
+    "goal_bias": "Aim at the other tree (0-1)",
+    "bidirectional": "Grow from both ends",
+    "lift": "Highest carry above the table (m)",
+    "margin_xy": "Search room around the cubes (m)",
+    "margin_yaw": "Search room in turn (deg)",
+    "shortcut_attempts": "Shortcut tries",
 }
-"""The inputs' labels, with their units (fields not here get their name)."""
+"""The inputs' labels in plain words, with their units (fields not here get their name);
+each input's hint names the option's field (`plan.rotation_step`: what `--set` takes)."""
+DEGREES = frozenset({"rotation_step", "joint_step", "margin_yaw"})
+"""Angles shown in degrees (the options hold radians)."""
 
 
 class PlannerPanel:
@@ -86,6 +89,7 @@ class PlannerPanel:
             self.cancel_button = server.gui.add_button("Cancel", disabled=True)
             self.progress = server.gui.add_progress_bar(0.0, visible=False)
             self.stats = server.gui.add_markdown("")
+            self.legend = server.gui.add_markdown(legend())
         self.plan_button.on_click(lambda _: self.plan())
         self.cancel_button.on_click(lambda _: self.app.runner.cancel())
         self.seed_input.on_update(lambda _: app.state.update(seed=int(self.seed_input.value)))
@@ -94,22 +98,36 @@ class PlannerPanel:
         for field in dataclasses.fields(PlanOptions):
             default = field.default
             label = LABELS.get(field.name, field.name.replace("_", " ").capitalize())
+            hint = f"plan.{field.name}"
             if isinstance(default, bool):
-                handle = server.gui.add_checkbox(label, default)
+                handle = server.gui.add_checkbox(label, default, hint=hint)
             elif isinstance(default, int):
-                handle = server.gui.add_number(label, default, min=1, step=1)
+                handle = server.gui.add_number(label, default, min=1, step=1, hint=hint)
             elif isinstance(default, float):
+                if field.name in DEGREES:
+                    default = round(math.degrees(default), 6)
                 step = 10 ** math.floor(math.log10(abs(default))) / 10 if default else 0.01
-                handle = server.gui.add_number(label, default, min=0.0, step=step)
+                handle = server.gui.add_number(label, default, min=0.0, step=step, hint=hint)
             else:
                 continue  # structured fields (explicit bounds) stay at their defaults
             self.option_inputs[field.name] = (handle, type(default))
+
+    def option_value(self, name: str):
+        """What input `name` says, in the option's own unit (radians for the angles)."""
+        handle, kind = self.option_inputs[name]
+        value = kind(handle.value)
+        return math.radians(value) if name in DEGREES else value
+
+    def set_option(self, name: str, value) -> None:
+        """Set input `name` from a value in the option's own unit."""
+        handle, _ = self.option_inputs[name]
+        handle.value = round(math.degrees(value), 6) if name in DEGREES else value
 
     # ------------------------------------------------------------------ actions
 
     def options(self, **overrides) -> PlanOptions:
         """The PlanOptions the inputs say, with `overrides` on top."""
-        values = {name: kind(handle.value) for name, (handle, kind) in self.option_inputs.items()}
+        values = {name: self.option_value(name) for name in self.option_inputs}
         values.update(overrides)
         return PlanOptions(**values)
 
@@ -165,7 +183,7 @@ class PlannerPanel:
             self.buffer.reset()
         if not planning:  # a result or a clear: draw it now, not at the next live redraw
             self.trees.redraw()
-        self.stats.content = _stats(snapshot)
+        self.stats.content = in_mm(_stats(snapshot))
 
     def tick(self, now: float, snapshot: Snapshot) -> None:
         """Push the trees and the progress at a bounded rate."""

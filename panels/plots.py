@@ -46,7 +46,7 @@ class TimePlot:
 
     def show(self, t: np.ndarray, *values: np.ndarray) -> None:
         self._t = np.asarray(t, dtype=float)
-        self._values = tuple(np.nan_to_num(np.asarray(v, dtype=float)) for v in values)
+        self._values = tuple(np.asarray(v, dtype=float) for v in values)  # NaN: a gap
         self._cursor = None
         low, high = value_range(self._values)
         self.handle.scales = {"x": {"time": False}, "y": {"range": (low, high)}}
@@ -84,6 +84,7 @@ def with_cursor(t: np.ndarray, values: Sequence[np.ndarray], at: float) -> tuple
 
 def value_range(values: Sequence[np.ndarray]) -> tuple[float, float]:
     """The y range shown: from 0 (or below, if a value is) to 5% above the largest."""
-    low = min(0.0, *(float(v.min()) for v in values))
-    high = max(0.0, *(float(v.max()) for v in values))
+    finite = [v[np.isfinite(v)] for v in values]
+    low = min([0.0, *(float(v.min()) for v in finite if len(v))])
+    high = max([0.0, *(float(v.max()) for v in finite if len(v))])
     return low, high + 0.05 * (high - low) if high > low else low + 1.0

@@ -143,8 +143,8 @@ def page(shared_page, fresh):
 def set_plan_options(app, values: dict):
     """Set the planner panel's inputs (defaults for the fields not in `values`)."""
     defaults = PlanOptions()
-    for name, (handle, _) in app.planner_panel.option_inputs.items():
-        handle.value = values.get(name, getattr(defaults, name))
+    for name in app.planner_panel.option_inputs:
+        app.planner_panel.set_option(name, values.get(name, getattr(defaults, name)))
     app.state.update(seed=0)
 
 
@@ -510,6 +510,8 @@ def test_simulate_from_the_page_then_scrub_and_read_the_plots_in_seconds(app, pa
                 xTicks: chart.axes[0]._values,
                 labels: chart.axes.map((axis) => axis.label),
                 topTickPx: chart.bbox.top / devicePixelRatio + chart.valToPos(top, "y"),
+                title: chart.root.querySelector(".u-title")?.textContent ?? "",
+                yMax: chart.scales.y.max,
                 line: Array.from(chart.data[chart.data.length - 1]).map((v, i) =>
                     Number.isNaN(v) ? null : chart.data[0][i]).filter((t) => t !== null),
             };
@@ -517,6 +519,9 @@ def test_simulate_from_the_page_then_scrub_and_read_the_plots_in_seconds(app, pa
     )
     assert len(charts) == 3
     assert sorted(chart["labels"][1] for chart in charts) == ["N m", "mm", "mrad"]
+    (hands,) = [chart for chart in charts if chart["labels"][1] == "mm"]
+    assert "while holding" in hands["title"]  # the approach's ~300 mm hid the holding's mm
+    assert hands["yMax"] < 50, f"the hand-to-hook plot's top: {hands['yMax']} mm"
     for chart in charts:
         assert chart["time"] is False and chart["labels"][0] == "time (s)"
         seconds = [float(tick) for tick in chart["xTicks"]]  # "0", "5", "10": not ":05"
@@ -737,3 +742,37 @@ def framing_of(app):
 
     snapshot = app.state.snapshot()
     return framing(snapshot.scene, snapshot.scenario)
+
+
+def test_the_page_reads_at_a_glance_legend_plain_labels_one_unit_and_a_cleared_slider(app, page):
+    """A legend names every colour; the options read in plain words (angles in degrees,
+    the field in the hint); a plan's text says mm, never cm; clearing the results clears
+    the time slider's range (it kept the old one)."""
+    legend = page.locator("p", has_text="Legend")
+    for entry in (
+        "where it starts",
+        "search tree from the start",
+        "search tree from the goal",
+        "planned trail",
+        "goal grasp (ghost)",
+        "hands' path: approach",
+        "refused",
+    ):
+        expect(legend).to_contain_text(entry, timeout=WAIT * 1000)
+    expect(page.get_by_text("Cube turn step (deg)")).to_be_visible(timeout=WAIT * 1000)
+    assert app.planner_panel.option_inputs["rotation_step"][0].value == pytest.approx(2.0)
+    assert app.planner_panel.options().rotation_step == pytest.approx(np.radians(2.0))
+    assert "Rotation step (rad)" not in page.locator("body").inner_text()
+    ended = app.planner_panel.plan().wait(WAIT)
+    assert ended is not None and ended.failed_stage is None, ended
+    assert app.wait_idle(WAIT)
+    planned = page.locator("p", has_text="Task planned").last  # the planner's, not the status
+    expect(planned).to_contain_text("mm", timeout=WAIT * 1000)
+    assert " cm" not in planned.inner_text()
+    slider = app.motion_panel.time_slider
+    assert slider.max > 1.0 and not slider.disabled  # the path's length, in s
+    app.motion_panel.time_slider.value = slider.max / 2
+    redraw(app)
+    app.clear_results()
+    assert app.wait_idle(WAIT)
+    assert (slider.value, slider.max, slider.disabled) == (0.0, 1.0, True)

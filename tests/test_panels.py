@@ -80,8 +80,8 @@ def box_color(app, which):
 
 def set_options(app, values: dict):
     defaults = PlanOptions()
-    for name, (handle, _) in app.planner_panel.option_inputs.items():
-        handle.value = values.get(name, getattr(defaults, name))
+    for name in app.planner_panel.option_inputs:
+        app.planner_panel.set_option(name, values.get(name, getattr(defaults, name)))
 
 
 def threads_of(pid: int) -> int:
