@@ -54,7 +54,7 @@ def legend() -> str:
         _swatch(palette.TABLE, "table"),
         _swatch(palette.TREES[0], "search tree from the start"),
         _swatch(palette.TREES[1], "search tree from the goal"),
-        _swatch(palette.CARRIED, "cube as carried: planned trail, simulated cube"),
+        _swatch(palette.CARRIED, "carried: the planned trail, the simulated cube"),
         *(
             _swatch(rgb, f"hands' path: {'lift and set down' if name == 'lift' else name}")
             for name, rgb in palette.PHASES.items()
