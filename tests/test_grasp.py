@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 
 import numpy as np
@@ -140,3 +141,47 @@ def test_self_motion_with_a_spacing_gives_grasps_along_every_free_stretch(scene,
     assert min(np.diff(chest)) > 0.02  # apart, not one grasp returned twice
     for q in starts:
         assert any(np.abs(q - other).max() < 1e-12 for other in spaced)
+
+
+def test_a_start_that_does_not_converge_is_followed_by_the_restarts(scene, default_scenario):
+    """An attempt that runs out of iterations says nothing about the others: the restarts
+    go on after it (they used to stop there)."""
+    cube = default_scenario.cube_start
+    far = np.clip(
+        scene.q_rest + np.random.default_rng(0).normal(0.0, 2.0, scene.model.nq),
+        scene.lower,
+        scene.upper,
+    )
+    options = GraspOptions(max_iterations=8)
+    alone = solve_grasp(scene, cube, far, dataclasses.replace(options, restarts=0))
+    assert alone.reason == "not_converged"
+    result = solve_grasp(scene, cube, far, options)
+    assert result.ok and verify_grasp(scene, result.q, cube).ok
+
+
+def test_a_grasp_that_only_the_self_motion_clears(scene):
+    """Beside the wall every restart puts an arm on it; following the self-motion of a
+    colliding attempt (the hands on their hooks) comes out of the collision."""
+    cube = Placement((0.4427, 0.2295, 0.93), 0.0698)
+    options = GraspOptions(arm_restarts=0, self_motions=0)
+    assert solve_grasp(scene, cube, options=options).reason == "collision"
+    result = solve_grasp(scene, cube, options=dataclasses.replace(options, self_motions=1))
+    assert result.ok and verify_grasp(scene, result.q, cube).ok
+
+
+def test_arm_restarts_clear_an_elbow_on_the_wall(scene):
+    """The lab's table3-06 goal: the restarts around the rest posture all put the right
+    elbow on the wall; drawing the right arm again, within its limits, finds a free grasp.
+    A placement no grasp clears names the pairs and the postures tried."""
+    cube = Placement((0.4, 0.20739531, 0.93), 0.68168369)
+    plain = GraspOptions(arm_restarts=0, self_motions=0)
+    refused = solve_grasp(scene, cube, options=plain)
+    assert refused.reason == "collision"
+    assert "obstacle:wall" in refused.message and "21 postures" in refused.message
+    result = solve_grasp(scene, cube)
+    assert result.ok and verify_grasp(scene, result.q, cube).ok
+
+
+def test_an_unreachable_placement_is_refused_without_a_search(scene):
+    result = solve_grasp(scene, Placement((1.2, 0.0, 0.93)))
+    assert result.reason == "unreachable" and result.iterations == 0

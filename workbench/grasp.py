@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import eigenpy
@@ -79,6 +80,17 @@ class GraspOptions:
     restart_spread: float = 1.0
     """Standard deviation (rad) of the random postures of the restarts (0.6 finds 93% of
     the reachable placements with 8 restarts, 1.0 finds 97%, 1.5 fewer again)."""
+    arm_restarts: int = 200
+    """Further attempts once every restart has failed and some failed only by a collision
+    (the hands on their hooks, within the limits): each keeps one of those and draws one
+    arm's joints again, uniformly within their limits (`_starts`). Off without restarts (a
+    warm start asks for the grasp nearest it, not any grasp). A placement that no attempt
+    reaches (out of reach, or only at the limits) never runs them."""
+    self_motions: int = 1
+    """Then the self-motion (`iter_self_motion`) of this many colliding attempts is followed
+    out of the collision (a few tens of ms each). On the 400 placements of
+    assets/cases/random.toml, 20 restarts verify 178, these 200 arm restarts and one
+    self-motion 190, and 1000 plain restarts 188 (all but one of them among the 190)."""
     check_collisions: bool = True
     explain: bool = True
     """Name the colliding pairs (a full pass over every pair: ~1 ms). Off in hot loops."""
@@ -94,6 +106,8 @@ class GraspOptions:
             stall_window=AT_LEAST_ONE,
             restarts=NON_NEGATIVE,
             restart_spread=NON_NEGATIVE,
+            arm_restarts=NON_NEGATIVE,
+            self_motions=NON_NEGATIVE,
         )
 
 
@@ -160,9 +174,14 @@ def solve_grasp(
 ) -> GraspResult:
     """Find q with both hands on the hooks of the cube at `cube`, starting from `q_init`
     (default: the rest posture). Warm starts from a nearby grasp take two or three
-    iterations. When an attempt fails, up to `options.restarts` more start from random
-    postures drawn from `rng` (default: seeded by nothing but the call, so reproducible);
-    the result reports the first verified grasp, else the first attempt's failure."""
+    iterations. When an attempt fails, up to `options.restarts` more start from the
+    redundant joints turned and from random postures drawn from `rng` (default: seeded by
+    nothing but the call, so reproducible); when all of them fail and some only by a
+    collision, those are restarted arm by arm (`_starts`) and their self-motion is followed
+    out of the collision (`GraspOptions.arm_restarts`, `self_motions`). Deterministic for a
+    given rng: a budget of attempts, not of seconds. The result reports the first verified
+    grasp, else the first attempt's failure (with a collision, the pairs and how many
+    postures were tried)."""
     started = time.perf_counter()
     cube = cube.se3() if isinstance(cube, Placement) else cube
     too_far = scene.out_of_reach(cube)
@@ -177,20 +196,14 @@ def solve_grasp(
             0,
             time.perf_counter() - started,
         )
-    start = scene.q_rest if q_init is None else np.asarray(q_init, dtype=float)
-    first = None
+    first = scene.q_rest if q_init is None else np.asarray(q_init, dtype=float)
+    rng = rng if rng is not None else np.random.default_rng(0)
+    hooks = scene.hook_placements(cube)
+    failed = []  # (q, verdict, reason, message) of each attempt, in turn
+    colliding = []  # the attempts on the hooks and within the limits that collide
     total_iterations = 0
-    for attempt in range(options.restarts + 1):
-        if 0 < attempt <= len(REDUNDANT_TURNS):
-            # Turning the redundant joints (the Nextage's chest) is what most often clears
-            # a collision, so the first restarts turn them, from the first solution.
-            start = first[0] + REDUNDANT_TURNS[attempt - 1] * scene.redundant_direction
-        elif attempt > len(REDUNDANT_TURNS):
-            rng = rng if rng is not None else np.random.default_rng(0)
-            start = scene.q_rest + rng.normal(0.0, options.restart_spread, scene.model.nq)
-        q, iterations, error_norm, stalled = _iterate(
-            scene, scene.hook_placements(cube), start, options
-        )
+    for start in _starts(scene, first, failed, colliding, options, rng):
+        q, iterations, error_norm, stalled = _iterate(scene, hooks, start, options)
         total_iterations += iterations
         verdict = verify_grasp(
             scene,
@@ -198,25 +211,81 @@ def solve_grasp(
             cube,
             tolerances,
             check_collisions=options.check_collisions,
-            explain=options.explain and first is None,
+            explain=options.explain and not failed,
         )
         reason, message = verdict.reason, verdict.message
         if not verdict.ok and reason == "off_hooks":
             reason, message = _why_not_converged(scene, q, error_norm, stalled, iterations)
-        result = (q, verdict, reason, message)
         if verdict.ok:
-            break
-        first = first or result
-        if reason == "not_converged":
-            break  # more iterations, not another start, is what would help
-    q, verdict, reason, message = result if verdict.ok else first
+            return _grasp_result(q, verdict, reason, message, total_iterations, started)
+        failed.append((q, verdict, reason, message))
+        if reason == "collision":
+            colliding.append(q)
+    for q_colliding in colliding[: options.self_motions if options.restarts else 0]:
+        other = next(iter_self_motion(scene, cube, q_colliding), None)
+        if other is not None:
+            verdict = verify_grasp(scene, other, cube, tolerances)
+            if verdict.ok:
+                return _grasp_result(
+                    other, verdict, "ok", verdict.message, total_iterations, started
+                )
+    q, verdict, reason, message = failed[0]
+    if reason == "collision" and options.explain:
+        message = f"{message} (no free grasp from {len(failed)} postures)"
+    return _grasp_result(q, verdict, reason, message, total_iterations, started)
+
+
+def _starts(scene: Scene, start, failed, colliding, options: GraspOptions, rng):
+    """The IK's starting postures, lazily (`failed` and `colliding` fill as they are
+    tried): `start`; the redundant joints (the Nextage's chest) turned from its solution,
+    which is what most often clears a collision; random postures around the rest posture;
+    then, when all of those failed and some only by a collision, `arm_restarts` more that
+    each keep one of those and draw one arm again within its limits (the left, the right,
+    both in turn), the redundant joints nudged: the two arms are nearly independent, and
+    the colliding arm's family (elbow, wrist) is what has to change, which draws around the
+    rest posture seldom reach (near the wall, the right elbow comes down onto it)."""
+    model = scene.model
+    yield start
+    for attempt in range(options.restarts):
+        if attempt < len(REDUNDANT_TURNS):
+            yield pin.integrate(
+                model, failed[0][0], REDUNDANT_TURNS[attempt] * scene.redundant_direction
+            )
+        else:
+            yield pin.integrate(
+                model, scene.q_rest, rng.normal(0.0, options.restart_spread, model.nv)
+            )
+    if not (options.restarts and colliding):
+        return
+    arms = _arm_indices(scene)
+    for attempt in range(options.arm_restarts):
+        q = colliding[attempt % len(colliding)].copy()
+        for index in arms[attempt % 3 : attempt % 3 + 1] if attempt % 3 < 2 else arms:
+            q[index] = rng.uniform(scene.lower[index], scene.upper[index])
+        nudge = rng.normal(0.0, 0.3 * options.restart_spread) * scene.redundant_direction
+        yield pin.integrate(model, q, nudge)
+
+
+def _arm_indices(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """The configuration indices of the joints that move only the left hand, and only the
+    right (the joints between the root and both hands, a chest, left out)."""
+    model = scene.model
+    chains = [
+        {model.joints[j].idx_q for j in model.supports[model.frames[frame].parentJoint] if j > 0}
+        for frame in scene.hand_ids
+    ]
+    left, right = chains
+    return np.array(sorted(left - right)), np.array(sorted(right - left))
+
+
+def _grasp_result(q, verdict: GraspVerdict, reason, message, iterations, started) -> GraspResult:
     return GraspResult(
         q=q,
         ok=verdict.ok,
         reason=reason,
         message=message,
         hand_errors=verdict.hand_errors,
-        iterations=total_iterations,
+        iterations=iterations,
         seconds=time.perf_counter() - started,
         collision_pairs=verdict.collision_pairs,
     )
@@ -264,6 +333,19 @@ def self_motion_grasps(
     steps: int = SELF_MOTION_STEPS,
     spacing: float | None = None,
 ) -> list[np.ndarray]:
+    """All of `iter_self_motion`'s grasps."""
+    return list(iter_self_motion(scene, cube, q, step, steps, spacing))
+
+
+def iter_self_motion(
+    scene: Scene,
+    cube: pin.SE3 | Placement,
+    q: np.ndarray,
+    step: float = SELF_MOTION_STEP,
+    steps: int = SELF_MOTION_STEPS,
+    spacing: float | None = None,
+    deadline: float | None = None,
+) -> Iterator[np.ndarray]:
     """Other grasps of the cube at `cube` on q's self-motion: the hands stay on their hooks
     while the redundant joints turn (the null space of the hands' Jacobian, the still joints
     left out, followed both ways from the grasp q and put back on the hooks by the IK every
@@ -271,7 +353,9 @@ def self_motion_grasps(
     space and come back into it: returned is the first verified grasp of each
     collision-free stretch after a colliding one, q's own stretch left out, and with
     `spacing`, one every `spacing` (rad along the self-motion) further along each stretch,
-    q's own included. The stretches between collide, so these are other grasps to try, not
+    q's own included (when q itself collides, its stretch is a colliding one: the first free
+    stretch either way is another). Lazily, until `deadline` (`time.perf_counter()`). The
+    stretches between collide, so these are other grasps to try, not
     motions from q. Near the chest a grasp's own stretch can be a narrow one from which the
     cube cannot rise, while another stretch lifts it, and only part of that one can open
     the hands."""
@@ -280,11 +364,13 @@ def self_motion_grasps(
     moving = np.ones(model.nv, dtype=bool)
     moving[scene.still_indices] = False
     jacobian = np.empty((12, model.nv))
-    found = []
+    own_free = verify_grasp(scene, q, cube, explain=False).ok
     for sign in (1.0, -1.0):
-        current, previous, in_free = np.asarray(q, dtype=float), None, True
+        current, previous, in_free = np.asarray(q, dtype=float), None, own_free
         along = 0.0  # since q or the last grasp returned
         for _ in range(steps):
+            if deadline is not None and time.perf_counter() > deadline:
+                return
             pin.computeJointJacobians(model, data, current)
             _hands_jacobian(scene, data, jacobian)
             direction = np.zeros(model.nv)
@@ -300,10 +386,9 @@ def self_motion_grasps(
                 break  # off the hooks, or the IK jumped: the self-motion ends here
             along += step
             if result.ok and (not in_free or (spacing is not None and along >= spacing - 1e-9)):
-                found.append(result.q)
+                yield result.q
                 along = 0.0
             current, previous, in_free = result.q, direction, result.ok
-    return found
 
 
 def _iterate(scene: Scene, targets, q_init, options: GraspOptions):
