@@ -8,10 +8,12 @@ import dataclasses
 import numpy as np
 import pytest
 
+from workbench.curves import fit_spline
 from workbench.task import HELD_PHASES, PHASES, plan_task
 from workbench.task_trajectory import (
     TaskTrajectory,
     build_task_trajectory,
+    dense_motion,
     verify_task_trajectory,
 )
 from workbench.trajectory import TrajectoryOptions
@@ -100,3 +102,20 @@ def test_slower_limits_give_a_slower_task(scene, built, plan):
     slower = build_task_trajectory(scene, plan, TrajectoryOptions(velocity_scale=0.5))
     assert slower.ok, slower.message
     assert slower.duration_s > built.duration_s
+
+
+def test_a_close_from_a_grasp_on_a_joint_limit_stays_within_the_limits(scene):
+    """The hands' samples run a joint onto its limit and along it (a grasp often sits
+    exactly there): the unclamped fit overshoots the corner, the close's does not."""
+    joint = scene.joint_names.index("RARM_JOINT5")
+    high = scene.upper[joint]
+    samples = np.tile(scene.q_rest, (21, 1))
+    samples[:, joint] = np.minimum(high - 0.3 + np.arange(21) * 0.06, high)
+    times = np.linspace(0.0, 1.0, 200)
+    unclamped = fit_spline(np.arange(21) / 20, samples, 20)(times)
+    assert unclamped[:, joint].max() > high + 1e-4  # what the close used to do
+    motion = dense_motion(scene, samples, TrajectoryOptions())
+    q = motion.evaluate(np.linspace(0.0, motion.duration, 500))[0]
+    assert q[:, joint].max() <= high + 1e-12
+    assert np.all(q >= scene.lower - 1e-12) and np.all(q <= scene.upper + 1e-12)
+    assert np.abs(q[-1] - samples[-1]).max() < 1e-12

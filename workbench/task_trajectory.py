@@ -7,8 +7,8 @@ changes):
 - approach, retreat (joint-space polylines): `trajectory.joint_motion` through the vertices,
   straight lines stopping at each, so the motion is exactly the checked polyline;
 - close, release (dense samples of the hands' straight lines): a C2 spline through the
-  samples (`trajectory.fit_spline`), timed like the straight joint motion between the ends
-  and eased in and out;
+  samples (`curves.SplineFit`, clamped to the limits), timed like the straight joint
+  motion between the ends and eased in and out;
 - lift, carry, set down (dense grasp paths): `trajectory.build_trajectory`, the hands on the
   hooks of the interpolated cube within the limits.
 
@@ -29,7 +29,7 @@ import numpy as np
 import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
-from workbench.curves import Bezier, PiecewiseBezier, fit_spline, segment_demand
+from workbench.curves import Bezier, PiecewiseBezier, SplineFit, segment_demand
 from workbench.scene import Scene, format_pairs
 from workbench.task import PHASES, Phase, TaskPlan
 from workbench.trajectory import (
@@ -264,7 +264,8 @@ def hold(q: np.ndarray, duration: float) -> Trajectory:
 def dense_motion(scene: Scene, q: np.ndarray, options: TrajectoryOptions) -> Trajectory:
     """A rest-to-rest motion through the dense joint samples q (n, nq): the C2 spline
     fitted to them at eased times (sample i where the quintic 10 x^3 - 15 x^4 + 6 x^5
-    reaches i / n), then scaled in time so that its exact peaks meet the limits."""
+    reaches i / n), its control points clamped to the joint limits (the curve stays within
+    them), then scaled in time so that its exact peaks meet the limits."""
     count = len(q) - 1
     fractions = np.arange(count + 1) / count
     low, high = np.zeros_like(fractions), np.ones_like(fractions)
@@ -272,7 +273,9 @@ def dense_motion(scene: Scene, q: np.ndarray, options: TrajectoryOptions) -> Tra
         middle = (low + high) / 2
         below = 10 * middle**3 - 15 * middle**4 + 6 * middle**5 < fractions
         low, high = np.where(below, middle, low), np.where(below, high, middle)
-    shape = fit_spline((low + high) / 2, q, count)
+    # Clamped like the held phases: a grasp often sits exactly on a limit, where the fit
+    # would overshoot it.
+    shape = SplineFit((low + high) / 2, q, count).curve(lower=scene.lower, upper=scene.upper)
     scale = time_scale_for(*segment_demand(shape, *limits(scene, options)))
     return Trajectory(shape.time_scaled(scale))
 
