@@ -17,6 +17,7 @@ from workbench.trajectory import (
     TrajectoryOptions,
     build_trajectory,
     joint_motion,
+    through_waypoints,
     verify_trajectory,
 )
 
@@ -316,3 +317,24 @@ def test_joint_motion_that_does_not_move_holds_still(scene):
     q, dq, _ = motion.evaluate(np.linspace(0, motion.duration, 5))
     np.testing.assert_allclose(q, np.tile(scene.q_rest, (5, 1)))
     np.testing.assert_allclose(dq, 0.0)
+
+
+def test_a_fit_that_cuts_the_corners_gives_way_to_the_verified_waypoints(scene, path):
+    """Four spans cannot follow two right-angle corners: every fit, refined or not, leaves
+    the grasp there. The last resort stops at each of the path's (verified) waypoints,
+    and that passes the same check."""
+    coarse = TrajectoryOptions(max_segments=4)
+    result = build_trajectory(scene, path, coarse)
+    assert result.ok, result.message
+    assert "stopping at each waypoint" in result.message
+    assert verify_trajectory(scene, result.trajectory, path, coarse).ok
+    q = result.trajectory.evaluate(np.array([0.0, result.trajectory.duration]))[0]
+    assert np.abs(q - path.q[[0, -1]]).max() < 1e-9
+
+
+def test_through_waypoints_is_the_path_itself(scene, path):
+    motion = through_waypoints(scene, path, TrajectoryOptions())
+    assert verify_trajectory(scene, motion, path).ok
+    breaks = motion.positions.breakpoints
+    q = motion.evaluate(breaks)[0]
+    assert np.abs(q - path.q).max() < 1e-12  # at rest at each waypoint, on it

@@ -538,18 +538,25 @@ def _build_trajectory(
     parameters = eased / eased[-1]
 
     # Where the path runs along a joint limit or close by an obstacle, the rounding that
-    # the target deviation allows can cross it: fit closer to the path and check again.
-    fit_options = options
-    for _ in range(3):
+    # the target deviation allows can cross it: fit closer to the path (then with twice the
+    # knots) and check again; as a last resort, stop at every verified waypoint, so that a
+    # verified path always gets a verified trajectory.
+    for fit_options in _refits(options):
         trajectory, uniform_duration = _fastest_fit(
             scene, path, parameters, velocity, acceleration, fit_options
         )
         verdict = verify_trajectory(scene, trajectory, path, options, tolerances)
-        if verdict.reason not in ("joint_limits", "collision"):
+        if verdict.ok:
             break
-        fit_options = dataclasses.replace(
-            fit_options, target_deviation=fit_options.target_deviation / 3
-        )
+    else:
+        through = through_waypoints(scene, path, options)
+        checked = verify_trajectory(scene, through, path, options, tolerances)
+        if checked.ok:
+            why = verdict.message
+            trajectory = through
+            verdict = dataclasses.replace(
+                checked, message=f"{checked.message} (stopping at each waypoint: every fit {why})"
+            )
     return TrajectoryResult(
         ok=verdict.ok,
         reason=verdict.reason,
@@ -563,6 +570,42 @@ def _build_trajectory(
         segments=len(trajectory.positions.segments),
         uniform_duration_s=uniform_duration,
     )
+
+
+def _refits(options: TrajectoryOptions) -> list[TrajectoryOptions]:
+    """The fits tried in turn: as asked, then a third and a ninth of the target deviation,
+    then that with twice the knots."""
+    closer = [
+        dataclasses.replace(options, target_deviation=options.target_deviation / 3**k)
+        for k in range(3)
+    ]
+    doubled = dataclasses.replace(closer[-1], spans_per_waypoint=2 * options.spans_per_waypoint)
+    return [*closer, doubled]
+
+
+def through_waypoints(scene: Scene, path: Path, options: TrajectoryOptions) -> Trajectory:
+    """The path's own joint polyline, stopping at every waypoint (`joint_motion`), the cube
+    interpolated along each leg as the joints are (the leg's quintic): what the planner
+    verified, the motion between waypoints included, at the cost of time."""
+    motion = joint_motion(scene, path.q[0], path.q[-1], options, via=path.q[1:-1])
+    if len(motion.positions.segments) != len(path) - 1:
+        return motion  # a waypoint repeated: no cube motion to time; the check refuses it
+    fractions = np.linspace(0.0, 1.0, _THROUGH_CUBE_SAMPLES + 1)[:-1]
+    eased = 10 * fractions**3 - 15 * fractions**4 + 6 * fractions**5
+    breaks = motion.positions.breakpoints
+    times, placements = [], []
+    for index, (a, b) in enumerate(zip(path.placements, path.placements[1:])):
+        twist = pin.log6(a.actInv(b)).vector
+        times.extend(breaks[index] + fractions * (breaks[index + 1] - breaks[index]))
+        placements.extend(a * pin.exp6(s * twist) for s in eased)
+    times.append(breaks[-1])
+    placements.append(path.placements[-1])
+    return Trajectory(motion.positions, CubeMotion(np.array(times), tuple(placements)))
+
+
+_THROUGH_CUBE_SAMPLES = 16
+"""Cube placements per leg of `through_waypoints` (linear in time between them, the
+quintic's parameter within a fraction of a per cent of the leg)."""
 
 
 def _fastest_fit(
