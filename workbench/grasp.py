@@ -230,7 +230,7 @@ def solve_grasp(
                     other, verdict, "ok", verdict.message, total_iterations, started
                 )
     q, verdict, reason, message = failed[0]
-    if reason == "collision" and options.explain:
+    if reason == "collision" and options.explain and options.restarts:
         message = f"{message} (no free grasp from {len(failed)} postures)"
     return _grasp_result(q, verdict, reason, message, total_iterations, started)
 
@@ -257,7 +257,7 @@ def _starts(scene: Scene, start, failed, colliding, options: GraspOptions, rng):
             )
     if not (options.restarts and colliding):
         return
-    arms = _arm_indices(scene)
+    arms = arm_indices(scene)
     for attempt in range(options.arm_restarts):
         q = colliding[attempt % len(colliding)].copy()
         for index in arms[attempt % 3 : attempt % 3 + 1] if attempt % 3 < 2 else arms:
@@ -266,7 +266,7 @@ def _starts(scene: Scene, start, failed, colliding, options: GraspOptions, rng):
         yield pin.integrate(model, q, nudge)
 
 
-def _arm_indices(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+def arm_indices(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """The configuration indices of the joints that move only the left hand, and only the
     right (the joints between the root and both hands, a chest, left out)."""
     model = scene.model

@@ -56,6 +56,7 @@ from workbench.events import EventSink, PathFound, PhaseStarted
 from workbench.grasp import (
     SELF_MOTION_SPACING,
     GraspOptions,
+    arm_indices,
     self_motion_grasps,
     solve_grasp,
     solve_hands,
@@ -86,6 +87,11 @@ PHASES = ("approach", "close", "lift", "carry", "set_down", "release", "retreat"
 """The phases of a task, in order."""
 HELD_PHASES = frozenset({"lift", "carry", "set_down"})
 """The phases during which the hands hold the cube."""
+_END_OF_PHASE = {
+    **dict.fromkeys(("approach", "close", "lift"), "start"),
+    **dict.fromkeys(("set_down", "release", "retreat"), "goal"),
+}
+"""The end of the task (`_TaskPlanner.ends`) that plans each phase but the carry."""
 
 REASONS = (
     "ok",
@@ -149,16 +155,21 @@ class TaskOptions:
     """Elevations (rad) of the opening direction above the horizontal line between the
     hooks: an obstacle beside a hand can leave room above it (the lab's goal leaves the
     right wrist 2.5 mm above the wall: its hands can only slide up the cube's faces)."""
-    tilt_angles: tuple[float, ...] = (0.0, math.radians(30.0), math.radians(-30.0))
-    """Turns (rad) of the opening direction toward the robot (positive) or away from it."""
+    tilt_angles: tuple[float, ...] = tuple(math.radians(a) for a in (0.0, 30.0, -30.0, 60.0))
+    """Turns (rad) of the opening direction toward the robot (positive) or away from it:
+    at the edge of the reach, the hands can only open drawn back toward the body."""
     redundant_turns: tuple[float, ...] = (0.3, -0.3, 0.6, -0.6)
     """Turns (rad) of the robot's redundant joints (the Nextage's chest) that give the other
     grasps of the same placement, tried when the first grasp cannot be lifted or opened (a
     wrist at its limit cannot open)."""
-    grasp_restarts: int = 64
-    """Random postures (the grasp IK's restarts) tried after the redundant turns and the
-    other free stretches of their self-motions, lazily: the IK turns the Nextage's chest
-    back toward the first grasp's, a random start finds the other families."""
+    grasp_restarts: int = 600
+    """Random postures (the grasp IK's restarts: around the rest posture, anywhere within
+    the limits, and a grasp found with one arm drawn again, in turn) tried after the
+    redundant turns and the other free stretches of their self-motions, lazily, each new
+    grasp's self-motion followed too: the IK turns the Nextage's chest back toward the
+    first grasp's, a random start finds the other families. An end is refused
+    (lift_blocked, no_pregrasp) only once its grasps are all tried: near the chest, few
+    grasps lift the cube (anywhere-061's goal: 3 of 117)."""
     clearance: float = 0.001
     """Clearance (m) that the free phases keep from the table and obstacles. Less than the
     carry's: the hands leave the cube beside the wall, where the lab's goal grasp leaves
@@ -474,19 +485,31 @@ class _TaskPlanner:
                 chosen[end] = next(planned)
                 phases.update(chosen[end].phases(end))
             self.emit(PhaseStarted("carry"))
-            carry, carry_seconds = self.carry(ends, chosen, phases)
-            phases["carry"] = Phase("carry", carry.path, True, carry_seconds, carry.message)
+            tolerances = TaskTolerances.for_task(options)
+            for _ in range(options.carry_attempts):
+                carry, carry_seconds = self.carry(ends, chosen, phases)
+                phases["carry"] = Phase("carry", carry.path, True, carry_seconds, carry.message)
+                plan = finish("ok", "")
+                verdict = verify_task_plan(scene, plan.phases, start, goal, q_rest, tolerances)
+                if verdict.ok:
+                    summary = ", ".join(f"{p.name} {len(p.path)}" for p in plan.phases)
+                    return finish("ok", f"{plan.waypoints} waypoints ({summary})")
+                # A check that fails is a reason to plan that end (or the carry) again.
+                end = _END_OF_PHASE.get(verdict.phase)
+                if end is not None:
+                    other = next(ends[end], None)
+                    if other is None:
+                        break
+                    chosen[end] = other
+                    phases.update(other.phases(end))
         except _Failed as failure:
             return finish(failure.reason, failure.message)
-
-        plan = finish("ok", "")
-        verdict = verify_task_plan(
-            scene, plan.phases, start, goal, q_rest, TaskTolerances.for_task(options)
+        return finish(
+            "not_verified",
+            f"the task plan failed its check ({verdict.phase}, {verdict.reason}) however often "
+            f"it was planned again: {verdict.message}. This is a bug: please report it with "
+            "the scenario and the seed",
         )
-        if not verdict.ok:
-            return finish("not_verified", f"the task plan failed its check: {verdict.message}")
-        summary = ", ".join(f"{p.name} {len(p.path)}" for p in plan.phases)
-        return finish("ok", f"{plan.waypoints} waypoints ({summary})")
 
     def carry(self, ends, chosen, phases) -> tuple[PlanResult, float]:
         """The carry between the `chosen` ends' lifted grasps, planned again (up to
@@ -755,27 +778,43 @@ class _TaskPlanner:
             return bool(self.gaps(q, found).min() > _DISTINCT_GRASP)
 
         yield first.q
-        turned = [first.q + turn * scene.redundant_direction for turn in options.redundant_turns]
-        spread = GraspOptions().restart_spread
-        postures = [
-            scene.q_rest + self.rng.normal(0.0, spread, scene.model.nq)
-            for _ in range(options.grasp_restarts)
+        model = scene.model
+        turned = [
+            pin.integrate(model, first.q, turn * scene.redundant_direction)
+            for turn in options.redundant_turns
         ]
+        spread = GraspOptions().restart_spread
+        arms = arm_indices(scene)
+
+        def posture(index: int) -> np.ndarray:
+            # Around the rest posture, anywhere within the limits, and a grasp found with
+            # one arm drawn again within its limits, in turn: close to the chest the free,
+            # liftable grasps are in families (elbows, wrists) that the draws around the
+            # rest posture seldom reach (anywhere-061's goal: 0 of 3 seeds, against 3).
+            if index % 3 == 0:
+                return pin.integrate(model, scene.q_rest, self.rng.normal(0.0, spread, model.nv))
+            if index % 3 == 1:
+                return self.rng.uniform(scene.lower, scene.upper)
+            q = found[index // 3 % len(found)].copy()
+            arm = arms[index // 3 % 2]
+            q[arm] = self.rng.uniform(scene.lower[arm], scene.upper[arm])
+            return q
+
         for start in turned:
             other = solve_grasp(scene, resting, start, _STEP_GRASP)
             if other.ok and distinct(other.q):
                 found.append(other.q)
                 yield other.q
         swept = 0  # how many of `found` have had their self-motions followed
-        for start in [*postures, None]:  # None: only the sweeps of the last grasps found
+        for index in range(options.grasp_restarts + 1):  # the last: only the sweeps
             for q in found[swept:]:
                 swept += 1
                 for other in self_motion_grasps(scene, resting, q, spacing=SELF_MOTION_SPACING):
                     if distinct(other):
                         found.append(other)
                         yield other
-            if start is not None:
-                other = solve_grasp(scene, resting, start, _STEP_GRASP)
+            if index < options.grasp_restarts:
+                other = solve_grasp(scene, resting, posture(index), _STEP_GRASP)
                 if other.ok and distinct(other.q):
                     found.append(other.q)
                     yield other.q
