@@ -197,7 +197,6 @@ def solve_grasp(
             time.perf_counter() - started,
         )
     first = scene.q_rest if q_init is None else np.asarray(q_init, dtype=float)
-    rng = rng if rng is not None else np.random.default_rng(0)
     hooks = scene.hook_placements(cube)
     failed = []  # (q, verdict, reason, message) of each attempt, in turn
     colliding = []  # the attempts on the hooks and within the limits that collide
@@ -246,6 +245,8 @@ def _starts(scene: Scene, start, failed, colliding, options: GraspOptions, rng):
     rest posture seldom reach (near the wall, the right elbow comes down onto it)."""
     model = scene.model
     yield start
+    if options.restarts:
+        rng = rng if rng is not None else np.random.default_rng(0)  # not per warm start
     for attempt in range(options.restarts):
         if attempt < len(REDUNDANT_TURNS):
             yield pin.integrate(

@@ -762,22 +762,17 @@ class _TaskPlanner:
         if not first.ok and hint is not None:
             # The hint (a grasp 4 mm higher) can lead the IK into the arms' self-contact.
             first = solve_grasp(scene, resting, None, rng=self.rng)
-        if not first.ok:
-            message = f"no grasp at the {end}: {first.message}"
-            turned = resting * pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, math.pi), np.zeros(3))
-            if solve_grasp(scene, turned, hint, GraspOptions(explain=False), rng=self.rng).ok:
-                raise _Failed(
-                    "swapped_hands",
-                    f"{message}; turned by half a turn, with the hands swapped, it would be "
-                    "graspable (the hooks are not interchangeable)",
-                )
-            raise _Failed(first.reason, message)
-        found = [first.q]
+        if not first.ok and first.reason != "collision":
+            raise self.no_grasp(end, resting, hint, first)
+        # A first grasp that collides is on the hooks within the limits: the postures below
+        # (arms drawn again, the self-motion) can still clear it.
+        found = [first.q] if first.ok else []
 
         def distinct(q) -> bool:
-            return bool(self.gaps(q, found).min() > _DISTINCT_GRASP)
+            return not found or bool(self.gaps(q, found).min() > _DISTINCT_GRASP)
 
-        yield first.q
+        if first.ok:
+            yield first.q
         model = scene.model
         turned = [
             pin.integrate(model, first.q, turn * scene.redundant_direction)
@@ -795,7 +790,8 @@ class _TaskPlanner:
                 return pin.integrate(model, scene.q_rest, self.rng.normal(0.0, spread, model.nv))
             if index % 3 == 1:
                 return self.rng.uniform(scene.lower, scene.upper)
-            q = found[index // 3 % len(found)].copy()
+            bases = found or [first.q]
+            q = bases[index // 3 % len(bases)].copy()
             arm = arms[index // 3 % 2]
             q[arm] = self.rng.uniform(scene.lower[arm], scene.upper[arm])
             return q
@@ -818,6 +814,22 @@ class _TaskPlanner:
                 if other.ok and distinct(other.q):
                     found.append(other.q)
                     yield other.q
+        if not found:
+            raise self.no_grasp(end, resting, hint, first)
+
+    def no_grasp(self, end: str, resting: pin.SE3, hint, first) -> _Failed:
+        """Why an end has no grasp: the first attempt's reason, or `swapped_hands` when
+        the cube turned by half a turn would be graspable."""
+        message = f"no grasp at the {end}: {first.message}"
+        turned = resting * pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, math.pi), np.zeros(3))
+        options = GraspOptions(explain=False)
+        if solve_grasp(self.scene, turned, hint, options, rng=self.rng).ok:
+            return _Failed(
+                "swapped_hands",
+                f"{message}; turned by half a turn, with the hands swapped, it would be "
+                "graspable (the hooks are not interchangeable)",
+            )
+        return _Failed(first.reason, message)
 
     def opening(self, resting, q_grasp, standoff, raise_angle, tilt):
         """The hands' straight lines from the grasp out to one pre-grasp: (path from the
