@@ -81,16 +81,18 @@ class GraspOptions:
     """Standard deviation (rad) of the random postures of the restarts (0.6 finds 93% of
     the reachable placements with 8 restarts, 1.0 finds 97%, 1.5 fewer again)."""
     arm_restarts: int = 200
-    """Further attempts once every restart has failed and some failed only by a collision
-    (the hands on their hooks, within the limits): each keeps one of those and draws one
-    arm's joints again, uniformly within their limits (`_starts`). Off without restarts (a
-    warm start asks for the grasp nearest it, not any grasp). A placement that no attempt
-    reaches (out of reach, or only at the limits) never runs them."""
+    """Further attempts once every restart has failed: each keeps one of the attempts that
+    failed only by a collision (the hands on their hooks, within the limits) and draws one
+    arm's joints again, uniformly within their limits (`_starts`); a quarter as many from
+    the attempts stalled at a joint limit when none collided. Off without restarts (a warm
+    start asks for the grasp nearest it, not any grasp); an attempt budget, not a time
+    budget, so that a seed gives the same grasp on any machine. A hook beyond the arm's
+    reach is refused before any attempt (`Scene.out_of_reach`)."""
     self_motions: int = 1
     """Then the self-motion (`iter_self_motion`) of this many colliding attempts is followed
     out of the collision (a few tens of ms each). On the 400 placements of
-    assets/cases/random.toml, 20 restarts verify 178, these 200 arm restarts and one
-    self-motion 190, and 1000 plain restarts 188 (all but one of them among the 190)."""
+    assets/cases/random.toml, 20 restarts alone verify 178, with these 195, and 1000 plain
+    restarts 188 (every one of them among the 195)."""
     check_collisions: bool = True
     explain: bool = True
     """Name the colliding pairs (a full pass over every pair: ~1 ms). Off in hot loops."""
@@ -199,9 +201,8 @@ def solve_grasp(
     first = scene.q_rest if q_init is None else np.asarray(q_init, dtype=float)
     hooks = scene.hook_placements(cube)
     failed = []  # (q, verdict, reason, message) of each attempt, in turn
-    colliding = []  # the attempts on the hooks and within the limits that collide
     total_iterations = 0
-    for start in _starts(scene, first, failed, colliding, options, rng):
+    for start in _starts(scene, first, failed, options, rng):
         q, iterations, error_norm, stalled = _iterate(scene, hooks, start, options)
         total_iterations += iterations
         verdict = verify_grasp(
@@ -218,8 +219,7 @@ def solve_grasp(
         if verdict.ok:
             return _grasp_result(q, verdict, reason, message, total_iterations, started)
         failed.append((q, verdict, reason, message))
-        if reason == "collision":
-            colliding.append(q)
+    colliding = [attempt[0] for attempt in failed if attempt[2] == "collision"]
     for q_colliding in colliding[: options.self_motions if options.restarts else 0]:
         other = next(iter_self_motion(scene, cube, q_colliding), None)
         if other is not None:
@@ -234,13 +234,13 @@ def solve_grasp(
     return _grasp_result(q, verdict, reason, message, total_iterations, started)
 
 
-def _starts(scene: Scene, start, failed, colliding, options: GraspOptions, rng):
-    """The IK's starting postures, lazily (`failed` and `colliding` fill as they are
-    tried): `start`; the redundant joints (the Nextage's chest) turned from its solution,
+def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
+    """The IK's starting postures, lazily (`failed` fills as they are tried): `start`; the redundant joints (the Nextage's chest) turned from its solution,
     which is what most often clears a collision; random postures around the rest posture;
-    then, when all of those failed and some only by a collision, `arm_restarts` more that
-    each keep one of those and draw one arm again within its limits (the left, the right,
-    both in turn), the redundant joints nudged: the two arms are nearly independent, and
+    then, when all of those failed, `arm_restarts` more that each keep one of those that
+    failed only by a collision (else one that stalled at a joint limit) and draw one arm
+    again within its limits (the left, the right, both in turn), the redundant joints
+    nudged: the two arms are nearly independent, and
     the colliding arm's family (elbow, wrist) is what has to change, which draws around the
     rest posture seldom reach (near the wall, the right elbow comes down onto it)."""
     model = scene.model
@@ -256,11 +256,19 @@ def _starts(scene: Scene, start, failed, colliding, options: GraspOptions, rng):
             yield pin.integrate(
                 model, scene.q_rest, rng.normal(0.0, options.restart_spread, model.nv)
             )
-    if not (options.restarts and colliding):
+    if not options.restarts:
         return
+    kind, count = "collision", options.arm_restarts
+    if not any(a[2] == kind for a in failed):  # seldom a grasp, and most refusals: fewer
+        kind, count = "joint_limits", count // 4
+    bases, seen = [], 0  # the attempts of that kind, those of this phase included
     arms = arm_indices(scene)
-    for attempt in range(options.arm_restarts):
-        q = colliding[attempt % len(colliding)].copy()
+    for attempt in range(count):
+        bases += [a[0] for a in failed[seen:] if a[2] == kind]
+        seen = len(failed)
+        if not bases:
+            return
+        q = bases[attempt % len(bases)].copy()
         for index in arms[attempt % 3 : attempt % 3 + 1] if attempt % 3 < 2 else arms:
             q[index] = rng.uniform(scene.lower[index], scene.upper[index])
         nudge = rng.normal(0.0, 0.3 * options.restart_spread) * scene.redundant_direction
