@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import threading
 
 import numpy as np
@@ -14,7 +15,7 @@ import pytest
 
 from workbench.control import DeliveryTolerances, simulate_task
 from workbench.events import PathFound, PhaseStarted, TreeExtended
-from workbench.grasp import solve_grasp, solve_hands
+from workbench.grasp import solve_grasp, solve_hands, verify_grasp
 from workbench.path import Path
 from workbench.planner import PlanOptions, plan_straight
 from workbench.scenario import Obstacle, Placement
@@ -24,8 +25,10 @@ from workbench.task import (
     HELD_PHASES,
     LIFT_MARGIN,
     PHASES,
+    Candidate,
     TaskOptions,
     TaskTolerances,
+    _Failed,
     _TaskPlanner,
     path_interpolation_is_free,
     plan_task,
@@ -344,3 +347,55 @@ def test_verify_catches_a_lift_off_the_vertical_or_too_low(scene, default_scenar
     verdict = verify_task_plan(scene, tuple(phases), start, goal)
     assert not verdict.ok and verdict.reason == "lift", verdict.message
     assert "off the vertical line" in verdict.message
+
+
+class _FirstGraspsUnopenable(_TaskPlanner):
+    """A planner whose grasps before `free_from` (in the order tried) have no free opening,
+    as if something stood beside their hands: what the pre-grasp search must walk past."""
+
+    free_from = 2
+
+    def pregrasps(self, end, grasp, resting, q_grasp, q_rest):
+        if grasp < self.free_from:
+            self.candidates.append(
+                Candidate(end, grasp, 0.03, 0.0, 0.0, "collision", q=q_grasp, hands_clearance=0.0)
+            )
+            return [], None
+        return super().pregrasps(end, grasp, resting, q_grasp, q_rest)
+
+
+def test_a_pre_grasp_found_only_on_the_third_grasp(scene, default_scenario):
+    resting = resting_placement(default_scenario, default_scenario.cube_start)
+    planner = _FirstGraspsUnopenable(
+        scene, TaskOptions(), PlanOptions(), np.random.default_rng(0), None, None
+    )
+    end = next(planner.ends("start", resting, scene.q_rest, None))
+    assert end.close.message.startswith("hands grasp 2,")
+    assert verify_grasp(scene, end.close.path.q[-1], resting).ok
+    used = [c for c in planner.candidates if c.reason == "ok"]
+    assert [c.grasp for c in used] == [2]
+    assert {0, 1} <= {c.grasp for c in planner.candidates if c.reason == "collision"}
+
+
+def test_no_pregrasp_only_after_every_grasp(scene, default_scenario):
+    """With no grasp openable, the verdict comes after every grasp that the ends produce,
+    and says how many."""
+    resting = resting_placement(default_scenario, default_scenario.cube_start)
+    options = TaskOptions(grasp_restarts=30)
+    every = list(
+        _TaskPlanner(scene, options, PlanOptions(), np.random.default_rng(0), None, None).grasps(
+            "start", resting, None
+        )
+    )
+    assert len(every) > 3
+    planner = _FirstGraspsUnopenable(
+        scene, options, PlanOptions(), np.random.default_rng(0), None, None
+    )
+    planner.free_from = len(every) + 1
+    with pytest.raises(_Failed) as failure:
+        next(planner.ends("start", resting, scene.q_rest, None))
+    assert failure.value.reason == "no_pregrasp"
+    opened, lifts = re.search(
+        r"openings of (\d+) grasps tried.*; (\d+) more grasps cannot lift", failure.value.message
+    ).groups()
+    assert int(opened) + int(lifts) == len(every)

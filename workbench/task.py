@@ -696,7 +696,10 @@ class _TaskPlanner:
             )
         tried = [c for c in self.candidates if c.end == end]
         if not any(c.reason in ("ok", "approach_blocked", "not_tried") for c in tried):
-            raise _Failed("no_pregrasp", self.no_pregrasp_message(end, resting, tried))
+            message = self.no_pregrasp_message(end, resting, tried)
+            if lift_failures:
+                message += f"; {len(lift_failures)} more grasps cannot lift the cube"
+            raise _Failed("no_pregrasp", message)
         which = "approach" if end == "start" else "retreat"
         raise _Failed(
             f"{which}_blocked",
