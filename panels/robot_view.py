@@ -67,6 +67,7 @@ class RobotView:
     ):
         self.name = name
         self.model = scene.model
+        self._pin_q = scene.pin_q  # q has one coordinate per degree of freedom
         self._lock = threading.Lock()
         visual = robot_only(scene, scene.visual_model, moving_only)
         collision = robot_only(scene, scene.collision_model, moving_only)
@@ -93,7 +94,7 @@ class RobotView:
         """Place every link at configuration q."""
         with self._lock:
             self.q = np.array(q, dtype=float)
-            self._visualizer.display(self.q)
+            self._visualizer.display(self._pin_q(self.q))
             if self._hand_frames[0].visible:
                 self._place_hands()
 

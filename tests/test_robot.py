@@ -136,17 +136,32 @@ links = ["r_gripper_palm_link"]
 """
 
 
-def test_continuous_joints_are_refused_by_name(robots_extra, robots_dir, tmp_path, assets_dir):
-    """The PR2's forearm and wrist rolls are continuous (two coordinates each in pinocchio):
-    the stages step one coordinate per joint, so the profile must lock them."""
+def test_continuous_joints_stay_continuous(robots_extra, robots_dir, tmp_path, assets_dir):
+    """The PR2's forearm and wrist rolls are continuous (cos and sin in pinocchio's q, one
+    velocity): the workbench's q has one coordinate each, their angle, unbounded, and
+    `Scene.pin_q` gives pinocchio's configuration by `pin.integrate`."""
     (robots_dir / "pr2.toml").write_text(PR2)
     scenario = tmp_path / "scenarios" / "pr2.toml"
     scenario.parent.mkdir()
     text = (PROJECT / "assets" / "scenarios" / "default.toml").read_text()
     scenario.write_text(text.replace("[robot]", '[robot]\nprofile = "pr2"'))
-    with pytest.raises(ProfileError, match="l_forearm_roll_joint, l_wrist_roll_joint") as error:
-        Scene(load_scenario(scenario), assets_dir)
-    assert error.value.field == "joints.locked"
+    scene = Scene(load_scenario(scenario), assets_dir)
+    rolls = ["l_forearm_roll_joint", "l_wrist_roll_joint", "r_forearm_roll_joint"]
+    assert scene.continuous_joints == [*rolls, "r_wrist_roll_joint"]
+    model = scene.model
+    assert model.nq == model.nv + 4 and scene.q_rest.shape == (model.nv,)
+    index = [scene.joint_names.index(name) for name in rolls]
+    assert np.all(np.isinf(scene.lower[index])) and np.all(np.isinf(scene.upper[index]))
+    q = scene.configuration({"l_forearm_roll_joint": 4.0, "l_wrist_roll_joint": -0.5})
+    joint = model.joints[model.getJointId("l_forearm_roll_joint")]
+    assert scene.pin_q(q)[joint.idx_q : joint.idx_q + 2] == pytest.approx(
+        [np.cos(4.0), np.sin(4.0)]
+    )
+    assert scene.from_pin_q(scene.pin_q(q))[index[0]] == pytest.approx(4.0 - 2 * np.pi)
+    # The hand follows the angle: a whole turn of the roll puts it back where it was.
+    turned = q.copy()
+    turned[index[0]] += 2 * np.pi
+    assert scene.hand_placements(turned)[0].isApprox(scene.hand_placements(q)[0], 1e-9)
 
 
 def test_an_unknown_profile_is_named_by_the_scenario(tmp_path):

@@ -175,6 +175,7 @@ class ControlLaw:
 
     def __init__(self, scene: Scene, options: ControlOptions = ControlOptions()):
         self.model = scene.model
+        self.pin_q = scene.pin_q
         self.data = scene.model.createData()
         self.options = options
         self.left = scene.left_hand_id
@@ -188,9 +189,11 @@ class ControlLaw:
         Clipped to the URDF's effort limits. Leaves the hand placements in `self.data.oMf`.
         """
         model, data, options = self.model, self.data, self.options
+        # q - q_ref is pinocchio's difference in the workbench's chart (`Scene.pin_q`).
         acceleration = ddq_ref + options.kp * (q_ref - q) + options.kd * (dq_ref - dq)
-        tau = pin.rnea(model, data, q, dq, acceleration).copy()
-        pin.computeJointJacobians(model, data, q)
+        configuration = self.pin_q(q)
+        tau = pin.rnea(model, data, configuration, dq, acceleration).copy()
+        pin.computeJointJacobians(model, data, configuration)
         left = pin.updateFramePlacement(model, data, self.left).translation
         right = pin.updateFramePlacement(model, data, self.right).translation
         if force > 0.0:
@@ -280,7 +283,7 @@ def _run(scene, sim: SimWorld, reference: TaskTrajectory, options, on_event, can
     sim.reset(initial.q[0])
     sim.place_cube(pin.XYZQUATToSE3(initial.cube[0]))
     total = int(round(reference.duration / sim.dt)) + 1
-    nq = scene.model.nq
+    nq = scene.model.nv  # one coordinate per degree of freedom (`Scene.pin_q`)
     batches = []
     stopped = None
     contacts = np.zeros(3)
@@ -367,7 +370,7 @@ def _empty_steps(nq: int) -> SimSteps:
 def _failed(scene: Scene, reason: str, message: str, started: float) -> ControlResult:
     nan = math.nan
     metrics = ControlMetrics(nan, nan, nan, nan, 0, nan, nan, 0.0, time.perf_counter() - started)
-    return ControlResult(False, reason, message, _empty_steps(scene.model.nq), metrics)
+    return ControlResult(False, reason, message, _empty_steps(scene.model.nv), metrics)
 
 
 # ---------------------------------------------------------------------------- verification

@@ -187,7 +187,7 @@ def solve_grasp(
             start = first[0] + REDUNDANT_TURNS[attempt - 1] * scene.redundant_direction
         elif attempt > len(REDUNDANT_TURNS):
             rng = rng if rng is not None else np.random.default_rng(0)
-            start = scene.q_rest + rng.normal(0.0, options.restart_spread, scene.model.nq)
+            start = scene.q_rest + rng.normal(0.0, options.restart_spread, scene.model.nv)
         q, iterations, error_norm, stalled = _iterate(
             scene, scene.hook_placements(cube), start, options
         )
@@ -285,7 +285,7 @@ def self_motion_grasps(
         current, previous, in_free = np.asarray(q, dtype=float), None, True
         along = 0.0  # since q or the last grasp returned
         for _ in range(steps):
-            pin.computeJointJacobians(model, data, current)
+            pin.computeJointJacobians(model, data, scene.pin_q(current))
             _hands_jacobian(scene, data, jacobian)
             direction = np.zeros(model.nv)
             direction[moving] = np.linalg.svd(jacobian[:, moving])[2][-1]
@@ -323,7 +323,7 @@ def _iterate(scene: Scene, targets, q_init, options: GraspOptions):
     history = []
     error_norm = np.inf
     for iteration in range(options.max_iterations + 1):
-        pin.computeJointJacobians(model, data, q)
+        pin.computeJointJacobians(model, data, scene.pin_q(q))
         error[:6] = pin.log6(pin.updateFramePlacement(model, data, left).actInv(hook_left)).vector
         error[6:] = pin.log6(pin.updateFramePlacement(model, data, right).actInv(hook_right)).vector
         error_squared = error @ error

@@ -592,9 +592,9 @@ class _Planner:
         started = time.perf_counter()
         scene, options = self.scene, self.options
         start_pose, goal_pose = _end_poses(start, goal)
-        trees = [_TreeBuilder(scene.model.nq, self.yaw_weight)]
+        trees = [_TreeBuilder(scene.model.nv, self.yaw_weight)]
         if options.bidirectional:
-            trees.append(_TreeBuilder(scene.model.nq, self.yaw_weight))
+            trees.append(_TreeBuilder(scene.model.nv, self.yaw_weight))
         stats = {}
 
         def finish(ok, reason, message, path=None) -> PlanResult:

@@ -601,8 +601,8 @@ class Recorder:
                 f"robot/limits/{group.name}",
                 rr.AnyValues(
                     joint=list(group.joints),
-                    lower=model.lowerPositionLimit[group.iq],
-                    upper=model.upperPositionLimit[group.iq],
+                    lower=self.scene.lower[group.iq],
+                    upper=self.scene.upper[group.iq],
                     velocity=model.velocityLimit[group.iv],
                     effort=model.effortLimit[group.iv],
                 ),
@@ -1039,7 +1039,7 @@ def _joint_groups(scene: Scene) -> tuple[_Group, ...]:
             _Group(
                 group,
                 tuple(names),
-                np.array([j.idx_q for j in joints]),
+                np.array([j.idx_v for j in joints]),  # q has one coordinate per dof
                 np.array([j.idx_v for j in joints]),
             )
         )

@@ -5,7 +5,7 @@ A profile is a small TOML file in `assets/robots/` (see `assets/robots/nextage.t
     description = "Kawada Nextage Open, the lab's model"
 
     [model]
-    source = "lab"            # the lab's model files, or "example-robot-data"
+    source = "lab"            # the lab's model files, "example-robot-data", or a folder
     urdf = "nextagea_description/urdf/NextageaOpen.urdf"
     srdf = "nextagea_description/urdf/NextageAOpen.srdf"
 
@@ -27,13 +27,25 @@ A profile is a small TOML file in `assets/robots/` (see `assets/robots/nextage.t
     [limits]
     acceleration = 2.0
     velocity = {}
+    effort = {}               # joint torques (N m) in place of the URDF's
+
+    [collision]
+    disable = [["LINK_A", "LINK_B"]]   # link pairs never checked, beyond the SRDF's
+
+    [control]                 # the controller's gains and squeeze, in place of its defaults
+    kp = 400.0
+    kd = 40.0
+    squeeze_force = 15.0
 
 What the fields mean:
 
 - `model.source`: ``lab`` paths are relative to the lab's model folder (`workbench.assets`);
   ``example-robot-data`` paths to the robots folder of the example-robot-data package (an
   optional extra: ``pip install -e ".[robots]"``), whose URDFs name their meshes as
-  ``package://example-robot-data/...``.
+  ``package://example-robot-data/...``; any other value is a folder of the user's (relative
+  to the profile's file) holding the URDF, the SRDF and the meshes: `package://` URIs
+  resolve in it and in its parent. A profile is a name in `assets/robots/`, or the path of
+  a file of the user's (ending in ``.toml``; a scenario's is relative to the scenario).
 - `hands.<side>.grasp`: the placement of the hook (the grasp point on the box's face: its
   +y axis out of the face, its z axis up) in the hand frame, when the hand holds the box;
   `approach`: the direction, in the hand frame, in which the hand moves onto the face;
@@ -45,7 +57,16 @@ What the fields mean:
   them where they are. `redundant` joints (with a factor each) are what the grasp turns
   to find other grasps of the same placement: a restart adds ``turn * factor`` to each.
 - `limits.acceleration` (rad/s^2, every joint; URDFs give none) and `limits.velocity`
-  (rad/s, for joints whose URDF gives none).
+  (rad/s, for joints whose URDF gives none); `limits.effort` (N m or N) replaces the URDF's
+  effort limits of the joints it names, where they assume what the simulator lacks (the
+  PR2's arms rest on a counterbalance spring: gravity alone needs more than their efforts).
+- `collision.disable`: link pairs that are never checked against each other. Without an
+  SRDF, adjacent links (a parent and its child, through fixed joints too) are not checked
+  either: they touch where they join. A shipped SRDF naming links the model lacks is an
+  error (another robot's SRDF would disable nothing).
+- `control`: the controller's `kp`, `kd` and `squeeze_force` (`control.ControlOptions`)
+  for this robot: a light wrist under the default 400/s^2 gives too little stiffness to
+  hold a box (the profile's values replace the defaults; a run's own options win).
 
 Loading checks the file's fields (`ProfileError`, a `ScenarioError` naming the file and
 the field); `Scene` checks them against the model (names that the URDF lacks).
@@ -75,6 +96,7 @@ ROBOTS_DIR = PROJECT_DIR / "assets" / "robots"
 """Where profile names resolve: ``name`` -> ``ROBOTS_DIR / f"{name}.toml"``."""
 DEFAULT_PROFILE = "nextage"
 SOURCES = ("lab", "example-robot-data")
+"""The named model sources; any other `model.source` is a folder."""
 ROBOTS_EXTRA = "example-robot-data"
 """The distribution of the optional extra ``robots``."""
 INSTALL_ROBOTS = 'python -m pip install -e ".[robots]"'
@@ -132,6 +154,12 @@ class RobotProfile:
     redundant: dict[str, float] = field(default_factory=dict)
     acceleration_limit: float = 2.0
     velocity_limits: dict[str, float] = field(default_factory=dict)
+    effort_limits: dict[str, float] = field(default_factory=dict)
+    disabled_pairs: tuple[tuple[str, str], ...] = ()
+    control: dict[str, float] = field(default_factory=dict)
+    """`ControlOptions` fields (kp, kd, squeeze_force) this robot sets."""
+    folder: Path | None = None
+    """The model folder when `source` is one (resolved), else None."""
     file: str = field(default="<profile>", compare=False)
 
     @property
@@ -148,6 +176,9 @@ class RobotProfile:
         if self.source == "lab":
             root = Path(lab_dir)
             package_dirs = (root,)
+        elif self.folder is not None:
+            root = self.folder
+            package_dirs = (root, root.parent)
         else:
             share = example_robot_data_share(f"the robot {self.name!r}")
             root = share / "example-robot-data" / "robots"
@@ -156,7 +187,7 @@ class RobotProfile:
         srdf = root / self.srdf if self.srdf else None
         for path in (urdf, srdf):
             if path is not None and not path.is_file():
-                if self.source == "lab":
+                if self.source != ROBOTS_EXTRA:
                     raise FileNotFoundError(f"model file missing: {path} (robot {self.file})")
                 version = importlib.metadata.version(ROBOTS_EXTRA)
                 raise RobotModelMissing(
@@ -190,8 +221,14 @@ def example_robot_data_share(robot: str = "this robot") -> Path:
 # ---------------------------------------------------------------------------- loading
 
 
+def is_profile_path(name: str) -> bool:
+    """Whether a profile is given by its file's path (it ends in ``.toml``), not by name."""
+    return name.endswith(".toml")
+
+
 def profile_path(name: str) -> Path:
-    return ROBOTS_DIR / f"{name}.toml"
+    """The file of profile `name`: the path itself, or a file in `ROBOTS_DIR`."""
+    return Path(name).expanduser() if is_profile_path(name) else ROBOTS_DIR / f"{name}.toml"
 
 
 def profile_names() -> list[str]:
@@ -200,11 +237,15 @@ def profile_names() -> list[str]:
 
 
 def load_profile(name: str = DEFAULT_PROFILE) -> RobotProfile:
-    """Read and validate the profile `name` (a file in `ROBOTS_DIR`)."""
+    """Read and validate the profile `name`: a file in `ROBOTS_DIR`, or a path."""
     path = profile_path(name)
     if not path.is_file():
+        if is_profile_path(name):
+            raise ProfileError(str(path), "file", "no such robot profile file")
         known = ", ".join(profile_names())
         raise ProfileError(str(path), "file", f"no robot profile named {name!r} (known: {known})")
+    if is_profile_path(name):
+        name = path.stem
     source = str(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -212,20 +253,33 @@ def load_profile(name: str = DEFAULT_PROFILE) -> RobotProfile:
         raise ProfileError(source, "file", f"is not UTF-8 text ({error.reason})") from None
     except tomllib.TOMLDecodeError as error:
         raise ProfileError(source, "file", f"is not valid TOML ({error})") from None
-    return profile_from_dict(data, name, source)
+    return profile_from_dict(data, name, source, path.parent)
 
 
-def profile_from_dict(data: dict, name: str, source: str = "<profile>") -> RobotProfile:
-    """Build and validate a profile from parsed TOML (the format in the module docstring)."""
+def profile_from_dict(
+    data: dict, name: str, source: str = "<profile>", folder: Path | None = None
+) -> RobotProfile:
+    """Build and validate a profile from parsed TOML (the format in the module docstring);
+    a model folder is relative to `folder` (the profile file's; default: the working one)."""
     read = TomlFields(source, ProfileError)
     read.keys(
-        data, "", required={"model", "hands", "base"}, optional={"description", "joints", "limits"}
+        data,
+        "",
+        required={"model", "hands", "base"},
+        optional={"description", "joints", "limits", "collision", "control"},
     )
     model = read.table(data["model"], "model")
     read.keys(model, "model", required={"source", "urdf"}, optional={"srdf"})
     model_source = read.string(model["source"], "model.source")
+    model_folder = None
     if model_source not in SOURCES:
-        read.fail("model.source", f"must be one of {', '.join(SOURCES)}, got {model_source!r}")
+        model_folder = ((folder or Path.cwd()) / Path(model_source).expanduser()).resolve()
+        if not model_folder.is_dir():
+            read.fail(
+                "model.source",
+                f"must be one of {', '.join(SOURCES)} or a model folder; {model_folder} "
+                "is no folder",
+            )
     base = read.table(data["base"], "base")
     read.keys(base, "base", required={"placement"})
     hands_table = read.table(data["hands"], "hands")
@@ -234,7 +288,18 @@ def profile_from_dict(data: dict, name: str, source: str = "<profile>") -> Robot
     joints = read.table(data.get("joints", {}), "joints")
     read.keys(joints, "joints", required=set(), optional={"rest", "locked", "still", "redundant"})
     limits = read.table(data.get("limits", {}), "limits")
-    read.keys(limits, "limits", required=set(), optional={"acceleration", "velocity"})
+    read.keys(limits, "limits", required=set(), optional={"acceleration", "velocity", "effort"})
+    effort = _numbers(read, limits.get("effort", {}), "limits.effort")
+    if any(not v > 0 for v in effort.values()):
+        read.fail("limits.effort", "every effort limit must be positive")
+    collision = read.table(data.get("collision", {}), "collision")
+    read.keys(collision, "collision", required=set(), optional={"disable"})
+    disabled = _pairs(read, collision.get("disable", []), "collision.disable")
+    control = read.table(data.get("control", {}), "control")
+    read.keys(control, "control", required=set(), optional={"kp", "kd", "squeeze_force"})
+    gains = _numbers(read, control, "control")
+    if any(not v >= 0 for v in gains.values()):
+        read.fail("control", "gains and force must not be negative")
     acceleration = read.number(limits.get("acceleration", 2.0), "limits.acceleration")
     if acceleration <= 0:
         read.fail("limits.acceleration", f"must be positive, got {acceleration!r}")
@@ -268,6 +333,10 @@ def profile_from_dict(data: dict, name: str, source: str = "<profile>") -> Robot
         redundant=redundant,
         acceleration_limit=acceleration,
         velocity_limits=velocity,
+        effort_limits=effort,
+        disabled_pairs=disabled,
+        control=gains,
+        folder=model_folder,
         file=source,
     )
 
@@ -298,6 +367,18 @@ def _numbers(read: TomlFields, value: object, where: str) -> dict[str, float]:
     return {name: read.number(v, f"{where}.{name}") for name, v in table.items()}
 
 
+def _pairs(read: TomlFields, value: object, where: str) -> tuple[tuple[str, str], ...]:
+    if not isinstance(value, list):
+        read.fail(where, f"must be a list of [link, link] pairs, got {value!r}")
+    pairs = []
+    for index, pair in enumerate(value):
+        names = _names(read, pair, f"{where}[{index}]")
+        if len(names) != 2:
+            read.fail(f"{where}[{index}]", f"must name two links, got {list(names)!r}")
+        pairs.append((names[0], names[1]))
+    return tuple(pairs)
+
+
 def _names(read: TomlFields, value: object, where: str) -> tuple[str, ...]:
     if not isinstance(value, list):
         read.fail(where, f"must be a list of names, got {value!r}")
@@ -324,17 +405,21 @@ class ProfileStatus:
 
 def profile_status(name: str, lab_dir: str | Path | None) -> ProfileStatus:
     """Whether the model files of profile `name` are available: the lab's (found in
-    `lab_dir`; None when no lab folder was found) or example-robot-data's."""
-    profile = load_profile(name)
+    `lab_dir`; None when no lab folder was found), example-robot-data's or a folder's. A
+    profile that does not load is unavailable, its error the detail."""
+    try:
+        profile = load_profile(name)
+    except ScenarioError as error:
+        return ProfileStatus(name, "(a broken profile)", "?", False, str(error))
     try:
         if profile.source == "lab" and lab_dir is None:
             raise AssetsNotFound("the lab's model files are not found: `workbench assets fetch`")
         files = profile.model_files(lab_dir or ".")
     except (AssetsNotFound, FileNotFoundError) as error:
         return ProfileStatus(name, profile.description, profile.source, False, str(error))
-    if profile.source == "lab":
-        detail = str(files.urdf)
-    else:
+    if profile.source == ROBOTS_EXTRA:
         version = importlib.metadata.version(ROBOTS_EXTRA)
         detail = f"version {version}: {files.urdf}"
+    else:
+        detail = str(files.urdf)
     return ProfileStatus(name, profile.description, profile.source, True, detail)

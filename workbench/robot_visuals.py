@@ -117,32 +117,32 @@ class RobotTransforms:
                 bodies[frame.parentJoint] = frame.name  # a joint's child link comes first
         self.entities = {0: "world/robot"}
         self.motions = []
-        neutral = pin.neutral(model)
+        neutral = self.neutral = pin.neutral(model)
         for joint in range(1, model.njoints):
             name = bodies.get(joint, model.names[joint])
             self.entities[joint] = f"{self.entities[model.parents[joint]]}/{name}"
             self.motions.append(self._motion(joint, neutral))
 
     def _motion(self, joint: int, neutral: np.ndarray):
-        """(joint, idx_q, kind, q0, base placement as xyzquat, axis), of kind "revolute",
-        "prismatic" or "other"."""
+        """(joint, index in q, kind, q0, base placement as xyzquat, axis), of kind
+        "revolute" (continuous joints too), "prismatic" or "other". q has one coordinate
+        per degree of freedom (the tangent at pinocchio's neutral: `Scene.pin_q`)."""
         model, data = self.model, self.data
         jmodel = model.joints[joint]
         pin.forwardKinematics(model, data, neutral)
         base = data.liMi[joint].copy()
         kind, axis = "other", None
-        if jmodel.nq == 1 and jmodel.nv == 1:
-            moved = neutral.copy()
-            moved[jmodel.idx_q] += 1.0
-            pin.forwardKinematics(model, data, moved)
+        if jmodel.nv == 1:
+            step = np.zeros(model.nv)
+            step[jmodel.idx_v] = 1.0
+            pin.forwardKinematics(model, data, pin.integrate(model, neutral, step))
             motion = pin.log6(base.actInv(data.liMi[joint]))
             angular, linear = motion.angular, motion.linear
             if np.linalg.norm(linear) < 1e-9 and abs(np.linalg.norm(angular) - 1) < 1e-9:
                 kind, axis = "revolute", angular.copy()
             elif np.linalg.norm(angular) < 1e-9 and abs(np.linalg.norm(linear) - 1) < 1e-9:
                 kind, axis = "prismatic", base.rotation @ linear
-        q0 = float(neutral[jmodel.idx_q])
-        return joint, jmodel.idx_q, kind, q0, pin.SE3ToXYZQUAT(base), axis
+        return joint, jmodel.idx_v, kind, 0.0, pin.SE3ToXYZQUAT(base), axis
 
     def visual_entity(self, visual: LinkVisual) -> str:
         if visual.joint == 0:
@@ -165,6 +165,7 @@ class RobotTransforms:
             else:
                 placements = np.empty((k, 7))
                 for row, configuration in enumerate(q):
+                    configuration = pin.integrate(self.model, self.neutral, configuration)
                     pin.forwardKinematics(self.model, self.data, configuration)
                     placements[row] = pin.SE3ToXYZQUAT(self.data.liMi[joint])
                 yield entity, placements[:, :3], placements[:, 3:]

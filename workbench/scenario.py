@@ -6,7 +6,8 @@ A scenario is a small TOML file (see `assets/scenarios/default.toml`)::
     seed = 0
 
     [robot]
-    profile = "nextage"       # a robot profile in assets/robots/ (default: nextage)
+    profile = "nextage"       # a robot profile in assets/robots/ (default: nextage), or the
+                              # path of a profile file (.toml), relative to this file
     base = { xyz = [0.0, 0.0, 0.85], yaw = 0.0 }   # default: the profile's
 
     [table]
@@ -138,7 +139,8 @@ class Scenario:
     obstacles: tuple[Obstacle, ...] = ()
     seed: int = 0
     robot: str = "nextage"
-    """The robot profile (`workbench.robot`: a name in assets/robots/)."""
+    """The robot profile (`workbench.robot`: a name in assets/robots/, or a profile file's
+    absolute path)."""
     cube: Box = Box()
     source: str = field(default="<scenario>", compare=False)
 
@@ -192,7 +194,12 @@ def scenario_from_toml(
 
 def scenario_from_dict(data: dict, source: str = "<scenario>", default_name: str = "scenario"):
     """Build and validate a Scenario from parsed TOML (the format in this module's docstring)."""
-    from workbench.robot import DEFAULT_PROFILE, load_profile, profile_names  # (imports this)
+    from workbench.robot import (  # (imports this)
+        DEFAULT_PROFILE,
+        is_profile_path,
+        load_profile,
+        profile_names,
+    )
 
     reader = TomlFields(source)
     reader.keys(
@@ -203,7 +210,12 @@ def scenario_from_dict(data: dict, source: str = "<scenario>", default_name: str
     robot = reader.table(data.get("robot", {}), "robot")
     reader.keys(robot, "robot", required=set(), optional={"profile", "base"})
     profile_name = reader.string(robot.get("profile", DEFAULT_PROFILE), "robot.profile")
-    if profile_name not in profile_names():
+    if is_profile_path(profile_name):  # a file of the user's, relative to the scenario
+        folder = Path(source).parent if Path(source).is_file() else Path.cwd()
+        profile_name = str((folder / Path(profile_name).expanduser()).resolve())
+        if not Path(profile_name).is_file():
+            reader.fail("robot.profile", f"no robot profile file {profile_name}")
+    elif profile_name not in profile_names():
         known = ", ".join(profile_names())
         reader.fail("robot.profile", f"no robot profile named {profile_name!r} (known: {known})")
     profile = load_profile(profile_name)

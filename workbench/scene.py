@@ -11,9 +11,22 @@ One `Scene` is built per scenario and shared read-only by every stage. Its queri
 each thread gets its own (`Scene.data()`), so a planner thread and the UI thread can
 query the same scene at once.
 
+Configurations: every joint vector of the workbench (`q` of the grasp, the paths, the
+trajectories, the controller, the simulator) has one coordinate per degree of freedom
+(`model.nv`): the tangent vector at pinocchio's neutral configuration, so that
+``pin.integrate(model, pin.neutral(model), q)`` is pinocchio's configuration
+(`Scene.pin_q`). For revolute and prismatic joints the two are the same numbers; a
+continuous joint (PR2's rolls: pinocchio gives it cos and sin, two coordinates and one
+velocity) is then its angle, unbounded (its limits are infinite), which is also what
+pybullet reads. Sums and differences of such vectors are pinocchio's `integrate` and
+`difference` in this chart (the splines and the PD errors live in the tangent space), and
+models without continuous joints pay nothing for it.
+
 Collision pairs checked (coal, through pinocchio's geometry model):
 
-- robot self-collision, all link pairs except those the SRDF disables;
+- robot self-collision, all link pairs except those the SRDF disables (without an SRDF,
+  except adjacent links: those on a joint and on its parent joint, which touch where they
+  join), and except the profile's `collision.disable` pairs;
 - every moving robot link against the table and every obstacle;
 - the cube against the table and every obstacle;
 - every moving robot link against the cube, except the two hands that hold it
@@ -26,6 +39,7 @@ import copy
 import math
 import threading
 import warnings
+import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -98,12 +112,19 @@ class Scene:
         _place_base(model, (collision, visual), scenario.robot_base.se3())
         collision.addAllCollisionPairs()
         if files.srdf is not None:
+            _check_srdf_links(robot, model, files.srdf)
             _loaded(files.srdf, lambda: pin.removeCollisionPairs(model, collision, str(files.srdf)))
+        else:
+            _remove_pairs(collision, lambda a, b: _adjacent(model, a.parentJoint, b.parentJoint))
+        _remove_profile_pairs(robot, model, collision)
         self.model: pin.Model = model
+        self._neutral = pin.neutral(model)
+        self._plain = model.nq == model.nv
+        """No continuous joint: the workbench's q is pinocchio's."""
         _fill_velocity_limits(robot, model)
-        # Copies: reading the model's limit properties converts them anew on every access.
-        self.lower = model.lowerPositionLimit.copy()
-        self.upper = model.upperPositionLimit.copy()
+        _set_effort_limits(robot, model)
+        self.lower, self.upper = _tangent_limits(model)
+        """The joint limits per coordinate of q, infinite for continuous joints."""
         self.acceleration_limit = np.full(model.nv, robot.acceleration_limit)
         self.collision_model: pin.GeometryModel = collision
         self.visual_model: pin.GeometryModel = visual
@@ -120,11 +141,18 @@ class Scene:
         self.approach = tuple(np.array(hand.approach) for hand in robot.hands)
         """The direction (in its own frame) in which each hand moves onto the box."""
         self.q_rest = self.configuration(robot.rest, "joints.rest")
+        unbounded = ~np.isfinite(self.lower) | ~np.isfinite(self.upper)
+        self.sampling_bounds = (
+            np.where(unbounded, self.q_rest - math.pi, self.lower),
+            np.where(unbounded, self.q_rest + math.pi, self.upper),
+        )
+        """(lower, upper) where the free motions' searches draw samples: the limits, and a
+        turn about the rest posture for continuous joints."""
         self.still_indices = np.array(
             [self._index(name, "joints.still") for name in robot.still], dtype=int
         )
         """Joints (q indices) that the free motions keep where they are."""
-        self.redundant_direction = np.zeros(model.nq)
+        self.redundant_direction = np.zeros(model.nv)
         """Per unit of turn, how much the grasp's restarts turn each redundant joint."""
         for name, factor in robot.redundant.items():
             self.redundant_direction[self._index(name, "joints.redundant")] = factor
@@ -255,19 +283,40 @@ class Scene:
     def configuration(self, joints: dict[str, float], field_name: str | None = None) -> np.ndarray:
         """A configuration vector from joint names (joints not named stay at zero). An
         unknown name is a KeyError, or the profile's error naming `field_name`."""
-        q = pin.neutral(self.model)
+        q = np.zeros(self.model.nv)
         for name, value in joints.items():
             q[self._index(name, field_name)] = value
         return q
 
+    def pin_q(self, q: np.ndarray) -> np.ndarray:
+        """Pinocchio's configuration (`model.nq` coordinates) of the workbench's q (one per
+        degree of freedom, see the module docstring): q itself without continuous joints."""
+        if self._plain:
+            return q
+        return pin.integrate(self.model, self._neutral, q)
+
+    def from_pin_q(self, q: np.ndarray) -> np.ndarray:
+        """The workbench's q of a pinocchio configuration (continuous joints' angles in
+        (-pi, pi]): `pin_q`'s inverse."""
+        if self._plain:
+            return np.asarray(q, dtype=float).copy()
+        return pin.difference(self.model, self._neutral, q)
+
+    @property
+    def continuous_joints(self) -> list[str]:
+        """The names of the continuous joints (unbounded revolute ones)."""
+        return [
+            self.model.names[j] for j in range(1, self.model.njoints) if _continuous(self.model, j)
+        ]
+
     def _index(self, joint: str, field_name: str | None = None) -> int:
-        """The q index of a (one-dimensional) joint of the model."""
+        """The q index (a velocity index of pinocchio's) of a one-dimensional joint."""
         if not self.model.existJointName(joint):
             if field_name is None:
                 raise KeyError(f"no joint named {joint!r}")
             locked = " (it is locked)" if joint in self.robot.locked else ""
             raise self.robot.error(field_name, f"the model has no moving joint {joint!r}{locked}")
-        return self.model.joints[self.model.getJointId(joint)].idx_q
+        return self.model.joints[self.model.getJointId(joint)].idx_v
 
     @property
     def joint_names(self) -> list[str]:
@@ -291,7 +340,7 @@ class Scene:
     def hand_placements(self, q: np.ndarray) -> tuple[pin.SE3, pin.SE3]:
         """World placements of the left and right hand frames at q."""
         data = self.data().model
-        pin.forwardKinematics(self.model, data, q)
+        pin.forwardKinematics(self.model, data, self.pin_q(q))
         return (
             pin.updateFramePlacement(self.model, data, self.left_hand_id),
             pin.updateFramePlacement(self.model, data, self.right_hand_id),
@@ -362,7 +411,7 @@ class Scene:
 
     def _place(self, q, cube, checker: CollisionChecker) -> pin.GeometryData:
         model = self.data().model
-        pin.forwardKinematics(self.model, model, q)
+        pin.forwardKinematics(self.model, model, self.pin_q(q))
         pin.updateGeometryPlacements(self.model, model, self.collision_model, checker.geometry)
         checker.geometry.oMg[self.cube_id] = _se3(cube)
         return checker.geometry
@@ -478,34 +527,131 @@ def _revolute_axis(model: pin.Model, joint: int) -> np.ndarray | None:
 
 
 def _locked(robot: RobotProfile, model: pin.Model, geometry_models):
-    """The model without the profile's locked joints, fixed at their values."""
-    q = pin.neutral(model)
+    """The model without the profile's locked joints, fixed at their values (an angle for
+    a continuous joint: pinocchio's cos and sin are made from it)."""
+    tangent = np.zeros(model.nv)
     ids = []
     for name, value in robot.locked.items():
         if not model.existJointName(name):
             raise robot.error("joints.locked", f"the model has no joint {name!r}")
         joint = model.getJointId(name)
-        q[model.joints[joint].idx_q] = value
+        if model.joints[joint].nv != 1:
+            raise robot.error("joints.locked", f"{name} has several degrees of freedom")
+        tangent[model.joints[joint].idx_v] = value
         ids.append(joint)
+    q = pin.integrate(model, pin.neutral(model), tangent)
     reduced, geometry = pin.buildReducedModel(model, list(geometry_models), ids, q)
     return reduced, tuple(geometry)
 
 
+def _continuous(model: pin.Model, joint: int) -> bool:
+    """Whether `joint` is a continuous (unbounded revolute) joint: cos and sin in q."""
+    joint_model = model.joints[joint]
+    return (joint_model.nq, joint_model.nv) == (2, 1) and joint_model.shortname().startswith(
+        "JointModelRUB"
+    )
+
+
 def _check_joints(robot: RobotProfile, model: pin.Model):
-    """Every moving joint must be one-dimensional (revolute or prismatic, within limits):
-    the stages add joint steps to configurations. Continuous joints (two coordinates in
-    pinocchio) and free-floating bases are not planned."""
+    """Every moving joint must have one degree of freedom: revolute or prismatic, or
+    continuous (see the module docstring). Free-floating bases and other joints of several
+    degrees of freedom are not planned."""
     other = [
         model.names[joint]
         for joint in range(1, model.njoints)
-        if (model.joints[joint].nq, model.joints[joint].nv) != (1, 1)
+        if model.joints[joint].nv != 1
+        or (model.joints[joint].nq != 1 and not _continuous(model, joint))
     ]
     if other:
         raise robot.error(
             "joints.locked",
-            f"{', '.join(other)}: not revolute or prismatic joints with limits (continuous "
-            "or several degrees of freedom): the workbench plans only those; lock them",
+            f"{', '.join(other)}: joints of several degrees of freedom (a free-floating "
+            "base?): the workbench plans revolute, prismatic and continuous joints; lock them",
         )
+
+
+def _tangent_limits(model: pin.Model) -> tuple[np.ndarray, np.ndarray]:
+    """The position limits per velocity coordinate: the URDF's for revolute and prismatic
+    joints, infinite for continuous ones (their cos and sin have no limits to keep)."""
+    lower, upper = np.full(model.nv, -np.inf), np.full(model.nv, np.inf)
+    low, high = model.lowerPositionLimit, model.upperPositionLimit
+    for joint in range(1, model.njoints):
+        joint_model = model.joints[joint]
+        if joint_model.nq == joint_model.nv:
+            q, v, n = joint_model.idx_q, joint_model.idx_v, joint_model.nv
+            lower[v : v + n], upper[v : v + n] = low[q : q + n], high[q : q + n]
+    return lower, upper
+
+
+def _check_srdf_links(robot: RobotProfile, model: pin.Model, srdf: Path):
+    """An SRDF whose disabled pairs name links the model lacks is another robot's (or
+    another version's): pinocchio would skip those pairs silently, disabling nothing."""
+    try:
+        root = ElementTree.parse(srdf).getroot()
+    except ElementTree.ParseError as error:
+        raise ModelFileError(srdf, error) from error
+    known = {frame.name for frame in model.frames}
+    unknown = sorted(
+        {
+            link
+            for pair in root.iter("disable_collisions")
+            for link in (pair.get("link1"), pair.get("link2"))
+            if link is not None and link not in known
+        }
+    )
+    if unknown:
+        more = f" and {len(unknown) - 6} more" if len(unknown) > 6 else ""
+        shown = ", ".join(unknown[:6]) + more
+        raise robot.error(
+            "model.srdf",
+            f"{srdf} disables pairs of links the model has not: {shown} (another robot's SRDF?)",
+        )
+
+
+def _adjacent(model: pin.Model, joint_a: int, joint_b: int) -> bool:
+    """Whether links on these joints are adjacent: one joint the other's parent (the links
+    fixed to a joint, through fixed joints, move with it)."""
+    return model.parents[joint_a] == joint_b or model.parents[joint_b] == joint_a
+
+
+def _remove_pairs(collision: pin.GeometryModel, disabled) -> None:
+    """Remove the robot's pairs of geometries (a, b) for which `disabled(a, b)`."""
+    objects = collision.geometryObjects
+    kept = [
+        pin.CollisionPair(p.first, p.second)
+        for p in collision.collisionPairs
+        if not disabled(objects[p.first], objects[p.second])
+    ]
+    collision.removeAllCollisionPairs()
+    for pair in kept:
+        collision.addCollisionPair(pair)
+
+
+def _remove_profile_pairs(robot: RobotProfile, model: pin.Model, collision: pin.GeometryModel):
+    """Remove the pairs of links of the profile's `collision.disable`."""
+    if not robot.disabled_pairs:
+        return
+    known = {frame.name for frame in model.frames}
+    for index, pair in enumerate(robot.disabled_pairs):
+        for link in pair:
+            if link not in known:
+                raise robot.error(f"collision.disable[{index}]", f"the model has no link {link!r}")
+    disabled = {frozenset(pair) for pair in robot.disabled_pairs}
+
+    def link(geometry) -> str:
+        return model.frames[geometry.parentFrame].name
+
+    _remove_pairs(collision, lambda a, b: frozenset((link(a), link(b))) in disabled)
+
+
+def _set_effort_limits(robot: RobotProfile, model: pin.Model):
+    """Put the profile's effort limits in place of the URDF's."""
+    limits = model.effortLimit.copy()
+    for name, value in robot.effort_limits.items():
+        if not model.existJointName(name):
+            raise robot.error("limits.effort", f"the model has no moving joint {name!r}")
+        limits[model.joints[model.getJointId(name)].idx_v] = value
+    model.effortLimit = limits
 
 
 def _fill_velocity_limits(robot: RobotProfile, model: pin.Model):

@@ -434,7 +434,7 @@ class _TaskPlanner:
         self.carry_result: PlanResult | None = None
         self.direct_seconds = 0.0
         """Time spent on the direct motions while choosing pre-grasps (the free phase's)."""
-        self.moving = np.ones(scene.model.nq, dtype=bool)
+        self.moving = np.ones(scene.model.nv, dtype=bool)
         self.moving[scene.still_indices] = False  # e.g. a head: moves nothing that collides
         self.pockets: dict[str, list[np.ndarray]] = {"start": [], "goal": []}
         """Per end, the grasps of each of its trees found boxed in."""
@@ -758,7 +758,7 @@ class _TaskPlanner:
         turned = [first.q + turn * scene.redundant_direction for turn in options.redundant_turns]
         spread = GraspOptions().restart_spread
         postures = [
-            scene.q_rest + self.rng.normal(0.0, spread, scene.model.nq)
+            scene.q_rest + self.rng.normal(0.0, spread, scene.model.nv)
             for _ in range(options.grasp_restarts)
         ]
         for start in turned:
@@ -870,8 +870,7 @@ class _TaskPlanner:
                 self.is_free(resting),
                 q_rest,
                 opening[-1],
-                scene.lower,
-                scene.upper,
+                *scene.sampling_bounds,
                 self.rng,
                 options.approach,
                 self.moving,

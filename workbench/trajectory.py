@@ -499,8 +499,8 @@ def _waypoint_samples(times: np.ndarray, per_interval: int) -> np.ndarray:
 def _path_problem(scene: Scene, path: Path) -> str | None:
     if len(path) < 2:
         return f"a path needs at least two waypoints, got {len(path)}"
-    if path.q.shape[1] != scene.model.nq:
-        return f"path configurations have {path.q.shape[1]} joints, the robot {scene.model.nq}"
+    if path.q.shape[1] != scene.model.nv:
+        return f"path configurations have {path.q.shape[1]} joints, the robot {scene.model.nv}"
     if not np.all(np.isfinite(path.q)):
         return "the path has non-finite configurations"
     if not np.any(np.abs(path.q[-1] - path.q[0]) > 0) and len(path) == 2:
@@ -699,8 +699,7 @@ def verify_trajectory(
     velocity_ratio = float((np.abs(dq) / velocity).max())
     acceleration_ratio = float((np.abs(ddq) / acceleration).max())
     ratios = {"max_velocity_ratio": velocity_ratio, "max_acceleration_ratio": acceleration_ratio}
-    model = scene.model
-    outside = (q < model.lowerPositionLimit - 1e-9) | (q > model.upperPositionLimit + 1e-9)
+    outside = (q < scene.lower - 1e-9) | (q > scene.upper + 1e-9)
     if outside.any():
         k = int(np.argmax(outside.any(axis=1)))
         names = [n for n, bad in zip(scene.joint_names, outside[k]) if bad]
