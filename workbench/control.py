@@ -78,6 +78,17 @@ class ControlOptions:
     contact_every: int = 1
     """Query pybullet's contacts every this many steps (rows between repeat the last)."""
 
+    def for_robot(self, scene: Scene) -> ControlOptions:
+        """These options with the robot profile's `[control]` values in place of the
+        defaults (a field set to anything but its default is kept: the run's own choice)."""
+        default = ControlOptions()
+        changes = {
+            name: value
+            for name, value in scene.robot.control.items()
+            if getattr(self, name) == getattr(default, name)
+        }
+        return dataclasses.replace(self, **changes) if changes else self
+
     def __post_init__(self) -> None:
         check_ranges(
             self,
@@ -233,6 +244,7 @@ def simulate_task(
     `ok` only when `verify_delivery` (with `tolerances`) passes.
     """
     started = time.perf_counter()
+    options = options.for_robot(scene)
     first = reference.sample(0.0)
     start = scene.scenario.cube_start
     offset = float(np.linalg.norm(first.cube[0, :3] - np.array(start.xyz)))

@@ -274,21 +274,42 @@ def self_motion_grasps(
     q's own included. The stretches between collide, so these are other grasps to try, not
     motions from q. Near the chest a grasp's own stretch can be a narrow one from which the
     cube cannot rise, while another stretch lifts it, and only part of that one can open
-    the hands."""
+    the hands.
+
+    Where the null space has several dimensions (Baxter's two 7-DOF arms: 2, Talos's 4),
+    each direction of its basis at q is followed both ways: the first (the least singular
+    direction of the hands' Jacobian) as it turns from step to step, each other one
+    continued by projecting the last step's direction onto the null space there. The first
+    direction's grasps come first."""
     cube = cube.se3() if isinstance(cube, Placement) else cube
     model, data = scene.model, scene.data().model
     moving = np.ones(model.nv, dtype=bool)
     moving[scene.still_indices] = False
     jacobian = np.empty((12, model.nv))
+    pin.computeJointJacobians(model, data, scene.pin_q(np.asarray(q, dtype=float)))
+    _hands_jacobian(scene, data, jacobian)
+    dimensions = len(_null_space(jacobian[:, moving]))
     found = []
-    for sign in (1.0, -1.0):
+    for basis, sign in ((b, s) for b in range(max(1, dimensions)) for s in (1.0, -1.0)):
         current, previous, in_free = np.asarray(q, dtype=float), None, True
         along = 0.0  # since q or the last grasp returned
         for _ in range(steps):
             pin.computeJointJacobians(model, data, scene.pin_q(current))
             _hands_jacobian(scene, data, jacobian)
             direction = np.zeros(model.nv)
-            direction[moving] = np.linalg.svd(jacobian[:, moving])[2][-1]
+            if basis == 0:
+                direction[moving] = np.linalg.svd(jacobian[:, moving])[2][-1]
+            else:
+                null = _null_space(jacobian[:, moving])
+                if len(null) <= (basis if previous is None else 1):
+                    break  # the null space lost this dimension here
+                direction[moving] = (
+                    null[-1 - basis] if previous is None else null.T @ (null @ previous[moving])
+                )
+                norm = np.linalg.norm(direction)
+                if norm < 1e-6:
+                    break
+                direction /= norm
             if previous is None:
                 direction *= sign if direction[np.argmax(np.abs(direction))] > 0 else -sign
             elif direction @ previous < 0:
@@ -304,6 +325,14 @@ def self_motion_grasps(
                 along = 0.0
             current, previous, in_free = result.q, direction, result.ok
     return found
+
+
+def _null_space(jacobian: np.ndarray) -> np.ndarray:
+    """An orthonormal basis (rows) of the null space of `jacobian`, the least singular
+    direction last."""
+    _, singular, vt = np.linalg.svd(jacobian)
+    rank = int(np.count_nonzero(singular > 1e-6 * max(singular[0], 1e-12)))
+    return vt[rank:]
 
 
 def _iterate(scene: Scene, targets, q_init, options: GraspOptions):

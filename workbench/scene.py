@@ -483,18 +483,34 @@ def _arm_reach(model: pin.Model, hand_frame: int) -> _Reach | None:
     """The reach of the arm that carries `hand_frame` (see `_Reach`), or None when the
     chain does not start with a revolute joint (no bound then).
 
-    Joints whose next joint sits on their own axis do not move it: the shoulder is past
-    them (the Nextage's JOINT0 turns its JOINT1 about the axis it sits on)."""
+    Joints whose axes the next joint's origin sits on do not move it: the shoulder is past
+    them (the Nextage's JOINT0 turns its JOINT1 about the axis it sits on). The origin must
+    sit on the axes of all of them: the PR2's shoulder lift and upper-arm roll share their
+    origin, and the elbow, on the roll's axis, is still swung by the lift."""
     chain = _chain(model, hand_frame)
     axes = [_revolute_axis(model, joint) for joint in chain]
     if len(chain) < 2 or axes[0] is None:
         return None
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+
+    def on_axes(point: np.ndarray, joints) -> bool:
+        return all(
+            axes[k] is not None
+            and np.linalg.norm(
+                np.cross(
+                    point - data.oMi[chain[k]].translation, data.oMi[chain[k]].rotation @ axes[k]
+                )
+            )
+            <= 1e-9
+            for k in joints
+        )
+
     in_anchor = model.jointPlacements[chain[1]]
     first = 1
-    while first + 1 < len(chain) and axes[first] is not None:
-        child = model.jointPlacements[chain[first + 1]].translation
-        if np.linalg.norm(np.cross(child, axes[first])) > 1e-9:
-            break
+    while first + 1 < len(chain) and on_axes(
+        data.oMi[chain[first + 1]].translation, range(1, first + 1)
+    ):
         in_anchor = in_anchor * model.jointPlacements[chain[first + 1]]
         first += 1
     length = sum(
