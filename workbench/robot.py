@@ -43,9 +43,10 @@ What the fields mean:
   ``example-robot-data`` paths to the robots folder of the example-robot-data package (an
   optional extra: ``pip install -e ".[robots]"``), whose URDFs name their meshes as
   ``package://example-robot-data/...``; any other value is a folder of the user's (relative
-  to the profile's file) holding the URDF, the SRDF and the meshes: `package://` URIs
-  resolve in it and in its parent. A profile is a name in `assets/robots/`, or the path of
-  a file of the user's (ending in ``.toml``; a scenario's is relative to the scenario).
+  to the profile's file) holding the URDF, the SRDF and the meshes: `package://NAME/...`
+  URIs resolve in it or in the nearest folder above it that holds NAME. A profile is a
+  name in `assets/robots/`, or the path of a file of the user's (ending in ``.toml``; a
+  scenario's is relative to the scenario).
 - `hands.<side>.grasp`: the placement of the hook (the grasp point on the box's face: its
   +y axis out of the face, its z axis up) in the hand frame, when the hand holds the box;
   `approach`: the direction, in the hand frame, in which the hand moves onto the face;
@@ -178,7 +179,7 @@ class RobotProfile:
             package_dirs = (root,)
         elif self.folder is not None:
             root = self.folder
-            package_dirs = (root, root.parent)
+            package_dirs = (root, *root.parents)
         else:
             share = example_robot_data_share(f"the robot {self.name!r}")
             root = share / "example-robot-data" / "robots"
@@ -410,7 +411,7 @@ def profile_status(name: str, lab_dir: str | Path | None) -> ProfileStatus:
     try:
         profile = load_profile(name)
     except ScenarioError as error:
-        return ProfileStatus(name, "(a broken profile)", "?", False, str(error))
+        return ProfileStatus(name, "(does not load)", "broken", False, str(error))
     try:
         if profile.source == "lab" and lab_dir is None:
             raise AssetsNotFound("the lab's model files are not found: `workbench assets fetch`")
