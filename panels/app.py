@@ -81,7 +81,10 @@ class WorkbenchApp:
         self.library = ScenarioLibrary([*scenario_dirs, SCENARIOS_DIR])
         self.state = WorkbenchState(scenario, scene)
 
-        self.server = viser.ViserServer(host=host, port=port, label="Nextage Workbench")
+        # The tab's title names the robot (Baxter's page said "Nextage Workbench").
+        robot = scene.robot.name.replace("_", " ")
+        label = f"{robot.upper() if len(robot) <= 3 else robot.title()} Workbench"
+        self.server = viser.ViserServer(host=host, port=port, label=label)
         self.requested_port = port
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         # The robot, the table top and the cubes, left of the panel (which covers the right):
