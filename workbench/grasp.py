@@ -250,13 +250,9 @@ def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
         rng = rng if rng is not None else np.random.default_rng(0)  # not per warm start
     for attempt in range(options.restarts):
         if attempt < len(REDUNDANT_TURNS):
-            yield pin.integrate(
-                model, failed[0][0], REDUNDANT_TURNS[attempt] * scene.redundant_direction
-            )
+            yield failed[0][0] + REDUNDANT_TURNS[attempt] * scene.redundant_direction
         else:
-            yield pin.integrate(
-                model, scene.q_rest, rng.normal(0.0, options.restart_spread, model.nv)
-            )
+            yield scene.q_rest + rng.normal(0.0, options.restart_spread, model.nv)
     if not options.restarts:
         return
     kind, count = "collision", options.arm_restarts
@@ -264,6 +260,7 @@ def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
         kind, count = "joint_limits", count // 4
     bases, seen = [], 0  # the attempts of that kind, those of this phase included
     arms = arm_indices(scene)
+    low, high = scene.sampling_bounds
     for attempt in range(count):
         bases += [a[0] for a in failed[seen:] if a[2] == kind]
         seen = len(failed)
@@ -271,17 +268,17 @@ def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
             return
         q = bases[attempt % len(bases)].copy()
         for index in arms[attempt % 3 : attempt % 3 + 1] if attempt % 3 < 2 else arms:
-            q[index] = rng.uniform(scene.lower[index], scene.upper[index])
+            q[index] = rng.uniform(low[index], high[index])
         nudge = rng.normal(0.0, 0.3 * options.restart_spread) * scene.redundant_direction
-        yield pin.integrate(model, q, nudge)
+        yield q + nudge
 
 
 def arm_indices(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    """The configuration indices of the joints that move only the left hand, and only the
-    right (the joints between the root and both hands, a chest, left out)."""
+    """The q indices (one per degree of freedom) of the joints that move only the left
+    hand, and only the right (the joints between the root and both hands, a chest, out)."""
     model = scene.model
     chains = [
-        {model.joints[j].idx_q for j in model.supports[model.frames[frame].parentJoint] if j > 0}
+        {model.joints[j].idx_v for j in model.supports[model.frames[frame].parentJoint] if j > 0}
         for frame in scene.hand_ids
     ]
     left, right = chains
@@ -368,23 +365,44 @@ def iter_self_motion(
     stretches between collide, so these are other grasps to try, not
     motions from q. Near the chest a grasp's own stretch can be a narrow one from which the
     cube cannot rise, while another stretch lifts it, and only part of that one can open
-    the hands."""
+    the hands.
+
+    Where the null space has several dimensions (Baxter's two 7-DOF arms: 2, Talos's 4),
+    each direction of its basis at q is followed both ways: the first (the least singular
+    direction of the hands' Jacobian) as it turns from step to step, each other one
+    continued by projecting the last step's direction onto the null space there. The first
+    direction's grasps come first."""
     cube = cube.se3() if isinstance(cube, Placement) else cube
     model, data = scene.model, scene.data().model
     moving = np.ones(model.nv, dtype=bool)
     moving[scene.still_indices] = False
     jacobian = np.empty((12, model.nv))
+    pin.computeJointJacobians(model, data, scene.pin_q(np.asarray(q, dtype=float)))
+    _hands_jacobian(scene, data, jacobian)
+    dimensions = len(_null_space(jacobian[:, moving]))
     own_free = verify_grasp(scene, q, cube, explain=False).ok
-    for sign in (1.0, -1.0):
+    for basis, sign in ((b, s) for b in range(max(1, dimensions)) for s in (1.0, -1.0)):
         current, previous, in_free = np.asarray(q, dtype=float), None, own_free
         along = 0.0  # since q or the last grasp returned
         for _ in range(steps):
             if deadline is not None and time.perf_counter() > deadline:
                 return
-            pin.computeJointJacobians(model, data, current)
+            pin.computeJointJacobians(model, data, scene.pin_q(current))
             _hands_jacobian(scene, data, jacobian)
             direction = np.zeros(model.nv)
-            direction[moving] = np.linalg.svd(jacobian[:, moving])[2][-1]
+            if basis == 0:
+                direction[moving] = np.linalg.svd(jacobian[:, moving])[2][-1]
+            else:
+                null = _null_space(jacobian[:, moving])
+                if len(null) <= (basis if previous is None else 1):
+                    break  # the null space lost this dimension here
+                direction[moving] = (
+                    null[-1 - basis] if previous is None else null.T @ (null @ previous[moving])
+                )
+                norm = np.linalg.norm(direction)
+                if norm < 1e-6:
+                    break
+                direction /= norm
             if previous is None:
                 direction *= sign if direction[np.argmax(np.abs(direction))] > 0 else -sign
             elif direction @ previous < 0:
@@ -399,6 +417,14 @@ def iter_self_motion(
                 yield result.q
                 along = 0.0
             current, previous, in_free = result.q, direction, result.ok
+
+
+def _null_space(jacobian: np.ndarray) -> np.ndarray:
+    """An orthonormal basis (rows) of the null space of `jacobian`, the least singular
+    direction last."""
+    _, singular, vt = np.linalg.svd(jacobian)
+    rank = int(np.count_nonzero(singular > 1e-6 * max(singular[0], 1e-12)))
+    return vt[rank:]
 
 
 def _iterate(scene: Scene, targets, q_init, options: GraspOptions):
@@ -418,7 +444,7 @@ def _iterate(scene: Scene, targets, q_init, options: GraspOptions):
     history = []
     error_norm = np.inf
     for iteration in range(options.max_iterations + 1):
-        pin.computeJointJacobians(model, data, q)
+        pin.computeJointJacobians(model, data, scene.pin_q(q))
         error[:6] = pin.log6(pin.updateFramePlacement(model, data, left).actInv(hook_left)).vector
         error[6:] = pin.log6(pin.updateFramePlacement(model, data, right).actInv(hook_right)).vector
         error_squared = error @ error

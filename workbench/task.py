@@ -445,7 +445,7 @@ class _TaskPlanner:
         self.carry_result: PlanResult | None = None
         self.direct_seconds = 0.0
         """Time spent on the direct motions while choosing pre-grasps (the free phase's)."""
-        self.moving = np.ones(scene.model.nq, dtype=bool)
+        self.moving = np.ones(scene.model.nv, dtype=bool)
         self.moving[scene.still_indices] = False  # e.g. a head: moves nothing that collides
         self.pockets: dict[str, list[np.ndarray]] = {"start": [], "goal": []}
         """Per end, the grasps of each of its trees found boxed in."""
@@ -777,12 +777,10 @@ class _TaskPlanner:
         if first.ok:
             yield first.q
         model = scene.model
-        turned = [
-            pin.integrate(model, first.q, turn * scene.redundant_direction)
-            for turn in options.redundant_turns
-        ]
+        turned = [first.q + turn * scene.redundant_direction for turn in options.redundant_turns]
         spread = GraspOptions().restart_spread
         arms = arm_indices(scene)
+        low, high = scene.sampling_bounds  # a turn about the rest for continuous joints
 
         def posture(index: int) -> np.ndarray:
             # Around the rest posture, anywhere within the limits, and a grasp found with
@@ -790,13 +788,13 @@ class _TaskPlanner:
             # liftable grasps are in families (elbows, wrists) that the draws around the
             # rest posture seldom reach (anywhere-061's goal: 0 of 3 seeds, against 3).
             if index % 3 == 0:
-                return pin.integrate(model, scene.q_rest, self.rng.normal(0.0, spread, model.nv))
+                return scene.q_rest + self.rng.normal(0.0, spread, model.nv)
             if index % 3 == 1:
-                return self.rng.uniform(scene.lower, scene.upper)
+                return self.rng.uniform(low, high)
             bases = found or [first.q]
             q = bases[index // 3 % len(bases)].copy()
             arm = arms[index // 3 % 2]
-            q[arm] = self.rng.uniform(scene.lower[arm], scene.upper[arm])
+            q[arm] = self.rng.uniform(low[arm], high[arm])
             return q
 
         for start in turned:
@@ -924,8 +922,7 @@ class _TaskPlanner:
                 self.is_free(resting),
                 q_rest,
                 opening[-1],
-                scene.lower,
-                scene.upper,
+                *scene.sampling_bounds,
                 self.rng,
                 options.approach,
                 self.moving,
