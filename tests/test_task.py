@@ -399,3 +399,32 @@ def test_no_pregrasp_only_after_every_grasp(scene, default_scenario):
         r"openings of (\d+) grasps tried.*; (\d+) more grasps cannot lift", failure.value.message
     ).groups()
     assert int(opened) + int(lifts) == len(every)
+
+
+class _FirstLiftBent(_TaskPlanner):
+    """A planner whose first lift at the start leaves the grasp halfway up (as a lift that
+    grazes something between waypoints would fail its check): the task must plan that end
+    again, not return the refused plan."""
+
+    def ends(self, end, resting, q_rest, hint):
+        planned = super().ends(end, resting, q_rest, hint)
+        if end == "start":
+            first = next(planned)
+            q = first.lift.path.q.copy()
+            q[len(q) // 2, 3] += 0.05  # a left-arm joint: the hand leaves its hook
+            bent = dataclasses.replace(first.lift, path=Path(first.lift.path.placements, q))
+            yield dataclasses.replace(first, lift=bent)
+        yield from planned
+
+
+def test_a_phase_that_fails_the_check_is_planned_again(scene, default_scenario):
+    start, goal = default_scenario.cube_start, default_scenario.cube_goal
+    planner = _FirstLiftBent(
+        scene, TaskOptions(), PlanOptions(), np.random.default_rng(0), None, None
+    )
+    plan = planner.run(start, goal, scene.q_rest, (None, None))
+    assert plan.ok, plan.message
+    assert verify_task_plan(scene, plan.phases, start, goal).ok
+    bent = _FirstLiftBent(scene, TaskOptions(), PlanOptions(), np.random.default_rng(0), None, None)
+    first = next(bent.ends("start", resting_placement(default_scenario, start), scene.q_rest, None))
+    assert not np.array_equal(first.lift.path.q, plan.phase("lift").path.q)
