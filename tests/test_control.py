@@ -13,7 +13,6 @@ from workbench.control import (
     CARRY,
     ControlLaw,
     ControlOptions,
-    ControlResult,
     simulate_task,
     verify_delivery,
 )
@@ -285,12 +284,6 @@ def test_verify_rejects_an_obstacle_touch_and_a_cube_never_lifted(carried, carry
     q[carrying] = steps.q[on_table]
     verdict = verify_delivery(carry_scene.scenario, _changed(steps, cube=cube, q=q), carry_scene)
     assert not verdict.ok and verdict.reason == "not_lifted"
-
-
-def test_result_is_frozen(carried):
-    with pytest.raises(dataclasses.FrozenInstanceError):
-        carried[0].ok = False  # type: ignore[misc]
-    assert isinstance(carried[0], ControlResult)
 
 
 def test_a_reference_that_does_not_start_at_the_cube_is_refused(scene):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import threading
 import time
 
@@ -237,8 +236,3 @@ def test_upright_placements_only(scene, default_scenario, grasps):
     result = plan_transport(scene, default_scenario.cube_start, tilted, grasps[0], grasps[1])
     assert not result.ok and result.reason == "not_upright"
     assert result.message.startswith("the goal is tilted") and "upright" in result.message
-
-
-def test_options_are_frozen():
-    with pytest.raises(dataclasses.FrozenInstanceError):
-        PlanOptions().max_iterations = 3

@@ -144,14 +144,23 @@ def test_verify_catches_a_hand_inside_the_cube_during_the_approach(
 
 
 def test_verify_catches_a_close_that_does_not_end_on_the_hooks(scene, default_scenario, planned):
+    """The close stops one sample short of the hooks: alone, a jump to the lift; with the
+    lift made to start there too, a close that does not grasp."""
     plan, _ = planned
+    start, goal = default_scenario.cube_start, default_scenario.cube_goal
     close = plan.phase("close").path.q.copy()
     close[-1] = close[-2]
-    phases = _with_phase(plan, "close", close)
-    verdict = verify_task_plan(
-        scene, phases, default_scenario.cube_start, default_scenario.cube_goal
+    verdict = verify_task_plan(scene, _with_phase(plan, "close", close), start, goal)
+    assert not verdict.ok and verdict.reason == "discontinuous" and verdict.phase == "lift"
+    phases = list(_with_phase(plan, "close", close))
+    lift = phases[PHASES.index("lift")]
+    lifted = lift.path.q.copy()
+    lifted[0] = close[-1]
+    phases[PHASES.index("lift")] = dataclasses.replace(
+        lift, path=Path(lift.path.placements, lifted)
     )
-    assert not verdict.ok and verdict.reason in ("discontinuous", "not_grasped")
+    verdict = verify_task_plan(scene, tuple(phases), start, goal)
+    assert not verdict.ok and verdict.reason == "not_grasped" and verdict.phase == "close"
 
 
 def test_verify_checks_the_phase_order(scene, default_scenario, planned):

@@ -485,12 +485,7 @@ def _why_not_converged(scene: Scene, q, error_norm, stalled, iterations) -> tupl
         return "not_converged", (
             f"the hands did not reach the hooks in {iterations} iterations (error {error_norm:.2g})"
         )
-    margin = 1e-6
-    at_limit = [
-        name
-        for name, value, low, high in zip(scene.joint_names, q, scene.lower, scene.upper)
-        if value <= low + margin or value >= high - margin
-    ]
+    at_limit = joints_at_limits(scene, q)
     if at_limit:
         return (
             "joint_limits",
@@ -500,6 +495,16 @@ def _why_not_converged(scene: Scene, q, error_norm, stalled, iterations) -> tupl
         "unreachable",
         f"the hooks are out of the hands' reach (error stalled at {error_norm:.2g})",
     )
+
+
+def joints_at_limits(scene: Scene, q: np.ndarray, margin: float = 1e-6) -> list[str]:
+    """Names of the joints at q within `margin` of a limit (where an IK that stalled is
+    held, or where an opening of the hands ends)."""
+    return [
+        name
+        for name, value, low, high in zip(scene.joint_names, q, scene.lower, scene.upper)
+        if value <= low + margin or value >= high - margin
+    ]
 
 
 def hand_errors(scene: Scene, q: np.ndarray, cube: pin.SE3 | Placement) -> HandErrors:

@@ -43,7 +43,7 @@ from workbench.grasp import GraspOptions, GraspTolerances, solve_grasp, verify_g
 from workbench.options import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, check_ranges
 from workbench.path import Path
 from workbench.results import said_once
-from workbench.scenario import Placement
+from workbench.scenario import Placement, nearest_yaws
 from workbench.scene import Scene, format_pairs
 from workbench.tree_edges import tree_segments
 
@@ -859,8 +859,7 @@ def _end_poses(start, goal) -> tuple[np.ndarray, np.ndarray]:
     """(x, y, z, yaw) of the start and goal, the start's yaw in [-pi, pi] and the goal's
     the turn nearest to it: yaw is an angle, and the search interpolates it."""
     start_pose, goal_pose = _pose(start), _pose(goal)
-    start_pose[3] = math.remainder(start_pose[3], 2 * math.pi)
-    goal_pose[3] = start_pose[3] + math.remainder(goal_pose[3] - start_pose[3], 2 * math.pi)
+    start_pose[3], goal_pose[3] = nearest_yaws(start_pose[3], goal_pose[3])
     return start_pose, goal_pose
 
 

@@ -99,6 +99,13 @@ class Placement:
         return Placement(tuple(float(v) for v in placement.translation), yaw)
 
 
+def nearest_yaws(start_yaw: float, goal_yaw: float) -> tuple[float, float]:
+    """The start's yaw in [-pi, pi] and the goal's as the turn nearest it: yaw is an
+    angle, so a goal at yaw + 2 pi k is the same placement, reached by the shortest turn."""
+    start = math.remainder(start_yaw, 2 * math.pi)
+    return start, start + math.remainder(goal_yaw - start, 2 * math.pi)
+
+
 @dataclass(frozen=True)
 class Box:
     """The box to carry: edge lengths (m, along its own x, y, z) and mass (kg). The default

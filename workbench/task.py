@@ -57,6 +57,7 @@ from workbench.grasp import (
     SELF_MOTION_SPACING,
     GraspOptions,
     arm_indices,
+    joints_at_limits,
     self_motion_grasps,
     solve_grasp,
     solve_hands,
@@ -79,7 +80,7 @@ from workbench.planner import (
     plan_transport,
     verify_path,
 )
-from workbench.scenario import Placement, Scenario
+from workbench.scenario import Placement, Scenario, nearest_yaws
 from workbench.scene import Scene, format_pairs
 from workbench.trajectory import TrajectoryTolerances
 
@@ -454,8 +455,7 @@ class _TaskPlanner:
         started = time.perf_counter()
         scene, options = self.scene, self.options
         scenario = scene.scenario
-        start_yaw = math.remainder(start.yaw, 2 * math.pi)
-        goal_yaw = start_yaw + math.remainder(goal.yaw - start_yaw, 2 * math.pi)
+        start_yaw, goal_yaw = nearest_yaws(start.yaw, goal.yaw)
         pick = resting_placement(scenario, Placement(start.xyz, start_yaw))
         place = resting_placement(scenario, Placement(goal.xyz, goal_yaw))
         phases: dict[str, Phase] = {}
@@ -961,7 +961,7 @@ class _TaskPlanner:
                 )
                 text = f"collision: {format_pairs(pairs) or 'between two samples'}"
             elif candidate.reason == "joint_limits":
-                text = f"joint_limits: {', '.join(_at_limits(scene, candidate.q))}"
+                text = f"joint_limits: {', '.join(joints_at_limits(scene, candidate.q))}"
             else:
                 text = "the hands cannot follow the line"
             explained.append(dataclasses.replace(candidate, message=text))
@@ -1006,14 +1006,6 @@ def _boxed_trees(result: PlanResult):
         (end, tree)
         for end, tree in zip(("start", "goal"), result.trees)
         if len(tree) and _rise(tree) < BOXED_IN_RISE
-    ]
-
-
-def _at_limits(scene: Scene, q: np.ndarray, margin: float = 1e-6) -> list[str]:
-    return [
-        name
-        for name, value, low, high in zip(scene.joint_names, q, scene.lower, scene.upper)
-        if value <= low + margin or value >= high - margin
     ]
 
 
