@@ -346,6 +346,11 @@ class Scene:
             pin.updateFramePlacement(self.model, data, self.right_hand_id),
         )
 
+    def hand_positions(self, qs: np.ndarray) -> np.ndarray:
+        """(k, 2, 3) positions of the left and right hand frames at each of the k rows of
+        qs: a motion's hand paths, for checks and drawings."""
+        return np.array([[h.translation for h in self.hand_placements(q)] for q in qs])
+
     def out_of_reach(self, cube: pin.SE3 | Placement) -> str | None:
         """Which hook no configuration can reach, or None. A quick bound, not a proof of
         reachability: a hook is out of reach when it is farther from every position its

@@ -1166,7 +1166,7 @@ def _verify_free(scene: Scene, phase: Phase, resting: pin.SE3, tolerances: TaskT
                 index,
             )
     if hands_on:
-        hands = np.array([[h.translation for h in scene.hand_placements(c)] for c in q])
+        hands = scene.hand_positions(q)
         for side in range(2):
             line = _distance_to_line(hands[:, side], hands[0, side], hands[-1, side])
             if line.max() > tolerances.line:

@@ -485,7 +485,7 @@ def _hooks(scene: Scene, cubes: Sequence[pin.SE3]) -> np.ndarray:
 
 def _hand_deviations(scene: Scene, q: np.ndarray, hooks: np.ndarray) -> np.ndarray:
     """(k,) distance (m) of the farther hand from its hook, for each q and (2, 3) hooks."""
-    hands = np.array([[h.translation for h in scene.hand_placements(c)] for c in q])
+    hands = scene.hand_positions(q)
     return np.linalg.norm(hands - hooks, axis=2).max(axis=1).reshape(len(q))
 
 
