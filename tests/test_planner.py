@@ -236,3 +236,28 @@ def test_upright_placements_only(scene, default_scenario, grasps):
     result = plan_transport(scene, default_scenario.cube_start, tilted, grasps[0], grasps[1])
     assert not result.ok and result.reason == "not_upright"
     assert result.message.startswith("the goal is tilted") and "upright" in result.message
+
+
+class _CollidingBetween:
+    """The scene, but with something planted between two of the path's waypoints only: every
+    configuration that is not one of `waypoints` collides (a defect the waypoints' own
+    checks cannot see)."""
+
+    def __init__(self, scene, waypoints):
+        self._scene, self._waypoints = scene, waypoints
+
+    def __getattr__(self, name):
+        return getattr(self._scene, name)
+
+    def collides(self, q, cube, *args, **kwargs):
+        if np.abs(self._waypoints - q).max(axis=1).min() < 1e-12:
+            return self._scene.collides(q, cube, *args, **kwargs)
+        return True
+
+
+def test_verify_path_rejects_a_collision_between_waypoints(scene, default_scenario, planned):
+    path = planned[0].path
+    planted = _CollidingBetween(scene, path.q)
+    verdict = verify_path(planted, path, default_scenario.cube_start, default_scenario.cube_goal)
+    assert verdict.reason == "collision_between" and verdict.index == 1
+    assert verify_path(scene, path, default_scenario.cube_start, default_scenario.cube_goal).ok

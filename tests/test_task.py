@@ -437,3 +437,40 @@ def test_a_phase_that_fails_the_check_is_planned_again(scene, default_scenario):
     bent = _FirstLiftBent(scene, TaskOptions(), PlanOptions(), np.random.default_rng(0), None, None)
     first = next(bent.ends("start", resting_placement(default_scenario, start), scene.q_rest, None))
     assert not np.array_equal(first.lift.path.q, plan.phase("lift").path.q)
+
+
+def test_verify_catches_a_close_whose_hands_leave_their_line(scene, default_scenario, planned):
+    """A middle sample of the close moved 1 cm up (both hands, still clear of everything):
+    off_line, at that sample."""
+    plan, _ = planned
+    close = plan.phase("close").path.q.copy()
+    middle = len(close) // 2
+    hands = scene.hand_placements(close[middle])
+    up = [pin.SE3(h.rotation, h.translation + np.array([0.0, 0.0, 0.01])) for h in hands]
+    close[middle] = solve_hands(scene, up, close[middle]).q
+    verdict = verify_task_plan(
+        scene,
+        _with_phase(plan, "close", close),
+        default_scenario.cube_start,
+        default_scenario.cube_goal,
+    )
+    assert not verdict.ok and verdict.reason == "off_line", verdict.message
+    assert verdict.phase == "close" and verdict.index == middle
+
+
+def test_verify_catches_an_approach_past_a_joint_limit(scene, default_scenario, planned):
+    """A vertex added halfway along the approach's first line, one joint pushed past its
+    limit there: limits, naming the joint."""
+    plan, _ = planned
+    phases = list(plan.phases)
+    approach = phases[0]
+    q = np.insert(approach.path.q, 1, approach.path.q[:2].mean(axis=0), axis=0)
+    joint = scene.joint_names.index("LARM_JOINT0")
+    q[1, joint] = scene.upper[joint] + 0.01
+    placements = (approach.path.placements[0], *approach.path.placements)
+    phases[0] = dataclasses.replace(approach, path=Path(placements, q))
+    verdict = verify_task_plan(
+        scene, tuple(phases), default_scenario.cube_start, default_scenario.cube_goal
+    )
+    assert not verdict.ok and verdict.reason == "limits"
+    assert verdict.phase == "approach" and verdict.index == 1 and "LARM_JOINT0" in verdict.message

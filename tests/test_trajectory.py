@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -11,6 +12,8 @@ import pytest
 from workbench.curves import Bezier, PiecewiseBezier, bernstein, fit_spline, segment_demand
 from workbench.grasp import GraspOptions, solve_grasp
 from workbench.path import Path
+from workbench.scenario import Obstacle, Placement
+from workbench.scene import Scene
 from workbench.trajectory import (
     CubeMotion,
     Trajectory,
@@ -338,3 +341,35 @@ def test_through_waypoints_is_the_path_itself(scene, path):
     breaks = motion.positions.breakpoints
     q = motion.evaluate(breaks)[0]
     assert np.abs(q - path.q).max() < 1e-12  # at rest at each waypoint, on it
+
+
+def test_verify_rejects_a_trajectory_past_a_joint_limit(scene, path, built):
+    """The same trajectory against limits drawn just inside its own range (a planted
+    defect): joint_limits, naming the joint."""
+    q = built.trajectory.evaluate(np.linspace(0.0, built.trajectory.duration, 200))[0]
+    joint = int(np.argmax(q.max(axis=0) - q.min(axis=0)))
+    narrowed = copy.copy(scene)
+    narrowed.upper = scene.upper.copy()
+    narrowed.upper[joint] = q[:, joint].max() - 0.01
+    verdict = verify_trajectory(narrowed, built.trajectory, path)
+    assert not verdict.ok and verdict.reason == "joint_limits"
+    assert scene.joint_names[joint] in verdict.message
+
+
+def test_verify_rejects_a_trajectory_off_the_path(scene, path, built):
+    """The trajectory of the path's corners checked against the straight path between the
+    same ends: the cube leaves that path's polyline."""
+    straight = polyline_path(scene, path.placements[0], [(0.1, 0, 0)])
+    moved = Path((path.placements[0], straight.placements[-1]), np.array([path.q[0], path.q[-1]]))
+    verdict = verify_trajectory(scene, built.trajectory, moved)
+    assert not verdict.ok and verdict.reason == "off_path"
+
+
+def test_verify_rejects_a_trajectory_into_an_obstacle(default_scenario, assets_dir, path, built):
+    """A post planted where the cube passes, halfway along (a defect the path never had)."""
+    middle = path.placements[len(path) // 2].translation
+    post = Obstacle("post", (0.03, 0.03, 0.03), Placement(tuple(middle)))
+    blocked = Scene(default_scenario.replace(obstacles=(post,)), assets_dir)
+    verdict = verify_trajectory(blocked, built.trajectory, path)
+    assert not verdict.ok and verdict.reason == "collision"
+    assert "post" in verdict.message
