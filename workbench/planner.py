@@ -42,8 +42,8 @@ from workbench.events import EventSink, PathFound, PathImproved, Progress, TreeE
 from workbench.grasp import GraspOptions, GraspTolerances, solve_grasp, verify_grasp
 from workbench.options import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, check_ranges
 from workbench.path import Path
+from workbench.placement import Placement, nearest_yaws
 from workbench.results import said_once
-from workbench.scenario import Placement, nearest_yaws
 from workbench.scene import Scene, format_pairs
 from workbench.tree_edges import tree_segments
 

@@ -86,7 +86,8 @@ import pinocchio as pin
 
 from workbench.assets import AssetsNotFound
 from workbench.files import PROJECT_DIR
-from workbench.scenario import Placement, ScenarioError, TomlFields
+from workbench.placement import Placement
+from workbench.toml_fields import ScenarioError, TomlFields
 
 if sys.version_info >= (3, 11):
     import tomllib

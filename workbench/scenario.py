@@ -52,6 +52,9 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.files import write_text_atomically
+from workbench.placement import Placement
+from workbench.robot import DEFAULT_PROFILE, is_profile_path, load_profile, profile_names
+from workbench.toml_fields import ScenarioError, TomlFields
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -68,42 +71,6 @@ CUBE_REST_GAP = 0.005
 """The lab's cube rests 5 mm above the table top (centre at 0.93 m, surface at 0.875 m)."""
 CUBE_REST_TOLERANCE = 0.01
 """How far (m) a cube's centre may be from its resting height and still count as resting."""
-
-
-class ScenarioError(ValueError):
-    """A scenario (or a file it names) that cannot be used: names the source, the field and
-    the problem."""
-
-    def __init__(self, source: str, field_name: str, problem: str):
-        self.source = source
-        self.field = field_name
-        self.problem = problem
-        super().__init__(f"{source}: {field_name}: {problem}")
-
-
-@dataclass(frozen=True)
-class Placement:
-    """An upright placement: position (m) and yaw about the vertical (rad)."""
-
-    xyz: tuple[float, float, float]
-    yaw: float = 0.0
-
-    def se3(self) -> pin.SE3:
-        return pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, self.yaw), np.array(self.xyz, dtype=float))
-
-    @staticmethod
-    def from_se3(placement: pin.SE3) -> Placement:
-        """The upright part of `placement` (its yaw; roll and pitch are dropped)."""
-        rotation = placement.rotation
-        yaw = math.atan2(rotation[1, 0], rotation[0, 0])
-        return Placement(tuple(float(v) for v in placement.translation), yaw)
-
-
-def nearest_yaws(start_yaw: float, goal_yaw: float) -> tuple[float, float]:
-    """The start's yaw in [-pi, pi] and the goal's as the turn nearest it: yaw is an
-    angle, so a goal at yaw + 2 pi k is the same placement, reached by the shortest turn."""
-    start = math.remainder(start_yaw, 2 * math.pi)
-    return start, start + math.remainder(goal_yaw - start, 2 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -201,13 +168,6 @@ def scenario_from_toml(
 
 def scenario_from_dict(data: dict, source: str = "<scenario>", default_name: str = "scenario"):
     """Build and validate a Scenario from parsed TOML (the format in this module's docstring)."""
-    from workbench.robot import (  # (imports this)
-        DEFAULT_PROFILE,
-        is_profile_path,
-        load_profile,
-        profile_names,
-    )
-
     reader = TomlFields(source)
     reader.keys(
         data, "", required={"table", "cube"}, optional={"name", "seed", "obstacle", "robot"}
@@ -270,62 +230,6 @@ def scenario_from_dict(data: dict, source: str = "<scenario>", default_name: str
 def placement_from_dict(data: object, source: str, field_name: str) -> Placement:
     """Parse one `{ xyz = [...], yaw = ... }` table (used by case files too)."""
     return TomlFields(source).placement(data, field_name)
-
-
-class TomlFields:
-    """Type checks of parsed TOML that name the field; one instance per file being read.
-    Failures raise `error` (a ScenarioError class) naming the file and the field."""
-
-    def __init__(self, source: str, error: type[ScenarioError] = ScenarioError):
-        self.source = source
-        self.error = error
-
-    def fail(self, field_name: str, problem: str):
-        raise self.error(self.source, field_name or "file", problem)
-
-    def keys(self, data: dict, where: str, required: set, optional: set = frozenset()):
-        prefix = f"{where}." if where else ""
-        for key in data:
-            if key not in required | optional:
-                known = ", ".join(sorted(required | optional))
-                self.fail(f"{prefix}{key}", f"unknown key (expected one of: {known})")
-        for key in sorted(required - set(data)):
-            self.fail(f"{prefix}{key}", "is missing")
-
-    def table(self, value: object, where: str) -> dict:
-        if not isinstance(value, dict):
-            self.fail(where, f"must be a table, got {type(value).__name__}")
-        return value
-
-    def string(self, value: object, where: str) -> str:
-        if not isinstance(value, str) or not value.strip():
-            self.fail(where, f"must be a non-empty string, got {value!r}")
-        return value
-
-    def integer(self, value: object, where: str) -> int:
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            self.fail(where, f"must be a non-negative integer, got {value!r}")
-        return value
-
-    def number(self, value: object, where: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.fail(where, f"must be a number, got {value!r}")
-        if not math.isfinite(value):
-            self.fail(where, f"must be finite, got {value!r}")
-        return float(value)
-
-    def vector3(self, value: object, where: str) -> tuple[float, float, float]:
-        if not isinstance(value, list) or len(value) != 3:
-            self.fail(where, f"must be a list of 3 numbers, got {value!r}")
-        return tuple(self.number(v, f"{where}[{i}]") for i, v in enumerate(value))
-
-    def placement(self, value: object, where: str) -> Placement:
-        value = self.table(value, where)
-        self.keys(value, where, required={"xyz"}, optional={"yaw"})
-        return Placement(
-            self.vector3(value["xyz"], f"{where}.xyz"),
-            self.number(value.get("yaw", 0.0), f"{where}.yaw"),
-        )
 
 
 # ---------------------------------------------------------------------------- validation

@@ -71,6 +71,7 @@ from workbench.joint_path import (
 )
 from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, OptionError, check_ranges
 from workbench.path import Path
+from workbench.placement import Placement, nearest_yaws
 from workbench.planner import (
     PathTolerances,
     PlanOptions,
@@ -80,7 +81,7 @@ from workbench.planner import (
     plan_transport,
     verify_path,
 )
-from workbench.scenario import Placement, Scenario, nearest_yaws
+from workbench.scenario import Scenario
 from workbench.scene import Scene, format_pairs
 from workbench.trajectory import TrajectoryTolerances
 
