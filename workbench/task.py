@@ -798,6 +798,11 @@ class _TaskPlanner:
             q[arm] = self.rng.uniform(low[arm], high[arm])
             return q
 
+        if not first.ok:  # its self-motion can leave the collision (the chest turning)
+            for other in self_motion_grasps(scene, resting, first.q, spacing=SELF_MOTION_SPACING):
+                if distinct(other):
+                    found.append(other)
+                    yield other
         for start in turned:
             other = solve_grasp(scene, resting, start, _STEP_GRASP)
             if other.ok and distinct(other.q):
