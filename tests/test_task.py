@@ -26,10 +26,10 @@ from workbench.task import (
     LIFT_MARGIN,
     PHASES,
     Candidate,
+    Failed,
     TaskOptions,
+    TaskPlanner,
     TaskTolerances,
-    _Failed,
-    _TaskPlanner,
     path_interpolation_is_free,
     plan_task,
     raised,
@@ -315,7 +315,7 @@ def test_a_lift_stopped_short_counts_only_above_the_margin(scene, default_scenar
     assert line.ok, line.message
     stopped = dataclasses.replace(line, ok=False, reason="blocked", message="stopped: a test")
     for height, accepted in ((0.03, True), (0.04, False)):
-        planner = _TaskPlanner(
+        planner = TaskPlanner(
             scene, TaskOptions(lift_height=height), PlanOptions(), None, None, None
         )
         assert planner.stopped_short(stopped).ok is accepted
@@ -333,7 +333,7 @@ def test_held_paths_between_waypoints_keep_the_clearance_asked_for(planned, scen
 def test_searches_go_to_the_first_searched_grasp_then_one_to_each_of_the_next(scene):
     def budgets(searches: int) -> list[int]:
         options = TaskOptions(searched_candidates=searches)
-        return _TaskPlanner(scene, options, PlanOptions(), None, None, None).search_budgets()
+        return TaskPlanner(scene, options, PlanOptions(), None, None, None).search_budgets()
 
     assert budgets(3) == [3, 1, 1]
     assert budgets(0) == []  # no searches at all, as the option says
@@ -358,7 +358,7 @@ def test_verify_catches_a_lift_off_the_vertical_or_too_low(scene, default_scenar
     assert "off the vertical line" in verdict.message
 
 
-class _FirstGraspsUnopenable(_TaskPlanner):
+class _FirstGraspsUnopenable(TaskPlanner):
     """A planner whose grasps before `free_from` (in the order tried) have no free opening,
     as if something stood beside their hands: what the pre-grasp search must walk past."""
 
@@ -392,7 +392,7 @@ def test_no_pregrasp_only_after_every_grasp(scene, default_scenario):
     resting = resting_placement(default_scenario, default_scenario.cube_start)
     options = TaskOptions(grasp_restarts=30)
     every = list(
-        _TaskPlanner(scene, options, PlanOptions(), np.random.default_rng(0), None, None).grasps(
+        TaskPlanner(scene, options, PlanOptions(), np.random.default_rng(0), None, None).grasps(
             "start", resting, None
         )
     )
@@ -401,7 +401,7 @@ def test_no_pregrasp_only_after_every_grasp(scene, default_scenario):
         scene, options, PlanOptions(), np.random.default_rng(0), None, None
     )
     planner.free_from = len(every) + 1
-    with pytest.raises(_Failed) as failure:
+    with pytest.raises(Failed) as failure:
         next(planner.ends("start", resting, scene.q_rest, None))
     assert failure.value.reason == "no_pregrasp"
     opened, lifts = re.search(
@@ -410,7 +410,7 @@ def test_no_pregrasp_only_after_every_grasp(scene, default_scenario):
     assert int(opened) + int(lifts) == len(every)
 
 
-class _FirstLiftBent(_TaskPlanner):
+class _FirstLiftBent(TaskPlanner):
     """A planner whose first lift at the start leaves the grasp halfway up (as a lift that
     grazes something between waypoints would fail its check): the task must plan that end
     again, not return the refused plan."""
