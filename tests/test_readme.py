@@ -27,15 +27,26 @@ def test_quick_start_is_two_commands_and_ci_runs_the_test_one():
 def test_every_workbench_command_quoted_exists():
     parser = _parser()
     commands = parser._subparsers._group_actions[0].choices
-    quoted = set(re.findall(r"^workbench (\w+)", README, flags=re.MULTILINE))
-    quoted |= set(re.findall(r"`workbench (\w+)", README))
+    text = "\n".join(
+        [README, *(d.read_text(encoding="utf-8") for d in (PROJECT / "docs").glob("*.md"))]
+    )
+    quoted = set(re.findall(r"^workbench (\w+)", text, flags=re.MULTILINE))
+    quoted |= set(re.findall(r"`workbench (\w+)", text))
     assert quoted and quoted <= set(commands), quoted - set(commands)
 
 
 def test_every_relative_link_stays_inside_the_repository():
-    links = re.findall(r"\]\(([^)#][^)]*)\)", README)
-    relative = [link for link in links if "://" not in link]
-    assert relative, "the README links files of the repository"
-    for link in relative:
-        target = (PROJECT / link).resolve()
-        assert target.is_relative_to(PROJECT) and target.exists(), link
+    """The README's links and those of the documents it links (docs/), each relative to its
+    own file, name files of the repository that exist."""
+    for document in [PROJECT / "README.md", *sorted((PROJECT / "docs").glob("*.md"))]:
+        text = document.read_text(encoding="utf-8")
+        links = re.findall(r"\]\(([^)#][^)]*)\)", text)
+        relative = [link.split("#")[0] for link in links if "://" not in link]
+        assert relative or document.parent.name == "docs", "the README links files"
+        for link in relative:
+            target = (document.parent / link).resolve()
+            assert target.is_relative_to(PROJECT) and target.exists(), (document.name, link)
+
+
+def test_the_readme_reads_in_ten_minutes():
+    assert len(README.splitlines()) <= 200
