@@ -84,7 +84,10 @@ class WorkbenchApp:
         self.library = scenario_library(scenario_dirs)
         self.state = WorkbenchState(scenario, scene)
 
-        self.server = viser.ViserServer(host=host, port=port, label="Nextage Workbench")
+        # The tab's title names the robot (Baxter's page said "Nextage Workbench").
+        robot = scene.robot.name.replace("_", " ")
+        label = f"{robot.upper() if len(robot) <= 3 else robot.title()} Workbench"
+        self.server = viser.ViserServer(host=host, port=port, label=label)
         self.requested_port = port
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         self.notifier = Notifier(self.server, self.state)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import threading
 
 import numpy as np
@@ -14,7 +15,7 @@ import pytest
 
 from workbench.control import DeliveryTolerances, simulate_task
 from workbench.events import PathFound, PhaseStarted, TreeExtended
-from workbench.grasp import solve_grasp, solve_hands
+from workbench.grasp import solve_grasp, solve_hands, verify_grasp
 from workbench.path import Path
 from workbench.planner import PlanOptions, plan_straight
 from workbench.scenario import Obstacle, Placement
@@ -24,9 +25,11 @@ from workbench.task import (
     HELD_PHASES,
     LIFT_MARGIN,
     PHASES,
+    Candidate,
+    Failed,
     TaskOptions,
+    TaskPlanner,
     TaskTolerances,
-    _TaskPlanner,
     path_interpolation_is_free,
     plan_task,
     raised,
@@ -141,14 +144,23 @@ def test_verify_catches_a_hand_inside_the_cube_during_the_approach(
 
 
 def test_verify_catches_a_close_that_does_not_end_on_the_hooks(scene, default_scenario, planned):
+    """The close stops one sample short of the hooks: alone, a jump to the lift; with the
+    lift made to start there too, a close that does not grasp."""
     plan, _ = planned
+    start, goal = default_scenario.cube_start, default_scenario.cube_goal
     close = plan.phase("close").path.q.copy()
     close[-1] = close[-2]
-    phases = _with_phase(plan, "close", close)
-    verdict = verify_task_plan(
-        scene, phases, default_scenario.cube_start, default_scenario.cube_goal
+    verdict = verify_task_plan(scene, _with_phase(plan, "close", close), start, goal)
+    assert not verdict.ok and verdict.reason == "discontinuous" and verdict.phase == "lift"
+    phases = list(_with_phase(plan, "close", close))
+    lift = phases[PHASES.index("lift")]
+    lifted = lift.path.q.copy()
+    lifted[0] = close[-1]
+    phases[PHASES.index("lift")] = dataclasses.replace(
+        lift, path=Path(lift.path.placements, lifted)
     )
-    assert not verdict.ok and verdict.reason in ("discontinuous", "not_grasped")
+    verdict = verify_task_plan(scene, tuple(phases), start, goal)
+    assert not verdict.ok and verdict.reason == "not_grasped" and verdict.phase == "close"
 
 
 def test_verify_checks_the_phase_order(scene, default_scenario, planned):
@@ -303,7 +315,7 @@ def test_a_lift_stopped_short_counts_only_above_the_margin(scene, default_scenar
     assert line.ok, line.message
     stopped = dataclasses.replace(line, ok=False, reason="blocked", message="stopped: a test")
     for height, accepted in ((0.03, True), (0.04, False)):
-        planner = _TaskPlanner(
+        planner = TaskPlanner(
             scene, TaskOptions(lift_height=height), PlanOptions(), None, None, None
         )
         assert planner.stopped_short(stopped).ok is accepted
@@ -321,7 +333,7 @@ def test_held_paths_between_waypoints_keep_the_clearance_asked_for(planned, scen
 def test_searches_go_to_the_first_searched_grasp_then_one_to_each_of_the_next(scene):
     def budgets(searches: int) -> list[int]:
         options = TaskOptions(searched_candidates=searches)
-        return _TaskPlanner(scene, options, PlanOptions(), None, None, None).search_budgets()
+        return TaskPlanner(scene, options, PlanOptions(), None, None, None).search_budgets()
 
     assert budgets(3) == [3, 1, 1]
     assert budgets(0) == []  # no searches at all, as the option says
@@ -344,6 +356,124 @@ def test_verify_catches_a_lift_off_the_vertical_or_too_low(scene, default_scenar
     verdict = verify_task_plan(scene, tuple(phases), start, goal)
     assert not verdict.ok and verdict.reason == "lift", verdict.message
     assert "off the vertical line" in verdict.message
+
+
+class _FirstGraspsUnopenable(TaskPlanner):
+    """A planner whose grasps before `free_from` (in the order tried) have no free opening,
+    as if something stood beside their hands: what the pre-grasp search must walk past."""
+
+    free_from = 2
+
+    def pregrasps(self, end, grasp, resting, q_grasp, q_rest):
+        if grasp < self.free_from:
+            self.candidates.append(
+                Candidate(end, grasp, 0.03, 0.0, 0.0, "collision", q=q_grasp, hands_clearance=0.0)
+            )
+            return [], None
+        return super().pregrasps(end, grasp, resting, q_grasp, q_rest)
+
+
+def test_a_pre_grasp_found_only_on_the_third_grasp(scene, default_scenario):
+    resting = resting_placement(default_scenario, default_scenario.cube_start)
+    planner = _FirstGraspsUnopenable(
+        scene, TaskOptions(), PlanOptions(), np.random.default_rng(0), None, None
+    )
+    end = next(planner.ends("start", resting, scene.q_rest, None))
+    assert end.close.message.startswith("hands grasp 2,")
+    assert verify_grasp(scene, end.close.path.q[-1], resting).ok
+    used = [c for c in planner.candidates if c.reason == "ok"]
+    assert [c.grasp for c in used] == [2]
+    assert {0, 1} <= {c.grasp for c in planner.candidates if c.reason == "collision"}
+
+
+def test_no_pregrasp_only_after_every_grasp(scene, default_scenario):
+    """With no grasp openable, the verdict comes after every grasp that the ends produce,
+    and says how many."""
+    resting = resting_placement(default_scenario, default_scenario.cube_start)
+    options = TaskOptions(grasp_restarts=30)
+    every = list(
+        TaskPlanner(scene, options, PlanOptions(), np.random.default_rng(0), None, None).grasps(
+            "start", resting, None
+        )
+    )
+    assert len(every) > 3
+    planner = _FirstGraspsUnopenable(
+        scene, options, PlanOptions(), np.random.default_rng(0), None, None
+    )
+    planner.free_from = len(every) + 1
+    with pytest.raises(Failed) as failure:
+        next(planner.ends("start", resting, scene.q_rest, None))
+    assert failure.value.reason == "no_pregrasp"
+    opened, lifts = re.search(
+        r"openings of (\d+) grasps tried.*; (\d+) more grasps cannot lift", failure.value.message
+    ).groups()
+    assert int(opened) + int(lifts) == len(every)
+
+
+class _FirstLiftBent(TaskPlanner):
+    """A planner whose first lift at the start leaves the grasp halfway up (as a lift that
+    grazes something between waypoints would fail its check): the task must plan that end
+    again, not return the refused plan."""
+
+    def ends(self, end, resting, q_rest, hint):
+        planned = super().ends(end, resting, q_rest, hint)
+        if end == "start":
+            first = next(planned)
+            q = first.lift.path.q.copy()
+            q[len(q) // 2, 3] += 0.05  # a left-arm joint: the hand leaves its hook
+            bent = dataclasses.replace(first.lift, path=Path(first.lift.path.placements, q))
+            yield dataclasses.replace(first, lift=bent)
+        yield from planned
+
+
+def test_a_phase_that_fails_the_check_is_planned_again(scene, default_scenario):
+    start, goal = default_scenario.cube_start, default_scenario.cube_goal
+    planner = _FirstLiftBent(
+        scene, TaskOptions(), PlanOptions(), np.random.default_rng(0), None, None
+    )
+    plan = planner.run(start, goal, scene.q_rest, (None, None))
+    assert plan.ok, plan.message
+    assert verify_task_plan(scene, plan.phases, start, goal).ok
+    bent = _FirstLiftBent(scene, TaskOptions(), PlanOptions(), np.random.default_rng(0), None, None)
+    first = next(bent.ends("start", resting_placement(default_scenario, start), scene.q_rest, None))
+    assert not np.array_equal(first.lift.path.q, plan.phase("lift").path.q)
+
+
+def test_verify_catches_a_close_whose_hands_leave_their_line(scene, default_scenario, planned):
+    """A middle sample of the close moved 1 cm up (both hands, still clear of everything):
+    off_line, at that sample."""
+    plan, _ = planned
+    close = plan.phase("close").path.q.copy()
+    middle = len(close) // 2
+    hands = scene.hand_placements(close[middle])
+    up = [pin.SE3(h.rotation, h.translation + np.array([0.0, 0.0, 0.01])) for h in hands]
+    close[middle] = solve_hands(scene, up, close[middle]).q
+    verdict = verify_task_plan(
+        scene,
+        _with_phase(plan, "close", close),
+        default_scenario.cube_start,
+        default_scenario.cube_goal,
+    )
+    assert not verdict.ok and verdict.reason == "off_line", verdict.message
+    assert verdict.phase == "close" and verdict.index == middle
+
+
+def test_verify_catches_an_approach_past_a_joint_limit(scene, default_scenario, planned):
+    """A vertex added halfway along the approach's first line, one joint pushed past its
+    limit there: limits, naming the joint."""
+    plan, _ = planned
+    phases = list(plan.phases)
+    approach = phases[0]
+    q = np.insert(approach.path.q, 1, approach.path.q[:2].mean(axis=0), axis=0)
+    joint = scene.joint_names.index("LARM_JOINT0")
+    q[1, joint] = scene.upper[joint] + 0.01
+    placements = (approach.path.placements[0], *approach.path.placements)
+    phases[0] = dataclasses.replace(approach, path=Path(placements, q))
+    verdict = verify_task_plan(
+        scene, tuple(phases), default_scenario.cube_start, default_scenario.cube_goal
+    )
+    assert not verdict.ok and verdict.reason == "limits"
+    assert verdict.phase == "approach" and verdict.index == 1 and "LARM_JOINT0" in verdict.message
 
 
 def test_the_carrys_time_limit_bounds_the_whole_task_plan_all_attempts_together(

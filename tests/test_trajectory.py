@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -11,12 +12,15 @@ import pytest
 from workbench.curves import Bezier, PiecewiseBezier, bernstein, fit_spline, segment_demand
 from workbench.grasp import GraspOptions, solve_grasp
 from workbench.path import Path
+from workbench.scenario import Obstacle, Placement
+from workbench.scene import Scene
 from workbench.trajectory import (
     CubeMotion,
     Trajectory,
     TrajectoryOptions,
     build_trajectory,
     joint_motion,
+    through_waypoints,
     verify_trajectory,
 )
 
@@ -316,3 +320,56 @@ def test_joint_motion_that_does_not_move_holds_still(scene):
     q, dq, _ = motion.evaluate(np.linspace(0, motion.duration, 5))
     np.testing.assert_allclose(q, np.tile(scene.q_rest, (5, 1)))
     np.testing.assert_allclose(dq, 0.0)
+
+
+def test_a_fit_that_cuts_the_corners_gives_way_to_the_verified_waypoints(scene, path):
+    """Four spans cannot follow two right-angle corners: every fit, refined or not, leaves
+    the grasp there. The last resort stops at each of the path's (verified) waypoints,
+    and that passes the same check."""
+    coarse = TrajectoryOptions(max_segments=4)
+    result = build_trajectory(scene, path, coarse)
+    assert result.ok, result.message
+    assert "stopping at each waypoint" in result.message
+    assert verify_trajectory(scene, result.trajectory, path, coarse).ok
+    q = result.trajectory.evaluate(np.array([0.0, result.trajectory.duration]))[0]
+    assert np.abs(q - path.q[[0, -1]]).max() < 1e-9
+
+
+def test_through_waypoints_is_the_path_itself(scene, path):
+    motion = through_waypoints(scene, path, TrajectoryOptions())
+    assert verify_trajectory(scene, motion, path).ok
+    breaks = motion.positions.breakpoints
+    q = motion.evaluate(breaks)[0]
+    assert np.abs(q - path.q).max() < 1e-12  # at rest at each waypoint, on it
+
+
+def test_verify_rejects_a_trajectory_past_a_joint_limit(scene, path, built):
+    """The same trajectory against limits drawn just inside its own range (a planted
+    defect): joint_limits, naming the joint."""
+    q = built.trajectory.evaluate(np.linspace(0.0, built.trajectory.duration, 200))[0]
+    joint = int(np.argmax(q.max(axis=0) - q.min(axis=0)))
+    narrowed = copy.copy(scene)
+    narrowed.upper = scene.upper.copy()
+    narrowed.upper[joint] = q[:, joint].max() - 0.01
+    verdict = verify_trajectory(narrowed, built.trajectory, path)
+    assert not verdict.ok and verdict.reason == "joint_limits"
+    assert scene.joint_names[joint] in verdict.message
+
+
+def test_verify_rejects_a_trajectory_off_the_path(scene, path, built):
+    """The trajectory of the path's corners checked against the straight path between the
+    same ends: the cube leaves that path's polyline."""
+    straight = polyline_path(scene, path.placements[0], [(0.1, 0, 0)])
+    moved = Path((path.placements[0], straight.placements[-1]), np.array([path.q[0], path.q[-1]]))
+    verdict = verify_trajectory(scene, built.trajectory, moved)
+    assert not verdict.ok and verdict.reason == "off_path"
+
+
+def test_verify_rejects_a_trajectory_into_an_obstacle(default_scenario, assets_dir, path, built):
+    """A post planted where the cube passes, halfway along (a defect the path never had)."""
+    middle = path.placements[len(path) // 2].translation
+    post = Obstacle("post", (0.03, 0.03, 0.03), Placement(tuple(middle)))
+    blocked = Scene(default_scenario.replace(obstacles=(post,)), assets_dir)
+    verdict = verify_trajectory(blocked, built.trajectory, path)
+    assert not verdict.ok and verdict.reason == "collision"
+    assert "post" in verdict.message

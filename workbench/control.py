@@ -78,6 +78,17 @@ class ControlOptions:
     contact_every: int = 1
     """Query pybullet's contacts every this many steps (rows between repeat the last)."""
 
+    def for_robot(self, scene: Scene) -> ControlOptions:
+        """These options with the robot profile's `[control]` values in place of the
+        defaults (a field set to anything but its default is kept: the run's own choice)."""
+        default = ControlOptions()
+        changes = {
+            name: value
+            for name, value in scene.robot.control.items()
+            if getattr(self, name) == getattr(default, name)
+        }
+        return dataclasses.replace(self, **changes) if changes else self
+
     def __post_init__(self) -> None:
         check_ranges(
             self,
@@ -175,6 +186,7 @@ class ControlLaw:
 
     def __init__(self, scene: Scene, options: ControlOptions = ControlOptions()):
         self.model = scene.model
+        self.pin_q = scene.pin_q
         self.data = scene.model.createData()
         self.options = options
         self.left = scene.left_hand_id
@@ -188,9 +200,11 @@ class ControlLaw:
         Clipped to the URDF's effort limits. Leaves the hand placements in `self.data.oMf`.
         """
         model, data, options = self.model, self.data, self.options
+        # q - q_ref is pinocchio's difference in the workbench's chart (`Scene.pin_q`).
         acceleration = ddq_ref + options.kp * (q_ref - q) + options.kd * (dq_ref - dq)
-        tau = pin.rnea(model, data, q, dq, acceleration).copy()
-        pin.computeJointJacobians(model, data, q)
+        configuration = self.pin_q(q)
+        tau = pin.rnea(model, data, configuration, dq, acceleration).copy()
+        pin.computeJointJacobians(model, data, configuration)
         left = pin.updateFramePlacement(model, data, self.left).translation
         right = pin.updateFramePlacement(model, data, self.right).translation
         if force > 0.0:
@@ -230,6 +244,7 @@ def simulate_task(
     `ok` only when `verify_delivery` (with `tolerances`) passes.
     """
     started = time.perf_counter()
+    options = options.for_robot(scene)
     first = reference.sample(0.0)
     start = scene.scenario.cube_start
     offset = float(np.linalg.norm(first.cube[0, :3] - np.array(start.xyz)))
@@ -280,7 +295,7 @@ def _run(scene, sim: SimWorld, reference: TaskTrajectory, options, on_event, can
     sim.reset(initial.q[0])
     sim.place_cube(pin.XYZQUATToSE3(initial.cube[0]))
     total = int(round(reference.duration / sim.dt)) + 1
-    nq = scene.model.nq
+    nq = scene.model.nv  # one coordinate per degree of freedom (`Scene.pin_q`)
     batches = []
     stopped = None
     contacts = np.zeros(3)
@@ -367,7 +382,7 @@ def _empty_steps(nq: int) -> SimSteps:
 def _failed(scene: Scene, reason: str, message: str, started: float) -> ControlResult:
     nan = math.nan
     metrics = ControlMetrics(nan, nan, nan, nan, 0, nan, nan, 0.0, time.perf_counter() - started)
-    return ControlResult(False, reason, message, _empty_steps(scene.model.nq), metrics)
+    return ControlResult(False, reason, message, _empty_steps(scene.model.nv), metrics)
 
 
 # ---------------------------------------------------------------------------- verification

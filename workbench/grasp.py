@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import eigenpy
@@ -79,6 +80,19 @@ class GraspOptions:
     restart_spread: float = 1.0
     """Standard deviation (rad) of the random postures of the restarts (0.6 finds 93% of
     the reachable placements with 8 restarts, 1.0 finds 97%, 1.5 fewer again)."""
+    arm_restarts: int = 200
+    """Further attempts once every restart has failed: each keeps one of the attempts that
+    failed only by a collision (the hands on their hooks, within the limits) and draws one
+    arm's joints again, uniformly within their limits (`_starts`); a quarter as many from
+    the attempts stalled at a joint limit when none collided. Off without restarts (a warm
+    start asks for the grasp nearest it, not any grasp); an attempt budget, not a time
+    budget, so that a seed gives the same grasp on any machine. A hook beyond the arm's
+    reach is refused before any attempt (`Scene.out_of_reach`)."""
+    self_motions: int = 1
+    """Then the self-motion (`iter_self_motion`) of this many colliding attempts is followed
+    out of the collision (a few tens of ms each). On the 400 placements of
+    assets/cases/random.toml, 20 restarts alone verify 178, with these 195, and 1000 plain
+    restarts 188 (every one of them among the 195)."""
     check_collisions: bool = True
     explain: bool = True
     """Name the colliding pairs (a full pass over every pair: ~1 ms). Off in hot loops."""
@@ -94,6 +108,8 @@ class GraspOptions:
             stall_window=AT_LEAST_ONE,
             restarts=NON_NEGATIVE,
             restart_spread=NON_NEGATIVE,
+            arm_restarts=NON_NEGATIVE,
+            self_motions=NON_NEGATIVE,
         )
 
 
@@ -160,9 +176,14 @@ def solve_grasp(
 ) -> GraspResult:
     """Find q with both hands on the hooks of the cube at `cube`, starting from `q_init`
     (default: the rest posture). Warm starts from a nearby grasp take two or three
-    iterations. When an attempt fails, up to `options.restarts` more start from random
-    postures drawn from `rng` (default: seeded by nothing but the call, so reproducible);
-    the result reports the first verified grasp, else the first attempt's failure."""
+    iterations. When an attempt fails, up to `options.restarts` more start from the
+    redundant joints turned and from random postures drawn from `rng` (default: seeded by
+    nothing but the call, so reproducible); when all of them fail and some only by a
+    collision, those are restarted arm by arm (`_starts`) and their self-motion is followed
+    out of the collision (`GraspOptions.arm_restarts`, `self_motions`). Deterministic for a
+    given rng: a budget of attempts, not of seconds. The result reports the first verified
+    grasp, else the first attempt's failure (with a collision, the pairs and how many
+    postures were tried)."""
     started = time.perf_counter()
     cube = cube.se3() if isinstance(cube, Placement) else cube
     too_far = scene.out_of_reach(cube)
@@ -177,20 +198,12 @@ def solve_grasp(
             0,
             time.perf_counter() - started,
         )
-    start = scene.q_rest if q_init is None else np.asarray(q_init, dtype=float)
-    first = None
+    first = scene.q_rest if q_init is None else np.asarray(q_init, dtype=float)
+    hooks = scene.hook_placements(cube)
+    failed = []  # (q, verdict, reason, message) of each attempt, in turn
     total_iterations = 0
-    for attempt in range(options.restarts + 1):
-        if 0 < attempt <= len(REDUNDANT_TURNS):
-            # Turning the redundant joints (the Nextage's chest) is what most often clears
-            # a collision, so the first restarts turn them, from the first solution.
-            start = first[0] + REDUNDANT_TURNS[attempt - 1] * scene.redundant_direction
-        elif attempt > len(REDUNDANT_TURNS):
-            rng = rng if rng is not None else np.random.default_rng(0)
-            start = scene.q_rest + rng.normal(0.0, options.restart_spread, scene.model.nq)
-        q, iterations, error_norm, stalled = _iterate(
-            scene, scene.hook_placements(cube), start, options
-        )
+    for start in _starts(scene, first, failed, options, rng):
+        q, iterations, error_norm, stalled = _iterate(scene, hooks, start, options)
         total_iterations += iterations
         verdict = verify_grasp(
             scene,
@@ -198,25 +211,88 @@ def solve_grasp(
             cube,
             tolerances,
             check_collisions=options.check_collisions,
-            explain=options.explain and first is None,
+            explain=options.explain and not failed,
         )
         reason, message = verdict.reason, verdict.message
         if not verdict.ok and reason == "off_hooks":
             reason, message = _why_not_converged(scene, q, error_norm, stalled, iterations)
-        result = (q, verdict, reason, message)
         if verdict.ok:
-            break
-        first = first or result
-        if reason == "not_converged":
-            break  # more iterations, not another start, is what would help
-    q, verdict, reason, message = result if verdict.ok else first
+            return _grasp_result(q, verdict, reason, message, total_iterations, started)
+        failed.append((q, verdict, reason, message))
+    colliding = [attempt[0] for attempt in failed if attempt[2] == "collision"]
+    for q_colliding in colliding[: options.self_motions if options.restarts else 0]:
+        other = next(iter_self_motion(scene, cube, q_colliding), None)
+        if other is not None:
+            verdict = verify_grasp(scene, other, cube, tolerances)
+            if verdict.ok:
+                return _grasp_result(
+                    other, verdict, "ok", verdict.message, total_iterations, started
+                )
+    q, verdict, reason, message = failed[0]
+    if reason == "collision" and options.explain and options.restarts:
+        message = f"{message} (no free grasp from {len(failed)} postures)"
+    return _grasp_result(q, verdict, reason, message, total_iterations, started)
+
+
+def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
+    """The IK's starting postures, lazily (`failed` fills as they are tried): `start`;
+    the redundant joints (the Nextage's chest) turned from its solution, which is what most
+    often clears a collision; random postures around the rest posture; then, when all of
+    those failed, `arm_restarts` more that each keep one of those that failed only by a
+    collision (else one stalled at a joint limit) and draw one arm again within its
+    limits (the left, the right, both in turn), the redundant joints nudged: the two arms
+    are nearly independent, and the colliding arm's family (elbow, wrist) is what has to
+    change, which draws around the rest posture seldom reach (near the wall, the right
+    elbow comes down onto it)."""
+    model = scene.model
+    yield start
+    if options.restarts:
+        rng = rng if rng is not None else np.random.default_rng(0)  # not per warm start
+    for attempt in range(options.restarts):
+        if attempt < len(REDUNDANT_TURNS):
+            yield failed[0][0] + REDUNDANT_TURNS[attempt] * scene.redundant_direction
+        else:
+            yield scene.q_rest + rng.normal(0.0, options.restart_spread, model.nv)
+    if not options.restarts:
+        return
+    kind, count = "collision", options.arm_restarts
+    if not any(a[2] == kind for a in failed):  # seldom a grasp, and most refusals: fewer
+        kind, count = "joint_limits", count // 4
+    bases, seen = [], 0  # the attempts of that kind, those of this phase included
+    arms = arm_indices(scene)
+    low, high = scene.sampling_bounds
+    for attempt in range(count):
+        bases += [a[0] for a in failed[seen:] if a[2] == kind]
+        seen = len(failed)
+        if not bases:
+            return
+        q = bases[attempt % len(bases)].copy()
+        for index in arms[attempt % 3 : attempt % 3 + 1] if attempt % 3 < 2 else arms:
+            q[index] = rng.uniform(low[index], high[index])
+        nudge = rng.normal(0.0, 0.3 * options.restart_spread) * scene.redundant_direction
+        yield q + nudge
+
+
+def arm_indices(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """The q indices (one per degree of freedom) of the joints that move only the left
+    hand, and only the right (the joints between the root and both hands, a chest, out)."""
+    model = scene.model
+    chains = [
+        {model.joints[j].idx_v for j in model.supports[model.frames[frame].parentJoint] if j > 0}
+        for frame in scene.hand_ids
+    ]
+    left, right = chains
+    return np.array(sorted(left - right)), np.array(sorted(right - left))
+
+
+def _grasp_result(q, verdict: GraspVerdict, reason, message, iterations, started) -> GraspResult:
     return GraspResult(
         q=q,
         ok=verdict.ok,
         reason=reason,
         message=message,
         hand_errors=verdict.hand_errors,
-        iterations=total_iterations,
+        iterations=iterations,
         seconds=time.perf_counter() - started,
         collision_pairs=verdict.collision_pairs,
     )
@@ -264,6 +340,19 @@ def self_motion_grasps(
     steps: int = SELF_MOTION_STEPS,
     spacing: float | None = None,
 ) -> list[np.ndarray]:
+    """All of `iter_self_motion`'s grasps."""
+    return list(iter_self_motion(scene, cube, q, step, steps, spacing))
+
+
+def iter_self_motion(
+    scene: Scene,
+    cube: pin.SE3 | Placement,
+    q: np.ndarray,
+    step: float = SELF_MOTION_STEP,
+    steps: int = SELF_MOTION_STEPS,
+    spacing: float | None = None,
+    deadline: float | None = None,
+) -> Iterator[np.ndarray]:
     """Other grasps of the cube at `cube` on q's self-motion: the hands stay on their hooks
     while the redundant joints turn (the null space of the hands' Jacobian, the still joints
     left out, followed both ways from the grasp q and put back on the hooks by the IK every
@@ -271,24 +360,49 @@ def self_motion_grasps(
     space and come back into it: returned is the first verified grasp of each
     collision-free stretch after a colliding one, q's own stretch left out, and with
     `spacing`, one every `spacing` (rad along the self-motion) further along each stretch,
-    q's own included. The stretches between collide, so these are other grasps to try, not
+    q's own included (when q itself collides, its stretch is a colliding one: the first free
+    stretch either way is another). Lazily, until `deadline` (`time.perf_counter()`). The
+    stretches between collide, so these are other grasps to try, not
     motions from q. Near the chest a grasp's own stretch can be a narrow one from which the
     cube cannot rise, while another stretch lifts it, and only part of that one can open
-    the hands."""
+    the hands.
+
+    Where the null space has several dimensions (Baxter's two 7-DOF arms: 2, Talos's 4),
+    each direction of its basis at q is followed both ways: the first (the least singular
+    direction of the hands' Jacobian) as it turns from step to step, each other one
+    continued by projecting the last step's direction onto the null space there. The first
+    direction's grasps come first."""
     cube = cube.se3() if isinstance(cube, Placement) else cube
     model, data = scene.model, scene.data().model
     moving = np.ones(model.nv, dtype=bool)
     moving[scene.still_indices] = False
     jacobian = np.empty((12, model.nv))
-    found = []
-    for sign in (1.0, -1.0):
-        current, previous, in_free = np.asarray(q, dtype=float), None, True
+    pin.computeJointJacobians(model, data, scene.pin_q(np.asarray(q, dtype=float)))
+    _hands_jacobian(scene, data, jacobian)
+    dimensions = len(_null_space(jacobian[:, moving]))
+    own_free = verify_grasp(scene, q, cube, explain=False).ok
+    for basis, sign in ((b, s) for b in range(max(1, dimensions)) for s in (1.0, -1.0)):
+        current, previous, in_free = np.asarray(q, dtype=float), None, own_free
         along = 0.0  # since q or the last grasp returned
         for _ in range(steps):
-            pin.computeJointJacobians(model, data, current)
+            if deadline is not None and time.perf_counter() > deadline:
+                return
+            pin.computeJointJacobians(model, data, scene.pin_q(current))
             _hands_jacobian(scene, data, jacobian)
             direction = np.zeros(model.nv)
-            direction[moving] = np.linalg.svd(jacobian[:, moving])[2][-1]
+            if basis == 0:
+                direction[moving] = np.linalg.svd(jacobian[:, moving])[2][-1]
+            else:
+                null = _null_space(jacobian[:, moving])
+                if len(null) <= (basis if previous is None else 1):
+                    break  # the null space lost this dimension here
+                direction[moving] = (
+                    null[-1 - basis] if previous is None else null.T @ (null @ previous[moving])
+                )
+                norm = np.linalg.norm(direction)
+                if norm < 1e-6:
+                    break
+                direction /= norm
             if previous is None:
                 direction *= sign if direction[np.argmax(np.abs(direction))] > 0 else -sign
             elif direction @ previous < 0:
@@ -300,10 +414,17 @@ def self_motion_grasps(
                 break  # off the hooks, or the IK jumped: the self-motion ends here
             along += step
             if result.ok and (not in_free or (spacing is not None and along >= spacing - 1e-9)):
-                found.append(result.q)
+                yield result.q
                 along = 0.0
             current, previous, in_free = result.q, direction, result.ok
-    return found
+
+
+def _null_space(jacobian: np.ndarray) -> np.ndarray:
+    """An orthonormal basis (rows) of the null space of `jacobian`, the least singular
+    direction last."""
+    _, singular, vt = np.linalg.svd(jacobian)
+    rank = int(np.count_nonzero(singular > 1e-6 * max(singular[0], 1e-12)))
+    return vt[rank:]
 
 
 def _iterate(scene: Scene, targets, q_init, options: GraspOptions):
@@ -323,7 +444,7 @@ def _iterate(scene: Scene, targets, q_init, options: GraspOptions):
     history = []
     error_norm = np.inf
     for iteration in range(options.max_iterations + 1):
-        pin.computeJointJacobians(model, data, q)
+        pin.computeJointJacobians(model, data, scene.pin_q(q))
         error[:6] = pin.log6(pin.updateFramePlacement(model, data, left).actInv(hook_left)).vector
         error[6:] = pin.log6(pin.updateFramePlacement(model, data, right).actInv(hook_right)).vector
         error_squared = error @ error
@@ -364,12 +485,7 @@ def _why_not_converged(scene: Scene, q, error_norm, stalled, iterations) -> tupl
         return "not_converged", (
             f"the hands did not reach the hooks in {iterations} iterations (error {error_norm:.2g})"
         )
-    margin = 1e-6
-    at_limit = [
-        name
-        for name, value, low, high in zip(scene.joint_names, q, scene.lower, scene.upper)
-        if value <= low + margin or value >= high - margin
-    ]
+    at_limit = joints_at_limits(scene, q)
     if at_limit:
         return (
             "joint_limits",
@@ -379,6 +495,16 @@ def _why_not_converged(scene: Scene, q, error_norm, stalled, iterations) -> tupl
         "unreachable",
         f"the hooks are out of the hands' reach (error stalled at {error_norm:.2g})",
     )
+
+
+def joints_at_limits(scene: Scene, q: np.ndarray, margin: float = 1e-6) -> list[str]:
+    """Names of the joints at q within `margin` of a limit (where an IK that stalled is
+    held, or where an opening of the hands ends)."""
+    return [
+        name
+        for name, value, low, high in zip(scene.joint_names, q, scene.lower, scene.upper)
+        if value <= low + margin or value >= high - margin
+    ]
 
 
 def hand_errors(scene: Scene, q: np.ndarray, cube: pin.SE3 | Placement) -> HandErrors:
