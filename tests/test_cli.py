@@ -138,6 +138,11 @@ BAD_INPUT = [
         "--set plan.goal_bias=2: must be at least 0 and at most 1",
     ),
     (["run", "--set", "control.squeeze_force=hard"], "cannot use 'hard' for a float"),
+    (
+        ["run", "--set", "control.squeeze_force=1e308"],
+        "--set control.squeeze_force=1e308: must be at least 0 and at most 200",
+    ),
+    (["run", "--set", "control.kp=1e9"], "--set control.kp=1e9: must be at least 0 and at most"),
     (["run", "--set", "plan.no_such_option=1"], "--set plan.no_such_option=1: unknown setting"),
     (["run", "--set", "plan.max_iterations"], "--set plan.max_iterations: expected STAGE.FIELD"),
     (
@@ -442,3 +447,10 @@ def test_a_bad_scenario_is_called_a_scenario_error(tmp_path, capsys):
     bad.write_text("name = 3\n")
     assert main(["run", str(bad), "--no-record"]) == EXIT_USAGE
     assert outputs(capsys)[1].startswith(f"scenario error: {bad}: ")
+
+
+def test_json_to_stdout_keeps_stdout_for_the_json(capsys, assets_args):
+    assert main(["run", "--stages", "grasp", "--no-record", "--json", "-", *assets_args]) == 0
+    out, err = outputs(capsys)
+    report = json.loads(out)  # stdout is the report only; what people read went to stderr
+    assert report["stages"]["grasp"]["start"]["verified"] and "verified" in err

@@ -18,7 +18,6 @@ import argparse
 import contextlib
 import dataclasses
 import importlib
-import json
 import math
 import shlex
 import signal
@@ -34,7 +33,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from workbench import assets as model_files
-from workbench.files import write_text_atomically
+from workbench.files import strict_json, write_text_atomically
 from workbench.options import NON_NEGATIVE, OptionError, Range
 
 if TYPE_CHECKING:
@@ -51,6 +50,8 @@ EXIT_USAGE = 2
 path that cannot be written."""
 EXIT_INTERRUPTED = 130
 """Stopped by Ctrl-C (128 + SIGINT, as shells report it)."""
+STDOUT = "-"
+"""``--json -``: the JSON goes to stdout, and what is printed for people to stderr."""
 
 
 class UsageError(ValueError):
@@ -87,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
     args.argv = list(sys.argv[1:] if argv is None else argv)  # quoted in what it writes
+    if getattr(args, "json", None) == STDOUT:  # stdout holds the JSON only
+        terminal = Terminal(out=terminal.err, err=terminal.err)
     try:
         return args.handler(args, terminal)
     except model_files.AssetsCorrupt as error:
@@ -461,8 +464,10 @@ def _command_line(args) -> str:
 
 def _output_file(path: str, option: str) -> Path:
     """Check, before any work, that a result can be written to `path`: its folder is made
-    when missing and must take a file."""
+    when missing and must take a file (``-``: stdout, always writable)."""
     target = Path(path)
+    if path == STDOUT:
+        return target
     if target.is_dir():
         raise UsageError(f"{option} {path}: is a folder; give a file name")
     _writable_folder(target.parent, f"{option} {path}")
@@ -612,7 +617,8 @@ def _run(args, terminal: Terminal) -> int:
     out.print(f"run {verdict} in {report.seconds:.2f} s (seed {report.seed})")
     if report_path is not None:
         _write_json(report_path, _report_json(scene, report))
-        out.print(f"report written to {escape(str(report_path))}")
+        if args.json != STDOUT:
+            out.print(f"report written to {escape(str(report_path))}")
     if plots is not None:
         _draw_run_figures(plots, args, recording, terminal)
     return 0 if report.ok else EXIT_FAILED
@@ -821,10 +827,10 @@ def _bench(args, terminal: Terminal) -> int:
     result["command"] = _command_line(args)  # figures quote it
     if results_path is not None:
         _write_json(results_path, result)
-        shown = escape(str(results_path))
+        shown = "stdout" if args.json == STDOUT else escape(str(results_path))
         if partial:
             terminal.err.print(f"partial results (the runs that finished) written to {shown}")
-        else:
+        elif args.json != STDOUT:
             terminal.out.print(f"results written to {shown}")
     if partial:
         finished = sum(len(run["cases"]) for run in runs)
@@ -1091,17 +1097,14 @@ def _cases_random(args, terminal: Terminal) -> int:
 
 
 def _write_json(path: str | Path, data: dict) -> None:
-    write_text_atomically(path, json.dumps(data, indent=2, default=_json_default) + "\n")
-
-
-def _json_default(value):
-    import numpy as np
-
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"cannot write {type(value).__name__} as JSON")
+    """Strict JSON (NaN and infinities as null) to `path` whole or not at all, or to stdout
+    for ``-``."""
+    text = strict_json(data)
+    if str(path) == STDOUT:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    else:
+        write_text_atomically(path, text)
 
 
 if __name__ == "__main__":

@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.events import EventSink, Progress, SimSteps
-from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, check_ranges
+from workbench.options import AT_LEAST_ONE, Range, check_ranges
 from workbench.quaternions import rotation_matrices
 from workbench.scenario import Placement, Scenario
 from workbench.scene import Scene
@@ -58,6 +58,17 @@ start (where the simulated cube is put)."""
 _STAGE = "control"
 
 
+MAX_KP = Range(0.0, 1e6)
+"""Position gains up to a 1000 rad/s bandwidth: beyond it the 1 kHz loop (one step is then
+a radian of the error's motion) no longer tracks, it rings or diverges."""
+MAX_KD = Range(0.0, 2e3)
+"""Velocity gains up to the critical damping of the largest `MAX_KP` (2 sqrt(kp))."""
+MAX_SQUEEZE_FORCE = Range(0.0, 200.0)
+"""Squeeze forces (N per hand) up to 13 times the default: far more than holds any box the
+Nextage may carry (1.5 kg per arm, 30 N of squeeze at the hands' 0.5 friction), and within
+what its arms' 100-150 N m joints push at the hands."""
+
+
 @dataclass(frozen=True)
 class ControlOptions:
     """Gains and force. The defaults carry the default scenario's cube."""
@@ -81,9 +92,9 @@ class ControlOptions:
     def __post_init__(self) -> None:
         check_ranges(
             self,
-            kp=NON_NEGATIVE,
-            kd=NON_NEGATIVE,
-            squeeze_force=NON_NEGATIVE,
+            kp=MAX_KP,
+            kd=MAX_KD,
+            squeeze_force=MAX_SQUEEZE_FORCE,
             batch_steps=AT_LEAST_ONE,
             contact_every=AT_LEAST_ONE,
         )

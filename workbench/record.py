@@ -89,7 +89,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import math
 import os
 import shutil
@@ -118,7 +117,7 @@ from workbench.events import (
     StageStarted,
     TreeExtended,
 )
-from workbench.files import write_text_atomically
+from workbench.files import strict_json, write_text_atomically
 from workbench.palette import CARRIED, GOAL, START
 from workbench.palette import PHASES as PHASE_COLORS
 from workbench.palette import TREES as TREE_COLORS
@@ -459,7 +458,7 @@ class Recorder:
             if self._partial is not None:
                 self._partial.replace(self._final)
                 self.path = self._final
-                write_text_atomically(self.sidecar_path, json.dumps(self.sidecar(), indent=2))
+                write_text_atomically(self.sidecar_path, strict_json(self.sidecar()))
             return self.path
 
     def __enter__(self) -> Recorder:
