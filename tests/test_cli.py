@@ -454,3 +454,47 @@ def test_json_to_stdout_keeps_stdout_for_the_json(capsys, assets_args):
     out, err = outputs(capsys)
     report = json.loads(out)  # stdout is the report only; what people read went to stderr
     assert report["stages"]["grasp"]["start"]["verified"] and "verified" in err
+
+
+def _file_size_limit(limit: int):
+    """A child's preexec: files larger than `limit` bytes cannot be written (EFBIG), the
+    unprivileged stand-in for a full disk."""
+
+    def limit_files():
+        import resource
+
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return limit_files
+
+
+def test_a_recording_cut_short_is_marked_and_the_exit_is_not_0(tmp_path, assets_dir):
+    folder = tmp_path / "recordings"
+    command = [sys.executable, "-m", "workbench.cli", "run", "--stages", "grasp"]
+    command += ["--recordings-dir", str(folder), "--json", str(tmp_path / "run.json")]
+    command += ["--assets", str(assets_dir), "--offline"]
+    done = subprocess.run(
+        command, preexec_fn=_file_size_limit(50_000), capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == EXIT_FAILED, done.stderr
+    assert "recording failed" in done.stderr and "cut short (File too large)" in done.stderr
+    assert "recording written" not in done.stdout
+    (recording,) = list_recordings(folder)
+    assert recording.incomplete and "File too large" in recording.verdict
+    assert not list(folder.glob("*.part"))
+    report = json.loads((tmp_path / "run.json").read_text())
+    assert report["recording"]["path"] == str(recording.path)
+    assert "File too large" in report["recording"]["failure"]
+
+
+def test_a_report_that_cannot_be_written_leaves_nothing_and_says_why(tmp_path, assets_dir):
+    report = tmp_path / "run.json"
+    command = [sys.executable, "-m", "workbench.cli", "run", "--stages", "grasp", "--no-record"]
+    command += ["--json", str(report), "--assets", str(assets_dir), "--offline"]
+    done = subprocess.run(
+        command, preexec_fn=_file_size_limit(100), capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == EXIT_FAILED
+    assert f"{report}: cannot be written (File too large)" in done.stderr
+    assert list(tmp_path.iterdir()) == []

@@ -444,6 +444,13 @@ def _plot(args, terminal: Terminal) -> int:
     )
     for path in written:
         terminal.out.print(f"wrote {escape(str(path))}")
+    if not written:
+        terminal.error(
+            "no figures",
+            f"nothing in {', '.join(args.files)} to draw (a recording cut short, or of a run "
+            "that neither planned nor simulated?); nothing written",
+        )
+        return EXIT_FAILED
     return 0
 
 
@@ -606,7 +613,10 @@ def _run(args, terminal: Terminal) -> int:
             f"[red]interrupted[/red] during {running[0]}: {escape(kept)}; no report written"
         )
         return EXIT_INTERRUPTED
-    if recording is not None:
+    failure = recorder.failure if recorder is not None else None
+    if failure is not None:
+        terminal.error("recording failed", failure)
+    elif recording is not None:
         shown = escape(str(recording))
         out.print(f"recording written to {shown} (open it with: rerun {shown})")
     verdict = (
@@ -616,12 +626,12 @@ def _run(args, terminal: Terminal) -> int:
     )
     out.print(f"run {verdict} in {report.seconds:.2f} s (seed {report.seed})")
     if report_path is not None:
-        _write_json(report_path, _report_json(scene, report))
+        _write_json(report_path, _report_json(scene, report, recorder))
         if args.json != STDOUT:
             out.print(f"report written to {escape(str(report_path))}")
     if plots is not None:
         _draw_run_figures(plots, args, recording, terminal)
-    return 0 if report.ok else EXIT_FAILED
+    return 0 if report.ok and failure is None else EXIT_FAILED
 
 
 def _figures_module(args):
@@ -747,10 +757,12 @@ def _print_stage(console: Console, name: str, result) -> None:
         )
 
 
-def _report_json(scene, report) -> dict:
+def _report_json(scene, report, recorder=None) -> dict:
+    """The run's report; `recording` says where the recording is and whether it is whole
+    (`failure`: why not, naming the file and the cause)."""
     from workbench.bench import stage_summaries
 
-    return {
+    data = {
         "scenario": report.scenario_name,
         "seed": report.seed,
         "ok": report.ok,
@@ -758,6 +770,13 @@ def _report_json(scene, report) -> dict:
         "seconds": report.seconds,
         "stages": stage_summaries(scene, report),
     }
+    if recorder is not None:
+        data["recording"] = {
+            "path": None if recorder.path is None else str(recorder.path),
+            "failure": recorder.failure,
+            "errors": list(recorder.errors),
+        }
+    return data
 
 
 def _bench(args, terminal: Terminal) -> int:

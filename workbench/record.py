@@ -123,6 +123,7 @@ from workbench.palette import PHASES as PHASE_COLORS
 from workbench.palette import TREES as TREE_COLORS
 from workbench.quaternions import quaternion_angle
 from workbench.recordings import (
+    INCOMPLETE,
     PATH_TIMELINE,
     PLAN_TIMELINE,
     SIDECAR_FORMAT,
@@ -315,6 +316,7 @@ class Recorder:
         self._lock = threading.RLock()
         self._warnings: list[str] = []
         self._errors: list[str] = []
+        self._failure: str | None = None
         self._verdicts: dict[str, StageVerdict] = {}
         self._metrics: dict[str, object] = {}
         self._closed = False
@@ -431,7 +433,8 @@ class Recorder:
         """Finish the recording: send what is buffered, rename the file, write the sidecar.
 
         Idempotent. Returns the .rrd path (None when nothing was saved): the reserved name,
-        or ``<name>.incomplete.rrd`` when the run did not get to its end."""
+        or ``<name>.incomplete.rrd`` when the run did not get to its end or the file could
+        not be written whole (`failure` then says why, naming the file and the cause)."""
         with self._lock:
             if self._closed:
                 return self.path
@@ -447,7 +450,13 @@ class Recorder:
                 try:
                     self._rec.flush(timeout_sec=10.0)
                 except Exception as error:  # a lost viewer must not lose the file
-                    self._warnings.append(f"flushing the recording failed: {error}")
+                    if self._partial is None:
+                        self._warnings.append(f"flushing the recording failed: {error}")
+                    else:  # the file writer stopped: the file is cut where it stopped
+                        cut = _write_failure(self._partial, error)
+                        if not self._final.stem.endswith(INCOMPLETE):
+                            self._final = incomplete_path(self._final)
+                        self._failure = f"{self._final}: {cut}"
                 self._rec.disconnect()
             # A dropped stream keeps its two threads (sender, chunk batcher) until rerun
             # sweeps orphaned recordings (rerun-io/rerun#2116): drop ours and sweep.
@@ -456,10 +465,23 @@ class Recorder:
             if not self.enabled:
                 return None
             if self._partial is not None:
-                self._partial.replace(self._final)
+                try:
+                    self._partial.replace(self._final)
+                except OSError as error:
+                    self._failure = f"{self._partial}: cannot be renamed ({error.strerror})"
+                    return None
                 self.path = self._final
-                write_text_atomically(self.sidecar_path, strict_json(self.sidecar()))
+                try:
+                    write_text_atomically(self.sidecar_path, strict_json(self.sidecar()))
+                except OSError as error:  # a WriteError: the file and the cause
+                    self._failure = "; ".join(filter(None, (self._failure, f"sidecar {error}")))
             return self.path
+
+    @property
+    def failure(self) -> str | None:
+        """Why the recording's files are not whole (the .rrd cut short, the sidecar not
+        written: the path and the cause), or None. The .rrd is then named incomplete."""
+        return self._failure
 
     def __enter__(self) -> Recorder:
         return self
@@ -487,6 +509,7 @@ class Recorder:
             "metrics": self._metrics,
             "warnings": list(self._warnings),
             "errors": list(self._errors),
+            "failure": self._failure,
         }
 
     def report(self) -> str:
@@ -970,6 +993,28 @@ class Recorder:
                 with contextlib.suppress(Exception):  # already kept in `errors`
                     self._log_text(message, "ERROR")
             return None
+
+
+def _write_failure(path: Path, error: Exception) -> str:
+    """Why rerun's file writer stopped: it says only that it did, so the cause comes from
+    writing a little to the file here (`No space left on device`), which is then cut back;
+    rerun's own message when that write works."""
+    try:
+        size = path.stat().st_size
+        descriptor = os.open(path, os.O_WRONLY | os.O_APPEND)
+        try:
+            probe = memoryview(bytes(1 << 16))
+            while probe:
+                probe = probe[os.write(descriptor, probe) :]
+            os.fsync(descriptor)
+        finally:
+            try:
+                os.ftruncate(descriptor, size)
+            finally:
+                os.close(descriptor)
+    except OSError as cause:
+        return f"cut short ({cause.strerror or cause})"
+    return f"cut short ({error})"
 
 
 class _SimStats:

@@ -68,6 +68,9 @@ class RecordingInfo:
     """The stages the run was to run."""
     problem: str | None = None
     """Why the sidecar could not be used ("no sidecar", "corrupt sidecar: ..."), else None."""
+    failure: str | None = None
+    """Why the recording's file is not whole (the sidecar's "failure": the file and the
+    cause, such as a full disk), else None."""
 
     @property
     def ok(self) -> bool:
@@ -85,6 +88,8 @@ class RecordingInfo:
         """A short verdict: "ok", the first failing stage and its reason, or "incomplete"
         (with the stage that was cut short, when one was)."""
         failed = next((stage for stage in self.stages if not stage.ok), None)
+        if self.failure:
+            return f"incomplete (recording failed: {self.failure})"
         if self.incomplete:
             return "incomplete" + (f" ({failed.name}: {failed.reason})" if failed else "")
         if failed is not None:
@@ -163,6 +168,7 @@ def _recording_info(path: Path) -> RecordingInfo:
             sim_duration_s=_typed(data.get("sim_duration_s"), float, None),
             size_bytes=size,
             planned=tuple(str(n) for n in data.get("planned_stages") or STAGES),
+            failure=_typed(data.get("failure"), str, None),
         )
     except FileNotFoundError:
         problem = "no sidecar"
