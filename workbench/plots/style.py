@@ -20,6 +20,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
+from workbench.files import written_atomically
+
 FORMATS = ("png", "svg")
 DPI = 100
 CAPTION_CHAR_IN = 0.059
@@ -84,9 +86,9 @@ def save(
             _save_png(figure, path, metadata)
         else:
             settings = {"svg.fonttype": "none", "svg.hashsalt": "workbench"}  # text as text
-            with matplotlib.rc_context(settings):
-                # Date None: the same data gives the same file.
-                figure.savefig(path, format="svg", metadata={**metadata, "Date": None})
+            # Date None: the same data gives the same file.
+            with matplotlib.rc_context(settings), written_atomically(path) as partial:
+                figure.savefig(partial, format="svg", metadata={**metadata, "Date": None})
         written.append(path)
     return written
 
@@ -105,9 +107,8 @@ def _save_png(figure: Figure, path: Path, metadata: dict[str, str]) -> None:
     info = PngImagePlugin.PngInfo()
     for key, value in {**metadata, "Software": f"matplotlib {matplotlib.__version__}"}.items():
         info.add_itxt(key, value)
-    partial = path.with_name(path.name + ".part")
-    palette.save(partial, format="PNG", pnginfo=info)
-    partial.replace(path)
+    with written_atomically(path) as partial:
+        palette.save(partial, format="PNG", pnginfo=info)
 
 
 def caption(source: str) -> str:
