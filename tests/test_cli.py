@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from workbench import assets as wa
-from workbench.cli import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE, main
+from workbench.cli import EXIT_FAILED, EXIT_USAGE, main
 from workbench.recordings import list_recordings
 
 PROJECT = Path(__file__).resolve().parent.parent
@@ -128,6 +128,12 @@ BAD_INPUT = [
     (["run", "--seed", "-1"], "argument --seed: must be at least 0, not -1"),
     (["run", "--seed", "1.5"], "argument --seed: expected an integer"),
     (["serve", "--port", "70000"], "argument --port: must be at least 1 and at most 65535"),
+    (["serve", "--scenarios-dir", LAB_CASES], f"--scenarios-dir: {LAB_CASES} is not a folder"),
+    (["serve", "--scenarios-dir", "/nonexistent/x"], "--scenarios-dir: /nonexistent/x: no such"),
+    (
+        ["serve", "--recordings-dir", f"{LAB_CASES}/x"],
+        f"--recordings-dir: cannot write in {LAB_CASES}",
+    ),
     (
         ["run", "--set", "plan.max_iterations=-5"],
         "--set plan.max_iterations=-5: must be at least 1",
@@ -279,22 +285,22 @@ def workbench_command() -> str:
 # ---------------------------------------------------------------------------- interrupted
 
 
+SEARCH_UNTIL_STOPPED = ["plan.lift=0", "plan.max_iterations=1000000", "plan.time_limit=120"]
+"""lift 0 cannot clear the wall: the planner searches until its (raised) limits."""
+
+
 @pytest.mark.parametrize(
-    ("stages", "settings", "signal_after", "interrupted"),
+    ("stages", "settings", "signal_after", "interrupted", "signum"),
     [
-        # lift 0 cannot clear the wall: the planner searches until its (raised) limits.
-        (
-            "plan",
-            ["plan.lift=0", "plan.max_iterations=1000000", "plan.time_limit=120"],
-            "grasp ",
-            "plan",
-        ),
+        ("plan", SEARCH_UNTIL_STOPPED, "grasp ", "plan", signal.SIGINT),
+        ("plan", SEARCH_UNTIL_STOPPED, "grasp ", "plan", signal.SIGHUP),
         # Long holds: the simulation is still running when the signal comes.
-        ("control", ["trajectory.settle=30"], "trajectory ", "control"),
+        ("control", ["trajectory.settle=30"], "trajectory ", "control", signal.SIGTERM),
     ],
+    ids=["plan-SIGINT", "plan-SIGHUP", "control-SIGTERM"],
 )
 def test_an_interrupted_run_keeps_its_recording_under_an_incomplete_name(
-    stages, settings, signal_after, interrupted, tmp_path, assets_dir
+    stages, settings, signal_after, interrupted, signum, tmp_path, assets_dir
 ):
     recordings = tmp_path / "recordings"
     argv = [workbench_command(), "run", "--stages", stages, "--assets", str(assets_dir)]
@@ -312,16 +318,17 @@ def test_an_interrupted_run_keeps_its_recording_under_an_incomplete_name(
     for line in run.stdout:  # wait for the stage before the one to interrupt to finish
         printed.append(line)
         if line.startswith(signal_after):
-            run.send_signal(signal.SIGINT)
+            run.send_signal(signum)
             break
     out, err = run.communicate(timeout=120)
-    assert run.returncode == EXIT_INTERRUPTED, "".join(printed) + out + err
+    assert run.returncode == 128 + signum, "".join(printed) + out + err
     assert "Traceback" not in err
     (kept,) = recordings.glob("*.rrd")
     assert kept.name.endswith(".incomplete.rrd")
     assert f"interrupted during {interrupted}: the recording so far is kept as {kept}" in err
-    assert "(incomplete)" in err and "no report written" in err
+    assert f"(incomplete); no report written ({signal.Signals(signum).name})" in err
     assert not (tmp_path / "report.json").exists()
+    assert kept.with_suffix(".json").is_file()  # and its sidecar
     assert [p.name for p in recordings.iterdir() if p.name.endswith(".part")] == []
     (info,) = list_recordings(recordings)
     assert info.incomplete and info.verdict == f"incomplete ({interrupted}: cancelled)"
@@ -498,3 +505,49 @@ def test_a_report_that_cannot_be_written_leaves_nothing_and_says_why(tmp_path, a
     assert done.returncode == EXIT_FAILED
     assert f"{report}: cannot be written (File too large)" in done.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def children(pid: int) -> set[int]:
+    """The processes `pid` started (every thread's), from /proc."""
+    found = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found |= {int(child) for child in (task / "children").read_text().split()}
+    return found
+
+
+def alive(pid: int, within: float = 10.0) -> bool:
+    """Whether process `pid` is still alive after `within` s (waited for by its pidfd,
+    which becomes readable when it exits: a child of an exited parent, such as
+    multiprocessing's resource tracker, exits when it reads its parent's end of a pipe)."""
+    import select
+
+    try:
+        descriptor = os.pidfd_open(pid)
+    except ProcessLookupError:
+        return False
+    try:
+        readable, _, _ = select.select([descriptor], [], [], within)
+        return not readable
+    finally:
+        os.close(descriptor)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_serve_stops_its_worker_and_exits_on_a_signal(signum, tmp_path, assets_dir):
+    from tests.test_record import free_port
+
+    argv = [workbench_command(), "serve", "--port", str(free_port()), "--assets", str(assets_dir)]
+    argv += ["--recordings-dir", str(tmp_path / "recordings")]
+    server = subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path
+    )
+    for line in server.stdout:  # the page can be opened: its worker is started
+        if line.startswith("Nextage workbench at"):
+            break
+    started = children(server.pid)
+    assert started, "serve started no worker process"
+    server.send_signal(signum)
+    out, err = server.communicate(timeout=30)
+    assert server.returncode == 128 + signum, out + err
+    assert f"stopped ({signal.Signals(signum).name})" in err and "Traceback" not in err
+    assert not [pid for pid in started if alive(pid)]

@@ -250,12 +250,13 @@ class InThisProcess:
 
 
 class BenchInterrupted(KeyboardInterrupt):
-    """Ctrl-C during a benchmark: the workers were stopped; `reports` hold the runs that
-    had finished, each marked ``"partial": true``."""
+    """Ctrl-C (or SIGTERM, SIGHUP: `signum`) during a benchmark: the workers were stopped;
+    `reports` hold the runs that had finished, each marked ``"partial": true``."""
 
-    def __init__(self, reports: list[dict]):
+    def __init__(self, reports: list[dict], signum: int = signal.SIGINT):
         super().__init__("benchmark interrupted")
         self.reports = reports
+        self.signum = signum
 
 
 def run_bench(
@@ -307,9 +308,10 @@ def run_sweep(
                 entries[index] = entry
                 done += 1
                 progress(done, len(runs), f"{entry['name']} seed {entry['seed']}")
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as interrupt:  # Ctrl-C, or the command line's SIGTERM/SIGHUP
         about["wall_seconds"] = time.perf_counter() - started
-        raise BenchInterrupted(_reports(planned, entries, variants, about, load)) from None
+        signum = getattr(interrupt, "signum", signal.SIGINT)
+        raise BenchInterrupted(_reports(planned, entries, variants, about, load), signum) from None
     about["wall_seconds"] = time.perf_counter() - started
     return _reports(planned, entries, variants, about, load)
 

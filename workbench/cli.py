@@ -54,6 +54,48 @@ STDOUT = "-"
 """``--json -``: the JSON goes to stdout, and what is printed for people to stderr."""
 
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""What stops a command the way Ctrl-C does: Ctrl-C, `kill` (and `timeout`, systemd,
+docker stop), and the terminal closing. The exit code is 128 + the signal's number."""
+
+
+class Stopped(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread as Ctrl-C's KeyboardInterrupt is, so that
+    a command stops for them as it does for Ctrl-C (workers reaped, partial files marked)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def exit_code_of(interrupt: BaseException) -> int:
+    """128 + the signal that stopped the command, as shells report it (Ctrl-C: 130)."""
+    return 128 + getattr(interrupt, "signum", signal.SIGINT)
+
+
+def _raise_stopped(signum, frame):
+    raise Stopped(signum)
+
+
+@contextlib.contextmanager
+def _signals_stop_like_interrupts():
+    """While the block runs (in the main thread, where signals are handled), SIGTERM and
+    SIGHUP raise `Stopped`."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {  # a signal ignored by who started us (nohup: SIGHUP) stays ignored
+        signum: signal.signal(signum, _raise_stopped)
+        for signum in STOP_SIGNALS[1:]
+        if signal.getsignal(signum) is not signal.SIG_IGN
+    }
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
 class UsageError(ValueError):
     """Bad input that the command line finds itself (an output path, a folder to list)."""
 
@@ -91,7 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "json", None) == STDOUT:  # stdout holds the JSON only
         terminal = Terminal(out=terminal.err, err=terminal.err)
     try:
-        return args.handler(args, terminal)
+        with _signals_stop_like_interrupts():
+            return args.handler(args, terminal)
     except model_files.AssetsCorrupt as error:
         terminal.error("model files do not verify", str(error))
         return EXIT_USAGE
@@ -107,9 +150,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as error:  # e.g. the disk filled up while writing a result
         terminal.error("error", str(error))
         return EXIT_FAILED
-    except KeyboardInterrupt:
-        terminal.err.print("interrupted")
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as interrupt:  # Ctrl-C, or Stopped (SIGTERM, SIGHUP)
+        terminal.err.print(f"interrupted ({signal.Signals(exit_code_of(interrupt) - 128).name})")
+        return exit_code_of(interrupt)
 
 
 def _is_scenario_error(error: Exception) -> bool:
@@ -481,11 +524,14 @@ def _output_file(path: str, option: str) -> Path:
     return target
 
 
-def _writable_folder(folder: Path, option: str) -> Path:
-    """Make `folder` if missing and check that a file can be created in it (by creating
-    one: permission bits say nothing to root, an immutable folder refuses root too)."""
+def _writable_folder(folder: Path, option: str, make: bool = True) -> Path:
+    """Make `folder` if missing (unless not `make`: it must exist) and check that a file
+    can be created in it (by creating one: permission bits say nothing to root, an
+    immutable folder refuses root too)."""
     if folder.exists() and not folder.is_dir():
         raise UsageError(f"{option}: {folder} is not a folder")
+    if not make and not folder.exists():
+        raise UsageError(f"{option}: {folder}: no such folder")
     try:
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".workbench-write-check-"):
@@ -590,16 +636,19 @@ def _run(args, terminal: Terminal) -> int:
             _print_stage(out, event.name, event.result)
 
     cancel = threading.Event()
+    stopped_by: list[int] = []
     report = None
     try:
-        with _first_interrupt_cancels(cancel, terminal):
-            report = run_pipeline(
-                scene, stages, options, seed=args.seed, on_event=on_event, cancel=cancel
-            )
-    except KeyboardInterrupt:  # the second Ctrl-C: stop at once
+        with _first_interrupt_cancels(cancel, stopped_by, terminal):
+            try:
+                report = run_pipeline(
+                    scene, stages, options, seed=args.seed, on_event=on_event, cancel=cancel
+                )
+            finally:  # (a signal now only cancels: the recording is closed whole)
+                recording = recorder.close() if recorder is not None else None
+    except KeyboardInterrupt as interrupt:  # the second signal: stop at once
         cancel.set()
-    finally:
-        recording = recorder.close() if recorder is not None else None
+        stopped_by.append(exit_code_of(interrupt) - 128)
     if recorder is not None:
         for problem in (*recorder.warnings, *recorder.errors):
             terminal.warn("recording", problem)
@@ -609,10 +658,12 @@ def _run(args, terminal: Terminal) -> int:
             if recording is not None
             else "nothing was recorded"
         )
+        signum = stopped_by[0] if stopped_by else signal.SIGINT
         terminal.err.print(
-            f"[red]interrupted[/red] during {running[0]}: {escape(kept)}; no report written"
+            f"[red]interrupted[/red] during {running[0]}: {escape(kept)}; no report written "
+            f"({signal.Signals(signum).name})"
         )
-        return EXIT_INTERRUPTED
+        return 128 + signum
     failure = recorder.failure if recorder is not None else None
     if failure is not None:
         terminal.error("recording failed", failure)
@@ -658,25 +709,35 @@ def _draw_run_figures(plots, args, recording, terminal: Terminal) -> None:
 
 
 @contextlib.contextmanager
-def _first_interrupt_cancels(cancel: threading.Event, terminal: Terminal):
-    """While the block runs, the first Ctrl-C sets `cancel`: the running stage stops at its
-    next check, the pipeline returns, the recording is closed as incomplete. A second
-    Ctrl-C raises KeyboardInterrupt as usual. Only in the main thread (signals go there)."""
-    previous = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or not callable(previous):
+def _first_interrupt_cancels(cancel: threading.Event, stopped_by: list[int], terminal: Terminal):
+    """While the block runs, the first Ctrl-C (or SIGTERM, SIGHUP) sets `cancel` and is
+    noted in `stopped_by`: the running stage stops at its next check, the pipeline returns,
+    the recording is closed as incomplete. A second one raises KeyboardInterrupt (`Stopped`)
+    as usual. Only in the main thread (signals go there)."""
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
+    previous = {  # an ignored signal (SIGINT of a background job, nohup's SIGHUP) stays so
+        signum: signal.getsignal(signum)
+        for signum in STOP_SIGNALS
+        if signal.getsignal(signum) is not signal.SIG_IGN
+    }
 
-    def on_interrupt(signum, frame):
+    def on_signal(signum, frame):
+        if stopped_by:  # the second: stop at once
+            raise KeyboardInterrupt if signum == signal.SIGINT else Stopped(signum)
         cancel.set()
-        signal.signal(signal.SIGINT, previous)
-        terminal.err.print("interrupted: stopping the run (Ctrl-C again to stop at once)")
+        stopped_by.append(signum)
+        how = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+        terminal.err.print(f"interrupted ({how}): stopping the run (again to stop at once)")
 
-    signal.signal(signal.SIGINT, on_interrupt)
+    for signum in previous:
+        signal.signal(signum, on_signal)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def _recordings_dir(directory: str | None) -> Path:
@@ -810,6 +871,7 @@ def _bench(args, terminal: Terminal) -> int:
         f"{sweep_key}={value}" if sweep_key else Path(args.cases).name for value in sweep_values
     ]
     total = len(variants) * len(cases) * args.seeds
+    signum = signal.SIGINT  # what stopped the benchmark, if something did
     with _progress(terminal) as progress:
         task = progress.add_task(Path(args.cases).name, total=total)
 
@@ -830,6 +892,7 @@ def _bench(args, terminal: Terminal) -> int:
             )
         except BenchInterrupted as interrupted:
             runs = interrupted.reports
+            signum = interrupted.signum
     partial = any(run["partial"] for run in runs)
     if not partial:
         for run, label in zip(runs, labels):
@@ -858,7 +921,7 @@ def _bench(args, terminal: Terminal) -> int:
             f"[red]interrupted[/red]: {finished} of {planned} runs finished, the others stopped"
             + ("" if results_path is not None else "; nothing written")
         )
-        return EXIT_INTERRUPTED
+        return 128 + signum
     errors = sum(run["summary"]["errors"] for run in runs)
     unverified = [claim for run in runs for claim in _unverified(run)]
     for claim in unverified:
@@ -1016,19 +1079,52 @@ def _serve(args, terminal: Terminal) -> int:
 
     scenario_file = scenario_path(args.scenario, Path.cwd())
     load_scenario(scenario_file)  # a bad file fails here, with its message
+    if args.scenarios_dir is not None:  # the page loads from it and saves to it
+        _writable_folder(Path(args.scenarios_dir), "--scenarios-dir", make=False)
+    _writable_folder(_recordings_dir(args.recordings_dir), "--recordings-dir")
     found = _assets(args, terminal)
     import panels  # the UI is only imported for `serve`: the core never needs viser
 
-    panels.serve(
-        scenario_file,
-        found.package_dir,
-        host=args.host,
-        port=args.port,
-        scenarios_dir=args.scenarios_dir,
-        recordings_dir=args.recordings_dir,
-        console=terminal.out,
-    )
+    stop = threading.Event()
+    stopped_by: list[int] = []
+    with _signals_set(stop, stopped_by):
+        panels.serve(
+            scenario_file,
+            found.package_dir,
+            host=args.host,
+            port=args.port,
+            scenarios_dir=args.scenarios_dir,
+            recordings_dir=args.recordings_dir,
+            console=terminal.out,
+            stop=stop,
+        )
+    if stopped_by:
+        terminal.err.print(f"stopped ({signal.Signals(stopped_by[0]).name})")
+        return 128 + stopped_by[0]
     return 0
+
+
+@contextlib.contextmanager
+def _signals_set(stop: threading.Event, stopped_by: list[int]):
+    """While the block runs, Ctrl-C, SIGTERM and SIGHUP set `stop` (noted in `stopped_by`):
+    the server stops its worker and returns, and nothing is cut off mid-way."""
+    previous = {
+        signum: signal.getsignal(signum)
+        for signum in STOP_SIGNALS
+        if signal.getsignal(signum) is not signal.SIG_IGN
+    }
+
+    def on_signal(signum, frame):
+        stopped_by.append(signum)
+        stop.set()
+
+    for signum in previous:
+        signal.signal(signum, on_signal)
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def _assets_fetch(args, terminal: Terminal) -> int:
