@@ -6,6 +6,7 @@ run; elsewhere, without Ray, it is skipped saying how to install it."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing
 import os
@@ -21,7 +22,7 @@ import pytest
 
 from workbench.bench import BenchInterrupted, BenchOptions, run_bench
 from workbench.cases import load_cases
-from workbench.cli import EXIT_INTERRUPTED, main
+from workbench.cli import main
 from workbench.workers import (
     RAY_LOCAL_ONLY,
     LocalProcesses,
@@ -185,7 +186,27 @@ def test_a_ctrl_c_while_the_workers_start_waits_until_they_have():
     assert handed_over
 
 
-def test_ctrl_c_at_the_command_line_writes_a_partial_report(case_file, assets_dir, tmp_path):
+TOKEN = "WORKBENCH_TEST_TOKEN"
+"""In the environment of a command under test, which its processes inherit."""
+
+
+def started_with(token: str) -> list[int]:
+    """The processes whose environment holds `token` (a command's, and its children's)."""
+    found = []
+    for environ in Path("/proc").glob("[0-9]*/environ"):
+        with contextlib.suppress(OSError):
+            if f"{TOKEN}={token}".encode() in environ.read_bytes().split(b"\0"):
+                found.append(int(environ.parent.name))
+    return found
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_a_signal_at_the_command_line_writes_a_partial_report_and_reaps_the_workers(
+    signum, case_file, assets_dir, tmp_path
+):
+    token = f"{os.getpid()}-{signum}"
+    from tests.test_cli import alive
+
     out = tmp_path / "out.json"
     command = Path(sys.executable).with_name("workbench")
     argv = [str(command), "bench", "--cases", str(case_file), "--stages", "plan", "--jobs", "2"]
@@ -197,13 +218,14 @@ def test_ctrl_c_at_the_command_line_writes_a_partial_report(case_file, assets_di
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        env={**os.environ, "PYTHONUNBUFFERED": "1", TOKEN: token},
     )
     first = bench.stderr.readline()  # the workers are started
     assert first.startswith("running 2 runs, 2 at a time"), first
-    bench.send_signal(signal.SIGINT)
+    bench.send_signal(signum)
     printed, err = bench.communicate(timeout=60)
-    assert bench.returncode == EXIT_INTERRUPTED, first + printed + err
+    assert bench.returncode == 128 + signum, first + printed + err
+    assert not [pid for pid in started_with(token) if alive(pid)]  # no orphans
     assert "Traceback" not in err and printed == ""
     assert "interrupted: " in err and " of 2 runs finished, the others stopped" in err
     report = json.loads(out.read_text())
@@ -213,3 +235,56 @@ def test_ctrl_c_at_the_command_line_writes_a_partial_report(case_file, assets_di
 def test_a_cluster_has_its_own_cpus():  # (the ranges: tests/test_options.py)
     with pytest.raises(ValueError, match="its own CPUs"):
         RayCluster("auto", cpus=2)
+
+
+DIE_ONCE = "WORKBENCH_TEST_DIE_ONCE"
+"""A marker file's path: the worker given seed 1 kills itself unless the file exists (and
+makes it first), so the run dies once and is retried in a new worker."""
+DIE_ALWAYS = "WORKBENCH_TEST_DIE_ALWAYS"
+
+
+def entry_or_death(run):
+    """A worker's task in the dead-worker tests (imported by name in the spawned workers)."""
+    if run.seed == 1:
+        marker = os.environ.get(DIE_ONCE)
+        if os.environ.get(DIE_ALWAYS) or (marker and not os.path.exists(marker)):
+            if marker:
+                Path(marker).touch()
+            os.kill(os.getpid(), signal.SIGKILL)
+    return {"name": run.case, "seed": run.seed, "pid": os.getpid()}
+
+
+def pool_results(seeds: int, **environment) -> dict[int, dict]:
+    from workbench.bench import bench_runs
+    from workbench.workers import _Pool
+
+    context = multiprocessing.get_context("spawn")
+    cases = load_cases(PROJECT / "assets" / "cases" / "lab.toml").cases[:1]
+    runs = bench_runs(cases, "", BenchOptions(seeds=seeds))
+    pool = _Pool(context, context.Event(), 2, task=entry_or_death)
+    saved = dict(os.environ)
+    os.environ.update(environment)  # the workers inherit it
+    try:
+        return dict(pool.results(runs))
+    finally:
+        pool.close()
+        os.environ.clear()
+        os.environ.update(saved)
+
+
+def test_a_dead_worker_loses_no_run_it_is_retried_once(tmp_path):
+    entries = pool_results(4, **{DIE_ONCE: str(tmp_path / "died")})
+    assert sorted(entries) == [0, 1, 2, 3] and all("error" not in e for e in entries.values())
+    assert entries[1]["retried"].startswith("once, after its worker process (pid ")
+    assert entries[1]["retried"].endswith("died (killed by SIGKILL)")
+    assert all("retried" not in entries[i] for i in (0, 2, 3))
+    assert multiprocessing.active_children() == []  # every worker reaped, the dead one too
+
+
+def test_a_run_that_kills_its_worker_twice_is_reported_and_the_others_keep_theirs():
+    entries = pool_results(3, **{DIE_ALWAYS: "1"})
+    assert sorted(entries) == [0, 1, 2]
+    assert entries[1]["reason"] == "worker_died" and "WorkerDied" in entries[1]["error"]
+    assert "after a retry" in entries[1]["error"] and "killed by SIGKILL" in entries[1]["error"]
+    assert "error" not in entries[0] and "error" not in entries[2]
+    assert multiprocessing.active_children() == []

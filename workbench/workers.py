@@ -2,10 +2,12 @@
 Ray (a local instance or a cluster). Both are standard schedulers used as they come; see
 `workbench.bench.Workers` for what they provide and `InThisProcess` for the serial default.
 
-- `LocalProcesses(jobs)`: a `concurrent.futures.ProcessPoolExecutor` of `jobs` processes,
-  started with ``spawn`` (a fresh interpreter each: no forked pinocchio, pybullet or thread
-  state). Ctrl-C is handled by this process: it sets an Event the workers share, their
-  running pipelines stop at the next check, the runs not started are dropped.
+- `LocalProcesses(jobs)`: `jobs` processes started with ``spawn`` (a fresh interpreter
+  each: no forked pinocchio, pybullet or thread state), each handed one run at a time over
+  its own pipe, so that a worker that dies loses only the run it held, which is retried
+  once in a new one. Ctrl-C (and the command line's SIGTERM, SIGHUP) is handled by this
+  process: it sets an Event the workers share, their running pipelines stop at the next
+  check, the runs not started are dropped, and every worker is reaped.
 - `RayCluster(address, cpus)`: one Ray task per run (one CPU each). ``address=None``
   starts a local instance (of `cpus` CPUs, default all); ``"auto"`` joins the cluster this
   machine belongs to, ``"ray://host:10001"`` one through Ray's client. Every node needs the
@@ -17,17 +19,19 @@ Each worker process keeps one `BenchWorker` for all its runs (its Scenes are bui
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import importlib.util
 import logging
 import multiprocessing
+import multiprocessing.connection
 import os
 import signal
 import sys
 import threading
 import time
 from collections.abc import Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures import Future, as_completed
 from dataclasses import dataclass
 
 from workbench.bench import (
@@ -73,27 +77,141 @@ class LocalProcesses:
     def started(self) -> Iterator[StartedWorkers]:
         context = multiprocessing.get_context("spawn")
         cancel = context.Event()
-        pool = ProcessPoolExecutor(
-            self.jobs,
-            mp_context=context,
-            initializer=start_worker_process,
-            initargs=(cancel,),
-        )
-
-        def results(runs: Sequence[BenchRun]) -> Iterator[tuple[int, dict]]:
-            with _new_processes_ignore_interrupts():  # submit() starts the processes
-                futures = {pool.submit(run_in_worker_process, run): i for i, run in enumerate(runs)}
-            yield from _as_finished(futures, runs)
-
+        pool = _Pool(context, cancel, self.jobs)
         # The processes start (import, build their Scenes) with their first runs.
         about = {"scheduler": "processes", "slots": self.jobs, "startup_seconds": None}
         try:
-            yield StartedWorkers(about, results)
+            yield StartedWorkers(about, pool.results)
         except BaseException:
             cancel.set()  # the running runs stop at their next check
             raise
         finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+            pool.close()
+
+
+WORKER_DIED = "worker_died"
+"""The `reason` of a run whose worker process died under it twice (it is retried once)."""
+STOP_GRACE_S = 10.0
+"""How long stopped workers get to see the cancel (the pipelines check it at least every
+0.1 s of work) and exit before they are terminated."""
+
+
+class WorkerDied(RuntimeError):
+    """The worker process running a run died (killed, out of memory, a crash)."""
+
+
+class _Slot:
+    """One worker process, the pipe to it, and the index of the run it holds (or None)."""
+
+    def __init__(self, context, cancel, task):
+        ours, theirs = context.Pipe()
+        self.process = context.Process(target=_serve_runs, args=(theirs, cancel, task), daemon=True)
+        with _new_processes_ignore_interrupts():
+            self.process.start()
+        theirs.close()
+        self.connection = ours
+        self.index: int | None = None
+
+    def death(self) -> str:
+        """How the process ended, once it has: "killed by SIGKILL", "exit code 1"."""
+        self.process.join()
+        code = self.process.exitcode
+        if code is not None and code < 0:
+            with contextlib.suppress(ValueError):
+                return f"killed by {signal.Signals(-code).name}"
+            return f"killed by signal {-code}"
+        return f"exit code {code}"
+
+
+class _Pool:
+    """Worker processes, each given one run at a time over its own pipe, so that the run a
+    dead worker held is known: it is retried once in a new worker (the entry then says so
+    in ``retried``), and a second death makes it an entry with reason `WORKER_DIED`. The
+    other runs keep their workers and results. (A `ProcessPoolExecutor` fails every
+    pending run when one worker dies, without saying which run it held.)"""
+
+    def __init__(self, context, cancel, jobs: int, task=run_in_worker_process):
+        self.context = context
+        self.cancel = cancel
+        self.jobs = jobs
+        self.task = task
+        """What a worker does with a run (a picklable function: run -> entry)."""
+        self.slots: list[_Slot] = []
+
+    def results(self, runs: Sequence[BenchRun]) -> Iterator[tuple[int, dict]]:
+        pending = collections.deque(range(len(runs)))
+        retried: dict[int, str] = {}
+        while pending or any(slot.index is not None for slot in self.slots):
+            while pending and len(self.slots) < self.jobs:
+                self.slots.append(_Slot(self.context, self.cancel, self.task))
+            for slot in self.slots:
+                if slot.index is None and pending:
+                    slot.index = pending.popleft()
+                    with contextlib.suppress(OSError):  # a dead worker: seen by its sentinel
+                        slot.connection.send(runs[slot.index])
+            busy = [slot for slot in self.slots if slot.index is not None]
+            waited = [slot.connection for slot in busy] + [slot.process.sentinel for slot in busy]
+            multiprocessing.connection.wait(waited)
+            for slot in busy:
+                entry = _answer(slot)
+                index = slot.index
+                if entry is not None:
+                    slot.index = None
+                    if index in retried:
+                        entry["retried"] = retried[index]
+                    yield index, entry
+                elif not slot.process.is_alive():
+                    death = f"its worker process (pid {slot.process.pid}) died ({slot.death()})"
+                    self._retire(slot)
+                    if index not in retried:
+                        retried[index] = f"once, after {death}"
+                        pending.appendleft(index)
+                    else:
+                        entry = failed_entry(runs[index], WorkerDied(f"{death}, after a retry"))
+                        yield index, {**entry, "reason": WORKER_DIED, "retried": retried[index]}
+
+    def _retire(self, slot: _Slot) -> None:
+        self.slots.remove(slot)
+        slot.connection.close()
+
+    def close(self) -> None:
+        """Stop every worker and reap it: closing its pipe ends an idle worker's wait and a
+        busy one's answer (it has seen the cancel when stopped early); one that does not
+        exit within `STOP_GRACE_S` is terminated, then killed."""
+        for slot in self.slots:
+            slot.connection.close()
+        deadline = time.monotonic() + STOP_GRACE_S
+        for slot in self.slots:
+            slot.process.join(max(0.0, deadline - time.monotonic()))
+            for stop in (slot.process.terminate, slot.process.kill):
+                if slot.process.is_alive():
+                    stop()
+                    slot.process.join(STOP_GRACE_S)
+        self.slots.clear()
+
+
+def _answer(slot: _Slot) -> dict | None:
+    """The entry the worker sent, if it sent one (None: not yet, or it died)."""
+    try:
+        return slot.connection.recv() if slot.connection.poll() else None
+    except (EOFError, OSError):
+        return None
+
+
+def _serve_runs(connection, cancel, task) -> None:
+    """A worker process: runs what it is sent, one at a time, until its pipe closes."""
+    start_worker_process(cancel)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)  # the terminal's hang-up is the command's
+    while True:
+        try:
+            run = connection.recv()
+        except (EOFError, OSError):
+            return
+        entry = task(run)
+        try:
+            connection.send(entry)
+        except OSError:
+            return
 
 
 @dataclass(frozen=True)
@@ -178,39 +296,46 @@ def import_ray(loopback_only: bool = False):
 
 @contextlib.contextmanager
 def _new_processes_ignore_interrupts():
-    """Processes started in this block never get SIGINT, and a Ctrl-C meanwhile interrupts
-    this one only once they are started (KeyboardInterrupt at the end of the block).
+    """Processes started in this block never get SIGINT, and a Ctrl-C (or SIGTERM, SIGHUP)
+    meanwhile stops this process only once they are started (raised at the end of the block).
 
     A Ctrl-C at the terminal signals every process of the foreground group, and a worker
-    still importing (before the pool's initializer ignores SIGINT) would die of it with a
-    traceback: the signal is blocked in this thread meanwhile, a mask the new processes
-    inherit (through exec too). Blocked here, it still reaches this process through another
-    of its threads (the pool's), and Python would raise the KeyboardInterrupt at once, in
-    the middle of handing a new process its start-up data, which then dies reading it
-    ("EOFError: Ran out of input"): so the handler only notes it until the block ends.
-    Where there are no signal masks (Windows), or off the main thread, this does nothing."""
+    still importing (before its start-up ignores SIGINT) would die of it with a traceback:
+    SIGINT is blocked in this thread meanwhile, a mask the new processes inherit (through
+    exec too). Blocked here, it still reaches this process through another of its threads,
+    and Python would raise at once, in the middle of handing a new process its start-up
+    data, which then dies reading it ("EOFError: Ran out of input"): so the handlers of
+    the stopping signals only note them until the block ends, and then the signal is
+    raised again for the usual handler. Where there are no signal masks (Windows), or off
+    the main thread, this does nothing."""
     if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not (
         threading.main_thread()
     ):
         yield
         return
-    interrupted = []
-    handler = signal.signal(signal.SIGINT, lambda signum, frame: interrupted.append(signum))
+    noted = []
+    handlers = {
+        signum: signal.getsignal(signum)
+        for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+        if callable(signal.getsignal(signum))
+    }
+    for signum in handlers:
+        signal.signal(signum, lambda signum, frame: noted.append(signum))
     mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-        signal.signal(signal.SIGINT, handler)
-    if interrupted:
-        raise KeyboardInterrupt
+        for signum, handler in handlers.items():
+            signal.signal(signum, handler)
+    if noted:
+        handlers[noted[0]](noted[0], None)
 
 
 def _as_finished(futures: dict[Future, int], runs: Sequence[BenchRun]):
-    """(index, entry) as each future finishes. A run whose worker did not answer is an
-    entry with the error: a process that died breaks a process pool (its run and those not
-    yet done fail with BrokenProcessPool; the report is still written), while Ray retries
-    a task whose worker died (3 times, its default) and the other runs go on."""
+    """(index, entry) as each of Ray's futures finishes. Ray retries a task whose worker or
+    node died (3 times, its default) and the other runs go on; a run whose worker still did
+    not answer is an entry with the error."""
     for future in as_completed(futures):
         index = futures[future]
         try:
