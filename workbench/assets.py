@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path, PurePosixPath
 
-from workbench.files import PROJECT_DIR
+from workbench.files import IN_CHECKOUT, PROJECT_DIR
 
 REPOSITORY_URL = "https://raw.githubusercontent.com/ediadvancedrobotics/lab"
 """The lab's public repository, as raw files: ``<REPOSITORY_URL>/<commit>/<path>``."""
@@ -49,7 +49,8 @@ ROOT_FILES = frozenset({"LICENSE"})
 ENV_VAR = "WORKBENCH_ASSETS"
 """Environment variable naming the asset folder."""
 CHECKOUT_DIR = PROJECT_DIR / "assets" / "models"
-"""The asset folder inside a source checkout (git-ignored)."""
+"""The asset folder inside a source checkout (git-ignored; an installed package has none:
+the user cache stands in)."""
 TIMEOUT_S = 30.0
 """Timeout of each network operation (connect, each read) while fetching."""
 
@@ -178,12 +179,13 @@ def find_assets(explicit: str | Path | None = None, env: Mapping[str, str] | Non
             if problem:
                 raise AssetsNotFound(f"The asset folder {root} {how} {problem}. " + _how_to(env))
             return Assets(root)
-    for root in (CHECKOUT_DIR, default_cache_dir(env)):
+    looked = [CHECKOUT_DIR] if IN_CHECKOUT else []
+    looked.append(default_cache_dir(env))
+    for root in looked:
         if not _problem(root, manifest):
             return Assets(_absolute(root))
     raise AssetsNotFound(
-        f"No asset folder found (looked in {CHECKOUT_DIR} and {default_cache_dir(env)}). "
-        + _how_to(env)
+        f"No asset folder found (looked in {' and '.join(map(str, looked))}). " + _how_to(env)
     )
 
 
@@ -300,7 +302,9 @@ def _how_to(env: Mapping[str, str]) -> str:
     return (
         "The robot and scene model files (the Edinburgh Advanced Robotics lab's models/, BSD-3) "
         "are not part of the project. Provide them in any one of these ways: pass --assets DIR; "
-        f"set {ENV_VAR}=DIR; copy them into {CHECKOUT_DIR}; or run `workbench assets fetch`, "
+        f"set {ENV_VAR}=DIR; "
+        + (f"copy them into {CHECKOUT_DIR}; " if IN_CHECKOUT else "")
+        + "or run `workbench assets fetch`, "
         f"which downloads and verifies them into {default_cache_dir(env)}, replacing a copy "
         "there that does not verify (needs access to github.com). DIR is the folder that "
         "holds nextagea_description/, cubes/, table/ and LICENSE."

@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.files import PROJECT_DIR, write_text_atomically
+from workbench.files import PROJECT_ASSETS, PROJECT_DIR, write_text_atomically
 from workbench.scenario import (
     Placement,
     Scenario,
@@ -56,7 +56,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-SCENARIOS_DIR = PROJECT_DIR / "assets" / "scenarios"
+SCENARIOS_DIR = PROJECT_ASSETS / "scenarios"
 """Where scenario names resolve: ``name`` -> ``SCENARIOS_DIR / f"{name}.toml"``."""
 RANDOM_DIGITS = 4
 """Random placements are rounded to 0.1 mm and 0.1 mrad: readable files, exact reloads."""

@@ -169,6 +169,7 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="workbench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     commands = parser.add_subparsers(title="commands", metavar="COMMAND")
 
     def with_assets(command: argparse.ArgumentParser):
@@ -318,6 +319,16 @@ def _parser() -> argparse.ArgumentParser:
 
     _add_cases_command(commands)
     return parser
+
+
+def _version() -> str:
+    """The installed distribution's version (its metadata: the one pyproject.toml sets)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("nextage-workbench")
+    except PackageNotFoundError:  # a checkout imported without being installed
+        return "unknown (not installed)"
 
 
 def _add_cases_command(commands) -> None:
@@ -1170,6 +1181,10 @@ def _robots(args, terminal: Terminal) -> int:
     except model_files.AssetsNotFound:
         lab_dir = None  # each lab profile then says so
     statuses = [profile_status(name, lab_dir) for name in profile_names()]
+    if not statuses:
+        from workbench.robot import ROBOTS_DIR
+
+        raise UsageError(f"no robot profiles in {ROBOTS_DIR} (is the package installed whole?)")
     width = max(len(status.name) for status in statuses)
     for status in statuses:
         mark = "[green]available[/green]" if status.available else "[red]missing[/red]"

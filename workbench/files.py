@@ -13,10 +13,29 @@ import contextlib
 import json
 import math
 from collections.abc import Iterator
+from importlib import resources
 from pathlib import Path
 
 PROJECT_DIR = Path(__file__).resolve().parent.parent
-"""The project root: the folder holding the `workbench` package and `assets/`."""
+"""The project root in a checkout: the folder holding the `workbench` package and
+`assets/` (in an installed package, the site-packages folder)."""
+
+
+def _project_assets() -> Path:
+    """The project's own files (robots/, scenarios/, cases/): the package
+    `workbench.project_assets`, which is the checkout's `assets/` in an editable install and
+    package data in an installed wheel; `assets/` itself when the checkout is imported
+    without being installed."""
+    try:
+        return Path(str(resources.files("workbench.project_assets")))
+    except ModuleNotFoundError:
+        return PROJECT_DIR / "assets"
+
+
+PROJECT_ASSETS = _project_assets()
+"""Where the robot profiles, scenarios and case files are (see `_project_assets`)."""
+IN_CHECKOUT = PROJECT_ASSETS.resolve() == (PROJECT_DIR / "assets").resolve()
+"""Whether this is a source checkout (with its `recordings/` and `assets/models/`)."""
 PARTIAL_SUFFIX = ".part"
 """Appended to the name of a file being written (it never stays after the write)."""
 

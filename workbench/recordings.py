@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
-from workbench.files import PROJECT_DIR
+from workbench.files import IN_CHECKOUT, PROJECT_DIR
 from workbench.results import STAGES
 
 SIDECAR_FORMAT = 2
@@ -36,8 +36,9 @@ _TIME_FORMAT = "%Y%m%dT%H%M%SZ"
 
 
 def default_recordings_dir() -> Path:
-    """``recordings/`` in the project root."""
-    return PROJECT_DIR / "recordings"
+    """``recordings/`` in the project root of a checkout; for an installed package, in the
+    current folder."""
+    return (PROJECT_DIR if IN_CHECKOUT else Path.cwd()) / "recordings"
 
 
 @dataclass(frozen=True)

@@ -63,7 +63,7 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.assets import AssetsNotFound
-from workbench.files import PROJECT_DIR
+from workbench.files import PROJECT_ASSETS
 from workbench.scenario import Placement, ScenarioError, TomlFields
 
 if sys.version_info >= (3, 11):
@@ -71,7 +71,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-ROBOTS_DIR = PROJECT_DIR / "assets" / "robots"
+ROBOTS_DIR = PROJECT_ASSETS / "robots"
 """Where profile names resolve: ``name`` -> ``ROBOTS_DIR / f"{name}.toml"``."""
 DEFAULT_PROFILE = "nextage"
 SOURCES = ("lab", "example-robot-data")
