@@ -150,6 +150,12 @@ BAD_INPUT = [
     ),
     (["run", "--set", "control.kp=1e9"], "--set control.kp=1e9: must be at least 0 and at most"),
     (["run", "--set", "plan.no_such_option=1"], "--set plan.no_such_option=1: unknown setting"),
+    (
+        ["run", "--set", "control.squeze_force=1"],
+        "unknown setting; did you mean control.squeeze_force? (control has control.kp, "
+        "control.kd, control.squeeze_force,",
+    ),
+    (["run", "--set", "nosuch.x=1"], "(expected stage.field, a stage one of grasp, plan, task,"),
     (["run", "--set", "plan.max_iterations"], "--set plan.max_iterations: expected STAGE.FIELD"),
     (
         ["bench", "--cases", LAB_CASES, "--sweep", "plan.max_iterations=10,-5"],
@@ -551,3 +557,18 @@ def test_serve_stops_its_worker_and_exits_on_a_signal(signum, tmp_path, assets_d
     assert server.returncode == 128 + signum, out + err
     assert f"stopped ({signal.Signals(signum).name})" in err and "Traceback" not in err
     assert not [pid for pid in started if alive(pid)]
+
+
+def test_version(capsys):
+    from importlib.metadata import version
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out == f"workbench {version('nextage-workbench')}\n"
+
+
+def test_more_jobs_than_cpus_is_warned_about(monkeypatch, capsys, assets_args):
+    monkeypatch.setattr("workbench.workers.usable_cpus", lambda: 1)
+    argv = ["bench", "--cases", LAB_CASES, "--case", "lab-default", "--jobs", "3"]
+    assert main([*argv, *assets_args]) == 0
+    err = outputs(capsys)[1]
+    assert "--jobs: 3 runs at a time on the 1 CPUs this process may use" in err

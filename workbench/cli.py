@@ -865,7 +865,7 @@ def _bench(args, terminal: Terminal) -> int:
     stages = _stages(args.stages)
     settings = _settings(args.settings)
     sweep_key, sweep_values = _sweep(args.sweep)
-    workers = _workers(args)
+    workers = _workers(args, terminal, len(sweep_values) * len(cases) * args.seeds)
     results_path = _output_file(args.json, "--json") if args.json else None
     found = _assets(args, terminal)
     variants = [
@@ -940,8 +940,9 @@ def _bench(args, terminal: Terminal) -> int:
     return EXIT_FAILED if errors or unverified else 0
 
 
-def _workers(args):
-    """Where the runs run, from --jobs and --ray (checked before any work: Ray installed)."""
+def _workers(args, terminal: Terminal, runs: int):
+    """Where the runs run, from --jobs and --ray (checked before any work: Ray installed);
+    a warning when --jobs asks for more processes than there are CPUs to run them."""
     from workbench.bench import InThisProcess
 
     if args.ray is not None:
@@ -956,12 +957,28 @@ def _workers(args):
             check_ray_installed()
         except RayMissing as error:
             raise UsageError(str(error)) from None
+        _warn_about_jobs(args.jobs, terminal)
         return RayCluster(None if args.ray == "local" else args.ray, args.jobs)
+    _warn_about_jobs(args.jobs, terminal)
     if args.jobs is None or args.jobs == 1:
         return InThisProcess()
     from workbench.workers import LocalProcesses
 
-    return LocalProcesses(args.jobs)
+    return LocalProcesses(min(args.jobs, runs))  # a worker more than the runs would idle
+
+
+def _warn_about_jobs(jobs: int | None, terminal: Terminal) -> None:
+    """Say so when --jobs asks for more processes than there are CPUs to run them."""
+    from workbench.workers import usable_cpus
+
+    cpus = usable_cpus()
+    if jobs is not None and jobs > cpus:
+        terminal.warn(
+            "--jobs",
+            f"{jobs} runs at a time on the {cpus} CPUs this process may use: they share "
+            "them (no faster than --jobs auto), and each worker process holds its own models "
+            "(~150 MB); at most one worker per run is started",
+        )
 
 
 def _scheduler(workers: dict) -> str:

@@ -10,6 +10,7 @@ soon after it is set. Nothing here prints: the CLI, the UI and the recorder are 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import threading
 import time
 from collections.abc import Sequence
@@ -72,7 +73,7 @@ def apply_setting(options: PipelineOptions, key: str, text: str) -> PipelineOpti
             break
         chain.append(group)
     if not groups or len(chain) <= len(groups) or name not in _field_names(chain[-1]):
-        raise OptionError(key, "unknown setting (expected stage.field, e.g. plan.max_iterations)")
+        raise OptionError(key, _unknown_setting(options, key, groups[: len(chain) - 1]))
     value = _convert(text, getattr(chain[-1], name), key)
     try:
         changed = dataclasses.replace(chain[-1], **{name: value})
@@ -81,6 +82,36 @@ def apply_setting(options: PipelineOptions, key: str, text: str) -> PipelineOpti
     for parent, part in zip(reversed(chain[:-1]), reversed(groups)):
         changed = dataclasses.replace(parent, **{part: changed})
     return changed
+
+
+def settable_keys(options, prefix: str = "") -> list[str]:
+    """Every ``stage.field`` (``stage.group.field``) that `apply_setting` can set."""
+    keys = []
+    for option in dataclasses.fields(options):
+        value = getattr(options, option.name)
+        if dataclasses.is_dataclass(value):
+            keys += settable_keys(value, f"{prefix}{option.name}.")
+        elif isinstance(value, (bool, int, float)):
+            keys.append(prefix + option.name)
+    return keys
+
+
+def _unknown_setting(options: PipelineOptions, key: str, found: list[str]) -> str:
+    """The message for a key that names no setting: the nearest keys, and the settings of
+    the stage (or group) it reached, or the stages when it reached none."""
+    keys = settable_keys(options)
+    nearest = difflib.get_close_matches(key, keys, n=3, cutoff=0.6)
+    guess = f"; did you mean {' or '.join(nearest)}?" if nearest else ""
+    if found:
+        where = ".".join(found)
+        mine = [k for k in keys if k.startswith(where + ".")]
+        return f"unknown setting{guess} ({where} has {', '.join(mine)})"
+    stages = ", ".join(
+        field.name
+        for field in dataclasses.fields(options)
+        if dataclasses.is_dataclass(getattr(options, field.name))
+    )
+    return f"unknown setting{guess} (expected stage.field, a stage one of {stages})"
 
 
 def _field_names(options) -> set[str]:
