@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import venv
@@ -26,9 +27,18 @@ PROJECT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
+    """The wheel, built from a copy of what it is made of (setuptools leaves build/ and
+    *.egg-info beside the sources it builds: not in the checkout)."""
+    source = tmp_path_factory.mktemp("source")
+    for name in ("pyproject.toml", "README.md", "workbench", "panels", "assets"):
+        if (PROJECT / name).is_dir():
+            ignore = shutil.ignore_patterns("__pycache__", "models")  # assets/models: the lab's
+            shutil.copytree(PROJECT / name, source / name, ignore=ignore)
+        else:
+            shutil.copy2(PROJECT / name, source / name)
     out = tmp_path_factory.mktemp("wheel")
     command = [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation"]
-    command += ["--wheel-dir", str(out), str(PROJECT)]
+    command += ["--wheel-dir", str(out), str(source)]
     subprocess.run(command, check=True, capture_output=True, timeout=300)
     (built,) = out.glob("nextage_workbench-*.whl")
     return built

@@ -933,6 +933,11 @@ def _bench(args, terminal: Terminal) -> int:
             + ("" if results_path is not None else "; nothing written")
         )
         return 128 + signum
+    retried = [e for run in runs for e in run["cases"] if "retried" in e and "error" not in e]
+    for entry in retried:
+        terminal.warn(
+            "worker died", f"{entry['name']} seed {entry['seed']} was retried {entry['retried']}"
+        )
     errors = sum(run["summary"]["errors"] for run in runs)
     unverified = [claim for run in runs for claim in _unverified(run)]
     for claim in unverified:
