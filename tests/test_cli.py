@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from workbench import assets as wa
-from workbench.cli import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE, main
+from workbench.cli import EXIT_FAILED, EXIT_USAGE, main
 from workbench.recordings import list_recordings
 
 PROJECT = Path(__file__).resolve().parent.parent
@@ -128,6 +128,12 @@ BAD_INPUT = [
     (["run", "--seed", "-1"], "argument --seed: must be at least 0, not -1"),
     (["run", "--seed", "1.5"], "argument --seed: expected an integer"),
     (["serve", "--port", "70000"], "argument --port: must be at least 1 and at most 65535"),
+    (["serve", "--scenarios-dir", LAB_CASES], f"--scenarios-dir: {LAB_CASES} is not a folder"),
+    (["serve", "--scenarios-dir", "/nonexistent/x"], "--scenarios-dir: /nonexistent/x: no such"),
+    (
+        ["serve", "--recordings-dir", f"{LAB_CASES}/x"],
+        f"--recordings-dir: cannot write in {LAB_CASES}",
+    ),
     (
         ["run", "--set", "plan.max_iterations=-5"],
         "--set plan.max_iterations=-5: must be at least 1",
@@ -138,7 +144,18 @@ BAD_INPUT = [
         "--set plan.goal_bias=2: must be at least 0 and at most 1",
     ),
     (["run", "--set", "control.squeeze_force=hard"], "cannot use 'hard' for a float"),
+    (
+        ["run", "--set", "control.squeeze_force=1e308"],
+        "--set control.squeeze_force=1e308: must be at least 0 and at most 200",
+    ),
+    (["run", "--set", "control.kp=1e9"], "--set control.kp=1e9: must be at least 0 and at most"),
     (["run", "--set", "plan.no_such_option=1"], "--set plan.no_such_option=1: unknown setting"),
+    (
+        ["run", "--set", "control.squeze_force=1"],
+        "unknown setting; did you mean control.squeeze_force? (control has control.kp, "
+        "control.kd, control.squeeze_force,",
+    ),
+    (["run", "--set", "nosuch.x=1"], "(expected stage.field, a stage one of grasp, plan, task,"),
     (["run", "--set", "plan.max_iterations"], "--set plan.max_iterations: expected STAGE.FIELD"),
     (
         ["bench", "--cases", LAB_CASES, "--sweep", "plan.max_iterations=10,-5"],
@@ -274,22 +291,22 @@ def workbench_command() -> str:
 # ---------------------------------------------------------------------------- interrupted
 
 
+SEARCH_UNTIL_STOPPED = ["plan.lift=0", "plan.max_iterations=1000000", "plan.time_limit=120"]
+"""lift 0 cannot clear the wall: the planner searches until its (raised) limits."""
+
+
 @pytest.mark.parametrize(
-    ("stages", "settings", "signal_after", "interrupted"),
+    ("stages", "settings", "signal_after", "interrupted", "signum"),
     [
-        # lift 0 cannot clear the wall: the planner searches until its (raised) limits.
-        (
-            "plan",
-            ["plan.lift=0", "plan.max_iterations=1000000", "plan.time_limit=120"],
-            "grasp ",
-            "plan",
-        ),
+        ("plan", SEARCH_UNTIL_STOPPED, "grasp ", "plan", signal.SIGINT),
+        ("plan", SEARCH_UNTIL_STOPPED, "grasp ", "plan", signal.SIGHUP),
         # Long holds: the simulation is still running when the signal comes.
-        ("control", ["trajectory.settle=30"], "trajectory ", "control"),
+        ("control", ["trajectory.settle=30"], "trajectory ", "control", signal.SIGTERM),
     ],
+    ids=["plan-SIGINT", "plan-SIGHUP", "control-SIGTERM"],
 )
 def test_an_interrupted_run_keeps_its_recording_under_an_incomplete_name(
-    stages, settings, signal_after, interrupted, tmp_path, assets_dir
+    stages, settings, signal_after, interrupted, signum, tmp_path, assets_dir
 ):
     recordings = tmp_path / "recordings"
     argv = [workbench_command(), "run", "--stages", stages, "--assets", str(assets_dir)]
@@ -307,16 +324,17 @@ def test_an_interrupted_run_keeps_its_recording_under_an_incomplete_name(
     for line in run.stdout:  # wait for the stage before the one to interrupt to finish
         printed.append(line)
         if line.startswith(signal_after):
-            run.send_signal(signal.SIGINT)
+            run.send_signal(signum)
             break
     out, err = run.communicate(timeout=120)
-    assert run.returncode == EXIT_INTERRUPTED, "".join(printed) + out + err
+    assert run.returncode == 128 + signum, "".join(printed) + out + err
     assert "Traceback" not in err
     (kept,) = recordings.glob("*.rrd")
     assert kept.name.endswith(".incomplete.rrd")
     assert f"interrupted during {interrupted}: the recording so far is kept as {kept}" in err
-    assert "(incomplete)" in err and "no report written" in err
+    assert f"(incomplete); no report written ({signal.Signals(signum).name})" in err
     assert not (tmp_path / "report.json").exists()
+    assert kept.with_suffix(".json").is_file()  # and its sidecar
     assert [p.name for p in recordings.iterdir() if p.name.endswith(".part")] == []
     (info,) = list_recordings(recordings)
     assert info.incomplete and info.verdict == f"incomplete ({interrupted}: cancelled)"
@@ -442,3 +460,115 @@ def test_a_bad_scenario_is_called_a_scenario_error(tmp_path, capsys):
     bad.write_text("name = 3\n")
     assert main(["run", str(bad), "--no-record"]) == EXIT_USAGE
     assert outputs(capsys)[1].startswith(f"scenario error: {bad}: ")
+
+
+def test_json_to_stdout_keeps_stdout_for_the_json(capsys, assets_args):
+    assert main(["run", "--stages", "grasp", "--no-record", "--json", "-", *assets_args]) == 0
+    out, err = outputs(capsys)
+    report = json.loads(out)  # stdout is the report only; what people read went to stderr
+    assert report["stages"]["grasp"]["start"]["verified"] and "verified" in err
+
+
+def _file_size_limit(limit: int):
+    """A child's preexec: files larger than `limit` bytes cannot be written (EFBIG), the
+    unprivileged stand-in for a full disk."""
+
+    def limit_files():
+        import resource
+
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return limit_files
+
+
+def test_a_recording_cut_short_is_marked_and_the_exit_is_not_0(tmp_path, assets_dir):
+    folder = tmp_path / "recordings"
+    command = [sys.executable, "-m", "workbench.cli", "run", "--stages", "grasp"]
+    command += ["--recordings-dir", str(folder), "--json", str(tmp_path / "run.json")]
+    command += ["--assets", str(assets_dir), "--offline"]
+    done = subprocess.run(
+        command, preexec_fn=_file_size_limit(50_000), capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == EXIT_FAILED, done.stderr
+    assert "recording failed" in done.stderr and "cut short (File too large)" in done.stderr
+    assert "recording written" not in done.stdout
+    (recording,) = list_recordings(folder)
+    assert recording.incomplete and "File too large" in recording.verdict
+    assert not list(folder.glob("*.part"))
+    report = json.loads((tmp_path / "run.json").read_text())
+    assert report["recording"]["path"] == str(recording.path)
+    assert "File too large" in report["recording"]["failure"]
+
+
+def test_a_report_that_cannot_be_written_leaves_nothing_and_says_why(tmp_path, assets_dir):
+    report = tmp_path / "run.json"
+    command = [sys.executable, "-m", "workbench.cli", "run", "--stages", "grasp", "--no-record"]
+    command += ["--json", str(report), "--assets", str(assets_dir), "--offline"]
+    done = subprocess.run(
+        command, preexec_fn=_file_size_limit(100), capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == EXIT_FAILED
+    assert f"{report}: cannot be written (File too large)" in done.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def children(pid: int) -> set[int]:
+    """The processes `pid` started (every thread's), from /proc."""
+    found = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found |= {int(child) for child in (task / "children").read_text().split()}
+    return found
+
+
+def alive(pid: int, within: float = 10.0) -> bool:
+    """Whether process `pid` is still alive after `within` s (waited for by its pidfd,
+    which becomes readable when it exits: a child of an exited parent, such as
+    multiprocessing's resource tracker, exits when it reads its parent's end of a pipe)."""
+    import select
+
+    try:
+        descriptor = os.pidfd_open(pid)
+    except ProcessLookupError:
+        return False
+    try:
+        readable, _, _ = select.select([descriptor], [], [], within)
+        return not readable
+    finally:
+        os.close(descriptor)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_serve_stops_its_worker_and_exits_on_a_signal(signum, tmp_path, assets_dir):
+    from tests.test_record import free_port
+
+    argv = [workbench_command(), "serve", "--port", str(free_port()), "--assets", str(assets_dir)]
+    argv += ["--recordings-dir", str(tmp_path / "recordings")]
+    server = subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path
+    )
+    for line in server.stdout:  # the page can be opened: its worker is started
+        if line.startswith("Nextage workbench at"):
+            break
+    started = children(server.pid)
+    assert started, "serve started no worker process"
+    server.send_signal(signum)
+    out, err = server.communicate(timeout=30)
+    assert server.returncode == 128 + signum, out + err
+    assert f"stopped ({signal.Signals(signum).name})" in err and "Traceback" not in err
+    assert not [pid for pid in started if alive(pid)]
+
+
+def test_version(capsys):
+    from importlib.metadata import version
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out == f"workbench {version('nextage-workbench')}\n"
+
+
+def test_more_jobs_than_cpus_is_warned_about(monkeypatch, capsys, assets_args):
+    monkeypatch.setattr("workbench.workers.usable_cpus", lambda: 1)
+    argv = ["bench", "--cases", LAB_CASES, "--case", "lab-default", "--jobs", "3"]
+    assert main([*argv, *assets_args]) == 0
+    err = outputs(capsys)[1]
+    assert "--jobs: 3 runs at a time on the 1 CPUs this process may use" in err

@@ -18,7 +18,6 @@ import argparse
 import contextlib
 import dataclasses
 import importlib
-import json
 import math
 import shlex
 import signal
@@ -34,7 +33,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from workbench import assets as model_files
-from workbench.files import write_text_atomically
+from workbench.files import strict_json, write_text_atomically
 from workbench.options import NON_NEGATIVE, OptionError, Range
 
 if TYPE_CHECKING:
@@ -51,6 +50,50 @@ EXIT_USAGE = 2
 path that cannot be written."""
 EXIT_INTERRUPTED = 130
 """Stopped by Ctrl-C (128 + SIGINT, as shells report it)."""
+STDOUT = "-"
+"""``--json -``: the JSON goes to stdout, and what is printed for people to stderr."""
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""What stops a command the way Ctrl-C does: Ctrl-C, `kill` (and `timeout`, systemd,
+docker stop), and the terminal closing. The exit code is 128 + the signal's number."""
+
+
+class Stopped(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread as Ctrl-C's KeyboardInterrupt is, so that
+    a command stops for them as it does for Ctrl-C (workers reaped, partial files marked)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def exit_code_of(interrupt: BaseException) -> int:
+    """128 + the signal that stopped the command, as shells report it (Ctrl-C: 130)."""
+    return 128 + getattr(interrupt, "signum", signal.SIGINT)
+
+
+def _raise_stopped(signum, frame):
+    raise Stopped(signum)
+
+
+@contextlib.contextmanager
+def _signals_stop_like_interrupts():
+    """While the block runs (in the main thread, where signals are handled), SIGTERM and
+    SIGHUP raise `Stopped`."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {  # a signal ignored by who started us (nohup: SIGHUP) stays ignored
+        signum: signal.signal(signum, _raise_stopped)
+        for signum in STOP_SIGNALS[1:]
+        if signal.getsignal(signum) is not signal.SIG_IGN
+    }
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 class UsageError(ValueError):
@@ -87,8 +130,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
     args.argv = list(sys.argv[1:] if argv is None else argv)  # quoted in what it writes
+    if getattr(args, "json", None) == STDOUT:  # stdout holds the JSON only
+        terminal = Terminal(out=terminal.err, err=terminal.err)
     try:
-        return args.handler(args, terminal)
+        with _signals_stop_like_interrupts():
+            return args.handler(args, terminal)
     except model_files.AssetsCorrupt as error:
         terminal.error("model files do not verify", str(error))
         return EXIT_USAGE
@@ -104,9 +150,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as error:  # e.g. the disk filled up while writing a result
         terminal.error("error", str(error))
         return EXIT_FAILED
-    except KeyboardInterrupt:
-        terminal.err.print("interrupted")
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as interrupt:  # Ctrl-C, or Stopped (SIGTERM, SIGHUP)
+        terminal.err.print(f"interrupted ({signal.Signals(exit_code_of(interrupt) - 128).name})")
+        return exit_code_of(interrupt)
 
 
 def _is_scenario_error(error: Exception) -> bool:
@@ -123,6 +169,7 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="workbench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     commands = parser.add_subparsers(title="commands", metavar="COMMAND")
 
     def with_assets(command: argparse.ArgumentParser):
@@ -282,6 +329,16 @@ def _parser() -> argparse.ArgumentParser:
 
     _add_cases_command(commands)
     return parser
+
+
+def _version() -> str:
+    """The installed distribution's version (its metadata: the one pyproject.toml sets)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("nextage-workbench")
+    except PackageNotFoundError:  # a checkout imported without being installed
+        return "unknown (not installed)"
 
 
 def _add_cases_command(commands) -> None:
@@ -451,6 +508,13 @@ def _plot(args, terminal: Terminal) -> int:
     )
     for path in written:
         terminal.out.print(f"wrote {escape(str(path))}")
+    if not written:
+        terminal.error(
+            "no figures",
+            f"nothing in {', '.join(args.files)} to draw (a recording cut short, or of a run "
+            "that neither planned nor simulated?); nothing written",
+        )
+        return EXIT_FAILED
     return 0
 
 
@@ -471,19 +535,24 @@ def _command_line(args) -> str:
 
 def _output_file(path: str, option: str) -> Path:
     """Check, before any work, that a result can be written to `path`: its folder is made
-    when missing and must take a file."""
+    when missing and must take a file (``-``: stdout, always writable)."""
     target = Path(path)
+    if path == STDOUT:
+        return target
     if target.is_dir():
         raise UsageError(f"{option} {path}: is a folder; give a file name")
     _writable_folder(target.parent, f"{option} {path}")
     return target
 
 
-def _writable_folder(folder: Path, option: str) -> Path:
-    """Make `folder` if missing and check that a file can be created in it (by creating
-    one: permission bits say nothing to root, an immutable folder refuses root too)."""
+def _writable_folder(folder: Path, option: str, make: bool = True) -> Path:
+    """Make `folder` if missing (unless not `make`: it must exist) and check that a file
+    can be created in it (by creating one: permission bits say nothing to root, an
+    immutable folder refuses root too)."""
     if folder.exists() and not folder.is_dir():
         raise UsageError(f"{option}: {folder} is not a folder")
+    if not make and not folder.exists():
+        raise UsageError(f"{option}: {folder}: no such folder")
     try:
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".workbench-write-check-"):
@@ -588,16 +657,19 @@ def _run(args, terminal: Terminal) -> int:
             _print_stage(out, event.name, event.result)
 
     cancel = threading.Event()
+    stopped_by: list[int] = []
     report = None
     try:
-        with _first_interrupt_cancels(cancel, terminal):
-            report = run_pipeline(
-                scene, stages, options, seed=args.seed, on_event=on_event, cancel=cancel
-            )
-    except KeyboardInterrupt:  # the second Ctrl-C: stop at once
+        with _first_interrupt_cancels(cancel, stopped_by, terminal):
+            try:
+                report = run_pipeline(
+                    scene, stages, options, seed=args.seed, on_event=on_event, cancel=cancel
+                )
+            finally:  # (a signal now only cancels: the recording is closed whole)
+                recording = recorder.close() if recorder is not None else None
+    except KeyboardInterrupt as interrupt:  # the second signal: stop at once
         cancel.set()
-    finally:
-        recording = recorder.close() if recorder is not None else None
+        stopped_by.append(exit_code_of(interrupt) - 128)
     if recorder is not None:
         for problem in (*recorder.warnings, *recorder.errors):
             terminal.warn("recording", problem)
@@ -607,11 +679,16 @@ def _run(args, terminal: Terminal) -> int:
             if recording is not None
             else "nothing was recorded"
         )
+        signum = stopped_by[0] if stopped_by else signal.SIGINT
         terminal.err.print(
-            f"[red]interrupted[/red] during {running[0]}: {escape(kept)}; no report written"
+            f"[red]interrupted[/red] during {running[0]}: {escape(kept)}; no report written "
+            f"({signal.Signals(signum).name})"
         )
-        return EXIT_INTERRUPTED
-    if recording is not None:
+        return 128 + signum
+    failure = recorder.failure if recorder is not None else None
+    if failure is not None:
+        terminal.error("recording failed", failure)
+    elif recording is not None:
         shown = escape(str(recording))
         out.print(f"recording written to {shown} (open it with: rerun {shown})")
     verdict = (
@@ -621,11 +698,12 @@ def _run(args, terminal: Terminal) -> int:
     )
     out.print(f"run {verdict} in {report.seconds:.2f} s (seed {report.seed})")
     if report_path is not None:
-        _write_json(report_path, _report_json(scene, report))
-        out.print(f"report written to {escape(str(report_path))}")
+        _write_json(report_path, _report_json(scene, report, recorder))
+        if args.json != STDOUT:
+            out.print(f"report written to {escape(str(report_path))}")
     if plots is not None:
         _draw_run_figures(plots, args, recording, terminal)
-    return 0 if report.ok else EXIT_FAILED
+    return 0 if report.ok and failure is None else EXIT_FAILED
 
 
 def _figures_module(args):
@@ -652,25 +730,35 @@ def _draw_run_figures(plots, args, recording, terminal: Terminal) -> None:
 
 
 @contextlib.contextmanager
-def _first_interrupt_cancels(cancel: threading.Event, terminal: Terminal):
-    """While the block runs, the first Ctrl-C sets `cancel`: the running stage stops at its
-    next check, the pipeline returns, the recording is closed as incomplete. A second
-    Ctrl-C raises KeyboardInterrupt as usual. Only in the main thread (signals go there)."""
-    previous = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or not callable(previous):
+def _first_interrupt_cancels(cancel: threading.Event, stopped_by: list[int], terminal: Terminal):
+    """While the block runs, the first Ctrl-C (or SIGTERM, SIGHUP) sets `cancel` and is
+    noted in `stopped_by`: the running stage stops at its next check, the pipeline returns,
+    the recording is closed as incomplete. A second one raises KeyboardInterrupt (`Stopped`)
+    as usual. Only in the main thread (signals go there)."""
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
+    previous = {  # an ignored signal (SIGINT of a background job, nohup's SIGHUP) stays so
+        signum: signal.getsignal(signum)
+        for signum in STOP_SIGNALS
+        if signal.getsignal(signum) is not signal.SIG_IGN
+    }
 
-    def on_interrupt(signum, frame):
+    def on_signal(signum, frame):
+        if stopped_by:  # the second: stop at once
+            raise KeyboardInterrupt if signum == signal.SIGINT else Stopped(signum)
         cancel.set()
-        signal.signal(signal.SIGINT, previous)
-        terminal.err.print("interrupted: stopping the run (Ctrl-C again to stop at once)")
+        stopped_by.append(signum)
+        how = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+        terminal.err.print(f"interrupted ({how}): stopping the run (again to stop at once)")
 
-    signal.signal(signal.SIGINT, on_interrupt)
+    for signum in previous:
+        signal.signal(signum, on_signal)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def _recordings_dir(directory: str | None) -> Path:
@@ -751,10 +839,12 @@ def _print_stage(console: Console, name: str, result) -> None:
         )
 
 
-def _report_json(scene, report) -> dict:
+def _report_json(scene, report, recorder=None) -> dict:
+    """The run's report; `recording` says where the recording is and whether it is whole
+    (`failure`: why not, naming the file and the cause)."""
     from workbench.bench import stage_summaries
 
-    return {
+    data = {
         "scenario": report.scenario_name,
         "seed": report.seed,
         "ok": report.ok,
@@ -762,6 +852,13 @@ def _report_json(scene, report) -> dict:
         "seconds": report.seconds,
         "stages": stage_summaries(scene, report),
     }
+    if recorder is not None:
+        data["recording"] = {
+            "path": None if recorder.path is None else str(recorder.path),
+            "failure": recorder.failure,
+            "errors": list(recorder.errors),
+        }
+    return data
 
 
 def _bench(args, terminal: Terminal) -> int:
@@ -778,7 +875,7 @@ def _bench(args, terminal: Terminal) -> int:
     stages = _stages(args.stages)
     settings = _settings(args.settings)
     sweep_key, sweep_values = _sweep(args.sweep)
-    workers = _workers(args)
+    workers = _workers(args, terminal, len(sweep_values) * len(cases) * args.seeds)
     results_path = _output_file(args.json, "--json") if args.json else None
     found = _assets(args, terminal)
     variants = [
@@ -795,6 +892,7 @@ def _bench(args, terminal: Terminal) -> int:
         f"{sweep_key}={value}" if sweep_key else Path(args.cases).name for value in sweep_values
     ]
     total = len(variants) * len(cases) * args.seeds
+    signum = signal.SIGINT  # what stopped the benchmark, if something did
     with _progress(terminal) as progress:
         task = progress.add_task(Path(args.cases).name, total=total)
 
@@ -815,6 +913,7 @@ def _bench(args, terminal: Terminal) -> int:
             )
         except BenchInterrupted as interrupted:
             runs = interrupted.reports
+            signum = interrupted.signum
     partial = any(run["partial"] for run in runs)
     if not partial:
         for run, label in zip(runs, labels):
@@ -831,10 +930,10 @@ def _bench(args, terminal: Terminal) -> int:
     result["command"] = _command_line(args)  # figures quote it
     if results_path is not None:
         _write_json(results_path, result)
-        shown = escape(str(results_path))
+        shown = "stdout" if args.json == STDOUT else escape(str(results_path))
         if partial:
             terminal.err.print(f"partial results (the runs that finished) written to {shown}")
-        else:
+        elif args.json != STDOUT:
             terminal.out.print(f"results written to {shown}")
     if partial:
         finished = sum(len(run["cases"]) for run in runs)
@@ -843,7 +942,12 @@ def _bench(args, terminal: Terminal) -> int:
             f"[red]interrupted[/red]: {finished} of {planned} runs finished, the others stopped"
             + ("" if results_path is not None else "; nothing written")
         )
-        return EXIT_INTERRUPTED
+        return 128 + signum
+    retried = [e for run in runs for e in run["cases"] if "retried" in e and "error" not in e]
+    for entry in retried:
+        terminal.warn(
+            "worker died", f"{entry['name']} seed {entry['seed']} was retried {entry['retried']}"
+        )
     errors = sum(run["summary"]["errors"] for run in runs)
     unverified = [claim for run in runs for claim in _unverified(run)]
     for claim in unverified:
@@ -851,8 +955,9 @@ def _bench(args, terminal: Terminal) -> int:
     return EXIT_FAILED if errors or unverified else 0
 
 
-def _workers(args):
-    """Where the runs run, from --jobs and --ray (checked before any work: Ray installed)."""
+def _workers(args, terminal: Terminal, runs: int):
+    """Where the runs run, from --jobs and --ray (checked before any work: Ray installed);
+    a warning when --jobs asks for more processes than there are CPUs to run them."""
     from workbench.bench import InThisProcess
 
     if args.ray is not None:
@@ -867,12 +972,28 @@ def _workers(args):
             check_ray_installed()
         except RayMissing as error:
             raise UsageError(str(error)) from None
+        _warn_about_jobs(args.jobs, terminal)
         return RayCluster(None if args.ray == "local" else args.ray, args.jobs)
+    _warn_about_jobs(args.jobs, terminal)
     if args.jobs is None or args.jobs == 1:
         return InThisProcess()
     from workbench.workers import LocalProcesses
 
-    return LocalProcesses(args.jobs)
+    return LocalProcesses(min(args.jobs, runs))  # a worker more than the runs would idle
+
+
+def _warn_about_jobs(jobs: int | None, terminal: Terminal) -> None:
+    """Say so when --jobs asks for more processes than there are CPUs to run them."""
+    from workbench.workers import usable_cpus
+
+    cpus = usable_cpus()
+    if jobs is not None and jobs > cpus:
+        terminal.warn(
+            "--jobs",
+            f"{jobs} runs at a time on the {cpus} CPUs this process may use: they share "
+            "them (no faster than --jobs auto), and each worker process holds its own models "
+            "(~150 MB); at most one worker per run is started",
+        )
 
 
 def _scheduler(workers: dict) -> str:
@@ -1001,19 +1122,52 @@ def _serve(args, terminal: Terminal) -> int:
 
     scenario_file = scenario_path(args.scenario, Path.cwd())
     load_scenario(scenario_file)  # a bad file fails here, with its message
+    if args.scenarios_dir is not None:  # the page loads from it and saves to it
+        _writable_folder(Path(args.scenarios_dir), "--scenarios-dir", make=False)
+    _writable_folder(_recordings_dir(args.recordings_dir), "--recordings-dir")
     found = _assets(args, terminal)
     import panels  # the UI is only imported for `serve`: the core never needs viser
 
-    panels.serve(
-        scenario_file,
-        found.package_dir,
-        host=args.host,
-        port=args.port,
-        scenarios_dir=args.scenarios_dir,
-        recordings_dir=args.recordings_dir,
-        console=terminal.out,
-    )
+    stop = threading.Event()
+    stopped_by: list[int] = []
+    with _signals_set(stop, stopped_by):
+        panels.serve(
+            scenario_file,
+            found.package_dir,
+            host=args.host,
+            port=args.port,
+            scenarios_dir=args.scenarios_dir,
+            recordings_dir=args.recordings_dir,
+            console=terminal.out,
+            stop=stop,
+        )
+    if stopped_by:
+        terminal.err.print(f"stopped ({signal.Signals(stopped_by[0]).name})")
+        return 128 + stopped_by[0]
     return 0
+
+
+@contextlib.contextmanager
+def _signals_set(stop: threading.Event, stopped_by: list[int]):
+    """While the block runs, Ctrl-C, SIGTERM and SIGHUP set `stop` (noted in `stopped_by`):
+    the server stops its worker and returns, and nothing is cut off mid-way."""
+    previous = {
+        signum: signal.getsignal(signum)
+        for signum in STOP_SIGNALS
+        if signal.getsignal(signum) is not signal.SIG_IGN
+    }
+
+    def on_signal(signum, frame):
+        stopped_by.append(signum)
+        stop.set()
+
+    for signum in previous:
+        signal.signal(signum, on_signal)
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def _assets_fetch(args, terminal: Terminal) -> int:
@@ -1059,6 +1213,10 @@ def _robots(args, terminal: Terminal) -> int:
     except model_files.AssetsNotFound:
         lab_dir = None  # each lab profile then says so
     statuses = [profile_status(name, lab_dir) for name in profile_names()]
+    if not statuses:
+        from workbench.robot import ROBOTS_DIR
+
+        raise UsageError(f"no robot profiles in {ROBOTS_DIR} (is the package installed whole?)")
     width = max(len(status.name) for status in statuses)
     for status in statuses:
         mark = "[green]available[/green]" if status.available else "[red]missing[/red]"
@@ -1111,17 +1269,14 @@ def _cases_random(args, terminal: Terminal) -> int:
 
 
 def _write_json(path: str | Path, data: dict) -> None:
-    write_text_atomically(path, json.dumps(data, indent=2, default=_json_default) + "\n")
-
-
-def _json_default(value):
-    import numpy as np
-
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"cannot write {type(value).__name__} as JSON")
+    """Strict JSON (NaN and infinities as null) to `path` whole or not at all, or to stdout
+    for ``-``."""
+    text = strict_json(data)
+    if str(path) == STDOUT:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    else:
+        write_text_atomically(path, text)
 
 
 if __name__ == "__main__":
