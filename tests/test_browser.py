@@ -17,6 +17,7 @@ every visual check retakes screenshots until it holds or a deadline passes.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import os
 import shutil
@@ -141,8 +142,10 @@ def page(shared_page, fresh):
 
 
 def set_plan_options(app, values: dict):
-    """Set the planner panel's inputs (defaults for the fields not in `values`)."""
-    defaults = PlanOptions()
+    """Set the planner panel's inputs (defaults for the fields not in `values`, but a
+    time limit that a busy machine never reaches: the iteration cap bounds a test's plan,
+    so that its verdict does not depend on the machine's speed)."""
+    defaults = dataclasses.replace(PlanOptions(), time_limit=600.0)
     for name in app.planner_panel.option_inputs:
         app.planner_panel.set_option(name, values.get(name, getattr(defaults, name)))
     app.state.update(seed=0)
@@ -354,6 +357,7 @@ def test_the_page_draws_the_robot(app, page):
 
 
 def test_clicking_plan_grows_a_tree_and_finds_a_verified_path(app, page):
+    set_plan_options(app, {})
     page.get_by_role("button", name="Plan", exact=True).click()
     snapshot = app.state.wait_for(lambda s: s.plan is not None, WAIT)
     assert snapshot is not None, "no plan result"

@@ -79,7 +79,8 @@ def box_color(app, which):
 
 
 def set_options(app, values: dict):
-    defaults = PlanOptions()
+    # A time limit a busy machine never reaches: the iteration cap bounds a test's plan.
+    defaults = dataclasses.replace(PlanOptions(), time_limit=600.0)
     for name in app.planner_panel.option_inputs:
         app.planner_panel.set_option(name, values.get(name, getattr(defaults, name)))
 

@@ -169,8 +169,10 @@ class TaskPlanner(EndPlanner):
         `collision_step` rad: `path_interpolation_is_free`), or from the next of an end's
         planned `ends` when the search found that end's tree boxed in (near the chest, a
         grasp's arms can hold the cube in a pocket of placements it cannot leave, while
-        another grasp of the same placement carries it away). `chosen` and `phases` follow
-        the ends replaced. Returns the result and the time of all the attempts."""
+        another grasp of the same placement carries it away), or afresh when a search ran out
+        of its share of the time left (`plan.time_limit` over the attempts to come). `chosen`
+        and `phases` follow the ends replaced. Returns the result and the time of all the
+        attempts."""
         options = self.options
         seconds = 0.0
         replaced: list[str] = []  # the ends planned again, in turn
@@ -187,6 +189,9 @@ class TaskPlanner(EndPlanner):
             limit = self.carry_options.time_limit
             if left <= 0:
                 raise Failed("timeout", f"carry: no path in {limit:g} s{note(attempt)}")
+            # Each attempt gets its share of what is left: a search's time to a path has a
+            # heavy tail, and a fresh one beats waiting longer on a stuck one.
+            share = left / (options.carry_attempts - attempt)
             if attempt:  # the page says which attempt runs (and times what is left)
                 self.emit(PhaseStarted("carry"))
             result = plan_transport(
@@ -195,7 +200,7 @@ class TaskPlanner(EndPlanner):
                 lifted_goal.placements[-1],
                 lifted_start.q[-1],
                 lifted_goal.q[-1],
-                dataclasses.replace(self.carry_options, time_limit=left),
+                dataclasses.replace(self.carry_options, time_limit=share),
                 self.rng,
                 self.emit,
                 self.caller_cancel,
@@ -204,11 +209,13 @@ class TaskPlanner(EndPlanner):
             self.carry_result = result  # kept on failure too: its trees
             if not result.ok:
                 timeout = result.reason == "timeout"
-                if attempt + 1 < options.carry_attempts and not timeout:
+                if attempt + 1 < options.carry_attempts:
                     again = self.replace_boxed(result, ends, chosen, phases)
                     if again:
                         replaced.append(" and the ".join(again) + "'s end")
                         continue
+                    if timeout:
+                        continue  # a fresh search in the time that is left
                 said = f"no path in {limit:g} s" if timeout else result.message
                 boxed = self.boxed_in(result, (lifted_start, lifted_goal))
                 raise Failed(result.reason, f"carry: {said}{boxed}{note(attempt)}")
@@ -218,7 +225,7 @@ class TaskPlanner(EndPlanner):
                 message = result.message + note(attempt)
                 return dataclasses.replace(result, message=message), seconds
         raise Failed(
-            "not_verified",
+            "collision",
             f"carry: each of {options.carry_attempts} paths touches something between two of "
             f"its waypoints (checked every {options.approach.step * 1e3:.0f} mrad)",
         )
