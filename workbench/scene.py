@@ -47,6 +47,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from workbench import palette
 from workbench.assets import ModelFileError
 from workbench.robot import RobotProfile, load_profile
 from workbench.scenario import TABLE_TOP_SIZE, Placement, Scenario
@@ -180,9 +181,9 @@ class Scene:
     # ------------------------------------------------------------------ building
 
     def _add_box(self, name: str, size, placement: pin.SE3) -> int:
-        color = {"table": [0.8, 0.7, 0.55, 1.0], "cube": [0.2, 0.5, 0.9, 1.0]}.get(
-            name, [0.85, 0.25, 0.2, 1.0]
-        )
+        # The page's colours (workbench.palette), which the recording draws these boxes in.
+        rgb = {"table": palette.TABLE, "cube": palette.START}.get(name, palette.OBSTACLE)
+        color = [c / 255 for c in rgb] + [1.0]
         ids = []
         for geometry_model in (self.collision_model, self.visual_model):
             box = pin.GeometryObject(name, 0, 0, placement, coal.Box(*size))
