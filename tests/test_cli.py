@@ -482,23 +482,31 @@ def _file_size_limit(limit: int):
     return limit_files
 
 
-def test_a_recording_cut_short_is_marked_and_the_exit_is_not_0(tmp_path, assets_dir):
+def test_a_recording_cut_short_is_marked_and_the_exit_is_not_0(
+    tmp_path, capsys, monkeypatch, assets_args
+):
+    """rerun's file writer stopping (a full disk) shows as its flush failing, what rerun
+    0.47 does then. (A real one, a file size limit on a child, is not used here: after its
+    file writer fails, rerun sometimes blocks for good in set_sinks, disconnect or the
+    stream's drop.)"""
+    import rerun as rr
+
+    def writer_stopped(self, *args, **kwargs):
+        raise RuntimeError("File-writer thread shut down prematurely")
+
+    monkeypatch.setattr(rr.RecordingStream, "flush", writer_stopped)
     folder = tmp_path / "recordings"
-    command = [sys.executable, "-m", "workbench.cli", "run", "--stages", "grasp"]
-    command += ["--recordings-dir", str(folder), "--json", str(tmp_path / "run.json")]
-    command += ["--assets", str(assets_dir), "--offline"]
-    done = subprocess.run(
-        command, preexec_fn=_file_size_limit(50_000), capture_output=True, text=True, timeout=120
-    )
-    assert done.returncode == EXIT_FAILED, done.stderr
-    assert "recording failed" in done.stderr and "cut short (File too large)" in done.stderr
-    assert "recording written" not in done.stdout
+    argv = ["run", "--stages", "grasp", "--recordings-dir", str(folder)]
+    assert main([*argv, "--json", str(tmp_path / "run.json"), *assets_args]) == EXIT_FAILED
+    out, err = outputs(capsys)
+    assert "recording failed" in err and "cut short (File-writer thread shut down" in err
+    assert "recording written" not in out
     (recording,) = list_recordings(folder)
-    assert recording.incomplete and "File too large" in recording.verdict
+    assert recording.incomplete and "recording failed" in recording.verdict
     assert not list(folder.glob("*.part"))
     report = json.loads((tmp_path / "run.json").read_text())
     assert report["recording"]["path"] == str(recording.path)
-    assert "File too large" in report["recording"]["failure"]
+    assert "cut short" in report["recording"]["failure"]
 
 
 def test_a_report_that_cannot_be_written_leaves_nothing_and_says_why(tmp_path, assets_dir):
