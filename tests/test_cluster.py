@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import multiprocessing
 import os
 import secrets
 import shutil
@@ -96,7 +97,7 @@ def two_nodes(monkeypatch) -> Iterator[TwoNodes]:
     ray_command = str(Path(sys.executable).with_name("ray"))
     auth = {"RAY_AUTH_TOKEN": secrets.token_hex(32)}  # the cluster's own, for every node
     for name, value in auth.items():
-        monkeypatch.setenv(name, value)  # this process drives the benchmark
+        monkeypatch.setenv(name, value)  # for the benchmarks this test starts
     temp = Path(tempfile.mkdtemp(prefix="wb-ray-", dir="/tmp"))  # short: Ray's socket paths
     port = free_port()
     tokens = TwoNodes(f"127.0.0.1:{port}", f"head-{os.getpid()}", f"second-{os.getpid()}")
@@ -134,8 +135,40 @@ def two_nodes(monkeypatch) -> Iterator[TwoNodes]:
         shutil.rmtree(temp, ignore_errors=True)
 
 
+def bench_killing_the_second_node(address: str, case_file: str, assets_dir: str, second: str):
+    """In a process of its own (Ray's driver state, its auth token among it, must not stay
+    in the test process, whose other tests start local instances): the benchmark on the
+    cluster, the second node (its raylet, agents and workers) killed at the first run in
+    after it started one of its own. Writes the report and what was killed to a JSON file
+    beside the case file."""
+    held: list[str] = []
+    killed: dict = {}
+
+    def kill_the_second_node(done, total, name):
+        if held:
+            return
+        nodes = processes_of(second)
+        held.extend(t for pid in nodes if (t := title(pid)).startswith("ray::run_in"))
+        if held:
+            kill(nodes)
+            killed.update(done=done, pids=sorted(nodes))
+
+    cases = load_cases(case_file).cases
+    started = time.perf_counter()
+    report = run_bench(
+        cases,
+        assets_dir,
+        BenchOptions(stages=("plan",), seeds=RUNS),
+        kill_the_second_node,
+        RayCluster(address),
+    )
+    wall = time.perf_counter() - started
+    out = Path(case_file).with_name("killed.json")
+    out.write_text(json.dumps({"report": report, "held": held, "killed": killed, "wall": wall}))
+
+
 def test_a_two_node_cluster_gives_the_serial_verdicts_and_survives_a_dead_node(
-    two_nodes, assets_dir, tmp_path, capsys
+    two_nodes, assets_dir, tmp_path
 ):
     case_file = tmp_path / "cases.toml"
     case_file.write_text(CASES, encoding="utf-8")
@@ -145,38 +178,30 @@ def test_a_two_node_cluster_gives_the_serial_verdicts_and_survives_a_dead_node(
     assert main([*argv, "--jobs", "1", "--json", str(tmp_path / "serial.json")]) == 0
     serial = json.loads((tmp_path / "serial.json").read_text())
     started = time.perf_counter()
-    assert main([*argv, "--ray", two_nodes.address, "--json", str(tmp_path / "ray.json")]) == 0
+    command = [str(Path(sys.executable).with_name("workbench")), *argv]
+    command += ["--ray", two_nodes.address, "--json", str(tmp_path / "ray.json")]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=600)
     cli_wall = time.perf_counter() - started
+    assert done.returncode == 0, done.stderr
     on_cluster = json.loads((tmp_path / "ray.json").read_text())
-    assert f"(Ray, {two_nodes.address}, started in" in capsys.readouterr().err
+    assert f"(Ray, {two_nodes.address}, started in" in done.stderr
     assert on_cluster["workers"]["slots"] == 2  # the head's CPU and the second node's
     assert without_timings(on_cluster["cases"]) == without_timings(serial["cases"])
     assert on_cluster["summary"]["plan"]["verified"] == RUNS
 
-    # Again, and kill the second node (its raylet, agents and workers) mid-run.
+    # Again, and kill the second node mid-run.
     second = processes_of(two_nodes.second)
-    held: list[str] = []
-    killed: dict[str, object] = {}
-
-    def kill_the_second_node(done, total, name):
-        """At the first run in after the second node started one of its own: kill it."""
-        if held:
-            return
-        nodes = processes_of(two_nodes.second)
-        held.extend(t for pid in nodes if (t := title(pid)).startswith("ray::run_in"))
-        if held:
-            kill(nodes)
-            killed.update(done=done, pids=nodes)
-
-    cases = load_cases(case_file).cases
-    options = BenchOptions(stages=("plan",), seeds=RUNS)
-    started = time.perf_counter()
-    report = run_bench(
-        cases, assets_dir, options, kill_the_second_node, RayCluster(two_nodes.address)
+    driver = multiprocessing.get_context("spawn").Process(
+        target=bench_killing_the_second_node,
+        args=(two_nodes.address, str(case_file), str(assets_dir), two_nodes.second),
     )
-    killed_wall = time.perf_counter() - started
+    driver.start()
+    driver.join(600)
+    assert driver.exitcode == 0
+    result = json.loads((tmp_path / "killed.json").read_text())
+    report, held, killed = result["report"], result["held"], result["killed"]
     assert held, "the second node never ran a run while the others were going"
-    assert not [pid for pid in second | killed["pids"] if alive(pid, within=10.0)]
+    assert not [pid for pid in second | set(killed["pids"]) if alive(pid, within=10.0)]
     assert report["partial"] is False and len(report["cases"]) == RUNS
     assert report["summary"]["errors"] == 0
     assert without_timings(report["cases"]) == without_timings(serial["cases"])
@@ -186,6 +211,6 @@ def test_a_two_node_cluster_gives_the_serial_verdicts_and_survives_a_dead_node(
     print(
         f"\ntwo nodes: --ray {two_nodes.address}: {cli_wall:.1f} s for {RUNS} runs, verdicts "
         f"as --jobs 1 ({serial['workers']['wall_seconds']:.1f} s); the second node killed "
-        f"after {killed['done']} runs were in, running {held}: {killed_wall:.1f} s, "
+        f"after {killed['done']} runs were in, running {held}: {result['wall']:.1f} s, "
         f"{len(on_second)} runs done there, {RUNS - len(on_second)} on the head, no errors"
     )
