@@ -500,7 +500,8 @@ def test_a_recording_cut_short_is_marked_and_the_exit_is_not_0(
     assert main([*argv, "--json", str(tmp_path / "run.json"), *assets_args]) == EXIT_FAILED
     out, err = outputs(capsys)
     assert "recording failed" in err and "cut short (File-writer thread shut down" in err
-    assert "recording written" not in out
+    assert "recording written" not in out and "run ok" not in out
+    assert "run failed: the stages worked, their recording did not" in out
     (recording,) = list_recordings(folder)
     assert recording.incomplete and "recording failed" in recording.verdict
     assert not list(folder.glob("*.part"))

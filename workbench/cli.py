@@ -691,11 +691,12 @@ def _run(args, terminal: Terminal) -> int:
     elif recording is not None:
         shown = escape(str(recording))
         out.print(f"recording written to {shown} (open it with: rerun {shown})")
-    verdict = (
-        "[green]ok[/green]"
-        if report.ok
-        else f"[red]failed[/red] at {report.failed_stage}: {report.reason}"
-    )
+    if not report.ok:
+        verdict = f"[red]failed[/red] at {report.failed_stage}: {report.reason}"
+    elif failure is not None:  # the stages worked; what was asked for was not all written
+        verdict = "[red]failed[/red]: the stages worked, their recording did not"
+    else:
+        verdict = "[green]ok[/green]"
     out.print(f"run {verdict} in {report.seconds:.2f} s (seed {report.seed})")
     if report_path is not None:
         _write_json(report_path, _report_json(scene, report, recorder))
