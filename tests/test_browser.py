@@ -52,6 +52,9 @@ VIEWPORT = {"width": 1280, "height": 800}
 WAIT = 60.0
 LONG_PLAN = {"lift": 0.0, "margin_xy": 0.3, "time_limit": 300.0, "max_iterations": 1_000_000}
 """Planner options with no way over the wall: the planner searches until cancelled."""
+PLAN_TIME = 60.0
+"""The tests' time limit for plans that must succeed: it bounds the whole task plan, and
+the worker yields the CPU to everything else (a shared machine's load slows it 10x)."""
 FAR = (1.3, -0.3)
 """A cube placement on the table, out of the hands' reach."""
 
@@ -142,7 +145,7 @@ def page(shared_page, fresh):
 
 def set_plan_options(app, values: dict):
     """Set the planner panel's inputs (defaults for the fields not in `values`)."""
-    defaults = PlanOptions()
+    defaults = PlanOptions(time_limit=PLAN_TIME)
     for name in app.planner_panel.option_inputs:
         app.planner_panel.set_option(name, values.get(name, getattr(defaults, name)))
     app.state.update(seed=0)

@@ -41,6 +41,9 @@ from workbench.task import verify_task_plan
 WAIT = 60.0
 LONG_PLAN = {"lift": 0.0, "margin_xy": 0.3, "time_limit": 300.0, "max_iterations": 10**6}
 """Planner options with no way over the wall: the planner searches until cancelled."""
+PLAN_TIME = 60.0
+"""The tests' time limit for plans that must succeed: it bounds the whole task plan, and
+the worker yields the CPU to everything else (a shared machine's load slows it 10x)."""
 FAR = (1.3, -0.3)
 """A cube placement on the table, out of the hands' reach."""
 
@@ -60,6 +63,7 @@ def fresh(app, default_scenario):
     """The app with both cubes back at the default scenario's placements, no results."""
     app.scene_panel.edit_obstacles.value = False
     app.run_panel.record_checkbox.value = False
+    set_options(app, {})
     for which in ("start", "goal"):
         app.scene_panel.move_cube(which, getattr(default_scenario, f"cube_{which}"))
     assert app.wait_idle(WAIT)
@@ -79,7 +83,7 @@ def box_color(app, which):
 
 
 def set_options(app, values: dict):
-    defaults = PlanOptions()
+    defaults = PlanOptions(time_limit=PLAN_TIME)
     for name in app.planner_panel.option_inputs:
         app.planner_panel.set_option(name, values.get(name, getattr(defaults, name)))
 
