@@ -17,7 +17,6 @@ every visual check retakes screenshots until it holds or a deadline passes.
 
 from __future__ import annotations
 
-import dataclasses
 import io
 import os
 import shutil
@@ -53,6 +52,10 @@ VIEWPORT = {"width": 1280, "height": 800}
 WAIT = 60.0
 LONG_PLAN = {"lift": 0.0, "margin_xy": 0.3, "time_limit": 300.0, "max_iterations": 1_000_000}
 """Planner options with no way over the wall: the planner searches until cancelled."""
+PLAN_TIME = 600.0
+"""The tests' time limit for plans that must succeed, which a busy machine never reaches
+(it bounds the whole task plan, and the worker yields the CPU to everything else): the
+iteration cap bounds a test's plan, so that its verdict does not depend on the speed."""
 FAR = (1.3, -0.3)
 """A cube placement on the table, out of the hands' reach."""
 
@@ -145,7 +148,7 @@ def set_plan_options(app, values: dict):
     """Set the planner panel's inputs (defaults for the fields not in `values`, but a
     time limit that a busy machine never reaches: the iteration cap bounds a test's plan,
     so that its verdict does not depend on the machine's speed)."""
-    defaults = dataclasses.replace(PlanOptions(), time_limit=600.0)
+    defaults = PlanOptions(time_limit=PLAN_TIME)
     for name in app.planner_panel.option_inputs:
         app.planner_panel.set_option(name, values.get(name, getattr(defaults, name)))
     app.state.update(seed=0)
