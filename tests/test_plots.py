@@ -234,9 +234,10 @@ def test_the_recording_reads_back_what_the_run_reported(run_figures, scene):
 # ---------------------------------------------------------------------------- the README
 
 
-def test_the_readme_figures_are_committed_small_and_quote_commands_it_shows():
-    readme = (PROJECT / "README.md").read_text(encoding="utf-8")
-    shown = re.findall(r"!\[[^\]]*\]\((assets/figures/[^)]+\.png)\)", readme)
+def test_the_documented_figures_are_committed_small_and_quote_commands_they_show():
+    """The figures of docs/measurements.md (linked from the README)."""
+    readme = (PROJECT / "docs" / "measurements.md").read_text(encoding="utf-8")
+    shown = re.findall(r"!\[[^\]]*\]\(\.\./(assets/figures/[^)]+\.png)\)", readme)
     assert len(shown) >= 9  # Figures 5, 6, 9, 10, 7-8 and the distributions
     paths = [PROJECT / name for name in shown]
     assert sum(path.stat().st_size for path in paths) < 1_000_000
