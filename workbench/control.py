@@ -182,7 +182,8 @@ class ControlResult:
 
 
 class ControlLaw:
-    """The torque law of this module's docstring, with its own pinocchio Data."""
+    """The torque law of this module's docstring, with its own pinocchio Data and buffers
+    (the 1 kHz loop makes no arrays but the ones pinocchio's bindings return)."""
 
     def __init__(self, scene: Scene, options: ControlOptions = ControlOptions()):
         self.model = scene.model
@@ -192,23 +193,40 @@ class ControlLaw:
         self.left = scene.left_hand_id
         self.right = scene.right_hand_id
         self.effort_limit = scene.model.effortLimit.copy()
+        self._effort_floor = -self.effort_limit
         self.half_weight = np.array([0.0, 0.0, scene.scenario.cube.mass * GRAVITY / 2])
+        self._acceleration = np.empty(scene.model.nv)
+        self._error = np.empty(scene.model.nv)
+        self.hands: tuple[pin.SE3, pin.SE3] | None = None
+        """The hand frames' placements at the last `torque`'s q."""
 
-    def torque(self, q, dq, q_ref, dq_ref, ddq_ref, force: float) -> np.ndarray:
+    def torque(self, q, dq, q_ref, dq_ref, ddq_ref, force: float, out=None) -> np.ndarray:
         """Joint torques for the measured (q, dq), the reference and the squeezing force (N).
 
-        Clipped to the URDF's effort limits. Leaves the hand placements in `self.data.oMf`.
+        Clipped to the URDF's effort limits; written into `out` when given. Leaves the hand
+        placements at q in `self.hands` (and `self.data.oMf`).
         """
         model, data, options = self.model, self.data, self.options
         # q - q_ref is pinocchio's difference in the workbench's chart (`Scene.pin_q`).
-        acceleration = ddq_ref + options.kp * (q_ref - q) + options.kd * (dq_ref - dq)
+        # ddq* = ddq_ref + kp (q_ref - q) + kd (dq_ref - dq), in place, in that order.
+        acceleration, error = self._acceleration, self._error
+        np.subtract(q_ref, q, out=error)
+        np.multiply(options.kp, error, out=error)
+        np.add(ddq_ref, error, out=acceleration)
+        np.subtract(dq_ref, dq, out=error)
+        np.multiply(options.kd, error, out=error)
+        np.add(acceleration, error, out=acceleration)
         configuration = self.pin_q(q)
-        tau = pin.rnea(model, data, configuration, dq, acceleration).copy()
-        pin.computeJointJacobians(model, data, configuration)
-        left = pin.updateFramePlacement(model, data, self.left).translation
-        right = pin.updateFramePlacement(model, data, self.right).translation
+        tau = pin.rnea(model, data, configuration, dq, acceleration)  # (a new array)
         if force > 0.0:
-            between = right - left
+            pin.computeJointJacobians(model, data, configuration)  # and the placements
+        else:
+            pin.forwardKinematics(model, data, configuration)  # the placements alone
+        left = pin.updateFramePlacement(model, data, self.left)
+        right = pin.updateFramePlacement(model, data, self.right)
+        self.hands = left, right
+        if force > 0.0:
+            between = right.translation - left.translation
             push = force / math.sqrt(between @ between) * between
             weight = (
                 self.half_weight * (force / options.squeeze_force)
@@ -220,7 +238,8 @@ class ControlLaw:
             jacobian_right = pin.getFrameJacobian(model, data, self.right, rotation)[:3]
             tau += jacobian_left.T @ (push + weight) + jacobian_right.T @ (weight - push)
         # (np.minimum/np.maximum: half the cost of np.clip on small vectors)
-        return np.minimum(np.maximum(tau, -self.effort_limit), self.effort_limit)
+        np.maximum(tau, self._effort_floor, out=tau)
+        return np.minimum(tau, self.effort_limit, out=tau if out is None else out)
 
 
 # ---------------------------------------------------------------------------- the run
@@ -290,7 +309,9 @@ def simulate_task(
 def _run(scene, sim: SimWorld, reference: TaskTrajectory, options, on_event, cancel):
     """The 1 kHz loop; returns (all steps, None or (reason, message) when stopped early)."""
     law = ControlLaw(scene, options)
-    placements = law.data.oMf
+    # The loop's calls, bound once (each step makes five of them).
+    read_state, read_cube, step = sim.read_state, sim.read_cube, sim.step
+    torque, contact_counts, every = law.torque, sim.contact_counts, options.contact_every
     initial = reference.sample(0.0)
     sim.reset(initial.q[0])
     sim.place_cube(pin.XYZQUATToSE3(initial.cube[0]))
@@ -298,7 +319,7 @@ def _run(scene, sim: SimWorld, reference: TaskTrajectory, options, on_event, can
     nq = scene.model.nv  # one coordinate per degree of freedom (`Scene.pin_q`)
     batches = []
     stopped = None
-    contacts = np.zeros(3)
+    contacts = (0, 0, 0)
     hook_offsets = scene.hook_offsets
     for batch_start in range(0, total, options.batch_steps):
         if cancel is not None and cancel.is_set():
@@ -311,18 +332,17 @@ def _run(scene, sim: SimWorld, reference: TaskTrajectory, options, on_event, can
         force, cube_ref = options.squeeze_force * planned.grip, planned.cube
         q_log, dq_log, tau_log = np.empty((k, nq)), np.empty((k, nq)), np.empty((k, nq))
         cube_log, contact_log = np.empty((k, 7)), np.empty((k, 3))
-        hand_positions, hand_rotations = np.empty((k, 2, 3)), np.empty((k, 2, 3, 3))
+        hands = np.empty((k, 2, 4, 4))  # the hand frames' homogeneous placements
         for i in range(k):
-            q, dq = sim.state()
-            cube_log[i] = sim.cube_xyzquat()
-            tau = law.torque(q, dq, q_ref[i], dq_ref[i], ddq_ref[i], force[i])
-            left, right = placements[law.left], placements[law.right]
-            hand_positions[i, 0], hand_positions[i, 1] = left.translation, right.translation
-            hand_rotations[i, 0], hand_rotations[i, 1] = left.rotation, right.rotation
-            sim.step(tau)
-            if (batch_start + i) % options.contact_every == 0:
-                contacts = sim.contact_counts()
-            q_log[i], dq_log[i], tau_log[i], contact_log[i] = q, dq, tau, contacts
+            q, dq = q_log[i], dq_log[i]
+            read_state(q, dq)
+            read_cube(cube_log[i])
+            step(torque(q, dq, q_ref[i], dq_ref[i], ddq_ref[i], force[i], tau_log[i]))
+            left, right = law.hands
+            hands[i, 0], hands[i, 1] = left.homogeneous, right.homogeneous
+            if (batch_start + i) % every == 0:
+                contacts = contact_counts()
+            contact_log[i] = contacts
         batch = SimSteps(
             t=t,
             phase=phase,
@@ -333,7 +353,7 @@ def _run(scene, sim: SimWorld, reference: TaskTrajectory, options, on_event, can
             dq_ref=dq_ref,
             cube=cube_log,
             cube_ref=cube_ref,
-            hand_errors=_hand_errors(hand_positions, hand_rotations, cube_log, hook_offsets),
+            hand_errors=_hand_errors(hands, cube_log, hook_offsets),
             force=force,
             contacts=contact_log,
         )
@@ -348,8 +368,10 @@ def _run(scene, sim: SimWorld, reference: TaskTrajectory, options, on_event, can
     return steps, stopped
 
 
-def _hand_errors(hand_positions, hand_rotations, cube_placements, hook_offsets) -> np.ndarray:
-    """(k, 4) distance and angle from each hand to its hook on the simulated cube."""
+def _hand_errors(hands, cube_placements, hook_offsets) -> np.ndarray:
+    """(k, 4) distance and angle from each hand ((k, 2, 4, 4) homogeneous placements) to
+    its hook on the simulated cube."""
+    hand_positions, hand_rotations = hands[:, :, :3, 3], hands[:, :, :3, :3]
     cube_rotations = rotation_matrices(cube_placements[:, 3:])
     errors = np.empty((len(cube_placements), 4))
     for side, offset in enumerate(hook_offsets):

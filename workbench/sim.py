@@ -24,8 +24,9 @@ and three times the inertia pybullet computes for it (the lab's cube URDF asks f
 `inertia_scaling`: it steadies a light box between two hands).
 
 Each world has its own physics client (DIRECT unless a GUI is asked for), so several can
-live in one process. The 1 kHz loop calls `state()`, `step(tau)`, `cube_xyzquat()` and
-`contact_counts()`: each is kept to one or two pybullet calls (plus the step).
+live in one process. The 1 kHz loop calls `read_state()`, `read_cube()` (which write into
+its logs' rows), `step(tau)` and `contact_counts()`: each is one pybullet call (plus the
+step).
 """
 
 from __future__ import annotations
@@ -272,10 +273,18 @@ class SimWorld:
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Measured joint positions and velocities, in pinocchio's order."""
+        q, dq = np.empty(len(self.joint_indices)), np.empty(len(self.joint_indices))
+        self.read_state(q, dq)
+        return q, dq
+
+    def read_state(self, q: np.ndarray, dq: np.ndarray) -> None:
+        """`state()` written into q and dq (rows of the 1 kHz loop's logs): one pybullet
+        call, no arrays made."""
         states = pybullet.getJointStates(
             self.robot, self.joint_indices, physicsClientId=self._client
         )
-        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        q[:] = [s[0] for s in states]
+        dq[:] = [s[1] for s in states]
 
     def step(self, tau: np.ndarray):
         """Apply joint torques (pinocchio's order) for one time step."""
@@ -293,10 +302,17 @@ class SimWorld:
 
     def cube_xyzquat(self) -> np.ndarray:
         """The cube's placement as x, y, z, qx, qy, qz, qw (`pin.SE3ToXYZQUAT`'s xyzquat)."""
+        xyzquat = np.empty(7)
+        self.read_cube(xyzquat)
+        return xyzquat
+
+    def read_cube(self, xyzquat: np.ndarray) -> None:
+        """`cube_xyzquat()` written into a (7,) row."""
         position, orientation = pybullet.getBasePositionAndOrientation(
             self.cube, physicsClientId=self._client
         )
-        return np.array((*position, *orientation))
+        xyzquat[:3] = position
+        xyzquat[3:] = orientation
 
     def cube_placement(self) -> pin.SE3:
         return pin.XYZQUATToSE3(self.cube_xyzquat())
