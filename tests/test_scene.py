@@ -138,3 +138,13 @@ def test_hands_against_the_cube_only_when_asked(scene, default_scenario):
     pairs = scene.collision_pairs(q, cube, hands_clearance=0.003)
     assert ("LARM_JOINT5_Link", "cube") in pairs and ("RARM_JOINT5_Link", "cube") in pairs
     assert not scene.collides(scene.q_rest, cube, hands_clearance=0.003)
+
+
+def test_hand_positions_are_the_hand_placements_row_by_row(scene):
+    rng = np.random.default_rng(5)
+    q = rng.uniform(*scene.sampling_bounds, size=(20, scene.model.nv))
+    positions = scene.hand_positions(q)
+    for row, configuration in zip(positions, q):
+        left, right = scene.hand_placements(configuration)
+        assert np.array_equal(row, [left.translation, right.translation])
+    assert scene.hand_positions(q[:0]).shape == (0, 2, 3)

@@ -119,3 +119,21 @@ def test_a_close_from_a_grasp_on_a_joint_limit_stays_within_the_limits(scene):
     assert q[:, joint].max() <= high + 1e-12
     assert np.all(q >= scene.lower - 1e-12) and np.all(q <= scene.upper + 1e-12)
     assert np.abs(q[-1] - samples[-1]).max() < 1e-12
+
+
+def test_verify_reuses_only_the_verdicts_of_the_same_trajectories(scene, built, plan):
+    """The build passes its own held verdicts on (not sampled again); a verdict is tied to
+    its trajectory object, so a changed phase is checked in full."""
+    verdict = verify_task_trajectory(scene, built.trajectory, plan)
+    assert verdict.ok and verdict.max_hand_deviation_m == built.max_hand_deviation_m
+    segments = list(built.trajectory.segments)
+    index = next(i for i, s in enumerate(segments) if s.phase == "carry")
+    carry = segments[index].trajectory
+    passed = {carry: dataclasses.replace(verdict, message="reused")}
+    # The same objects: the given verdict stands for the carry.
+    assert verify_task_trajectory(scene, built.trajectory, plan, checked=passed).ok
+    # A carry that runs too fast is another object: checked again, and refused.
+    fast = carry.time_scaled(0.5)
+    segments[index] = dataclasses.replace(segments[index], trajectory=fast)
+    refused = verify_task_trajectory(scene, TaskTrajectory(tuple(segments)), plan, checked=passed)
+    assert not refused.ok and refused.reason in ("velocity", "acceleration")

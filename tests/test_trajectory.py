@@ -11,6 +11,7 @@ import pytest
 from workbench.curves import Bezier, PiecewiseBezier, bernstein, fit_spline, segment_demand
 from workbench.grasp import GraspOptions, solve_grasp
 from workbench.path import Path
+from workbench.quaternions import quaternions_of
 from workbench.trajectory import (
     CubeMotion,
     Trajectory,
@@ -338,3 +339,36 @@ def test_through_waypoints_is_the_path_itself(scene, path):
     breaks = motion.positions.breakpoints
     q = motion.evaluate(breaks)[0]
     assert np.abs(q - path.q).max() < 1e-12  # at rest at each waypoint, on it
+
+
+# ---------------------------------------------------------------------------- vectorised parts
+
+
+def test_cube_motion_is_pinocchios_interpolation_all_at_once():
+    rng = np.random.default_rng(3)
+    placements = [pin.SE3.Random() for _ in range(5)]
+    # a turn below the series' threshold, and a pure translation
+    placements.append(placements[-1] * pin.exp6(np.array([0.01, 0.0, 0.0, 0.0, 0.0, 1e-6])))
+    placements.append(placements[-1] * pin.exp6(np.array([0.01, 0.02, 0.0, 0.0, 0.0, 0.0])))
+    motion = CubeMotion(np.cumsum(rng.uniform(0.1, 1.0, len(placements))), tuple(placements))
+    times = np.linspace(motion.times[0] - 0.5, motion.times[-1] + 0.5, 2001)
+    clipped = np.clip(times, motion.times[0], motion.times[-1])
+    index = np.minimum(np.searchsorted(motion.times, clipped, side="right") - 1, 5)
+    alpha = (clipped - motion.times[index]) / np.diff(motion.times)[index]
+    expected = [
+        pin.SE3ToXYZQUAT(
+            placements[i] * pin.exp6(a * pin.log6(placements[i].actInv(placements[i + 1])).vector)
+        )
+        for i, a in zip(index, alpha)
+    ]
+    assert np.allclose(motion.xyzquat(times), expected, atol=1e-12, rtol=0)
+    assert np.allclose(motion.xyzquat(float(times[7])), expected[7], atol=1e-12, rtol=0)
+    for placement, row in zip(motion.placements_at(times[::50]), expected[::50]):
+        assert np.allclose(pin.SE3ToXYZQUAT(placement), row, atol=1e-12, rtol=0)
+
+
+def test_quaternions_of_rotations_have_pinocchios_signs():
+    rotations = [pin.SE3.Random().rotation for _ in range(500)]
+    rotations += [pin.exp3(np.array(v)) for v in ([math.pi, 0, 0], [0, 3.1, 0.1], [0, 0, 0])]
+    expected = [pin.SE3ToXYZQUAT(pin.SE3(r, np.zeros(3)))[3:] for r in rotations]
+    assert np.allclose(quaternions_of(np.array(rotations)), expected, atol=1e-15, rtol=0)

@@ -478,8 +478,6 @@ def _max_slip(scene: Scene, steps: SimSteps, rows: np.ndarray) -> float:
     its offset at the first of them."""
     if rows.size == 0:
         return math.inf
-    offsets = np.empty((rows.size, 3))
-    for row, index in enumerate(rows):
-        left, right = scene.hand_placements(steps.q[index])
-        offsets[row] = steps.cube[index, :3] - (left.translation + right.translation) / 2
+    hands = scene.hand_positions(steps.q[rows])
+    offsets = steps.cube[rows, :3] - (hands[:, 0] + hands[:, 1]) / 2
     return float(np.max(np.linalg.norm(offsets - offsets[0], axis=1)))

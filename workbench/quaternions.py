@@ -46,3 +46,43 @@ def quaternion_angle(quaternions, reference) -> np.ndarray:
     norms = np.linalg.norm(quaternions, axis=1) * np.linalg.norm(reference)
     cosine = np.abs(quaternions @ reference) / np.where(norms > 0, norms, 1.0)
     return 2.0 * np.arccos(np.clip(cosine, 0.0, 1.0))
+
+
+def quaternions_of(rotations) -> np.ndarray:
+    """(k, 4) unit quaternions x, y, z, w of (k, 3, 3) rotation matrices, with the signs
+    `pin.SE3ToXYZQUAT` gives them (Eigen's conversion: w > 0 when the trace is positive,
+    else the component of the largest diagonal entry)."""
+    r = np.asarray(rotations, dtype=float)
+    trace = r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2]
+    out = np.empty((len(r), 4))
+    with np.errstate(divide="ignore", invalid="ignore"):  # (the branches not taken)
+        root = np.sqrt(trace + 1.0)
+        half = 0.5 / root
+        candidates = [
+            np.stack(
+                [
+                    (r[:, 2, 1] - r[:, 1, 2]) * half,
+                    (r[:, 0, 2] - r[:, 2, 0]) * half,
+                    (r[:, 1, 0] - r[:, 0, 1]) * half,
+                    0.5 * root,
+                ],
+                axis=1,
+            )
+        ]
+        for i in range(3):
+            j, k = (i + 1) % 3, (i + 2) % 3
+            root = np.sqrt(r[:, i, i] - r[:, j, j] - r[:, k, k] + 1.0)
+            half = 0.5 / root
+            quaternion = np.empty((len(r), 4))
+            quaternion[:, i] = 0.5 * root
+            quaternion[:, 3] = (r[:, k, j] - r[:, j, k]) * half
+            quaternion[:, j] = (r[:, j, i] + r[:, i, j]) * half
+            quaternion[:, k] = (r[:, k, i] + r[:, i, k]) * half
+            candidates.append(quaternion)
+    diagonal = np.einsum("kii->ki", r)
+    largest = np.where(diagonal[:, 1] > diagonal[:, 0], 1, 0)
+    largest = np.where(diagonal[:, 2] > diagonal[np.arange(len(r)), largest], 2, largest)
+    branch = np.where(trace > 0, 0, 1 + largest)
+    for index, quaternion in enumerate(candidates):
+        out[branch == index] = quaternion[branch == index]
+    return out

@@ -346,6 +346,20 @@ class Scene:
             pin.updateFramePlacement(self.model, data, self.right_hand_id),
         )
 
+    def hand_positions(self, q: np.ndarray) -> np.ndarray:
+        """(k, 2, 3) world positions of the left and right hand frames at (k, nv) q: what
+        `hand_placements` gives, row by row, without its per-call overhead (for the
+        trajectory's and the delivery's checks, which ask for thousands)."""
+        model, data = self.model, self.data().model
+        left, right = self.hand_ids
+        kinematics, frame = pin.forwardKinematics, pin.updateFramePlacement
+        positions = np.empty((len(q), 2, 3))
+        for row, configuration in enumerate(q):
+            kinematics(model, data, self.pin_q(configuration))
+            positions[row, 0] = frame(model, data, left).translation
+            positions[row, 1] = frame(model, data, right).translation
+        return positions
+
     def out_of_reach(self, cube: pin.SE3 | Placement) -> str | None:
         """Which hook no configuration can reach, or None. A quick bound, not a proof of
         reachability: a hook is out of reach when it is farther from every position its

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -201,6 +202,7 @@ def build_task_trajectory(
             seconds=time.perf_counter() - started,
         )
     segments: list[TaskSegment] = []
+    checked: dict[Trajectory, TrajectoryVerdict] = {}  # what build_trajectory verified
     uniform = math.nan
     with threadpool_limits(1, "blas"):  # see trajectory.build_trajectory
         for phase in phases:
@@ -217,6 +219,14 @@ def build_task_trajectory(
                 if phase.name == "carry":
                     uniform = built.uniform_duration_s
                 segments.append(TaskSegment(phase.name, built.trajectory, (1.0, 1.0)))
+                checked[built.trajectory] = TrajectoryVerdict(
+                    True,
+                    built.reason,
+                    built.message,
+                    built.max_hand_deviation_m,
+                    built.max_velocity_ratio,
+                    built.max_acceleration_ratio,
+                )
                 continue
             resting = pin.SE3ToXYZQUAT(phase.path.placements[0])
             q = phase.path.q
@@ -230,7 +240,7 @@ def build_task_trajectory(
             if phase.name == "close":
                 segments += _grip_change(phase.name, q[-1], (0.0, 1.0), resting, options)
     trajectory = TaskTrajectory(tuple(segments))
-    verdict = verify_task_trajectory(scene, trajectory, phases, options, tolerances)
+    verdict = verify_task_trajectory(scene, trajectory, phases, options, tolerances, checked)
     durations = {name: end - start for name, (start, end) in trajectory.phase_times().items()}
     return TaskTrajectoryResult(
         ok=verdict.ok,
@@ -289,6 +299,7 @@ def verify_task_trajectory(
     phases: TaskPlan | tuple[Phase, ...],
     options: TrajectoryOptions = TrajectoryOptions(),
     tolerances: TrajectoryTolerances = TrajectoryTolerances(),
+    checked: Mapping[Trajectory, TrajectoryVerdict] | None = None,
 ) -> TrajectoryVerdict:
     """Check a task trajectory against its plan by sampling:
 
@@ -299,6 +310,10 @@ def verify_task_trajectory(
     - free phases start and end at their plan's ends; every `sample_step` within the
       limits of position, velocity and acceleration; every `collision_step` no actual
       contact (the hands may touch the cube only while closing and releasing).
+
+    `checked` holds the verdicts of held phases' trajectories that `verify_trajectory`
+    already accepted against the same paths, options and tolerances (the build's own, by
+    identity): those are not sampled again (a third of the stage's time).
     """
     phases = phases.phases if isinstance(phases, TaskPlan) else tuple(phases)
     names = [s.phase for s in trajectory.segments]
@@ -326,7 +341,9 @@ def verify_task_trajectory(
         if segment.grip != _grip_of(phase, _is_hold(motion), segment.grip):
             return TrajectoryVerdict(False, "grip", f"{where}: grip {segment.grip}")
         if phase.held:
-            verdict = verify_trajectory(scene, motion, phase.path, options, tolerances)
+            verdict = (checked or {}).get(motion) or verify_trajectory(
+                scene, motion, phase.path, options, tolerances
+            )
             if not verdict.ok:
                 return TrajectoryVerdict(
                     False, verdict.reason, f"{name}: {verdict.message}", **worst

@@ -63,6 +63,7 @@ from threadpoolctl import threadpool_limits
 from workbench.curves import Bezier, PiecewiseBezier, SplineFit, bernstein, segment_demand
 from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, Range, check_ranges
 from workbench.path import Path
+from workbench.quaternions import quaternions_of, rotation_matrices
 from workbench.scene import Scene, format_pairs
 
 LIMIT_SLACK = 1e-6
@@ -116,22 +117,61 @@ class CubeMotion:
         object.__setattr__(self, "times", times)
         object.__setattr__(self, "placements", tuple(p.copy() for p in self.placements))
         object.__setattr__(self, "_twists", twists)
+        object.__setattr__(self, "_rotations", np.array([p.rotation for p in self.placements]))
+        object.__setattr__(
+            self, "_translations", np.array([p.translation for p in self.placements])
+        )
 
-    def placements_at(self, t) -> list[pin.SE3]:
-        """The cube's placements at times t (clipped to the first and last times)."""
+    def frames_at(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """(k, 3, 3) rotations and (k, 3) positions of the cube at (k,) times t (clipped to
+        the first and last times): `placements_at`, all at once (`_exp6`)."""
         times = self.times
         t = np.clip(np.asarray(t, dtype=float).reshape(-1), times[0], times[-1])
         index = np.minimum(np.searchsorted(times, t, side="right") - 1, len(times) - 2)
         alpha = (t - times[index]) / (times[index + 1] - times[index])
-        return [self.placements[i] * pin.exp6(a * self._twists[i]) for i, a in zip(index, alpha)]
+        rotation, translation = _exp6(alpha[:, None] * self._twists[index])
+        start = self._rotations[index]
+        return start @ rotation, self._translations[index] + np.einsum(
+            "kab,kb->ka", start, translation
+        )
+
+    def placements_at(self, t) -> list[pin.SE3]:
+        """The cube's placements at times t (clipped to the first and last times):
+        pinocchio's interpolation ``placements[i] * exp6(alpha * log6(...))``."""
+        return [pin.SE3(r, p) for r, p in zip(*self.frames_at(t))]
 
     def xyzquat(self, t) -> np.ndarray:
         """(k, 7) x, y, z, qx, qy, qz, qw at (k,) times; (7,) for a scalar time."""
-        rows = np.array([pin.SE3ToXYZQUAT(p) for p in self.placements_at(t)])
+        rotations, positions = self.frames_at(t)
+        rows = np.concatenate([positions, quaternions_of(rotations)], axis=1)
         return rows[0] if np.ndim(t) == 0 else rows
 
     def time_scaled(self, factor: float) -> CubeMotion:
         return CubeMotion(self.times[0] + factor * (self.times - self.times[0]), self.placements)
+
+
+def _exp6(twists: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(k, 3, 3) rotations and (k, 3) translations of pinocchio's `exp6` of (k, 6) twists
+    (linear, angular): R = I + A K + B K^2, t = (I + B K + C K^2) v with K = [w]x,
+    A = sin(th) / th, B = (1 - cos(th)) / th^2, C = (th - sin(th)) / th^3 (their series
+    below 1e-4 rad, where the last terms are below 1e-18). Checked against pinocchio in
+    tests/test_trajectory.py."""
+    linear, angular = twists[:, :3], twists[:, 3:]
+    theta = np.linalg.norm(angular, axis=1)
+    small = theta < 1e-4
+    safe = np.where(small, 1.0, theta)
+    square = theta**2
+    a = np.where(small, 1.0 - square / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - square / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    c = np.where(small, 1.0 / 6.0 - square / 120.0, (safe - np.sin(safe)) / safe**3)
+    x, y, z = angular.T
+    zero = np.zeros_like(x)
+    k = np.stack([zero, -z, y, z, zero, -x, -y, x, zero], axis=1).reshape(-1, 3, 3)
+    k2 = k @ k
+    eye = np.eye(3)
+    rotation = eye + a[:, None, None] * k + b[:, None, None] * k2
+    v = eye + b[:, None, None] * k + c[:, None, None] * k2
+    return rotation, np.einsum("kab,kb->ka", v, linear)
 
 
 @dataclass(frozen=True, eq=False)
@@ -375,12 +415,21 @@ def _smoothest_fit(
     fit = SplineFit(data_times, data_q, segments)
     cube = CubeMotion(times, path.placements)
     samples = _waypoint_samples(times, options.deviation_samples)
-    hooks = _hooks(scene, cube.placements_at(samples))
+    hooks = _hooks(scene, *cube.frames_at(samples))
+
+    def deviation(trajectory: Trajectory, rows=slice(None)) -> float:
+        q = trajectory.evaluate(samples[rows])[0]
+        return float(_hand_deviations(scene, q, hooks[rows]).max())
 
     def attempt(log_smoothing: float) -> tuple[Trajectory, float]:
+        """The fit and its deviation, or, when too far, a lower bound of it: a fit that
+        strays past the target at every `_COARSE_STRIDE`-th sample (most of those rounded
+        too far do) is not measured at the others."""
         trajectory = Trajectory(fit.curve(10.0**log_smoothing, scene.lower, scene.upper), cube)
-        q = trajectory.evaluate(samples)[0]
-        return trajectory, float(_hand_deviations(scene, q, hooks).max())
+        bound = deviation(trajectory, slice(None, None, _COARSE_STRIDE))
+        if bound > options.target_deviation:
+            return trajectory, bound
+        return trajectory, deviation(trajectory)
 
     # The deviation is not monotonic in the smoothing: almost none lets the spline ring
     # between waypoints. So scan the decades from the smoothest down, then bisect below the
@@ -390,8 +439,8 @@ def _smoothest_fit(
         tried.append(attempt(log_smoothing))
         if tried[-1][1] <= options.target_deviation:
             break
-    else:
-        return min(tried, key=lambda t: t[1])
+    else:  # none within the target: the closest, measured at every sample
+        return min(((t, deviation(t)) for t, _ in tried), key=lambda t: t[1])
     best = tried[-1]
     low, high = log_smoothing, log_smoothing + 1.0
     for _ in range(options.smoothing_steps if len(tried) > 1 else 0):
@@ -404,6 +453,8 @@ def _smoothest_fit(
     return best
 
 
+_COARSE_STRIDE = 8
+"""Every how many deviation samples a fit is measured first (`_smoothest_fit`)."""
 _SMOOTHING_RANGE = (-12.0, 0.0)
 """log10 of the smoothing weights searched: from a bare tie-breaker (interpolation) to a
 penalty that dominates any path's residuals (in s on [0, 1] as in seconds)."""
@@ -453,17 +504,35 @@ def _profiled_times(
             axis=1
         )
         ceiling[[0, -1]] = 0.0  # from rest, to rest
+    # The passes run along the grid one point at a time, on plain floats (three times
+    # faster than NumPy on 15 joints); the same operations as NumPy's, hence the same
+    # numbers: (a - |Q''| x) clipped at 0, over |Q'|, least over the joints (NaN, from
+    # 0 / 0, wins as in np.min: that point then bounds nothing).
+    bounds, turns, slopes = acceleration.tolist(), turn.tolist(), slope.tolist()
 
-        def rise(k: int, x: float) -> float:
-            return (
-                2.0 * step * float(np.min(np.maximum(acceleration - turn[k] * x, 0.0) / slope[k]))
-            )
+    def rise(k: int, x: float) -> float:
+        least = math.inf
+        for limit, bend, gradient in zip(bounds, turns[k], slopes[k]):
+            room = limit - bend * x
+            if room < 0.0:
+                room = 0.0
+            if gradient == 0.0:  # a joint standing still here: no bound, or 0 / 0
+                if room > 0.0:
+                    continue
+                return math.nan
+            value = room / gradient
+            if value != value:
+                return math.nan
+            if value < least:
+                least = value
+        return 2.0 * step * least
 
-        x = ceiling.copy()
-        for k in range(len(grid) - 1):
-            x[k + 1] = min(x[k + 1], x[k] + rise(k, x[k]))
-        for k in range(len(grid) - 1, 0, -1):
-            x[k - 1] = min(x[k - 1], x[k] + rise(k, x[k]))
+    x = ceiling.tolist()
+    for k in range(len(grid) - 1):
+        x[k + 1] = min(x[k + 1], x[k] + rise(k, x[k]))
+    for k in range(len(grid) - 1, 0, -1):
+        x[k - 1] = min(x[k - 1], x[k] + rise(k, x[k]))
+    x = np.array(x)
     speed = np.sqrt(x)
     # Constant ds/dt acceleration between grid points: dt = 2 ds / (w_k + w_k+1).
     clock = np.concatenate(
@@ -475,17 +544,16 @@ def _profiled_times(
 # ---------------------------------------------------------------------------- hands and checks
 
 
-def _hooks(scene: Scene, cubes: Sequence[pin.SE3]) -> np.ndarray:
-    """(k, 2, 3) positions of the left and right hooks of each cube placement."""
-    rotations = np.array([c.rotation for c in cubes])
-    centres = np.array([c.translation for c in cubes])
+def _hooks(scene: Scene, rotations: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """(k, 2, 3) positions of the left and right hooks of the cube at (k, 3, 3) rotations
+    and (k, 3) centres."""
     offsets = np.array([o.translation for o in scene.hook_offsets])  # in the cube's frame
     return centres[:, None, :] + np.einsum("kab,hb->kha", rotations, offsets)
 
 
 def _hand_deviations(scene: Scene, q: np.ndarray, hooks: np.ndarray) -> np.ndarray:
     """(k,) distance (m) of the farther hand from its hook, for each q and (2, 3) hooks."""
-    hands = np.array([[h.translation for h in scene.hand_placements(c)] for c in q])
+    hands = scene.hand_positions(q)
     return np.linalg.norm(hands - hooks, axis=2).max(axis=1).reshape(len(q))
 
 
@@ -775,8 +843,9 @@ def verify_trajectory(
             f"the cube strays {stray * 1e3:.2f} mm from the path",
             **ratios,
         )
-    cubes = [pin.XYZQUATToSE3(row) for row in trajectory.cube_placements(times)]
-    deviations = _hand_deviations(scene, q, _hooks(scene, cubes))
+    cubes = trajectory.cube_placements(times)
+    hooks = _hooks(scene, rotation_matrices(cubes[:, 3:]), cubes[:, :3])
+    deviations = _hand_deviations(scene, q, hooks)
     deviation = float(deviations.max())
     figures = dict(ratios, max_hand_deviation_m=deviation)
     if deviation > tolerances.max_deviation:
