@@ -148,3 +148,15 @@ def test_hand_positions_are_the_hand_placements_row_by_row(scene):
         left, right = scene.hand_placements(configuration)
         assert np.array_equal(row, [left.translation, right.translation])
     assert scene.hand_positions(q[:0]).shape == (0, 2, 3)
+
+
+def test_the_visual_meshes_are_read_on_first_use_and_shared(default_scenario, assets_dir):
+    from workbench.scene import Scene
+
+    fresh = Scene(default_scenario, assets_dir)
+    assert fresh._visual.model is None  # the headless stages never read them
+    moved = fresh.with_cube(default_scenario.cube_goal, default_scenario.cube_start)
+    names = [g.name for g in fresh.visual_model.geometryObjects]
+    assert moved.visual_model is fresh.visual_model
+    assert names[-3:] == ["table", "obstacle:wall", "cube"]
+    assert len(names) > len(fresh.robot.hands)

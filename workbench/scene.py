@@ -40,7 +40,7 @@ import math
 import threading
 import warnings
 import xml.etree.ElementTree as ElementTree
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import coal
@@ -100,16 +100,11 @@ class Scene:
         self.robot: RobotProfile = robot
         self.robot_files = files
 
-        model, collision, visual = _loaded(
-            files.urdf,
-            lambda: pin.buildModelsFromUrdf(
-                str(files.urdf), package_dirs=[str(d) for d in files.package_dirs]
-            ),
-        )
+        model, collision = _loaded(files.urdf, lambda: _robot_models(files, pin.COLLISION))
         if robot.locked:
-            model, (collision, visual) = _locked(robot, model, (collision, visual))
+            model, (collision,) = _locked(robot, model, (collision,))
         _check_joints(robot, model)
-        _place_base(model, (collision, visual), scenario.robot_base.se3())
+        _place_base(model, (collision,), scenario.robot_base.se3())
         collision.addAllCollisionPairs()
         if files.srdf is not None:
             _check_srdf_links(robot, model, files.srdf)
@@ -127,7 +122,9 @@ class Scene:
         """The joint limits per coordinate of q, infinite for continuous joints."""
         self.acceleration_limit = np.full(model.nv, robot.acceleration_limit)
         self.collision_model: pin.GeometryModel = collision
-        self.visual_model: pin.GeometryModel = visual
+        # The visual meshes (a quarter of a second of the Nextage's start-up) are read when
+        # first asked for: the headless stages never look at them.
+        self._visual = _LazyVisual(threading.Lock())
         self.robot_geometry_count = len(collision.geometryObjects)
 
         self.left_hand_id, self.right_hand_id = (
@@ -179,16 +176,31 @@ class Scene:
 
     # ------------------------------------------------------------------ building
 
+    @property
+    def visual_model(self) -> pin.GeometryModel:
+        """The robot's visual meshes and the scene's boxes (read on first use, then kept)."""
+        lazy = self._visual
+        with lazy.lock:
+            if lazy.model is None:
+                model, visual = _loaded(
+                    self.robot_files.urdf, lambda: _robot_models(self.robot_files, pin.VISUAL)
+                )
+                if self.robot.locked:
+                    model, (visual,) = _locked(self.robot, model, (visual,))
+                _place_base(model, (visual,), self.scenario.robot_base.se3())
+                for box in lazy.boxes:
+                    visual.addGeometryObject(box.copy())
+                lazy.model = visual
+            return lazy.model
+
     def _add_box(self, name: str, size, placement: pin.SE3) -> int:
         color = {"table": [0.8, 0.7, 0.55, 1.0], "cube": [0.2, 0.5, 0.9, 1.0]}.get(
             name, [0.85, 0.25, 0.2, 1.0]
         )
-        ids = []
-        for geometry_model in (self.collision_model, self.visual_model):
-            box = pin.GeometryObject(name, 0, 0, placement, coal.Box(*size))
-            box.meshColor = np.array(color)
-            ids.append(geometry_model.addGeometryObject(box))
-        return ids[0]
+        box = pin.GeometryObject(name, 0, 0, placement, coal.Box(*size))
+        box.meshColor = np.array(color)
+        self._visual.boxes.append(box.copy())
+        return self.collision_model.addGeometryObject(box)
 
     def _add_environment_pairs(self):
         collision = self.collision_model
@@ -456,6 +468,23 @@ def scene_box(geometry_name: str) -> str | None:
 
 def _se3(placement: pin.SE3 | Placement) -> pin.SE3:
     return placement.se3() if isinstance(placement, Placement) else placement
+
+
+@dataclass
+class _LazyVisual:
+    """The visual model, once read (shared by the copies `with_cube` makes)."""
+
+    lock: threading.Lock
+    model: pin.GeometryModel | None = None
+    boxes: list = field(default_factory=list)
+    """The table, obstacles and cube, added to the visual model when it is read."""
+
+
+def _robot_models(files, kind: pin.GeometryType) -> tuple[pin.Model, pin.GeometryModel]:
+    """The URDF's kinematic model and its collision or visual geometry."""
+    model = pin.buildModelFromUrdf(str(files.urdf))
+    package_dirs = [str(d) for d in files.package_dirs]
+    return model, pin.buildGeomFromUrdf(model, str(files.urdf), kind, package_dirs=package_dirs)
 
 
 def _place_base(model: pin.Model, geometry_models, base: pin.SE3):
