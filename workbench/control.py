@@ -321,15 +321,23 @@ def _run(scene, sim: SimWorld, reference: TaskTrajectory, options, on_event, can
     stopped = None
     contacts = (0, 0, 0)
     hook_offsets = scene.hook_offsets
+    # The whole reference at once (half the cost of sampling it batch by batch).
+    times = np.arange(total) * sim.dt
+    planned = reference.sample(times)
+    forces = options.squeeze_force * planned.grip
     for batch_start in range(0, total, options.batch_steps):
         if cancel is not None and cancel.is_set():
             stopped = ("cancelled", f"cancelled at t = {batch_start * sim.dt:.2f} s")
             break
         k = min(options.batch_steps, total - batch_start)
-        t = (batch_start + np.arange(k)) * sim.dt
-        planned = reference.sample(t)
-        phase, q_ref, dq_ref, ddq_ref = planned.phase, planned.q, planned.dq, planned.ddq
-        force, cube_ref = options.squeeze_force * planned.grip, planned.cube
+        rows = slice(batch_start, batch_start + k)
+        t, phase, cube_ref, force = (
+            times[rows],
+            planned.phase[rows],
+            planned.cube[rows],
+            forces[rows],
+        )
+        q_ref, dq_ref, ddq_ref = planned.q[rows], planned.dq[rows], planned.ddq[rows]
         q_log, dq_log, tau_log = np.empty((k, nq)), np.empty((k, nq)), np.empty((k, nq))
         cube_log, contact_log = np.empty((k, 7)), np.empty((k, 3))
         hands = np.empty((k, 2, 4, 4))  # the hand frames' homogeneous placements
