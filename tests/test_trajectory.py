@@ -372,3 +372,39 @@ def test_quaternions_of_rotations_have_pinocchios_signs():
     rotations += [pin.exp3(np.array(v)) for v in ([math.pi, 0, 0], [0, 3.1, 0.1], [0, 0, 0])]
     expected = [pin.SE3ToXYZQUAT(pin.SE3(r, np.zeros(3)))[3:] for r in rotations]
     assert np.allclose(quaternions_of(np.array(rotations)), expected, atol=1e-15, rtol=0)
+
+
+def _plain_passes(ceiling, acceleration, turn, slope, step) -> np.ndarray:
+    """`_profiled_times`' passes as first written: one point at a time, in NumPy."""
+
+    def rise(k, x):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.maximum(acceleration - turn[k] * x, 0.0)
+            return 2.0 * step * float(np.min(room / slope[k]))
+
+    x = ceiling.copy()
+    for k in range(len(x) - 1):
+        x[k + 1] = min(x[k + 1], x[k] + rise(k, x[k]))
+    for k in range(len(x) - 1, 0, -1):
+        x[k - 1] = min(x[k - 1], x[k] + rise(k, x[k]))
+    return x
+
+
+def test_phase_plane_passes_are_the_point_by_point_passes():
+    """The passes computed where they bind only are the plain loops' numbers, exactly
+    (joints standing still included: their 0 / 0 bounds nothing)."""
+    from workbench.trajectory import _phase_plane_passes
+
+    rng = np.random.default_rng(11)
+    for trial in range(30):
+        n, joints = int(rng.integers(2, 300)), 4
+        acceleration = rng.uniform(0.5, 3.0, joints)
+        slope = np.abs(rng.normal(size=(n, joints))) * rng.uniform(0, 2, joints)
+        turn = np.abs(rng.normal(size=(n, joints))) * rng.uniform(0, 5, joints)
+        slope[:, trial % joints] = 0.0
+        if trial % 3 == 0:
+            turn[:, trial % joints] = 0.0
+        ceiling = rng.uniform(0.0, 2.0, n)
+        ceiling[[0, -1]] = 0.0
+        arguments = (ceiling, acceleration, turn, slope, 1.0 / n)
+        assert np.array_equal(_phase_plane_passes(*arguments), _plain_passes(*arguments)), trial

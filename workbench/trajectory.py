@@ -188,17 +188,25 @@ class Trajectory:
     def __post_init__(self):
         if abs(self.positions.start) > 0:
             raise ValueError("a trajectory starts at t = 0")
-        # q, dq and ddq raised to one degree and stacked: one basis and one product per call.
         degree = self.positions.degree
-        parts = [self.positions.derivative(order).elevated(degree) for order in range(3)]
-        stacked = np.concatenate([p.control_points for p in parts], axis=2)
-        object.__setattr__(self, "_stacked", stacked)
         object.__setattr__(self, "_breaks", self.positions.breakpoints)
         object.__setattr__(self, "_spans", np.diff(self.positions.breakpoints))
         # Plain-float copies for the scalar path (bisect and float arithmetic beat numpy's
         # per-call overhead on a single time: 6 us against 19 us per call, measured).
         object.__setattr__(self, "_break_list", self.positions.breakpoints.tolist())
         object.__setattr__(self, "_binomial", [math.comb(degree, i) for i in range(degree + 1)])
+
+    @property
+    def _stacked(self) -> np.ndarray:
+        """q, dq and ddq raised to one degree and stacked: one basis and one product per
+        `evaluate`. Made on first use (the fit's attempts only ever ask for q)."""
+        stacked = self.__dict__.get("_stacked_points")
+        if stacked is None:
+            degree = self.positions.degree
+            parts = [self.positions.derivative(order).elevated(degree) for order in range(3)]
+            stacked = np.concatenate([p.control_points for p in parts], axis=2)
+            object.__setattr__(self, "_stacked_points", stacked)
+        return stacked
 
     @property
     def duration(self) -> float:
@@ -418,7 +426,7 @@ def _smoothest_fit(
     hooks = _hooks(scene, *cube.frames_at(samples))
 
     def deviation(trajectory: Trajectory, rows=slice(None)) -> float:
-        q = trajectory.evaluate(samples[rows])[0]
+        q = trajectory.positions(samples[rows])
         return float(_hand_deviations(scene, q, hooks[rows]).max())
 
     def attempt(log_smoothing: float) -> tuple[Trajectory, float]:
@@ -504,10 +512,32 @@ def _profiled_times(
             axis=1
         )
         ceiling[[0, -1]] = 0.0  # from rest, to rest
-    # The passes run along the grid one point at a time, on plain floats (three times
-    # faster than NumPy on 15 joints); the same operations as NumPy's, hence the same
-    # numbers: (a - |Q''| x) clipped at 0, over |Q'|, least over the joints (NaN, from
-    # 0 / 0, wins as in np.min: that point then bounds nothing).
+    x = _phase_plane_passes(ceiling, acceleration, turn, slope, step)
+    speed = np.sqrt(x)
+    # Constant ds/dt acceleration between grid points: dt = 2 ds / (w_k + w_k+1).
+    clock = np.concatenate(
+        [[0.0], np.cumsum(2.0 * step / np.maximum(speed[:-1] + speed[1:], 1e-12))]
+    )
+    return np.interp(parameters, grid, clock)
+
+
+def _phase_plane_passes(ceiling, acceleration, turn, slope, step) -> np.ndarray:
+    """The forward and backward passes of `_profiled_times` over the grid:
+    x[k+1] = min(x[k+1], x[k] + rise_k(x[k])), then x[k-1] = min(x[k-1], x[k] + rise_k(x[k])),
+    with rise_k(x) = 2 step min_j max(a_j - |Q''_kj| x, 0) / |Q'_kj| (NaN, from 0 / 0, as
+    np.min gives it: that point then bounds nothing).
+
+    Computed exactly so (the same operations on the same numbers), but where a pass leaves
+    x[k] at its bound, x[k] + rise_k(x[k]) comes from one NumPy evaluation for all k at
+    once; only the stretches that a pass lowers (speeding up, slowing down) are walked
+    point by point, on plain floats (on the default carry: 16 ms against 43)."""
+
+    def rises(x: np.ndarray) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.maximum(acceleration - turn * x[:, None], 0.0)
+            return 2.0 * step * np.min(room / slope, axis=1)
+
+    # One point: plain floats, three times faster than NumPy on 15 joints.
     bounds, turns, slopes = acceleration.tolist(), turn.tolist(), slope.tolist()
 
     def rise(k: int, x: float) -> float:
@@ -527,18 +557,28 @@ def _profiled_times(
                 least = value
         return 2.0 * step * least
 
-    x = ceiling.tolist()
-    for k in range(len(grid) - 1):
-        x[k + 1] = min(x[k + 1], x[k] + rise(k, x[k]))
-    for k in range(len(grid) - 1, 0, -1):
-        x[k - 1] = min(x[k - 1], x[k] + rise(k, x[k]))
-    x = np.array(x)
-    speed = np.sqrt(x)
-    # Constant ds/dt acceleration between grid points: dt = 2 ds / (w_k + w_k+1).
-    clock = np.concatenate(
-        [[0.0], np.cumsum(2.0 * step / np.maximum(speed[:-1] + speed[1:], 1e-12))]
-    )
-    return np.interp(parameters, grid, clock)
+    def one_pass(bound: np.ndarray, order: range, toward: int) -> np.ndarray:
+        x = bound.copy()
+        reach = bound + rises(bound)  # x[k] + rise_k(x[k]) where x[k] is at its bound
+        lowers = np.zeros(len(bound), dtype=bool)
+        targets = np.arange(len(bound)) + toward
+        inside = (targets >= 0) & (targets < len(bound))
+        lowers[inside] = reach[inside] < bound[targets[inside]]
+        at_bound = True
+        for k in order:
+            if at_bound:
+                if not lowers[k]:
+                    continue
+                value = reach[k]
+            else:
+                value = x[k] + rise(k, float(x[k]))
+            at_bound = not value < x[k + toward]
+            if not at_bound:
+                x[k + toward] = value
+        return x
+
+    forward = one_pass(np.asarray(ceiling, dtype=float), range(len(ceiling) - 1), 1)
+    return one_pass(forward, range(len(ceiling) - 1, 0, -1), -1)
 
 
 # ---------------------------------------------------------------------------- hands and checks
