@@ -155,18 +155,24 @@ class SimWorld:
             numSolverIterations=options.solver_iterations,
             physicsClientId=client,
         )
+        # Headless, nothing draws the visual meshes: not reading them takes the Nextage's
+        # load from 70-95 ms to 8 (the collision shapes, hence the physics, are the same).
+        headless = 0 if options.gui else pybullet.URDF_IGNORE_VISUAL_SHAPES
         with _quiet(), _robot_urdf(robot, files) as robot_urdf:
             self.robot = pybullet.loadURDF(
                 str(robot_urdf),
                 *_position_orientation(scenario.robot_base),
                 useFixedBase=True,
-                flags=pybullet.URDF_USE_INERTIA_FROM_FILE | pybullet.URDF_USE_IMPLICIT_CYLINDER,
+                flags=pybullet.URDF_USE_INERTIA_FROM_FILE
+                | pybullet.URDF_USE_IMPLICIT_CYLINDER
+                | headless,
                 physicsClientId=client,
             )
             self.table = pybullet.loadURDF(
                 str(table_urdf),
                 *_position_orientation(scenario.table),
                 useFixedBase=True,
+                flags=headless,
                 physicsClientId=client,
             )
         self._massless_links = _links_without_inertia(files.urdf)
