@@ -358,15 +358,16 @@ class Scene:
             pin.updateFramePlacement(self.model, data, self.right_hand_id),
         )
 
-    def hand_positions(self, q: np.ndarray) -> np.ndarray:
-        """(k, 2, 3) world positions of the left and right hand frames at (k, nv) q: what
-        `hand_placements` gives, row by row, without its per-call overhead (for the
-        trajectory's and the delivery's checks, which ask for thousands)."""
+    def hand_positions(self, qs: np.ndarray) -> np.ndarray:
+        """(k, 2, 3) positions of the left and right hand frames at each of the k rows of
+        qs: a motion's hand paths, for checks and drawings. What `hand_placements` gives,
+        row by row, without its per-call overhead (the trajectory's checks ask for
+        thousands)."""
         model, data = self.model, self.data().model
         left, right = self.hand_ids
         kinematics, frame = pin.forwardKinematics, pin.updateFramePlacement
-        positions = np.empty((len(q), 2, 3))
-        for row, configuration in enumerate(q):
+        positions = np.empty((len(qs), 2, 3))
+        for row, configuration in enumerate(qs):
             kinematics(model, data, self.pin_q(configuration))
             positions[row, 0] = frame(model, data, left).translation
             positions[row, 1] = frame(model, data, right).translation
