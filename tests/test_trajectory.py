@@ -12,6 +12,7 @@ import pytest
 from workbench.curves import Bezier, PiecewiseBezier, bernstein, fit_spline, segment_demand
 from workbench.grasp import GraspOptions, solve_grasp
 from workbench.path import Path
+from workbench.quaternions import quaternions_of
 from workbench.scenario import Obstacle, Placement
 from workbench.scene import Scene
 from workbench.trajectory import (
@@ -373,3 +374,72 @@ def test_verify_rejects_a_trajectory_into_an_obstacle(default_scenario, assets_d
     verdict = verify_trajectory(blocked, built.trajectory, path)
     assert not verdict.ok and verdict.reason == "collision"
     assert "post" in verdict.message
+
+
+# ---------------------------------------------------------------------------- vectorised parts
+
+
+def test_cube_motion_is_pinocchios_interpolation_all_at_once():
+    rng = np.random.default_rng(3)
+    placements = [pin.SE3.Random() for _ in range(5)]
+    # a turn below the series' threshold, and a pure translation
+    placements.append(placements[-1] * pin.exp6(np.array([0.01, 0.0, 0.0, 0.0, 0.0, 1e-6])))
+    placements.append(placements[-1] * pin.exp6(np.array([0.01, 0.02, 0.0, 0.0, 0.0, 0.0])))
+    motion = CubeMotion(np.cumsum(rng.uniform(0.1, 1.0, len(placements))), tuple(placements))
+    times = np.linspace(motion.times[0] - 0.5, motion.times[-1] + 0.5, 2001)
+    clipped = np.clip(times, motion.times[0], motion.times[-1])
+    index = np.minimum(np.searchsorted(motion.times, clipped, side="right") - 1, 5)
+    alpha = (clipped - motion.times[index]) / np.diff(motion.times)[index]
+    expected = [
+        pin.SE3ToXYZQUAT(
+            placements[i] * pin.exp6(a * pin.log6(placements[i].actInv(placements[i + 1])).vector)
+        )
+        for i, a in zip(index, alpha)
+    ]
+    assert np.allclose(motion.xyzquat(times), expected, atol=1e-12, rtol=0)
+    assert np.allclose(motion.xyzquat(float(times[7])), expected[7], atol=1e-12, rtol=0)
+    for placement, row in zip(motion.placements_at(times[::50]), expected[::50]):
+        assert np.allclose(pin.SE3ToXYZQUAT(placement), row, atol=1e-12, rtol=0)
+
+
+def test_quaternions_of_rotations_have_pinocchios_signs():
+    rotations = [pin.SE3.Random().rotation for _ in range(500)]
+    rotations += [pin.exp3(np.array(v)) for v in ([math.pi, 0, 0], [0, 3.1, 0.1], [0, 0, 0])]
+    expected = [pin.SE3ToXYZQUAT(pin.SE3(r, np.zeros(3)))[3:] for r in rotations]
+    assert np.allclose(quaternions_of(np.array(rotations)), expected, atol=1e-15, rtol=0)
+
+
+def _plain_passes(ceiling, acceleration, turn, slope, step) -> np.ndarray:
+    """`_profiled_times`' passes as first written: one point at a time, in NumPy."""
+
+    def rise(k, x):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.maximum(acceleration - turn[k] * x, 0.0)
+            return 2.0 * step * float(np.min(room / slope[k]))
+
+    x = ceiling.copy()
+    for k in range(len(x) - 1):
+        x[k + 1] = min(x[k + 1], x[k] + rise(k, x[k]))
+    for k in range(len(x) - 1, 0, -1):
+        x[k - 1] = min(x[k - 1], x[k] + rise(k, x[k]))
+    return x
+
+
+def test_phase_plane_passes_are_the_point_by_point_passes():
+    """The passes computed where they bind only are the plain loops' numbers, exactly
+    (joints standing still included: their 0 / 0 bounds nothing)."""
+    from workbench.trajectory import _phase_plane_passes
+
+    rng = np.random.default_rng(11)
+    for trial in range(30):
+        n, joints = int(rng.integers(2, 300)), 4
+        acceleration = rng.uniform(0.5, 3.0, joints)
+        slope = np.abs(rng.normal(size=(n, joints))) * rng.uniform(0, 2, joints)
+        turn = np.abs(rng.normal(size=(n, joints))) * rng.uniform(0, 5, joints)
+        slope[:, trial % joints] = 0.0
+        if trial % 3 == 0:
+            turn[:, trial % joints] = 0.0
+        ceiling = rng.uniform(0.0, 2.0, n)
+        ceiling[[0, -1]] = 0.0
+        arguments = (ceiling, acceleration, turn, slope, 1.0 / n)
+        assert np.array_equal(_phase_plane_passes(*arguments), _plain_passes(*arguments)), trial

@@ -40,7 +40,7 @@ import math
 import threading
 import warnings
 import xml.etree.ElementTree as ElementTree
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import coal
@@ -101,16 +101,11 @@ class Scene:
         self.robot: RobotProfile = robot
         self.robot_files = files
 
-        model, collision, visual = _loaded(
-            files.urdf,
-            lambda: pin.buildModelsFromUrdf(
-                str(files.urdf), package_dirs=[str(d) for d in files.package_dirs]
-            ),
-        )
+        model, collision = _loaded(files.urdf, lambda: _robot_models(files, pin.COLLISION))
         if robot.locked:
-            model, (collision, visual) = _locked(robot, model, (collision, visual))
+            model, (collision,) = _locked(robot, model, (collision,))
         _check_joints(robot, model)
-        _place_base(model, (collision, visual), scenario.robot_base.se3())
+        _place_base(model, (collision,), scenario.robot_base.se3())
         collision.addAllCollisionPairs()
         if files.srdf is not None:
             _check_srdf_links(robot, model, files.srdf)
@@ -128,7 +123,9 @@ class Scene:
         """The joint limits per coordinate of q, infinite for continuous joints."""
         self.acceleration_limit = np.full(model.nv, robot.acceleration_limit)
         self.collision_model: pin.GeometryModel = collision
-        self.visual_model: pin.GeometryModel = visual
+        # The visual meshes (a quarter of a second of the Nextage's start-up) are read when
+        # first asked for: the headless stages never look at them.
+        self._visual = _LazyVisual(threading.Lock())
         self.robot_geometry_count = len(collision.geometryObjects)
 
         self.left_hand_id, self.right_hand_id = (
@@ -180,16 +177,30 @@ class Scene:
 
     # ------------------------------------------------------------------ building
 
+    @property
+    def visual_model(self) -> pin.GeometryModel:
+        """The robot's visual meshes and the scene's boxes (read on first use, then kept)."""
+        lazy = self._visual
+        with lazy.lock:
+            if lazy.model is None:
+                model, visual = _loaded(
+                    self.robot_files.urdf, lambda: _robot_models(self.robot_files, pin.VISUAL)
+                )
+                if self.robot.locked:
+                    model, (visual,) = _locked(self.robot, model, (visual,))
+                _place_base(model, (visual,), self.scenario.robot_base.se3())
+                for box in lazy.boxes:
+                    visual.addGeometryObject(box.copy())
+                lazy.model = visual
+            return lazy.model
+
     def _add_box(self, name: str, size, placement: pin.SE3) -> int:
         # The page's colours (workbench.palette), which the recording draws these boxes in.
         rgb = {"table": palette.TABLE, "cube": palette.START}.get(name, palette.OBSTACLE)
-        color = [c / 255 for c in rgb] + [1.0]
-        ids = []
-        for geometry_model in (self.collision_model, self.visual_model):
-            box = pin.GeometryObject(name, 0, 0, placement, coal.Box(*size))
-            box.meshColor = np.array(color)
-            ids.append(geometry_model.addGeometryObject(box))
-        return ids[0]
+        box = pin.GeometryObject(name, 0, 0, placement, coal.Box(*size))
+        box.meshColor = np.array([c / 255 for c in rgb] + [1.0])
+        self._visual.boxes.append(box.copy())
+        return self.collision_model.addGeometryObject(box)
 
     def _add_environment_pairs(self):
         collision = self.collision_model
@@ -349,8 +360,18 @@ class Scene:
 
     def hand_positions(self, qs: np.ndarray) -> np.ndarray:
         """(k, 2, 3) positions of the left and right hand frames at each of the k rows of
-        qs: a motion's hand paths, for checks and drawings."""
-        return np.array([[h.translation for h in self.hand_placements(q)] for q in qs])
+        qs: a motion's hand paths, for checks and drawings. What `hand_placements` gives,
+        row by row, without its per-call overhead (the trajectory's checks ask for
+        thousands)."""
+        model, data = self.model, self.data().model
+        left, right = self.hand_ids
+        kinematics, frame = pin.forwardKinematics, pin.updateFramePlacement
+        positions = np.empty((len(qs), 2, 3))
+        for row, configuration in enumerate(qs):
+            kinematics(model, data, self.pin_q(configuration))
+            positions[row, 0] = frame(model, data, left).translation
+            positions[row, 1] = frame(model, data, right).translation
+        return positions
 
     def out_of_reach(self, cube: pin.SE3 | Placement) -> str | None:
         """Which hook no configuration can reach, or None. A quick bound, not a proof of
@@ -448,6 +469,23 @@ def scene_box(geometry_name: str) -> str | None:
 
 def _se3(placement: pin.SE3 | Placement) -> pin.SE3:
     return placement.se3() if isinstance(placement, Placement) else placement
+
+
+@dataclass
+class _LazyVisual:
+    """The visual model, once read (shared by the copies `with_cube` makes)."""
+
+    lock: threading.Lock
+    model: pin.GeometryModel | None = None
+    boxes: list = field(default_factory=list)
+    """The table, obstacles and cube, added to the visual model when it is read."""
+
+
+def _robot_models(files, kind: pin.GeometryType) -> tuple[pin.Model, pin.GeometryModel]:
+    """The URDF's kinematic model and its collision or visual geometry."""
+    model = pin.buildModelFromUrdf(str(files.urdf))
+    package_dirs = [str(d) for d in files.package_dirs]
+    return model, pin.buildGeomFromUrdf(model, str(files.urdf), kind, package_dirs=package_dirs)
 
 
 def _place_base(model: pin.Model, geometry_models, base: pin.SE3):
