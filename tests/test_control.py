@@ -134,6 +134,21 @@ def test_torque_matches_a_hand_computation(scene):
     assert np.allclose(law.torque(q, dq, q_ref, dq_ref, ddq_ref, force), expected, atol=1e-9)
 
 
+def test_min_stiffness_raises_only_the_light_joints_gains(scene):
+    """A joint whose inertia times kp is below the floor gets the floor's stiffness (and the
+    same damping ratio); the others keep kp and kd."""
+    model = scene.model
+    inertia = np.diag(pin.crba(model, model.createData(), scene.pin_q(scene.q_rest)))
+    floor = float(np.median(inertia)) * 400.0
+    law = ControlLaw(scene, ControlOptions(kp=400.0, kd=40.0, min_stiffness=floor))
+    light = inertia * 400.0 < floor
+    assert light.any() and (~light).any()
+    np.testing.assert_allclose(law.kp[light] * inertia[light], floor)
+    np.testing.assert_allclose(law.kd[light], 2.0 * np.sqrt(law.kp[light]))
+    assert np.all(law.kp[~light] == 400.0) and np.all(law.kd[~light] == 40.0)
+    assert np.all(ControlLaw(scene).kp == ControlOptions().kp)
+
+
 def test_squeeze_pushes_the_hands_toward_each_other(scene):
     """With the robot held still, the squeeze torques do work that closes the hands: the
     hands' velocities they cause (through M^-1) point toward each other."""

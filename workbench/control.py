@@ -67,6 +67,13 @@ class ControlOptions:
     the joints' error dynamics decoupled and unit-mass)."""
     kd: float = 40.0
     """Velocity gain (1/s): 2 sqrt(kp), critically damped."""
+    min_stiffness: float = 0.0
+    """Least stiffness (N m/rad) of every joint's PD: a joint whose own inertia at the rest
+    posture is I (the joint-space inertia's diagonal) gets max(kp, min_stiffness / I) and
+    the velocity gain that keeps kd's damping ratio. Inverse dynamics gives each joint
+    kp * I: a wrist of 0.00065 kg m^2 (Tiago Pro's last) holds 0.26 N m/rad at kp 400,
+    Baxter's 16, and a box's contact forces turn it; a kp high enough for it saturates the
+    shoulders. 0: kp for every joint."""
     squeeze_force: float = 15.0
     """Force (N) with which each hand pushes toward the other while holding. The hands'
     friction with the cube is 0.5 (pybullet multiplies the robot's 0.5 by the cube's 1.0),
@@ -94,6 +101,7 @@ class ControlOptions:
             self,
             kp=NON_NEGATIVE,
             kd=NON_NEGATIVE,
+            min_stiffness=NON_NEGATIVE,
             squeeze_force=NON_NEGATIVE,
             batch_steps=AT_LEAST_ONE,
             contact_every=AT_LEAST_ONE,
@@ -193,6 +201,7 @@ class ControlLaw:
         self.right = scene.right_hand_id
         self.effort_limit = scene.model.effortLimit.copy()
         self.half_weight = np.array([0.0, 0.0, scene.scenario.cube.mass * GRAVITY / 2])
+        self.kp, self.kd = _gains(scene, options)
 
     def torque(self, q, dq, q_ref, dq_ref, ddq_ref, force: float) -> np.ndarray:
         """Joint torques for the measured (q, dq), the reference and the squeezing force (N).
@@ -201,7 +210,7 @@ class ControlLaw:
         """
         model, data, options = self.model, self.data, self.options
         # q - q_ref is pinocchio's difference in the workbench's chart (`Scene.pin_q`).
-        acceleration = ddq_ref + options.kp * (q_ref - q) + options.kd * (dq_ref - dq)
+        acceleration = ddq_ref + self.kp * (q_ref - q) + self.kd * (dq_ref - dq)
         configuration = self.pin_q(q)
         tau = pin.rnea(model, data, configuration, dq, acceleration).copy()
         pin.computeJointJacobians(model, data, configuration)
@@ -221,6 +230,18 @@ class ControlLaw:
             tau += jacobian_left.T @ (push + weight) + jacobian_right.T @ (weight - push)
         # (np.minimum/np.maximum: half the cost of np.clip on small vectors)
         return np.minimum(np.maximum(tau, -self.effort_limit), self.effort_limit)
+
+
+def _gains(scene: Scene, options: ControlOptions) -> tuple[np.ndarray, np.ndarray]:
+    """Each joint's (kp, kd): `ControlOptions.kp` and `kd`, raised where `min_stiffness`
+    asks for more than kp times the joint's inertia at the rest posture."""
+    kp = np.full(scene.model.nv, options.kp)
+    if options.min_stiffness > 0:
+        inertia = pin.crba(scene.model, scene.model.createData(), scene.pin_q(scene.q_rest))
+        kp = np.maximum(kp, options.min_stiffness / np.diag(inertia))
+    ratio = options.kd / (2.0 * math.sqrt(options.kp)) if options.kp > 0 else 1.0
+    kd = np.where(kp > options.kp, 2.0 * ratio * np.sqrt(kp), options.kd)
+    return kp, kd
 
 
 # ---------------------------------------------------------------------------- the run

@@ -35,6 +35,7 @@ A profile is a small TOML file in `assets/robots/` (see `assets/robots/nextage.t
     [control]                 # the controller's gains and squeeze, in place of its defaults
     kp = 400.0
     kd = 40.0
+    min_stiffness = 0.0       # N m/rad: light joints' kp raised to at least this stiffness
     squeeze_force = 15.0
 
 What the fields mean:
@@ -65,9 +66,10 @@ What the fields mean:
   SRDF, adjacent links (a parent and its child, through fixed joints too) are not checked
   either: they touch where they join. A shipped SRDF naming links the model lacks is an
   error (another robot's SRDF would disable nothing).
-- `control`: the controller's `kp`, `kd` and `squeeze_force` (`control.ControlOptions`)
-  for this robot: a light wrist under the default 400/s^2 gives too little stiffness to
-  hold a box (the profile's values replace the defaults; a run's own options win).
+- `control`: the controller's `kp`, `kd`, `min_stiffness` and `squeeze_force`
+  (`control.ControlOptions`) for this robot: a light wrist under the default 400/s^2 gives
+  too little stiffness to hold a box, and `min_stiffness` raises such joints' gains alone
+  (the profile's values replace the defaults; a run's own options win).
 
 Loading checks the file's fields (`ProfileError`, a `ScenarioError` naming the file and
 the field); `Scene` checks them against the model (names that the URDF lacks).
@@ -297,7 +299,9 @@ def profile_from_dict(
     read.keys(collision, "collision", required=set(), optional={"disable"})
     disabled = _pairs(read, collision.get("disable", []), "collision.disable")
     control = read.table(data.get("control", {}), "control")
-    read.keys(control, "control", required=set(), optional={"kp", "kd", "squeeze_force"})
+    read.keys(
+        control, "control", required=set(), optional={"kp", "kd", "min_stiffness", "squeeze_force"}
+    )
     gains = _numbers(read, control, "control")
     if any(not v >= 0 for v in gains.values()):
         read.fail("control", "gains and force must not be negative")
