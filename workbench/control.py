@@ -199,6 +199,9 @@ class ControlLaw:
         self.options = options
         self.left = scene.left_hand_id
         self.right = scene.right_hand_id
+        self.hooks = scene.hook_ids
+        """Where the squeeze and the weight act: at the hooks, where the hands touch the box
+        (a hand frame 10 cm up the gripper from it, as Talos's, would add a couple)."""
         self.effort_limit = scene.model.effortLimit.copy()
         self.half_weight = np.array([0.0, 0.0, scene.scenario.cube.mass * GRAVITY / 2])
         self.kp, self.kd = _gains(scene, options)
@@ -214,9 +217,11 @@ class ControlLaw:
         configuration = self.pin_q(q)
         tau = pin.rnea(model, data, configuration, dq, acceleration).copy()
         pin.computeJointJacobians(model, data, configuration)
-        left = pin.updateFramePlacement(model, data, self.left).translation
-        right = pin.updateFramePlacement(model, data, self.right).translation
+        pin.updateFramePlacement(model, data, self.left)
+        pin.updateFramePlacement(model, data, self.right)
         if force > 0.0:
+            left = pin.updateFramePlacement(model, data, self.hooks[0]).translation
+            right = pin.updateFramePlacement(model, data, self.hooks[1]).translation
             between = right - left
             push = force / math.sqrt(between @ between) * between
             weight = (
@@ -225,8 +230,8 @@ class ControlLaw:
                 else 0.0
             )
             rotation = pin.LOCAL_WORLD_ALIGNED
-            jacobian_left = pin.getFrameJacobian(model, data, self.left, rotation)[:3]
-            jacobian_right = pin.getFrameJacobian(model, data, self.right, rotation)[:3]
+            jacobian_left = pin.getFrameJacobian(model, data, self.hooks[0], rotation)[:3]
+            jacobian_right = pin.getFrameJacobian(model, data, self.hooks[1], rotation)[:3]
             tau += jacobian_left.T @ (push + weight) + jacobian_right.T @ (weight - push)
         # (np.minimum/np.maximum: half the cost of np.clip on small vectors)
         return np.minimum(np.maximum(tau, -self.effort_limit), self.effort_limit)
@@ -473,12 +478,13 @@ def verify_delivery(
 
 
 def _max_slip(scene: Scene, steps: SimSteps, rows: np.ndarray) -> float:
-    """Largest drift of the cube's centre from the hands' midpoint over `rows`, relative to
-    its offset at the first of them."""
+    """Largest drift of the cube's centre from the hooks' midpoint over `rows`, relative to
+    its offset at the first of them. The hooks', not the hand frames': a hand frame 10 cm
+    up the gripper from the box (Talos's) swings its offset round as the box turns."""
     if rows.size == 0:
         return math.inf
     offsets = np.empty((rows.size, 3))
     for row, index in enumerate(rows):
-        left, right = scene.hand_placements(steps.q[index])
-        offsets[row] = steps.cube[index, :3] - (left.translation + right.translation) / 2
+        left, right = scene.hook_positions(steps.q[index])
+        offsets[row] = steps.cube[index, :3] - (left + right) / 2
     return float(np.max(np.linalg.norm(offsets - offsets[0], axis=1)))

@@ -31,6 +31,7 @@ A profile is a small TOML file in `assets/robots/` (see `assets/robots/nextage.t
 
     [collision]
     disable = [["LINK_A", "LINK_B"]]   # link pairs never checked, beyond the SRDF's
+    from_visual = ["LINK"]    # links whose visual mesh (its convex hull) also collides
 
     [control]                 # the controller's gains and squeeze, in place of its defaults
     kp = 400.0
@@ -65,7 +66,10 @@ What the fields mean:
 - `collision.disable`: link pairs that are never checked against each other. Without an
   SRDF, adjacent links (a parent and its child, through fixed joints too) are not checked
   either: they touch where they join. A shipped SRDF naming links the model lacks is an
-  error (another robot's SRDF would disable nothing).
+  error (another robot's SRDF would disable nothing). `collision.from_visual`: links that
+  the URDF gives a visual mesh but no collision geometry (G1's rubber hands): the convex
+  hull of their visual mesh collides, in the scene and in the simulator (built at load
+  time, in memory and in the simulator's temporary URDF; the model files stay as shipped).
 - `control`: the controller's `kp`, `kd`, `min_stiffness` and `squeeze_force`
   (`control.ControlOptions`) for this robot: a light wrist under the default 400/s^2 gives
   too little stiffness to hold a box, and `min_stiffness` raises such joints' gains alone
@@ -159,6 +163,8 @@ class RobotProfile:
     velocity_limits: dict[str, float] = field(default_factory=dict)
     effort_limits: dict[str, float] = field(default_factory=dict)
     disabled_pairs: tuple[tuple[str, str], ...] = ()
+    collision_from_visual: tuple[str, ...] = ()
+    """Links whose visual mesh's convex hull is also their collision geometry."""
     control: dict[str, float] = field(default_factory=dict)
     """`ControlOptions` fields (kp, kd, squeeze_force) this robot sets."""
     folder: Path | None = None
@@ -296,8 +302,9 @@ def profile_from_dict(
     if any(not v > 0 for v in effort.values()):
         read.fail("limits.effort", "every effort limit must be positive")
     collision = read.table(data.get("collision", {}), "collision")
-    read.keys(collision, "collision", required=set(), optional={"disable"})
+    read.keys(collision, "collision", required=set(), optional={"disable", "from_visual"})
     disabled = _pairs(read, collision.get("disable", []), "collision.disable")
+    from_visual = _names(read, collision.get("from_visual", []), "collision.from_visual")
     control = read.table(data.get("control", {}), "control")
     read.keys(
         control, "control", required=set(), optional={"kp", "kd", "min_stiffness", "squeeze_force"}
@@ -340,6 +347,7 @@ def profile_from_dict(
         velocity_limits=velocity,
         effort_limits=effort,
         disabled_pairs=disabled,
+        collision_from_visual=from_visual,
         control=gains,
         folder=model_folder,
         file=source,

@@ -109,6 +109,7 @@ class Scene:
         if robot.locked:
             model, (collision, visual) = _locked(robot, model, (collision, visual))
         _check_joints(robot, model)
+        _collide_visuals(robot, model, collision, visual)
         _place_base(model, (collision, visual), scenario.robot_base.se3())
         collision.addAllCollisionPairs()
         if files.srdf is not None:
@@ -138,6 +139,12 @@ class Scene:
             hook * hand.grasp().inverse() for hook, hand in zip(scenario.cube.hooks(), robot.hands)
         )
         """Where each hand frame is, in the box's frame, when it holds its hook."""
+        self.hook_ids = tuple(
+            _add_hook_frame(model, hand_id, hand.grasp(), side)
+            for side, hand_id, hand in zip(("left", "right"), self.hand_ids, robot.hands)
+        )
+        """Frames (added to the model) at each hand's hook while it holds the box: where the
+        hand's contact with the box is, so where the controller applies the squeeze."""
         self.approach = tuple(np.array(hand.approach) for hand in robot.hands)
         """The direction (in its own frame) in which each hand moves onto the box."""
         self.q_rest = self.configuration(robot.rest, "joints.rest")
@@ -361,6 +368,16 @@ class Scene:
                 )
         return None
 
+    def hook_positions(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World positions of the hooks' frames (`hook_ids`) at q: where the box's face
+        centres are while the hands hold it (their midpoint the box's centre)."""
+        data = self.data().model
+        pin.forwardKinematics(self.model, data, self.pin_q(q))
+        return tuple(
+            pin.updateFramePlacement(self.model, data, frame).translation.copy()
+            for frame in self.hook_ids
+        )
+
     def within_limits(self, q: np.ndarray) -> bool:
         return bool(((q >= self.lower) & (q <= self.upper)).all())
 
@@ -560,6 +577,28 @@ def _locked(robot: RobotProfile, model: pin.Model, geometry_models):
     return reduced, tuple(geometry)
 
 
+def _collide_visuals(robot: RobotProfile, model, collision, visual) -> None:
+    """Give the links of `collision.from_visual` the convex hulls of their visual meshes as
+    collision geometry (as pybullet does with any mesh)."""
+    for link in robot.collision_from_visual:
+        meshes = [g for g in visual.geometryObjects if model.frames[g.parentFrame].name == link]
+        if not meshes:
+            raise robot.error("collision.from_visual", f"the model has no visual mesh on {link!r}")
+        for geometry in meshes:
+            if not hasattr(geometry.geometry, "buildConvexHull"):
+                raise robot.error("collision.from_visual", f"{link}'s visual is not a mesh")
+            geometry.geometry.buildConvexHull(True, "Qt")
+            collision.addGeometryObject(
+                pin.GeometryObject(
+                    f"{geometry.name}_hull",
+                    geometry.parentJoint,
+                    geometry.parentFrame,
+                    geometry.placement,
+                    geometry.geometry.convex,
+                )
+            )
+
+
 def _continuous(model: pin.Model, joint: int) -> bool:
     """Whether `joint` is a continuous (unbounded revolute) joint: cos and sin in q."""
     joint_model = model.joints[joint]
@@ -689,6 +728,20 @@ def _frame_id(robot: RobotProfile, model: pin.Model, name: str, field_name: str)
     if not model.existFrame(name):
         raise robot.error(field_name, f"the model has no frame {name!r}")
     return model.getFrameId(name)
+
+
+def _add_hook_frame(model: pin.Model, hand: int, grasp: pin.SE3, side: str) -> int:
+    """Add a frame `workbench_<side>_hook` at `grasp` in the hand frame `hand`."""
+    frame = model.frames[hand]
+    return model.addFrame(
+        pin.Frame(
+            f"workbench_{side}_hook",
+            frame.parentJoint,
+            hand,
+            frame.placement * grasp,
+            pin.FrameType.OP_FRAME,
+        )
+    )
 
 
 def _chain(model: pin.Model, frame: int) -> list[int]:

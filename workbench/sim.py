@@ -37,6 +37,7 @@ import sys
 import tempfile
 import xml.etree.ElementTree as ElementTree
 from collections.abc import Iterator, Sequence
+from copy import deepcopy
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -414,15 +415,24 @@ def _links_without_inertia(urdf: Path) -> frozenset[str]:
 
 @contextlib.contextmanager
 def _robot_urdf(robot: RobotProfile, files: ModelFiles) -> Iterator[Path]:
-    """The URDF for pybullet: the profile's own, or, when the profile locks joints, a
-    temporary copy with them fixed at their values and every mesh path made absolute."""
-    if not robot.locked:
+    """The URDF for pybullet: the profile's own, or, when the profile locks joints or makes
+    visual meshes collide (`collision.from_visual`), a temporary copy with the joints fixed
+    at their values, those links' visuals copied as collisions and every mesh path made
+    absolute."""
+    if not robot.locked and not robot.collision_from_visual:
         yield files.urdf
         return
     tree = ElementTree.parse(files.urdf)
     for joint in tree.getroot().iter("joint"):
         if joint.get("name") in robot.locked:
             _fix_joint(joint, robot.locked[joint.get("name")])
+    for link in tree.getroot().iter("link"):
+        if link.get("name") in robot.collision_from_visual:
+            for visual in link.findall("visual"):
+                collision = ElementTree.SubElement(link, "collision")
+                for tag in ("origin", "geometry"):
+                    if visual.find(tag) is not None:
+                        collision.append(deepcopy(visual.find(tag)))
     for mesh in tree.getroot().iter("mesh"):
         mesh.set("filename", str(_mesh_path(mesh.get("filename", ""), files)))
     with tempfile.TemporaryDirectory(prefix="workbench-urdf-") as folder:
@@ -461,7 +471,8 @@ def _mesh_path(filename: str, files: ModelFiles) -> Path:
     """A URDF mesh filename as an absolute path: `package://` in the profile's package
     folders, a relative one beside the URDF."""
     if filename.startswith("package://"):
-        relative = filename[len("package://") :]
+        # Talos's URDF writes `package:///example-robot-data/...`: the name after the slashes.
+        relative = filename[len("package://") :].lstrip("/")
         for folder in files.package_dirs:
             if (folder / relative).is_file():
                 return folder / relative
