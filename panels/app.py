@@ -81,10 +81,9 @@ class WorkbenchApp:
         self.library = ScenarioLibrary([*scenario_dirs, SCENARIOS_DIR])
         self.state = WorkbenchState(scenario, scene)
 
-        # The tab's title names the robot (Baxter's page said "Nextage Workbench").
-        robot = scene.robot.name.replace("_", " ")
-        label = f"{robot.upper() if len(robot) <= 3 else robot.title()} Workbench"
-        self.server = viser.ViserServer(host=host, port=port, label=label)
+        # The title names the robot (Baxter's page said "Nextage Workbench"), and follows
+        # the robot of a scenario loaded later (`_Title`).
+        self.server = viser.ViserServer(host=host, port=port, label=workbench_label(scene))
         self.requested_port = port
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         # The robot, the table top and the cubes, left of the panel (which covers the right):
@@ -106,7 +105,8 @@ class WorkbenchApp:
         )
         self.runner.prepare(scenario)
         panels = (self.scene_panel, self.planner_panel, self.motion_panel, self.run_panel)
-        self.renderer = Renderer(self.state, (self.notifier, *panels))
+        title = _Title(self.server, workbench_label(scene))
+        self.renderer = Renderer(self.state, (self.notifier, title, *panels))
         self.scene_panel.refresh_previews()
         log.info("workbench serving %s at %s", scenario.name, self.url)
 
@@ -154,6 +154,26 @@ class WorkbenchApp:
 
     def __exit__(self, *exc_info) -> None:
         self.stop()
+
+
+def workbench_label(scene: Scene) -> str:
+    """The page's title for the scene's robot: "PR2 Workbench", "Tiago Pro Workbench"."""
+    robot = scene.robot.name.replace("_", " ")
+    return f"{robot.upper() if len(robot) <= 3 else robot.title()} Workbench"
+
+
+class _Title:
+    """Keeps the panel's label on the current scene's robot (a Load may change it)."""
+
+    def __init__(self, server: viser.ViserServer, label: str):
+        self.server = server
+        self.label = label
+
+    def render(self, snapshot) -> None:
+        label = workbench_label(snapshot.scene)
+        if label != self.label:
+            self.label = label
+            self.server.gui.set_panel_label(label)
 
 
 def serve(

@@ -1,12 +1,15 @@
-"""The dual-arm robots of example-robot-data beyond Baxter (PR2, Tiago Pro, G1): continuous
+"""The dual-arm robots of example-robot-data beyond Baxter (PR2, Tiago Pro, G1, Talos): continuous
 joints kept continuous, collision pairs without an SRDF, profiles of the user's (by path,
-from a plain model folder), and a broken profile in the listing."""
+from a plain model folder), visual meshes made to collide, a broken profile in the listing,
+and the page's title following the robot."""
 
 from __future__ import annotations
 
 import json
 import math
 import shutil
+import xml.etree.ElementTree as ElementTree
+from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
@@ -166,3 +169,33 @@ def test_the_listing_names_a_broken_profile(tmp_path, monkeypatch, capsys):
     assert main(["robots"]) == 0
     out = capsys.readouterr().out
     assert "broken" in out and "nextage" in out
+
+
+def test_visual_meshes_made_to_collide_in_the_scene_and_the_simulator(robots_extra, assets_dir):
+    """G1's rubber hands have a visual mesh only: `collision.from_visual` gives them its
+    convex hull in the scene, and a collision element in the simulator's URDF."""
+    from workbench.sim import _robot_urdf
+
+    scene = Scene(load_scenario(SCENARIOS / "g1.toml"), assets_dir)
+    names = {g.name for g in scene.collision_model.geometryObjects}
+    assert {"left_rubber_hand_0_hull", "right_rubber_hand_0_hull"} <= names
+    with _robot_urdf(scene.robot, scene.robot_files) as urdf:
+        links = {link.get("name"): link for link in ElementTree.parse(urdf).getroot().iter("link")}
+        assert links["left_rubber_hand"].find("collision/geometry/mesh") is not None
+    # The squeeze's frames are the hooks: their midpoint is the box's centre while held.
+    grasp = solve_grasp(scene, scene.scenario.cube_start)
+    assert grasp.ok
+    left, right = scene.hook_positions(grasp.q)
+    np.testing.assert_allclose((left + right) / 2, scene.scenario.cube_start.xyz, atol=2e-3)
+
+
+def test_the_page_title_follows_the_loaded_robot(pr2_scene, tiago_scene):
+    from panels.app import _Title, workbench_label
+
+    labels = []
+    server = SimpleNamespace(gui=SimpleNamespace(set_panel_label=labels.append))
+    title = _Title(server, workbench_label(pr2_scene))
+    for scene in (pr2_scene, tiago_scene, tiago_scene):
+        title.render(SimpleNamespace(scene=scene))
+    assert workbench_label(pr2_scene) == "PR2 Workbench"
+    assert labels == ["Tiago Pro Workbench"]
