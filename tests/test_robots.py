@@ -173,7 +173,8 @@ def test_the_listing_names_a_broken_profile(tmp_path, monkeypatch, capsys):
 
 def test_visual_meshes_made_to_collide_in_the_scene_and_the_simulator(robots_extra, assets_dir):
     """G1's rubber hands have a visual mesh only: `collision.from_visual` gives them its
-    convex hull in the scene, and a collision element in the simulator's URDF."""
+    convex hull in the scene, and a collision element in the simulator's URDF; its base
+    stands on its soles (`base.soles`)."""
     from workbench.sim import _robot_urdf
 
     scene = Scene(load_scenario(SCENARIOS / "g1.toml"), assets_dir)
@@ -182,6 +183,9 @@ def test_visual_meshes_made_to_collide_in_the_scene_and_the_simulator(robots_ext
     with _robot_urdf(scene.robot, scene.robot_files) as urdf:
         links = {link.get("name"): link for link in ElementTree.parse(urdf).getroot().iter("link")}
         assert links["left_rubber_hand"].find("collision/geometry/mesh") is not None
+    # The pelvis's height derived from the locked legs: the soles' lowest points on the
+    # floor (the profile's placement's z, 0), 0.792 m up; a hand-worked 0.793 before.
+    assert scene.scenario.robot_base.xyz[2] == pytest.approx(0.7919, abs=1e-4)
     # The squeeze's frames are the hooks: their midpoint is the box's centre while held.
     grasp = solve_grasp(scene, scene.scenario.cube_start)
     assert grasp.ok

@@ -11,6 +11,7 @@ A profile is a small TOML file in `assets/robots/` (see `assets/robots/nextage.t
 
     [base]
     placement = { xyz = [0.0, 0.0, 0.85], yaw = 0.0 }   # where a scenario puts it by default
+    soles = []                # links that stand on the floor: the base's height derived
 
     [hands.left]              # and [hands.right]
     frame = "LARM_EFF"        # the hand frame of the URDF
@@ -49,6 +50,9 @@ What the fields mean:
   URIs resolve in it or in the nearest folder above it that holds NAME. A profile is a
   name in `assets/robots/`, or the path of a file of the user's (ending in ``.toml``; a
   scenario's is relative to the scenario).
+- `base.soles`: links (a humanoid's feet, with its legs locked) whose lowest collision
+  point stands on the floor: the base is then raised so that it does, and the
+  placement's z (the profile's or a scenario's) is the floor's height, not the base's.
 - `hands.<side>.grasp`: the placement of the hook (the grasp point on the box's face: its
   +y axis out of the face, its z axis up) in the hand frame, when the hand holds the box;
   `approach`: the direction, in the hand frame, in which the hand moves onto the face;
@@ -153,6 +157,8 @@ class RobotProfile:
     left: Hand
     right: Hand
     base: Placement
+    soles: tuple[str, ...] = ()
+    """Links on the floor: the base's height is derived from them (`base.soles`)."""
     srdf: str | None = None
     description: str = ""
     rest: dict[str, float] = field(default_factory=dict)
@@ -290,7 +296,7 @@ def profile_from_dict(
                 "is no folder",
             )
     base = read.table(data["base"], "base")
-    read.keys(base, "base", required={"placement"})
+    read.keys(base, "base", required={"placement"}, optional={"soles"})
     hands_table = read.table(data["hands"], "hands")
     read.keys(hands_table, "hands", required={"left", "right"})
     hands = [_hand(read, hands_table[side], f"hands.{side}") for side in ("left", "right")]
@@ -338,6 +344,7 @@ def profile_from_dict(
         left=hands[0],
         right=hands[1],
         base=read.placement(base["placement"], "base.placement"),
+        soles=_names(read, base.get("soles", []), "base.soles"),
         description=read.string(data.get("description", name), "description"),
         rest=rest,
         locked=locked,

@@ -110,6 +110,10 @@ class Scene:
             model, (collision, visual) = _locked(robot, model, (collision, visual))
         _check_joints(robot, model)
         _collide_visuals(robot, model, collision, visual)
+        if robot.soles:
+            base = _on_soles(robot, model, collision, scenario.robot_base)
+            scenario = scenario.replace(robot_base=base)
+            self.scenario = scenario
         _place_base(model, (collision, visual), scenario.robot_base.se3())
         collision.addAllCollisionPairs()
         if files.srdf is not None:
@@ -575,6 +579,38 @@ def _locked(robot: RobotProfile, model: pin.Model, geometry_models):
     q = pin.integrate(model, pin.neutral(model), tangent)
     reduced, geometry = pin.buildReducedModel(model, list(geometry_models), ids, q)
     return reduced, tuple(geometry)
+
+
+def _on_soles(robot: RobotProfile, model, collision, floor: Placement) -> Placement:
+    """The base placement whose height puts the lowest collision point of the `base.soles`
+    links (the legs as locked) on the floor at `floor`'s height: coal's distance of each
+    shape (a mesh's convex hull) to the half-space below z = 0, the base at the origin."""
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    placements = pin.GeometryData(collision)
+    pin.updateGeometryPlacements(model, data, collision, placements)
+    below = coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
+    lowest, found = math.inf, set()
+    for index, geometry in enumerate(collision.geometryObjects):
+        link = model.frames[geometry.parentFrame].name
+        if link not in robot.soles:
+            continue
+        found.add(link)
+        shape = geometry.geometry
+        if hasattr(shape, "buildConvexHull"):
+            shape.buildConvexHull(False, "Qt")
+            shape = shape.convex
+        placement = placements.oMg[index]
+        where = coal.Transform3s(placement.rotation, placement.translation)
+        height = coal.distance(
+            shape, where, below, coal.Transform3s(), coal.DistanceRequest(), coal.DistanceResult()
+        )
+        lowest = min(lowest, height)
+    missing = [link for link in robot.soles if link not in found]
+    if missing:
+        raise robot.error("base.soles", f"no collision geometry on {', '.join(missing)}")
+    x, y, z = floor.xyz
+    return Placement((x, y, z - lowest), floor.yaw)
 
 
 def _collide_visuals(robot: RobotProfile, model, collision, visual) -> None:
