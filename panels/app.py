@@ -175,6 +175,9 @@ class _Title:
             self.label = label
             self.server.gui.set_panel_label(label)
 
+    def tick(self, now: float, snapshot) -> None:
+        """Nothing live to draw."""
+
 
 def serve(
     scenario_path: str | Path,

@@ -184,8 +184,11 @@ def test_visual_meshes_made_to_collide_in_the_scene_and_the_simulator(robots_ext
         links = {link.get("name"): link for link in ElementTree.parse(urdf).getroot().iter("link")}
         assert links["left_rubber_hand"].find("collision/geometry/mesh") is not None
     # The pelvis's height derived from the locked legs: the soles' lowest points on the
-    # floor (the profile's placement's z, 0), 0.792 m up; a hand-worked 0.793 before.
+    # floor, 0.792 m up (a hand-worked 0.793 before); the scene's own scenario again
+    # gives the same scene (the placement's z is not the base's).
     assert scene.scenario.robot_base.xyz[2] == pytest.approx(0.7919, abs=1e-4)
+    again = Scene(scene.scenario, assets_dir)
+    assert again.scenario.robot_base == scene.scenario.robot_base
     # The squeeze's frames are the hooks: their midpoint is the box's centre while held.
     grasp = solve_grasp(scene, scene.scenario.cube_start)
     assert grasp.ok

@@ -51,8 +51,8 @@ What the fields mean:
   name in `assets/robots/`, or the path of a file of the user's (ending in ``.toml``; a
   scenario's is relative to the scenario).
 - `base.soles`: links (a humanoid's feet, with its legs locked) whose lowest collision
-  point stands on the floor: the base is then raised so that it does, and the
-  placement's z (the profile's or a scenario's) is the floor's height, not the base's.
+  point stands on the floor (z = 0): the base's height is derived so that it does, in
+  place of the placement's z (the profile's or a scenario's).
 - `hands.<side>.grasp`: the placement of the hook (the grasp point on the box's face: its
   +y axis out of the face, its z axis up) in the hand frame, when the hand holds the box;
   `approach`: the direction, in the hand frame, in which the hand moves onto the face;

@@ -581,10 +581,11 @@ def _locked(robot: RobotProfile, model: pin.Model, geometry_models):
     return reduced, tuple(geometry)
 
 
-def _on_soles(robot: RobotProfile, model, collision, floor: Placement) -> Placement:
-    """The base placement whose height puts the lowest collision point of the `base.soles`
-    links (the legs as locked) on the floor at `floor`'s height: coal's distance of each
-    shape (a mesh's convex hull) to the half-space below z = 0, the base at the origin."""
+def _on_soles(robot: RobotProfile, model, collision, base: Placement) -> Placement:
+    """`base` at the height that puts the lowest collision point of the `base.soles` links
+    (the legs as locked) on the floor, z = 0 (its own z ignored: the same placement again
+    gives the same height): coal's distance of each shape (a mesh's convex hull) to the
+    half-space below z = 0, with the model's base at the origin."""
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))
     placements = pin.GeometryData(collision)
@@ -609,8 +610,8 @@ def _on_soles(robot: RobotProfile, model, collision, floor: Placement) -> Placem
     missing = [link for link in robot.soles if link not in found]
     if missing:
         raise robot.error("base.soles", f"no collision geometry on {', '.join(missing)}")
-    x, y, z = floor.xyz
-    return Placement((x, y, z - lowest), floor.yaw)
+    x, y, _ = base.xyz
+    return Placement((x, y, -lowest), base.yaw)
 
 
 def _collide_visuals(robot: RobotProfile, model, collision, visual) -> None:
