@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.events import EventSink, Progress, SimSteps
-from workbench.options import AT_LEAST_ONE, Range, check_ranges
+from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, Range, check_ranges
 from workbench.quaternions import rotation_matrices
 from workbench.scenario import Placement, Scenario
 from workbench.scene import Scene
@@ -78,6 +78,13 @@ class ControlOptions:
     the joints' error dynamics decoupled and unit-mass)."""
     kd: float = 40.0
     """Velocity gain (1/s): 2 sqrt(kp), critically damped."""
+    min_stiffness: float = 0.0
+    """Least stiffness (N m/rad) of every joint's PD: a joint whose own inertia at the rest
+    posture is I (the joint-space inertia's diagonal) gets max(kp, min_stiffness / I) and
+    the velocity gain that keeps kd's damping ratio. Inverse dynamics gives each joint
+    kp * I: a wrist of 0.00065 kg m^2 (Tiago Pro's last) holds 0.26 N m/rad at kp 400,
+    Baxter's 16, and a box's contact forces turn it; a kp high enough for it saturates the
+    shoulders. 0: kp for every joint."""
     squeeze_force: float = 15.0
     """Force (N) with which each hand pushes toward the other while holding. The hands'
     friction with the cube is 0.5 (pybullet multiplies the robot's 0.5 by the cube's 1.0),
@@ -105,6 +112,7 @@ class ControlOptions:
             self,
             kp=MAX_KP,
             kd=MAX_KD,
+            min_stiffness=NON_NEGATIVE,
             squeeze_force=MAX_SQUEEZE_FORCE,
             batch_steps=AT_LEAST_ONE,
             contact_every=AT_LEAST_ONE,
@@ -203,9 +211,13 @@ class ControlLaw:
         self.options = options
         self.left = scene.left_hand_id
         self.right = scene.right_hand_id
+        self.hooks = scene.hook_ids
+        """Where the squeeze and the weight act: at the hooks, where the hands touch the box
+        (a hand frame 10 cm up the gripper from it, as Talos's, would add a couple)."""
         self.effort_limit = scene.model.effortLimit.copy()
         self._effort_floor = -self.effort_limit
         self.half_weight = np.array([0.0, 0.0, scene.scenario.cube.mass * GRAVITY / 2])
+        self.kp, self.kd = _gains(scene, options)
         self._acceleration = np.empty(scene.model.nv)
         self._error = np.empty(scene.model.nv)
         self.hands: tuple[pin.SE3, pin.SE3] | None = None
@@ -222,10 +234,10 @@ class ControlLaw:
         # ddq* = ddq_ref + kp (q_ref - q) + kd (dq_ref - dq), in place, in that order.
         acceleration, error = self._acceleration, self._error
         np.subtract(q_ref, q, out=error)
-        np.multiply(options.kp, error, out=error)
+        np.multiply(self.kp, error, out=error)
         np.add(ddq_ref, error, out=acceleration)
         np.subtract(dq_ref, dq, out=error)
-        np.multiply(options.kd, error, out=error)
+        np.multiply(self.kd, error, out=error)
         np.add(acceleration, error, out=acceleration)
         configuration = self.pin_q(q)
         tau = pin.rnea(model, data, configuration, dq, acceleration)  # (a new array)
@@ -233,11 +245,14 @@ class ControlLaw:
             pin.computeJointJacobians(model, data, configuration)  # and the placements
         else:
             pin.forwardKinematics(model, data, configuration)  # the placements alone
-        left = pin.updateFramePlacement(model, data, self.left)
-        right = pin.updateFramePlacement(model, data, self.right)
-        self.hands = left, right
+        self.hands = (
+            pin.updateFramePlacement(model, data, self.left),
+            pin.updateFramePlacement(model, data, self.right),
+        )
         if force > 0.0:
-            between = right.translation - left.translation
+            left = pin.updateFramePlacement(model, data, self.hooks[0]).translation
+            right = pin.updateFramePlacement(model, data, self.hooks[1]).translation
+            between = right - left
             push = force / math.sqrt(between @ between) * between
             weight = (
                 self.half_weight * (force / options.squeeze_force)
@@ -245,12 +260,24 @@ class ControlLaw:
                 else 0.0
             )
             rotation = pin.LOCAL_WORLD_ALIGNED
-            jacobian_left = pin.getFrameJacobian(model, data, self.left, rotation)[:3]
-            jacobian_right = pin.getFrameJacobian(model, data, self.right, rotation)[:3]
+            jacobian_left = pin.getFrameJacobian(model, data, self.hooks[0], rotation)[:3]
+            jacobian_right = pin.getFrameJacobian(model, data, self.hooks[1], rotation)[:3]
             tau += jacobian_left.T @ (push + weight) + jacobian_right.T @ (weight - push)
         # (np.minimum/np.maximum: half the cost of np.clip on small vectors)
         np.maximum(tau, self._effort_floor, out=tau)
         return np.minimum(tau, self.effort_limit, out=tau if out is None else out)
+
+
+def _gains(scene: Scene, options: ControlOptions) -> tuple[np.ndarray, np.ndarray]:
+    """Each joint's (kp, kd): `ControlOptions.kp` and `kd`, raised where `min_stiffness`
+    asks for more than kp times the joint's inertia at the rest posture."""
+    kp = np.full(scene.model.nv, options.kp)
+    if options.min_stiffness > 0:
+        inertia = pin.crba(scene.model, scene.model.createData(), scene.pin_q(scene.q_rest))
+        kp = np.maximum(kp, options.min_stiffness / np.diag(inertia))
+    ratio = options.kd / (2.0 * math.sqrt(options.kp)) if options.kp > 0 else 1.0
+    kd = np.where(kp > options.kp, 2.0 * ratio * np.sqrt(kp), options.kd)
+    return kp, kd
 
 
 # ---------------------------------------------------------------------------- the run
@@ -493,10 +520,13 @@ def verify_delivery(
 
 
 def _max_slip(scene: Scene, steps: SimSteps, rows: np.ndarray) -> float:
-    """Largest drift of the cube's centre from the hands' midpoint over `rows`, relative to
-    its offset at the first of them."""
+    """Largest drift of the cube's centre from the hooks' midpoint over `rows`, relative to
+    its offset at the first of them. The hooks', not the hand frames': a hand frame 10 cm
+    up the gripper from the box (Talos's) swings its offset round as the box turns."""
     if rows.size == 0:
         return math.inf
-    hands = scene.hand_positions(steps.q[rows])
-    offsets = steps.cube[rows, :3] - (hands[:, 0] + hands[:, 1]) / 2
+    offsets = np.empty((rows.size, 3))
+    for row, index in enumerate(rows):
+        left, right = scene.hook_positions(steps.q[index])
+        offsets[row] = steps.cube[index, :3] - (left + right) / 2
     return float(np.max(np.linalg.norm(offsets - offsets[0], axis=1)))

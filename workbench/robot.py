@@ -11,6 +11,7 @@ A profile is a small TOML file in `assets/robots/` (see `assets/robots/nextage.t
 
     [base]
     placement = { xyz = [0.0, 0.0, 0.85], yaw = 0.0 }   # where a scenario puts it by default
+    soles = []                # links that stand on the floor: the base's height derived
 
     [hands.left]              # and [hands.right]
     frame = "LARM_EFF"        # the hand frame of the URDF
@@ -31,10 +32,12 @@ A profile is a small TOML file in `assets/robots/` (see `assets/robots/nextage.t
 
     [collision]
     disable = [["LINK_A", "LINK_B"]]   # link pairs never checked, beyond the SRDF's
+    from_visual = ["LINK"]    # links whose visual mesh (its convex hull) also collides
 
     [control]                 # the controller's gains and squeeze, in place of its defaults
     kp = 400.0
     kd = 40.0
+    min_stiffness = 0.0       # N m/rad: light joints' kp raised to at least this stiffness
     squeeze_force = 15.0
 
 What the fields mean:
@@ -47,6 +50,9 @@ What the fields mean:
   URIs resolve in it or in the nearest folder above it that holds NAME. A profile is a
   name in `assets/robots/`, or the path of a file of the user's (ending in ``.toml``; a
   scenario's is relative to the scenario).
+- `base.soles`: links (a humanoid's feet, with its legs locked) whose lowest collision
+  point stands on the floor (z = 0): the base's height is derived so that it does, in
+  place of the placement's z (the profile's or a scenario's).
 - `hands.<side>.grasp`: the placement of the hook (the grasp point on the box's face: its
   +y axis out of the face, its z axis up) in the hand frame, when the hand holds the box;
   `approach`: the direction, in the hand frame, in which the hand moves onto the face;
@@ -64,10 +70,14 @@ What the fields mean:
 - `collision.disable`: link pairs that are never checked against each other. Without an
   SRDF, adjacent links (a parent and its child, through fixed joints too) are not checked
   either: they touch where they join. A shipped SRDF naming links the model lacks is an
-  error (another robot's SRDF would disable nothing).
-- `control`: the controller's `kp`, `kd` and `squeeze_force` (`control.ControlOptions`)
-  for this robot: a light wrist under the default 400/s^2 gives too little stiffness to
-  hold a box (the profile's values replace the defaults; a run's own options win).
+  error (another robot's SRDF would disable nothing). `collision.from_visual`: links that
+  the URDF gives a visual mesh but no collision geometry (G1's rubber hands): the convex
+  hull of their visual mesh collides, in the scene and in the simulator (built at load
+  time, in memory and in the simulator's temporary URDF; the model files stay as shipped).
+- `control`: the controller's `kp`, `kd`, `min_stiffness` and `squeeze_force`
+  (`control.ControlOptions`) for this robot: a light wrist under the default 400/s^2 gives
+  too little stiffness to hold a box, and `min_stiffness` raises such joints' gains alone
+  (the profile's values replace the defaults; a run's own options win).
 
 Loading checks the file's fields (`ProfileError`, a `ScenarioError` naming the file and
 the field); `Scene` checks them against the model (names that the URDF lacks).
@@ -148,6 +158,8 @@ class RobotProfile:
     left: Hand
     right: Hand
     base: Placement
+    soles: tuple[str, ...] = ()
+    """Links on the floor: the base's height is derived from them (`base.soles`)."""
     srdf: str | None = None
     description: str = ""
     rest: dict[str, float] = field(default_factory=dict)
@@ -158,6 +170,8 @@ class RobotProfile:
     velocity_limits: dict[str, float] = field(default_factory=dict)
     effort_limits: dict[str, float] = field(default_factory=dict)
     disabled_pairs: tuple[tuple[str, str], ...] = ()
+    collision_from_visual: tuple[str, ...] = ()
+    """Links whose visual mesh's convex hull is also their collision geometry."""
     control: dict[str, float] = field(default_factory=dict)
     """`ControlOptions` fields (kp, kd, squeeze_force) this robot sets."""
     folder: Path | None = None
@@ -283,7 +297,7 @@ def profile_from_dict(
                 "is no folder",
             )
     base = read.table(data["base"], "base")
-    read.keys(base, "base", required={"placement"})
+    read.keys(base, "base", required={"placement"}, optional={"soles"})
     hands_table = read.table(data["hands"], "hands")
     read.keys(hands_table, "hands", required={"left", "right"})
     hands = [_hand(read, hands_table[side], f"hands.{side}") for side in ("left", "right")]
@@ -295,10 +309,13 @@ def profile_from_dict(
     if any(not v > 0 for v in effort.values()):
         read.fail("limits.effort", "every effort limit must be positive")
     collision = read.table(data.get("collision", {}), "collision")
-    read.keys(collision, "collision", required=set(), optional={"disable"})
+    read.keys(collision, "collision", required=set(), optional={"disable", "from_visual"})
     disabled = _pairs(read, collision.get("disable", []), "collision.disable")
+    from_visual = _names(read, collision.get("from_visual", []), "collision.from_visual")
     control = read.table(data.get("control", {}), "control")
-    read.keys(control, "control", required=set(), optional={"kp", "kd", "squeeze_force"})
+    read.keys(
+        control, "control", required=set(), optional={"kp", "kd", "min_stiffness", "squeeze_force"}
+    )
     gains = _numbers(read, control, "control")
     if any(not v >= 0 for v in gains.values()):
         read.fail("control", "gains and force must not be negative")
@@ -328,6 +345,7 @@ def profile_from_dict(
         left=hands[0],
         right=hands[1],
         base=read.placement(base["placement"], "base.placement"),
+        soles=_names(read, base.get("soles", []), "base.soles"),
         description=read.string(data.get("description", name), "description"),
         rest=rest,
         locked=locked,
@@ -337,6 +355,7 @@ def profile_from_dict(
         velocity_limits=velocity,
         effort_limits=effort,
         disabled_pairs=disabled,
+        collision_from_visual=from_visual,
         control=gains,
         folder=model_folder,
         file=source,

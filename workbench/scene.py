@@ -105,6 +105,15 @@ class Scene:
         if robot.locked:
             model, (collision,) = _locked(robot, model, (collision,))
         _check_joints(robot, model)
+        if robot.collision_from_visual:  # some links collide by their visual meshes' hulls
+            full, visual = _loaded(files.urdf, lambda: _robot_models(files, pin.VISUAL))
+            if robot.locked:
+                _, (visual,) = _locked(robot, full, (visual,))
+            _collide_visuals(robot, model, collision, visual)
+        if robot.soles:
+            base = _on_soles(robot, model, collision, scenario.robot_base)
+            scenario = scenario.replace(robot_base=base)
+            self.scenario = scenario
         _place_base(model, (collision,), scenario.robot_base.se3())
         collision.addAllCollisionPairs()
         if files.srdf is not None:
@@ -136,6 +145,12 @@ class Scene:
             hook * hand.grasp().inverse() for hook, hand in zip(scenario.cube.hooks(), robot.hands)
         )
         """Where each hand frame is, in the box's frame, when it holds its hook."""
+        self.hook_ids = tuple(
+            _add_hook_frame(model, hand_id, hand.grasp(), side)
+            for side, hand_id, hand in zip(("left", "right"), self.hand_ids, robot.hands)
+        )
+        """Frames (added to the model) at each hand's hook while it holds the box: where the
+        hand's contact with the box is, so where the controller applies the squeeze."""
         self.approach = tuple(np.array(hand.approach) for hand in robot.hands)
         """The direction (in its own frame) in which each hand moves onto the box."""
         self.q_rest = self.configuration(robot.rest, "joints.rest")
@@ -388,6 +403,16 @@ class Scene:
                 )
         return None
 
+    def hook_positions(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World positions of the hooks' frames (`hook_ids`) at q: where the box's face
+        centres are while the hands hold it (their midpoint the box's centre)."""
+        data = self.data().model
+        pin.forwardKinematics(self.model, data, self.pin_q(q))
+        return tuple(
+            pin.updateFramePlacement(self.model, data, frame).translation.copy()
+            for frame in self.hook_ids
+        )
+
     def within_limits(self, q: np.ndarray) -> bool:
         return bool(((q >= self.lower) & (q <= self.upper)).all())
 
@@ -604,6 +629,61 @@ def _locked(robot: RobotProfile, model: pin.Model, geometry_models):
     return reduced, tuple(geometry)
 
 
+def _on_soles(robot: RobotProfile, model, collision, base: Placement) -> Placement:
+    """`base` at the height that puts the lowest collision point of the `base.soles` links
+    (the legs as locked) on the floor, z = 0 (its own z ignored: the same placement again
+    gives the same height): coal's distance of each shape (a mesh's convex hull) to the
+    half-space below z = 0, with the model's base at the origin."""
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    placements = pin.GeometryData(collision)
+    pin.updateGeometryPlacements(model, data, collision, placements)
+    below = coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
+    lowest, found = math.inf, set()
+    for index, geometry in enumerate(collision.geometryObjects):
+        link = model.frames[geometry.parentFrame].name
+        if link not in robot.soles:
+            continue
+        found.add(link)
+        shape = geometry.geometry
+        if hasattr(shape, "buildConvexHull"):
+            shape.buildConvexHull(False, "Qt")
+            shape = shape.convex
+        placement = placements.oMg[index]
+        where = coal.Transform3s(placement.rotation, placement.translation)
+        height = coal.distance(
+            shape, where, below, coal.Transform3s(), coal.DistanceRequest(), coal.DistanceResult()
+        )
+        lowest = min(lowest, height)
+    missing = [link for link in robot.soles if link not in found]
+    if missing:
+        raise robot.error("base.soles", f"no collision geometry on {', '.join(missing)}")
+    x, y, _ = base.xyz
+    return Placement((x, y, -lowest), base.yaw)
+
+
+def _collide_visuals(robot: RobotProfile, model, collision, visual) -> None:
+    """Give the links of `collision.from_visual` the convex hulls of their visual meshes as
+    collision geometry (as pybullet does with any mesh)."""
+    for link in robot.collision_from_visual:
+        meshes = [g for g in visual.geometryObjects if model.frames[g.parentFrame].name == link]
+        if not meshes:
+            raise robot.error("collision.from_visual", f"the model has no visual mesh on {link!r}")
+        for geometry in meshes:
+            if not hasattr(geometry.geometry, "buildConvexHull"):
+                raise robot.error("collision.from_visual", f"{link}'s visual is not a mesh")
+            geometry.geometry.buildConvexHull(True, "Qt")
+            collision.addGeometryObject(
+                pin.GeometryObject(
+                    f"{geometry.name}_hull",
+                    geometry.parentJoint,
+                    geometry.parentFrame,
+                    geometry.placement,
+                    geometry.geometry.convex,
+                )
+            )
+
+
 def _continuous(model: pin.Model, joint: int) -> bool:
     """Whether `joint` is a continuous (unbounded revolute) joint: cos and sin in q."""
     joint_model = model.joints[joint]
@@ -733,6 +813,20 @@ def _frame_id(robot: RobotProfile, model: pin.Model, name: str, field_name: str)
     if not model.existFrame(name):
         raise robot.error(field_name, f"the model has no frame {name!r}")
     return model.getFrameId(name)
+
+
+def _add_hook_frame(model: pin.Model, hand: int, grasp: pin.SE3, side: str) -> int:
+    """Add a frame `workbench_<side>_hook` at `grasp` in the hand frame `hand`."""
+    frame = model.frames[hand]
+    return model.addFrame(
+        pin.Frame(
+            f"workbench_{side}_hook",
+            frame.parentJoint,
+            hand,
+            frame.placement * grasp,
+            pin.FrameType.OP_FRAME,
+        )
+    )
 
 
 def _chain(model: pin.Model, frame: int) -> list[int]:
