@@ -153,7 +153,7 @@ BAD_INPUT = [
     (
         ["run", "--set", "control.squeze_force=1"],
         "unknown setting; did you mean control.squeeze_force? (control has control.kp, "
-        "control.kd, control.squeeze_force,",
+        "control.kd, control.min_stiffness, control.squeeze_force,",
     ),
     (["run", "--set", "nosuch.x=1"], "(expected stage.field, a stage one of grasp, plan, task,"),
     (["run", "--set", "plan.max_iterations"], "--set plan.max_iterations: expected STAGE.FIELD"),
