@@ -38,7 +38,9 @@ from workbench.planner import PlanOptions
 from workbench.scenario import Placement, load_scenario
 from workbench.task import verify_task_plan
 
-WAIT = 60.0
+WAIT = 300.0
+"""The bound on every wait, which only a hung test reaches: each wait returns as soon as
+its condition holds (a job's end, a redraw), however slow a busy machine makes it."""
 LONG_PLAN = {"lift": 0.0, "margin_xy": 0.3, "time_limit": 300.0, "max_iterations": 10**6}
 """Planner options with no way over the wall: the planner searches until cancelled."""
 PLAN_TIME = 600.0
