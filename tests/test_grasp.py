@@ -119,7 +119,7 @@ def test_self_motion_finds_the_grasps_beyond_a_collision(scene, default_scenario
     assert first.ok
     lift = plan_straight(scene, resting, lifted, first.q)
     assert not lift.ok and "CHEST_JOINT0_Link-RARM_JOINT3_Link" in lift.message
-    others = self_motion_grasps(scene, resting, first.q)
+    others = list(self_motion_grasps(scene, resting, first.q))
     assert others
     for q in others:
         assert verify_grasp(scene, q, resting).ok
@@ -132,8 +132,8 @@ def test_self_motion_with_a_spacing_gives_grasps_along_every_free_stretch(scene,
     grasp's own is too short for one): verified, apart, the stretches' first among them."""
     resting = resting_placement(default_scenario, Placement((0.2, 0.3, 0.93), -0.5))
     first = solve_grasp(scene, resting)
-    starts = self_motion_grasps(scene, resting, first.q)
-    spaced = self_motion_grasps(scene, resting, first.q, spacing=0.12)
+    starts = list(self_motion_grasps(scene, resting, first.q))
+    spaced = list(self_motion_grasps(scene, resting, first.q, spacing=0.12))
     assert len(spaced) > len(starts)
     for q in spaced:
         assert verify_grasp(scene, q, resting).ok

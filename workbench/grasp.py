@@ -89,7 +89,7 @@ class GraspOptions:
     budget, so that a seed gives the same grasp on any machine. A hook beyond the arm's
     reach is refused before any attempt (`Scene.out_of_reach`)."""
     self_motions: int = 1
-    """Then the self-motion (`iter_self_motion`) of this many colliding attempts is followed
+    """Then the self-motion (`self_motion_grasps`) of this many colliding attempts is followed
     out of the collision (a few tens of ms each). On the 400 placements of
     assets/cases/random.toml, 20 restarts alone verify 178, with these 195, and 1000 plain
     restarts 188 (every one of them among the 195)."""
@@ -221,7 +221,7 @@ def solve_grasp(
         failed.append((q, verdict, reason, message))
     colliding = [attempt[0] for attempt in failed if attempt[2] == "collision"]
     for q_colliding in colliding[: options.self_motions if options.restarts else 0]:
-        other = next(iter_self_motion(scene, cube, q_colliding), None)
+        other = next(self_motion_grasps(scene, cube, q_colliding), None)
         if other is not None:
             verdict = verify_grasp(scene, other, cube, tolerances)
             if verdict.ok:
@@ -339,19 +339,6 @@ def self_motion_grasps(
     step: float = SELF_MOTION_STEP,
     steps: int = SELF_MOTION_STEPS,
     spacing: float | None = None,
-) -> list[np.ndarray]:
-    """All of `iter_self_motion`'s grasps."""
-    return list(iter_self_motion(scene, cube, q, step, steps, spacing))
-
-
-def iter_self_motion(
-    scene: Scene,
-    cube: pin.SE3 | Placement,
-    q: np.ndarray,
-    step: float = SELF_MOTION_STEP,
-    steps: int = SELF_MOTION_STEPS,
-    spacing: float | None = None,
-    deadline: float | None = None,
 ) -> Iterator[np.ndarray]:
     """Other grasps of the cube at `cube` on q's self-motion: the hands stay on their hooks
     while the redundant joints turn (the null space of the hands' Jacobian, the still joints
@@ -361,7 +348,7 @@ def iter_self_motion(
     collision-free stretch after a colliding one, q's own stretch left out, and with
     `spacing`, one every `spacing` (rad along the self-motion) further along each stretch,
     q's own included (when q itself collides, its stretch is a colliding one: the first free
-    stretch either way is another). Lazily, until `deadline` (`time.perf_counter()`). The
+    stretch either way is another). Lazily. The
     stretches between collide, so these are other grasps to try, not
     motions from q. Near the chest a grasp's own stretch can be a narrow one from which the
     cube cannot rise, while another stretch lifts it, and only part of that one can open
@@ -385,8 +372,6 @@ def iter_self_motion(
         current, previous, in_free = np.asarray(q, dtype=float), None, own_free
         along = 0.0  # since q or the last grasp returned
         for _ in range(steps):
-            if deadline is not None and time.perf_counter() > deadline:
-                return
             pin.computeJointJacobians(model, data, scene.pin_q(current))
             _hands_jacobian(scene, data, jacobian)
             direction = np.zeros(model.nv)
