@@ -739,11 +739,6 @@ def _first_interrupt_cancels(cancel: threading.Event, stopped_by: list[int], ter
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = {  # an ignored signal (SIGINT of a background job, nohup's SIGHUP) stays so
-        signum: signal.getsignal(signum)
-        for signum in STOP_SIGNALS
-        if signal.getsignal(signum) is not signal.SIG_IGN
-    }
 
     def on_signal(signum, frame):
         if stopped_by:  # the second: stop at once
@@ -753,13 +748,26 @@ def _first_interrupt_cancels(cancel: threading.Event, stopped_by: list[int], ter
         how = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
         terminal.err.print(f"interrupted ({how}): stopping the run (again to stop at once)")
 
+    with _stop_signals_handled_by(on_signal):
+        yield
+
+
+@contextlib.contextmanager
+def _stop_signals_handled_by(handler):
+    """While the block runs, `handler` receives STOP_SIGNALS; the previous handlers come
+    back after it. An ignored signal (SIGINT of a background job, nohup's SIGHUP) stays so."""
+    previous = {
+        signum: signal.getsignal(signum)
+        for signum in STOP_SIGNALS
+        if signal.getsignal(signum) is not signal.SIG_IGN
+    }
     for signum in previous:
-        signal.signal(signum, on_signal)
+        signal.signal(signum, handler)
     try:
         yield
     finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
+        for signum, handler_before in previous.items():
+            signal.signal(signum, handler_before)
 
 
 def _recordings_dir(directory: str | None) -> Path:
@@ -1152,23 +1160,13 @@ def _serve(args, terminal: Terminal) -> int:
 def _signals_set(stop: threading.Event, stopped_by: list[int]):
     """While the block runs, Ctrl-C, SIGTERM and SIGHUP set `stop` (noted in `stopped_by`):
     the server stops its worker and returns, and nothing is cut off mid-way."""
-    previous = {
-        signum: signal.getsignal(signum)
-        for signum in STOP_SIGNALS
-        if signal.getsignal(signum) is not signal.SIG_IGN
-    }
 
     def on_signal(signum, frame):
         stopped_by.append(signum)
         stop.set()
 
-    for signum in previous:
-        signal.signal(signum, on_signal)
-    try:
+    with _stop_signals_handled_by(on_signal):
         yield
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
 
 
 def _assets_fetch(args, terminal: Terminal) -> int:

@@ -784,23 +784,29 @@ def _remove_profile_pairs(robot: RobotProfile, model: pin.Model, collision: pin.
     _remove_pairs(collision, lambda a, b: frozenset((link(a), link(b))) in disabled)
 
 
+def _with_profile_values(robot: RobotProfile, model: pin.Model, limits, values, where: str):
+    """A copy of the per-joint `limits` with the profile's `values` (joint name -> value) in
+    place; a name the model lacks is an error naming `where`."""
+    limits = limits.copy()
+    for name, value in values.items():
+        if not model.existJointName(name):
+            raise robot.error(where, f"the model has no moving joint {name!r}")
+        limits[model.joints[model.getJointId(name)].idx_v] = value
+    return limits
+
+
 def _set_effort_limits(robot: RobotProfile, model: pin.Model):
     """Put the profile's effort limits in place of the URDF's."""
-    limits = model.effortLimit.copy()
-    for name, value in robot.effort_limits.items():
-        if not model.existJointName(name):
-            raise robot.error("limits.effort", f"the model has no moving joint {name!r}")
-        limits[model.joints[model.getJointId(name)].idx_v] = value
-    model.effortLimit = limits
+    model.effortLimit = _with_profile_values(
+        robot, model, model.effortLimit, robot.effort_limits, "limits.effort"
+    )
 
 
 def _fill_velocity_limits(robot: RobotProfile, model: pin.Model):
     """Put the profile's velocity limits where the URDF gives none (zero)."""
-    limits = model.velocityLimit.copy()
-    for name, value in robot.velocity_limits.items():
-        if not model.existJointName(name):
-            raise robot.error("limits.velocity", f"the model has no moving joint {name!r}")
-        limits[model.joints[model.getJointId(name)].idx_v] = value
+    limits = _with_profile_values(
+        robot, model, model.velocityLimit, robot.velocity_limits, "limits.velocity"
+    )
     missing = [name for name, limit in zip(model.names[1:], limits) if not limit > 0]
     if missing:
         raise robot.error(
