@@ -687,7 +687,8 @@ def test_the_time_limit_bounds_the_whole_plan_clicked_in_the_page(app, page):
     assert done is not None and done.plan.reason == "timeout", done and done.plan.message
     # Not 5.5 s here: the worker yields the CPU to the browser (and to anything else on a
     # shared machine), and what runs after the deadline runs that slowly too (6-7 s seen
-    # with a load of 8 on 2 cores; 5.0 s from the command line). The bound that matters:
+    # with a load of 8 on 2 cores; 5.0 s here and from the command line on a quiet machine).
+    # The bound that matters:
     # not one limit per attempt (15 s and more before).
     assert done.plan.seconds < 10.0, f"the plan took {done.plan.seconds:.2f} s for a 5 s limit"
     assert "attempt 2" not in done.plan.message

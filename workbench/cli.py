@@ -822,7 +822,9 @@ def _print_stage(console: Console, name: str, result) -> None:
                 f"{figures['search_seconds']:.3f} s, shortcut {figures['shortcut_seconds']:.3f} "
                 f"s, densify {figures['densify_seconds']:.3f} s"
             )
-        console.print(f"  task planned in {figures['seconds']:.3f} s")
+        # Only a plan that worked was "planned"; a failed one says how long it searched.
+        verb = "task planned in" if result.ok else "task planning stopped after"
+        console.print(f"  {verb} {figures['seconds']:.3f} s")
     elif name == "trajectory" and math.isfinite(figures["duration_s"]):
         phases = ", ".join(f"{k} {v:.2f}" for k, v in figures["phase_durations_s"].items())
         console.print(
