@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 
-from workbench.cli import _parser
+from workbench.cli import build_parser
 from workbench.files import PROJECT_DIR as PROJECT
 
 README = (PROJECT / "README.md").read_text(encoding="utf-8")
@@ -25,7 +25,7 @@ def test_quick_start_is_two_commands_and_ci_runs_the_test_one():
 
 
 def test_every_workbench_command_quoted_exists():
-    parser = _parser()
+    parser = build_parser()
     commands = parser._subparsers._group_actions[0].choices
     text = "\n".join(
         [README, *(d.read_text(encoding="utf-8") for d in (PROJECT / "docs").glob("*.md"))]
