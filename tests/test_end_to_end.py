@@ -10,6 +10,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from workbench.cli import main
+from workbench.record import entities as e
 
 
 @pytest.fixture(scope="module")
@@ -62,9 +63,10 @@ def test_the_recording_holds_every_step_of_every_joint(run):
         if not chunk.is_static:  # the static rows are styles (names, colours)
             rows[chunk.entity_path.lstrip("/")] += batch.num_rows
     steps = round(report["stages"]["control"]["duration_s"] / 1e-3)
-    for entity in ("sim/joints/left_arm/q", "sim/joints/right_arm/tau", "sim/joints/torso/q_ref"):
+    for group, quantity in (("left_arm", "q"), ("right_arm", "tau"), ("torso", "q_ref")):
+        entity = e.joints(e.SIM_JOINTS, group, quantity)
         assert rows[entity] == steps, entity
     assert {"sim_time", "plan_iteration"} <= timelines
-    assert any(name.startswith("world/plan/trees/") for name in entities)
-    assert any(name.startswith("world/robot/") for name in entities)
-    assert {"world/cube", "world/obstacles/wall", "world/table"} <= entities
+    assert any(name.startswith(f"{e.TREES}/") for name in entities)
+    assert any(name.startswith(f"{e.ROBOT}/") for name in entities)
+    assert {e.CUBE, e.obstacle("wall"), e.TABLE} <= entities

@@ -35,6 +35,7 @@ from workbench.path import Path
 from workbench.pipeline import GraspStageResult
 from workbench.planner import PlanResult, PlanStats, Tree
 from workbench.record import Recorder, RecorderOptions
+from workbench.record import entities as e
 from workbench.recordings import format_recordings, list_recordings, recording_name
 from workbench.robot_visuals import load_robot_visuals
 from workbench.task import PHASES, Phase, TaskPlan
@@ -265,6 +266,9 @@ def test_recording_has_the_documented_entities_and_a_blueprint(recorded):
     _, recording, _ = recorded
     assert len(recording.recordings) == 1
     assert len(recording.blueprints) == 1
+    # Spelled out, not read from workbench.record.entities: these paths are the file's
+    # format (the read-back, the plots and users' own scripts read them), so renaming one in
+    # entities.py must fail here.
     expected = {
         "world",
         "world/table",
@@ -308,7 +312,7 @@ def test_the_joint_limits_are_in_the_file(recorded, scene):
     _, recording, _ = recorded
     model = scene.model
     for group, prefix in (("left_arm", "LARM"), ("right_arm", "RARM")):
-        batch = recording.chunks[f"robot/limits/{group}"][0].to_record_batch()
+        batch = recording.chunks[e.limits(group)][0].to_record_batch()
         joints = batch.column("joint").to_pylist()[0]
         assert joints == [f"{prefix}_JOINT{i}" for i in range(6)]
         ids = [model.getJointId(name) for name in joints]
@@ -322,21 +326,27 @@ def test_the_joint_limits_are_in_the_file(recorded, scene):
 
 def test_every_simulated_step_is_logged_once_per_joint(recorded, run, scene):
     _, recording, _ = recorded
-    times, values = recording.column("sim/joints/left_arm/q", "Scalars:scalars", "sim_time")
+    times, values = recording.column(
+        e.joints(e.SIM_JOINTS, "left_arm", "q"), "Scalars:scalars", "sim_time"
+    )
     assert len(times) == STEPS  # batches logged, the final result's copy not logged again
     assert all(len(v) == 6 for v in values)
     left = [scene.model.joints[scene.model.getJointId(f"LARM_JOINT{i}")].idx_q for i in range(6)]
     np.testing.assert_allclose(values[0], run.steps.q[0, left])
     np.testing.assert_allclose(values[-1], run.steps.q[-1, left])
     assert times[1].total_seconds() == pytest.approx(DT)
-    _, errors = recording.column("sim/joints/torso/tracking_error", "Scalars:scalars", "sim_time")
+    _, errors = recording.column(
+        e.joints(e.SIM_JOINTS, "torso", "tracking_error"), "Scalars:scalars", "sim_time"
+    )
     assert len(errors) == STEPS and all(len(v) == 3 for v in errors)
     np.testing.assert_allclose(np.array(errors), 0.01)
-    _, tau = recording.column("sim/joints/right_arm/tau", "Scalars:scalars", "sim_time")
+    _, tau = recording.column(
+        e.joints(e.SIM_JOINTS, "right_arm", "tau"), "Scalars:scalars", "sim_time"
+    )
     np.testing.assert_allclose(tau[0], np.arange(9, 15))
-    _, force = recording.column("sim/grasp/force", "Scalars:scalars", "sim_time")
+    _, force = recording.column(e.GRASP_FORCE, "Scalars:scalars", "sim_time")
     assert len(force) == STEPS and force[0] == [20.0]
-    _, phases = recording.column("sim/phase", "TextLog:text", "sim_time")
+    _, phases = recording.column(e.SIM_PHASE, "TextLog:text", "sim_time")
     assert phases == [[p] for p in PHASES]
     # Stage events are on every timeline, where the run had got to.
     times, events = recording.column("log", "TextLog:text", "sim_time")
@@ -366,9 +376,9 @@ def test_robot_and_cube_are_posed_at_the_transform_rate(recorded, run, scene):
     expected = pin.updateFramePlacement(scene.model, data, scene.model.getFrameId(chain[-1][-16:]))
     np.testing.assert_allclose(placement.translation, expected.translation, atol=1e-5)
     np.testing.assert_allclose(placement.rotation, expected.rotation, atol=1e-5)
-    times, cube = recording.column("world/cube", "Transform3D:translation", "sim_time")
+    times, cube = recording.column(e.CUBE, "Transform3D:translation", "sim_time")
     np.testing.assert_allclose(cube[-1][0], run.steps.cube[-1, :3], atol=1e-6)
-    _, along_path = recording.column("world/cube", "Transform3D:translation", "path_waypoint")
+    _, along_path = recording.column(e.CUBE, "Transform3D:translation", "path_waypoint")
     # The start placement at index 0, then the task's waypoints (each phase's first one is
     # the one before's last).
     assert len(along_path) == run.plan.waypoints - (len(PHASES) - 1) + 1
@@ -376,25 +386,27 @@ def test_robot_and_cube_are_posed_at_the_transform_rate(recorded, run, scene):
 
 def test_planner_trees_are_snapshots_every_n_iterations(recorded, run):
     _, recording, _ = recorded
-    iterations, strips = recording.column(
-        "world/plan/trees/0", "LineStrips3D:strips", "plan_iteration"
-    )
+    iterations, strips = recording.column(e.tree(0), "LineStrips3D:strips", "plan_iteration")
     # tree_every = 10: at iterations 10 and 20, then the whole tree when planning ends.
     assert iterations == [10, 20, TREE_NODES]
     assert [len(s) for s in strips] == [10, 20, TREE_NODES - 1]  # edges: nodes minus the root
     assert all(len(segment) == 2 for segment in strips[-1])
-    iterations, _ = recording.column("world/plan/path", "LineStrips3D:strips", "path_waypoint")
+    iterations, _ = recording.column(e.PATH, "LineStrips3D:strips", "path_waypoint")
     assert iterations == [0]
-    _, q = recording.column("plan/path/joints/right_arm/q", "Scalars:scalars", "path_waypoint")
+    _, q = recording.column(
+        e.joints(e.PATH_JOINTS, "right_arm", "q"), "Scalars:scalars", "path_waypoint"
+    )
     assert len(q) == run.plan.waypoints - (len(PHASES) - 1) and len(q[0]) == 6
-    starts, names = recording.column("plan/phase", "TextLog:text", "path_waypoint")
+    starts, names = recording.column(e.PATH_PHASE, "TextLog:text", "path_waypoint")
     assert names == [[p] for p in PHASES]
     assert starts[PHASES.index("carry")] == 3  # approach 0-1, close 1-2, lift 2-3
 
 
 def test_trajectory_starts_with_the_run(recorded, run):
     _, recording, _ = recorded
-    times, q = recording.column("trajectory/joints/left_arm/q", "Scalars:scalars", "sim_time")
+    times, q = recording.column(
+        e.joints(e.TRAJECTORY_JOINTS, "left_arm", "q"), "Scalars:scalars", "sim_time"
+    )
     assert times[0].total_seconds() == pytest.approx(0.0)
     assert times[-1].total_seconds() == pytest.approx(CARRY_S)
     assert len(times) == 81  # 0.8 s at 100 Hz, both ends
@@ -483,7 +495,9 @@ def test_final_result_fills_in_steps_no_batch_carried(scene, run, visuals, tmp_p
     recorder = Recorder(scene, options=options(tmp_path), visuals=visuals)
     for event in events:
         recorder(event)
-    times, _ = Recording(recorder.path).column("sim/joints/torso/q", "Scalars:scalars", "sim_time")
+    times, _ = Recording(recorder.path).column(
+        e.joints(e.SIM_JOINTS, "torso", "q"), "Scalars:scalars", "sim_time"
+    )
     assert len(times) == STEPS
     assert recorder.errors == ()
 
@@ -558,7 +572,7 @@ def test_close_without_events_and_twice(scene, visuals, tmp_path):
     recording = Recording(recorder.path)
     # The scene alone, posed at index 0 of every timeline.
     for timeline in ("plan_iteration", "path_waypoint", "sim_time"):
-        times, _ = recording.column("world/cube", "Transform3D:translation", timeline)
+        times, _ = recording.column(e.CUBE, "Transform3D:translation", timeline)
         assert len(times) == 1
     assert list_recordings(tmp_path)[0].verdict == "incomplete"
 

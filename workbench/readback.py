@@ -23,24 +23,25 @@ import pyarrow as pa
 from rerun.chunk import RrdReader
 
 from workbench.quaternions import rotation_matrices
+from workbench.record import entities as e
 from workbench.recordings import PLAN_TIMELINE, SIM_TIMELINE
 
 _CONTENTS = [
-    "/sim/**",
-    "/trajectory/**",
-    "/robot/limits/**",
-    "/world/plan/path",
-    "/world/trajectory/cube",
-    "/world/cube",
-    "/world/table",
-    "/world/obstacles/**",
-    "/world/cube_start",
-    "/world/cube_goal",
+    f"/{e.SIM}/**",
+    f"/{e.TRAJECTORY_JOINTS}/**",
+    f"/{e.LIMITS}/**",
+    f"/{e.PATH}",
+    f"/{e.TRAJECTORY_CUBE}",
+    f"/{e.CUBE}",
+    f"/{e.TABLE}",
+    f"/{e.OBSTACLES}/**",
+    f"/{e.CUBE_START}",
+    f"/{e.CUBE_GOAL}",
     "/__properties/run",
 ]
 """The entities read back (the robot's links and the planner's trees are left out)."""
 _RUN = ("scenario", "seed", "utc_time")
-_PATHS = ("world/plan/path", "world/trajectory/cube")
+_PATHS = (e.PATH, e.TRAJECTORY_CUBE)
 
 
 class RecordingError(ValueError):
@@ -113,7 +114,7 @@ class RecordedRun:
     limits: Mapping[str, JointLimits] = field(default_factory=dict)
     """Joint group -> its limits (recordings made before the limits were logged: empty)."""
 
-    def groups(self, prefix: str = "sim/joints") -> tuple[str, ...]:
+    def groups(self, prefix: str = e.SIM_JOINTS) -> tuple[str, ...]:
         """The joint groups that have series under `prefix`, in the order first logged."""
         names = []
         for entity in self.series:
@@ -126,7 +127,9 @@ class RecordedRun:
     @property
     def duration(self) -> float | None:
         """The last simulated time (s), or None when nothing was simulated."""
-        ends = [s.t[-1] for name, s in self.series.items() if name.startswith("sim/") and len(s.t)]
+        ends = [
+            s.t[-1] for name, s in self.series.items() if name.startswith(f"{e.SIM}/") and len(s.t)
+        ]
         return float(max(ends)) if ends else None
 
 
@@ -156,22 +159,22 @@ def read_recording(path: str | Path) -> RecordedRun:
         if chunk.is_static:
             if "SeriesLines:names" in columns:
                 names[entity] = tuple(_instances(batch, "SeriesLines:names"))
-            if "Boxes3D:half_sizes" in columns and entity != "world/cube":  # its own frame
-                boxes[entity.removeprefix("world/")] = _box(batch)
-            if entity.startswith("robot/limits/") and "joint" in columns:
-                limits[entity.removeprefix("robot/limits/")] = _limits(batch)
+            if "Boxes3D:half_sizes" in columns and entity != e.CUBE:  # its own frame
+                boxes[entity.removeprefix(f"{e.WORLD}/")] = _box(batch)
+            if entity.startswith(f"{e.LIMITS}/") and "joint" in columns:
+                limits[entity.removeprefix(f"{e.LIMITS}/")] = _limits(batch)
             if entity == "__properties/run":
                 run_properties.update({n: _first(batch, n) for n in _RUN})
             continue
         if "Scalars:scalars" in columns and SIM_TIMELINE in columns:
             scalars[entity].append(_scalar_rows(batch))
-        elif entity == "sim/phase" and "TextLog:text" in columns:
+        elif entity == e.SIM_PHASE and "TextLog:text" in columns:
             times = _seconds(batch.column(SIM_TIMELINE))
             texts = batch.column("TextLog:text").to_pylist()
             phase_rows += [(t, text[0]) for t, text in zip(times, texts) if text]
         elif "LineStrips3D:strips" in columns and entity in _PATHS:
             _keep_latest_strip(paths, entity, batch)
-        elif entity == "world/cube" and {"Transform3D:translation", SIM_TIMELINE} <= columns:
+        elif entity == e.CUBE and {"Transform3D:translation", SIM_TIMELINE} <= columns:
             cube_rows.append(_translation_rows(batch))
 
     series = {}
@@ -183,7 +186,7 @@ def read_recording(path: str | Path) -> RecordedRun:
         labels = names.get(entity) or tuple(f"{i}" for i in range(count))
         series[entity] = Series(t[order], values[order], tuple(labels[:count]))
     seed = run_properties.get("seed")
-    ends = [s.t[-1] for name, s in series.items() if name.startswith("sim/") and len(s.t)]
+    ends = [s.t[-1] for name, s in series.items() if name.startswith(f"{e.SIM}/") and len(s.t)]
     cube = None
     if cube_rows and ends:  # without a simulation, only the start placement at time 0
         rows = np.concatenate(cube_rows)
@@ -195,10 +198,8 @@ def read_recording(path: str | Path) -> RecordedRun:
         utc_time=run_properties.get("utc_time"),
         series=series,
         phases=_phase_spans(phase_rows, max(ends) if ends else None),
-        plan_path=paths["world/plan/path"][1] if "world/plan/path" in paths else None,
-        trajectory_path=(
-            paths["world/trajectory/cube"][1] if "world/trajectory/cube" in paths else None
-        ),
+        plan_path=paths[e.PATH][1] if e.PATH in paths else None,
+        trajectory_path=(paths[e.TRAJECTORY_CUBE][1] if e.TRAJECTORY_CUBE in paths else None),
         cube_path=cube,
         boxes=boxes,
         limits=limits,

@@ -34,6 +34,7 @@ from workbench.plots.style import (
     shade_phases,
 )
 from workbench.readback import RecordedRun
+from workbench.record import entities as e
 
 _BOX_FACES = ((0, 1, 2, 3), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7))
 """Corner indexes of each face of `Box.corners()`."""
@@ -69,25 +70,28 @@ def _joint_motion(run: RecordedRun):
         return [
             g
             for g in run.groups(prefix)
-            if all(f"{prefix}/{g}/{k}" in run.series for k in quantities)
+            if all(e.joints(prefix, g, k) in run.series for k in quantities)
         ]
 
-    trajectory = groups_with("trajectory/joints", ("q", "dq", "ddq"))
-    reference = groups_with("sim/joints", ("q_ref", "dq_ref"))
+    trajectory = groups_with(e.TRAJECTORY_JOINTS, e.TRAJECTORY_QUANTITIES)
+    reference = groups_with(e.SIM_JOINTS, ("q_ref", "dq_ref"))
     duration = run.duration
     if trajectory:
-        t = run.series[f"trajectory/joints/{trajectory[0]}/q"].t
+        t = run.series[e.joints(e.TRAJECTORY_JOINTS, trajectory[0], "q")].t
         spans = duration is None or t[-1] - t[0] >= 0.99 * duration
     if trajectory and (spans or not reference):
         motion = {}
         for g in trajectory:
-            series = [run.series[f"trajectory/joints/{g}/{k}"] for k in ("q", "dq", "ddq")]
+            series = [
+                run.series[e.joints(e.TRAJECTORY_JOINTS, g, k)] for k in e.TRAJECTORY_QUANTITIES
+            ]
             motion[g] = (series[0].t, list(series[0].names), tuple(s.values for s in series))
         tracked = " (the reference the controller tracked)" if duration is not None else ""
         return trajectory, motion, f"the timed trajectory{tracked}"
     motion = {}
     for g in reference:
-        q, dq = run.series[f"sim/joints/{g}/q_ref"], run.series[f"sim/joints/{g}/dq_ref"]
+        q = run.series[e.joints(e.SIM_JOINTS, g, "q_ref")]
+        dq = run.series[e.joints(e.SIM_JOINTS, g, "dq_ref")]
         names = [n.removesuffix(" ref") for n in q.names]
         motion[g] = (q.t, names, (q.values, dq.values, np.gradient(dq.values, dq.t, axis=0)))
     return reference, motion, "the reference the controller tracked (ddq: d/dt of dq_ref)"
@@ -286,7 +290,9 @@ def _outline(points: np.ndarray) -> np.ndarray:
 
 def _groups_with(run: RecordedRun, quantity: str) -> list[str]:
     """The joint groups whose simulated `quantity` the recording holds."""
-    return [g for g in run.groups("sim/joints") if f"sim/joints/{g}/{quantity}" in run.series]
+    return [
+        g for g in run.groups(e.SIM_JOINTS) if e.joints(e.SIM_JOINTS, g, quantity) in run.series
+    ]
 
 
 def _panels(run: RecordedRun, rows: int, row_height: float, source: str):
@@ -309,7 +315,7 @@ def torque_figure(
     title = f"Commanded torques against the effort limits: {describe(run)}"
     figure, axes, colors = _panels(run, len(groups), 2.3, source)
     for ax, group in zip(axes, groups):
-        tau = run.series[f"sim/joints/{group}/tau"]
+        tau = run.series[e.joints(e.SIM_JOINTS, group, "tau")]
         limits = run.limits.get(group)
         if limits is not None and len(limits.effort) == tau.values.shape[1]:
             share = 100.0 * tau.values / limits.effort
@@ -350,11 +356,11 @@ def tracking_figure(
     groups = _groups_with(run, "tracking_error")
     if not groups:
         return []
-    hands = run.series.get("sim/hands/position_error")
+    hands = run.series.get(e.HAND_POSITION_ERROR)
     title = f"Tracking error: {describe(run)}"
     figure, axes, colors = _panels(run, len(groups) + (hands is not None), 2.0, source)
     for ax, group in zip(axes, groups):
-        error = run.series[f"sim/joints/{group}/tracking_error"]
+        error = run.series[e.joints(e.SIM_JOINTS, group, "tracking_error")]
         _lines(ax, error.t, 1e3 * error.values, error.names)
         ax.set_ylabel(f"{group.replace('_', ' ')}\nq_ref - q (mrad)")
         rms = 1e3 * float(np.sqrt(np.mean(error.values**2)))
