@@ -76,10 +76,12 @@ def test_a_worker_builds_one_scene_per_environment(two_cases, assets_dir):
     worker = BenchWorker()
     far, lab = (case.scenario for case in two_cases)
     scene = worker.scene(far, assets_dir)
-    assert worker.scene(lab, assets_dir) is scene  # another cube, the same environment
+    assert scene.scenario == far
+    other_cube = worker.scene(lab, assets_dir)  # another cube, the same environment
+    assert other_cube.model is scene.model and other_cube.scenario == lab
     box = Obstacle("box", (0.05, 0.05, 0.05), Placement((0.6, 0.4, 0.9)))
     moved = dataclasses.replace(lab, obstacles=(*lab.obstacles, box))
-    assert worker.scene(moved, assets_dir) is not scene
+    assert worker.scene(moved, assets_dir).model is not scene.model
 
 
 def test_a_worker_without_the_starting_machines_folder_finds_its_own(

@@ -123,6 +123,22 @@ def test_with_cube_shares_the_models(scene, default_scenario):
     assert scene.scenario.cube_start == default_scenario.cube_start
 
 
+def test_a_scene_is_shared_by_the_scenarios_of_its_world(scene, default_scenario):
+    """Same world (robot, base, table, obstacles, box): the models are shared, whatever the
+    cube's placements, name or seed; another world gets a Scene of its own."""
+    assert scene.for_scenario(default_scenario) is scene
+    other = default_scenario.replace(
+        name="elsewhere", seed=7, cube_start=default_scenario.cube_goal
+    )
+    shared = scene.for_scenario(other)
+    assert shared.model is scene.model and shared.scenario == other
+    assert scene.scenario == default_scenario
+    moved = default_scenario.replace(obstacles=())
+    assert moved.world_key() != default_scenario.world_key()
+    rebuilt = scene.for_scenario(moved)
+    assert rebuilt.model is not scene.model and rebuilt.scenario == moved
+
+
 def test_missing_model_file_is_named(tmp_path, default_scenario):
     from workbench.scene import Scene
 

@@ -139,7 +139,6 @@ class BenchWorker:
         try:
             scenario = scenario_from_toml(run.scenario_toml, source=run.source)
             scene = self.scene(scenario, self.package_dir(run.assets_dir, run.offline))
-            scene = scene.with_cube(scenario.cube_start, scenario.cube_goal)
             report = run_pipeline(
                 scene,
                 stages_through(options.stages),
@@ -158,17 +157,10 @@ class BenchWorker:
 
     def scene(self, scenario: Scenario, package_dir: Path) -> Scene:
         """One Scene per environment (robot and base, table, obstacles, box): cases share it."""
-        key = (
-            scenario.robot,
-            scenario.robot_base,
-            scenario.table,
-            scenario.obstacles,
-            scenario.cube,
-            package_dir,
-        )
+        key = (scenario.world_key(), package_dir)
         if key not in self._scenes:
             self._scenes[key] = Scene(scenario, package_dir)
-        return self._scenes[key]
+        return self._scenes[key].for_scenario(scenario)
 
     def package_dir(self, assets_dir: str, offline: bool) -> Path:
         """The model files: the folder the benchmark started with when this machine has it

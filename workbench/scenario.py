@@ -132,6 +132,12 @@ class Scenario:
         """Height of the cube's centre when it rests on the table."""
         return self.table_surface_z + self.cube.size[2] / 2 + CUBE_REST_GAP
 
+    def world_key(self) -> tuple:
+        """What a `Scene` is built from: the robot and its base, the table, the obstacles
+        and the box (its size and hooks), not the box's placements, the name or the seed.
+        Scenarios with the same key share one Scene's models (`Scene.for_scenario`)."""
+        return (self.robot, self.robot_base, self.table, self.obstacles, self.cube)
+
     def replace(self, **changes) -> Scenario:
         """A copy with some fields changed, validated."""
         scenario = dataclasses.replace(self, **changes)

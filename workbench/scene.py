@@ -183,12 +183,23 @@ class Scene:
         self._add_environment_pairs()
         self._local = threading.local()
 
+    def for_scenario(self, scenario: Scenario) -> Scene:
+        """This scene for `scenario`: itself when the scenarios are equal; its models (and
+        each thread's workspace) shared when only what a Scene is not built from differs
+        (`Scenario.world_key`: the cube's placements, the name, the seed); else a new
+        Scene. The one way the benchmark, the page and its worker reuse a Scene."""
+        if scenario == self.scenario:
+            return self
+        if scenario.world_key() != self.scenario.world_key():
+            return Scene(scenario, self.package_dir)
+        scene = copy.copy(self)
+        scene.scenario = scenario
+        return scene
+
     def with_cube(self, start: Placement, goal: Placement) -> Scene:
         """This scene with other cube start and goal placements: the models (and each
         thread's workspace) are shared, since the cube's placements are not built in."""
-        scene = copy.copy(self)
-        scene.scenario = self.scenario.replace(cube_start=start, cube_goal=goal)
-        return scene
+        return self.for_scenario(self.scenario.replace(cube_start=start, cube_goal=goal))
 
     # ------------------------------------------------------------------ building
 
