@@ -1,9 +1,10 @@
 """Shared fixtures: the model files, the default scenario and its scene, the Baxter scenario
-and its scene (each built once)."""
+and its scene (each built once), and a case file of two cases for the benchmark's tests."""
 
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -14,6 +15,17 @@ from workbench.scenario import load_scenario
 from workbench.scene import Scene
 
 PROJECT = Path(__file__).resolve().parent.parent
+TWO_CASES = """scenario = "scenario.toml"
+[[case]]
+name = "far"
+start = { xyz = [0.33, -0.3, 0.93], yaw = 0.0 }
+goal = { xyz = [1.2, 0.3, 0.93], yaw = 0.0 }
+[[case]]
+name = "lab-default"
+start = { xyz = [0.33, -0.3, 0.93], yaw = 0.0 }
+goal = { xyz = [0.4, 0.11, 0.93], yaw = 0.0 }
+expect = "nothing"
+"""
 
 
 @pytest.fixture(scope="session")
@@ -54,3 +66,13 @@ def robots_extra() -> Path:
 def baxter_scene(robots_extra, baxter_scenario, assets_dir) -> Scene:
     """Baxter, from example-robot-data."""
     return Scene(baxter_scenario, assets_dir)
+
+
+@pytest.fixture(scope="session")
+def two_cases_file(tmp_path_factory) -> Path:
+    """The lab's task and one whose goal is out of reach (the far one), in a case file
+    beside a scenario file of their own (the default scenario's copy)."""
+    folder = tmp_path_factory.mktemp("two_cases")
+    shutil.copyfile(PROJECT / "assets" / "scenarios" / "default.toml", folder / "scenario.toml")
+    (folder / "cases.toml").write_text(TWO_CASES, encoding="utf-8")
+    return folder / "cases.toml"

@@ -34,28 +34,17 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 PROJECT = Path(__file__).resolve().parent.parent
-TWO_CASES = """scenario = "scenario.toml"
-[[case]]
-name = "far"
-start = { xyz = [0.33, -0.3, 0.93], yaw = 0.0 }
-goal = { xyz = [1.2, 0.3, 0.93], yaw = 0.0 }
-[[case]]
-name = "lab-default"
-start = { xyz = [0.33, -0.3, 0.93], yaw = 0.0 }
-goal = { xyz = [0.4, 0.11, 0.93], yaw = 0.0 }
-expect = "nothing"
-"""
 
 
 @pytest.fixture()
-def two_cases(tmp_path):
-    """The lab's task and one whose goal is out of reach, in a scenario file of their own."""
-    shutil.copyfile(PROJECT / "assets" / "scenarios" / "default.toml", tmp_path / "scenario.toml")
-    (tmp_path / "cases.toml").write_text(TWO_CASES, encoding="utf-8")
-    return load_cases(tmp_path / "cases.toml").cases
+def two_cases(two_cases_file):
+    """The lab's task and one whose goal is out of reach (tests/conftest.py)."""
+    return load_cases(two_cases_file).cases
 
 
-def test_a_run_carries_its_scenario_as_text_not_as_a_path(tmp_path, two_cases, assets_dir):
+def test_a_run_carries_its_scenario_as_text_not_as_a_path(tmp_path, two_cases_file, assets_dir):
+    folder = shutil.copytree(two_cases_file.parent, tmp_path / "cases")
+    two_cases = load_cases(folder / two_cases_file.name).cases
     runs = bench_runs(two_cases, assets_dir, BenchOptions(seeds=2))
     assert [(run.case, run.seed) for run in runs] == [
         ("far", 0),
@@ -66,7 +55,7 @@ def test_a_run_carries_its_scenario_as_text_not_as_a_path(tmp_path, two_cases, a
     for run, case in zip(runs[::2], two_cases):
         assert scenario_from_dict(tomllib.loads(run.scenario_toml)) == case.scenario
     assert pickle.loads(pickle.dumps(runs)) == runs  # what a worker process receives
-    (tmp_path / "scenario.toml").unlink()  # the runs do not need the file any more
+    (folder / "scenario.toml").unlink()  # the runs do not need the file any more
     entry = BenchWorker().run(runs[2])
     assert entry["grasp"]["start"]["verified"] and entry["grasp"]["goal"]["verified"]
     assert entry["expect"] == "nothing" and "error" not in entry

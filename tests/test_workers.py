@@ -33,16 +33,6 @@ from workbench.workers import (
 )
 
 PROJECT = Path(__file__).resolve().parent.parent
-TWO_CASES = """scenario = "default"
-[[case]]
-name = "far"
-start = { xyz = [0.33, -0.3, 0.93], yaw = 0.0 }
-goal = { xyz = [1.2, 0.3, 0.93], yaw = 0.0 }
-[[case]]
-name = "lab-default"
-start = { xyz = [0.33, -0.3, 0.93], yaw = 0.0 }
-goal = { xyz = [0.4, 0.11, 0.93], yaw = 0.0 }
-"""
 WHERE_AND_HOW_LONG = re.compile(r"seconds|wall_s|real_time_factor|^host$|^pid$")
 """The keys of an entry that may differ between two runs of the same case and seed."""
 SEARCHES_FOR_MINUTES = ["plan.lift=0", "plan.max_iterations=1000000", "plan.time_limit=120"]
@@ -50,10 +40,9 @@ SEARCHES_FOR_MINUTES = ["plan.lift=0", "plan.max_iterations=1000000", "plan.time
 
 
 @pytest.fixture(scope="module")
-def case_file(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("cases") / "two.toml"
-    path.write_text(TWO_CASES, encoding="utf-8")
-    return path
+def case_file(two_cases_file) -> Path:
+    """The lab's task and one whose goal is out of reach (tests/conftest.py)."""
+    return two_cases_file
 
 
 def bench(case_file: Path, assets_dir: Path, out: Path, *more: str, stages="plan") -> dict:
