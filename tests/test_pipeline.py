@@ -82,3 +82,12 @@ def test_a_run_does_not_depend_on_the_runs_before_it(default_scenario, assets_di
     run_pipeline(shared, "plan", seed=0, scenario=before)
     after = plan(shared)
     assert alone[0] == after[0] and np.array_equal(alone[1], after[1])
+
+
+def test_every_stage_is_described_once_in_the_order_they_run():
+    """The pipeline, the benchmark and the command line read the same descriptions."""
+    from workbench.results import STAGES
+    from workbench.stages import STAGE
+
+    assert tuple(STAGE) == STAGES
+    assert all(STAGE[name].name == name for name in STAGES)

@@ -32,12 +32,12 @@ from workbench.events import (
 )
 from workbench.grasp import solve_grasp
 from workbench.path import Path
-from workbench.pipeline import GraspStageResult
 from workbench.planner import PlanResult, PlanStats, Tree
 from workbench.record import Recorder, RecorderOptions
 from workbench.record import entities as e
 from workbench.recordings import format_recordings, list_recordings, recording_name
 from workbench.robot_visuals import load_robot_visuals
+from workbench.stages import GraspStageResult
 from workbench.task import PHASES, Phase, TaskPlan
 from workbench.trajectory import CubeMotion, Trajectory, TrajectoryResult
 

@@ -41,14 +41,12 @@ import pinocchio as pin
 
 from workbench.assets import check_assets, ensure_assets
 from workbench.cases import Case
-from workbench.control import DeliveryTolerances, verify_delivery
-from workbench.grasp import GraspOptions, solve_grasp, verify_grasp
+from workbench.grasp import GraspOptions, solve_grasp
 from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, check_ranges
 from workbench.pipeline import RunReport, pipeline_options, run_pipeline, stages_through
 from workbench.scenario import Scenario, scenario_from_toml, scenario_to_toml
 from workbench.scene import Scene
-from workbench.task import TaskTolerances, verify_task_plan
-from workbench.task_trajectory import verify_task_trajectory
+from workbench.stages import STAGE
 
 
 @dataclass(frozen=True)
@@ -348,11 +346,11 @@ def stage_summaries(
         if result is None:
             summaries[name] = {"ok": False, "verified": False, "reason": "not_run"}
         elif name == "grasp":
-            summaries[name] = _grasp_summary(scene, result, options, seed)
+            summaries[name] = _grasp_summary(scene, report, options, seed)
         else:
             summaries[name] = {
                 "ok": result.ok,
-                "verified": bool(_VERIFIED[name](scene, result, report)),
+                "verified": bool(STAGE[name].verified(scene, result, report)),
                 "reason": result.reason,
                 "message": result.message,
                 **result.figures(),
@@ -360,8 +358,12 @@ def stage_summaries(
     return summaries
 
 
-def _grasp_summary(scene: Scene, result, options: BenchOptions | None, seed: int) -> dict:
+def _grasp_summary(scene: Scene, report: RunReport, options: BenchOptions | None, seed: int):
+    """The grasp stage's figures per end, each with its verdict checked again; with bench
+    options, a timed warm start and (when asked) a reachability verdict."""
+    result = report.results["grasp"]
     summary = result.figures()
+    verified = STAGE["grasp"].verified(scene, result, report)
     scenario = scene.scenario
     rng = np.random.default_rng(seed)
     for end, grasp, placement in (
@@ -369,7 +371,7 @@ def _grasp_summary(scene: Scene, result, options: BenchOptions | None, seed: int
         ("goal", result.goal, scenario.cube_goal),
     ):
         entry = summary[end]
-        entry["verified"] = verify_grasp(scene, grasp.q, placement).ok if grasp.ok else False
+        entry["verified"] = verified[end]
         if options is None:
             continue
         if grasp.ok:
@@ -398,39 +400,6 @@ def _reachable(scene: Scene, placement, options: BenchOptions, seed: int) -> boo
     return solve_grasp(
         scene, placement, options=restarts, rng=np.random.default_rng(_REACHABILITY_SEEDS + seed)
     ).ok
-
-
-def _plan_verified(scene: Scene, plan, report: RunReport) -> bool:
-    scenario = scene.scenario
-    tolerances = TaskTolerances.for_task(report.options.task)
-    return (
-        plan.ok
-        and verify_task_plan(
-            scene, plan, scenario.cube_start, scenario.cube_goal, tolerances=tolerances
-        ).ok
-    )
-
-
-def _trajectory_verified(scene: Scene, result, report: RunReport) -> bool:
-    return (
-        result.trajectory is not None
-        and verify_task_trajectory(
-            scene, result.trajectory, report.results["plan"], report.options.trajectory
-        ).ok
-    )
-
-
-def _control_verified(scene: Scene, result, report: RunReport) -> bool:
-    tolerances = DeliveryTolerances.for_task(report.options.task)
-    return len(result.steps) > 0 and verify_delivery(scene.scenario, result, scene, tolerances).ok
-
-
-_VERIFIED = {
-    "plan": _plan_verified,
-    "trajectory": _trajectory_verified,
-    "control": _control_verified,
-}
-"""Each stage's independent check of its result (the grasp's is per end, above)."""
 
 
 # ---------------------------------------------------------------------------- summaries

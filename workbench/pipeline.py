@@ -18,17 +18,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.control import ControlOptions, DeliveryTolerances, simulate_task
+from workbench.control import ControlOptions
 from workbench.events import EventSink, StageFinished, StageStarted
-from workbench.grasp import GraspOptions, GraspResult, solve_grasp
+from workbench.grasp import GraspOptions
 from workbench.options import POSITIVE, OptionError, check_ranges
 from workbench.planner import PlanOptions
-from workbench.results import STAGES, StageResult, said_once, stages_through
+from workbench.results import STAGES, StageResult, stages_through
 from workbench.scenario import Scenario
 from workbench.scene import Scene
-from workbench.sim import SimOptions, SimWorld
-from workbench.task import TaskOptions, plan_task
-from workbench.task_trajectory import build_task_trajectory
+from workbench.sim import SimOptions
+from workbench.stages import STAGE
+from workbench.task import TaskOptions
 from workbench.trajectory import TrajectoryOptions
 
 
@@ -134,26 +134,6 @@ def _convert(text: str, current, key: str):
 
 
 @dataclass(frozen=True)
-class GraspStageResult:
-    """The grasps of the cube's start and goal placements, from the rest posture."""
-
-    ok: bool
-    reason: str
-    message: str
-    start: GraspResult
-    goal: GraspResult
-    seconds: float
-
-    def figures(self) -> dict:
-        """Each end's verdict and figures (`GraspResult.figures`), under "start" and "goal"."""
-        return {
-            end: {"ok": grasp.ok, "reason": grasp.reason, "message": grasp.message}
-            | grasp.figures()
-            for end, grasp in (("start", self.start), ("goal", self.goal))
-        }
-
-
-@dataclass(frozen=True)
 class RunReport:
     """What a run did: each stage's result, in order, up to the first failure."""
 
@@ -226,7 +206,7 @@ def run_pipeline(
     for name in stages:
         emit(StageStarted(name))
         token = _Deadline(cancel, options.stage_time_limit)
-        result = _STAGE_RUNNERS[name](scene, results, options, rng, emit, token)
+        result = STAGE[name].run(scene, results, options, rng, emit, token)
         if not result.ok and result.reason == "cancelled" and token.expired():
             result = dataclasses.replace(
                 result, reason="timeout", message=f"over {options.stage_time_limit:g} s"
@@ -238,58 +218,3 @@ def run_pipeline(
     return RunReport(
         scene.scenario.name, seed, stages, results, time.perf_counter() - started, options
     )
-
-
-def _run_grasp(scene: Scene, results, options: PipelineOptions, rng, emit, cancel):
-    started = time.perf_counter()
-    scenario = scene.scenario
-    start = solve_grasp(scene, scenario.cube_start, options=options.grasp, rng=rng)
-    goal = solve_grasp(scene, scenario.cube_goal, options=options.grasp, rng=rng)
-    failed = [(name, r) for name, r in (("start", start), ("goal", goal)) if not r.ok]
-    if failed:  # the grasp's own reason word; the message says where, and the word once
-        name, result = failed[0]
-        reason = result.reason
-        message = f"no grasp at the {name}: {said_once(reason, result.message)}"
-    else:
-        reason, message = "ok", "verified grasps at the start and the goal"
-    return GraspStageResult(not failed, reason, message, start, goal, time.perf_counter() - started)
-
-
-def _run_plan(scene: Scene, results, options: PipelineOptions, rng, emit, cancel):
-    grasps = results["grasp"]
-    return plan_task(
-        scene,
-        scene.scenario.cube_start,
-        scene.scenario.cube_goal,
-        scene.q_rest,
-        options.task,
-        rng,
-        emit,
-        cancel,
-        carry=options.plan,
-        grasp_hints=(grasps.start.q, grasps.goal.q),
-    )
-
-
-def _run_trajectory(scene: Scene, results, options: PipelineOptions, rng, emit, cancel):
-    return build_task_trajectory(scene, results["plan"], options.trajectory)
-
-
-def _run_control(scene: Scene, results, options: PipelineOptions, rng, emit, cancel):
-    return simulate_task(
-        scene,
-        lambda: SimWorld.for_scene(scene, options.sim),
-        results["trajectory"].trajectory,
-        options.control,
-        emit,
-        cancel,
-        DeliveryTolerances.for_task(options.task),
-    )
-
-
-_STAGE_RUNNERS = {
-    "grasp": _run_grasp,
-    "plan": _run_plan,
-    "trajectory": _run_trajectory,
-    "control": _run_control,
-}

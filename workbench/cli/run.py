@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import signal
 import threading
 from pathlib import Path
@@ -152,62 +151,13 @@ def _recorder(args, scene, stages):
 
 
 def _print_stage(console: Console, name: str, result) -> None:
-    """A stage's verdict, and its figures (`figures()`) as people read them."""
+    """A stage's verdict, and its figures as people read them (`Stage.describe`)."""
+    from workbench.stages import STAGE
+
     mark = "[green]ok[/green]" if result.ok else f"[red]{result.reason}[/red]"
     console.print(f"[bold]{name:10s}[/bold] {mark}  {result.message}")
-    figures = result.figures()
-    if name == "grasp":
-        for end in ("start", "goal"):
-            grasp = figures[end]
-            errors = grasp["hand_errors"]
-            position = max(errors["left_position"], errors["right_position"])
-            rotation = max(errors["left_rotation"], errors["right_rotation"])
-            console.print(
-                f"  {end:5s} {'verified' if grasp['ok'] else grasp['reason']:13s} "
-                f"{grasp['iterations']:3d} iterations, {grasp['seconds'] * 1e3:6.2f} ms, "
-                f"hands off hooks by {position * 1e3:.3f} mm / {rotation * 1e3:.3f} mrad"
-            )
-    elif name == "plan":
-        for phase, done in figures["phases"].items():
-            console.print(
-                f"  {phase:9s} {done['waypoints']:4d} waypoints {done['seconds']:7.3f} s  "
-                f"{done['message']}"
-            )
-        if figures["nodes"]:  # the carry's search ran (its trees have their roots at least)
-            first = figures["first_path_seconds"]
-            console.print(
-                f"  carry: {figures['iterations']} iterations, {figures['nodes']} nodes, "
-                f"{figures['ik_calls']} IK calls, {figures['collision_checks']} collision "
-                f"checks; first path {'-' if first is None else f'{first:.3f} s'}, search "
-                f"{figures['search_seconds']:.3f} s, shortcut {figures['shortcut_seconds']:.3f} "
-                f"s, densify {figures['densify_seconds']:.3f} s"
-            )
-        # Only a plan that worked was "planned"; a failed one says how long it searched.
-        verb = "task planned in" if result.ok else "task planning stopped after"
-        console.print(f"  {verb} {figures['seconds']:.3f} s")
-    elif name == "trajectory" and math.isfinite(figures["duration_s"]):
-        phases = ", ".join(f"{k} {v:.2f}" for k, v in figures["phase_durations_s"].items())
-        console.print(
-            f"  {figures['duration_s']:.2f} s long ({phases} s), hands within "
-            f"{figures['max_hand_deviation_m'] * 1e3:.2f} mm of the grasp, peak velocity "
-            f"{figures['max_velocity_ratio']:.0%} and acceleration "
-            f"{figures['max_acceleration_ratio']:.0%} of the limits; built in "
-            f"{figures['seconds']:.2f} s"
-        )
-    elif name == "control" and figures["duration_s"] > 0:  # it simulated steps
-        f = figures
-        console.print(
-            f"  cube {f['final_position_error_m'] * 1e3:.1f} mm / "
-            f"{f['final_yaw_error_rad']:.3f} rad from the goal, lifted {f['lifted_m'] * 100:.1f} "
-            f"cm, slipped {f['max_slip_m'] * 1e3:.1f} mm, {f['obstacle_contacts']} steps "
-            "touching an obstacle"
-        )
-        console.print(
-            f"  tracking RMS {f['tracking_rms_rad'] * 1e3:.2f} mrad, max "
-            f"{f['tracking_max_rad'] * 1e3:.2f} mrad; {f['duration_s']:.1f} s simulated in "
-            f"{f['simulation_wall_s']:.1f} s ({f['real_time_factor']:.1f}x real time; the "
-            f"stage {f['wall_s']:.1f} s)"
-        )
+    for line in STAGE[name].describe(result):
+        console.print(f"  {line}", markup=False)
 
 
 def _report_json(scene, report, recorder=None) -> dict:

@@ -98,7 +98,7 @@ from workbench.tree_edges import TreeEdges
 
 if TYPE_CHECKING:
     from workbench.control import ControlResult
-    from workbench.pipeline import GraspStageResult
+    from workbench.stages import GraspStageResult
     from workbench.task import TaskPlan
     from workbench.task_trajectory import TaskTrajectoryResult
 
