@@ -4,7 +4,7 @@ The robot is the scenario's profile (`workbench.robot`): its URDF and SRDF, with
 profile's locked joints taken out (pinocchio's reduced model), its hand frames, rest
 posture, still and redundant joints and limits. The box is the scenario's (`Box`): its
 hooks, and where each hand frame goes to hold one (`hook_offsets`), follow from its size
-and the profile's grasp offsets.
+and the profile's grasp offsets. The models are built by `workbench.robot_model`.
 
 One `Scene` is built per scenario and shared read-only by every stage. Its queries
 (`collides`, `collision_pairs`, `hand_placements`, ...) need mutable pinocchio `Data`;
@@ -39,7 +39,6 @@ import copy
 import math
 import threading
 import warnings
-import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,8 +47,17 @@ import numpy as np
 import pinocchio as pin
 
 from workbench import palette
-from workbench.assets import ModelFileError
 from workbench.robot import RobotProfile, load_profile
+from workbench.robot_model import (
+    add_hook_frame,
+    arm_reach,
+    build_robot_model,
+    build_visual_model,
+    frame_id,
+    is_continuous,
+    joint_groups,
+    tangent_limits,
+)
 from workbench.scenario import TABLE_TOP_SIZE, Placement, Scenario
 
 CLEARANCE = 0.002
@@ -101,34 +109,16 @@ class Scene:
         self.robot: RobotProfile = robot
         self.robot_files = files
 
-        model, collision = _loaded(files.urdf, lambda: _robot_models(files, pin.COLLISION))
-        if robot.locked:
-            model, (collision,) = _locked(robot, model, (collision,))
-        _check_joints(robot, model)
-        if robot.collision_from_visual:  # some links collide by their visual meshes' hulls
-            full, visual = _loaded(files.urdf, lambda: _robot_models(files, pin.VISUAL))
-            if robot.locked:
-                _, (visual,) = _locked(robot, full, (visual,))
-            _collide_visuals(robot, model, collision, visual)
-        if robot.soles:
-            base = _on_soles(robot, model, collision, scenario.robot_base)
-            scenario = scenario.replace(robot_base=base)
+        built = build_robot_model(robot, files, scenario.robot_base)
+        if built.base != scenario.robot_base:  # the soles on the floor
+            scenario = scenario.replace(robot_base=built.base)
             self.scenario = scenario
-        _place_base(model, (collision,), scenario.robot_base.se3())
-        collision.addAllCollisionPairs()
-        if files.srdf is not None:
-            _check_srdf_links(robot, model, files.srdf)
-            _loaded(files.srdf, lambda: pin.removeCollisionPairs(model, collision, str(files.srdf)))
-        else:
-            _remove_pairs(collision, lambda a, b: _adjacent(model, a.parentJoint, b.parentJoint))
-        _remove_profile_pairs(robot, model, collision)
+        model, collision = built.model, built.collision
         self.model: pin.Model = model
         self._neutral = pin.neutral(model)
         self._plain = model.nq == model.nv
         """No continuous joint: the workbench's q is pinocchio's."""
-        _fill_velocity_limits(robot, model)
-        _set_effort_limits(robot, model)
-        self.lower, self.upper = _tangent_limits(model)
+        self.lower, self.upper = tangent_limits(model)
         """The joint limits per coordinate of q, infinite for continuous joints."""
         self.acceleration_limit = np.full(model.nv, robot.acceleration_limit)
         self.collision_model: pin.GeometryModel = collision
@@ -138,7 +128,7 @@ class Scene:
         self.robot_geometry_count = len(collision.geometryObjects)
 
         self.left_hand_id, self.right_hand_id = (
-            _frame_id(robot, model, hand.frame, f"hands.{side}.frame")
+            frame_id(robot, model, hand.frame, f"hands.{side}.frame")
             for side, hand in zip(("left", "right"), robot.hands)
         )
         self.hook_offsets = tuple(
@@ -146,7 +136,7 @@ class Scene:
         )
         """Where each hand frame is, in the box's frame, when it holds its hook."""
         self.hook_ids = tuple(
-            _add_hook_frame(model, hand_id, hand.grasp(), side)
+            add_hook_frame(model, hand_id, hand.grasp(), side)
             for side, hand_id, hand in zip(("left", "right"), self.hand_ids, robot.hands)
         )
         """Frames (added to the model) at each hand's hook while it holds the box: where the
@@ -169,8 +159,8 @@ class Scene:
         """Per unit of turn, how much the grasp's restarts turn each redundant joint."""
         for name, factor in robot.redundant.items():
             self.redundant_direction[self._index(name, "joints.redundant")] = factor
-        self._reach = [_arm_reach(model, hand_id) for hand_id in self.hand_ids]
-        self.joint_groups = _joint_groups(model, self.hand_ids)
+        self._reach = [arm_reach(model, hand_id) for hand_id in self.hand_ids]
+        self.joint_groups = joint_groups(model, self.hand_ids)
         """(group name, joint names) of the torso (joints of neither arm alone), the left
         arm and the right arm, each in model order; empty groups left out."""
 
@@ -209,12 +199,7 @@ class Scene:
         lazy = self._visual
         with lazy.lock:
             if lazy.model is None:
-                model, visual = _loaded(
-                    self.robot_files.urdf, lambda: _robot_models(self.robot_files, pin.VISUAL)
-                )
-                if self.robot.locked:
-                    model, (visual,) = _locked(self.robot, model, (visual,))
-                _place_base(model, (visual,), self.scenario.robot_base.se3())
+                visual = build_visual_model(self.robot, self.robot_files, self.scenario.robot_base)
                 for box in lazy.boxes:
                     visual.addGeometryObject(box.copy())
                 lazy.model = visual
@@ -344,7 +329,9 @@ class Scene:
     def continuous_joints(self) -> list[str]:
         """The names of the continuous joints (unbounded revolute ones)."""
         return [
-            self.model.names[j] for j in range(1, self.model.njoints) if _continuous(self.model, j)
+            self.model.names[j]
+            for j in range(1, self.model.njoints)
+            if is_continuous(self.model, j)
         ]
 
     def _index(self, joint: str, field_name: str | None = None) -> int:
@@ -515,359 +502,3 @@ class _LazyVisual:
     model: pin.GeometryModel | None = None
     boxes: list = field(default_factory=list)
     """The table, obstacles and cube, added to the visual model when it is read."""
-
-
-def _robot_models(files, kind: pin.GeometryType) -> tuple[pin.Model, pin.GeometryModel]:
-    """The URDF's kinematic model and its collision or visual geometry."""
-    model = pin.buildModelFromUrdf(str(files.urdf))
-    package_dirs = [str(d) for d in files.package_dirs]
-    return model, pin.buildGeomFromUrdf(model, str(files.urdf), kind, package_dirs=package_dirs)
-
-
-def _place_base(model: pin.Model, geometry_models, base: pin.SE3):
-    """Put the robot's fixed base at `base`: every placement expressed in the universe moves."""
-    for joint in range(1, model.njoints):
-        if model.parents[joint] == 0:
-            model.jointPlacements[joint] = base * model.jointPlacements[joint]
-    for frame in model.frames:
-        if frame.parentJoint == 0 and frame.name != "universe":
-            frame.placement = base * frame.placement
-    for geometry_model in geometry_models:
-        for geometry in geometry_model.geometryObjects:
-            if geometry.parentJoint == 0:
-                geometry.placement = base * geometry.placement
-
-
-@dataclass(frozen=True)
-class _Reach:
-    """How far one arm reaches. Its shoulder (the first joint origin along the hand's chain
-    that only the chain's first joint moves) lies on a circle about that joint's axis
-    (`radius` from it, `height` along it, from `anchor`); from there the arm is at most
-    `length` long (the distances between the joints that follow, and to the hand frame)."""
-
-    anchor: np.ndarray
-    axis: np.ndarray
-    radius: float
-    height: float
-    length: float
-
-    def distance(self, point: np.ndarray) -> float:
-        """Distance from `point` to the nearest position of the shoulder."""
-        offset = point - self.anchor
-        along = float(offset @ self.axis)
-        across = math.hypot(*(offset - along * self.axis)) - self.radius
-        return math.hypot(across, along - self.height)
-
-
-def _arm_reach(model: pin.Model, hand_frame: int) -> _Reach | None:
-    """The reach of the arm that carries `hand_frame` (see `_Reach`), or None when the
-    chain does not start with a revolute joint (no bound then).
-
-    Joints whose axes the next joint's origin sits on do not move it: the shoulder is past
-    them (the Nextage's JOINT0 turns its JOINT1 about the axis it sits on). The origin must
-    sit on the axes of all of them: the PR2's shoulder lift and upper-arm roll share their
-    origin, and the elbow, on the roll's axis, is still swung by the lift."""
-    chain = _chain(model, hand_frame)
-    axes = [_revolute_axis(model, joint) for joint in chain]
-    if len(chain) < 2 or axes[0] is None:
-        return None
-    data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
-
-    def on_axes(point: np.ndarray, joints) -> bool:
-        return all(
-            axes[k] is not None
-            and np.linalg.norm(
-                np.cross(
-                    point - data.oMi[chain[k]].translation, data.oMi[chain[k]].rotation @ axes[k]
-                )
-            )
-            <= 1e-9
-            for k in joints
-        )
-
-    in_anchor = model.jointPlacements[chain[1]]
-    first = 1
-    while first + 1 < len(chain) and on_axes(
-        data.oMi[chain[first + 1]].translation, range(1, first + 1)
-    ):
-        in_anchor = in_anchor * model.jointPlacements[chain[first + 1]]
-        first += 1
-    length = sum(
-        float(np.linalg.norm(model.jointPlacements[joint].translation))
-        for joint in chain[first + 1 :]
-    )
-    length += float(np.linalg.norm(model.frames[hand_frame].placement.translation))
-    anchor = model.jointPlacements[chain[0]]  # the first joint's parent is the world
-    shoulder = in_anchor.translation
-    along = float(shoulder @ axes[0])
-    return _Reach(
-        anchor=anchor.translation.copy(),
-        axis=anchor.rotation @ axes[0],
-        radius=math.hypot(*(shoulder - along * axes[0])),
-        height=along,
-        length=length,
-    )
-
-
-def _revolute_axis(model: pin.Model, joint: int) -> np.ndarray | None:
-    """The axis of a one-dimensional revolute joint in its own frame, else None."""
-    if model.joints[joint].nv != 1:
-        return None
-    data = model.createData()
-    jacobian = pin.computeJointJacobian(model, data, pin.neutral(model), joint)
-    motion = jacobian[:, model.joints[joint].idx_v]
-    if np.abs(motion[:3]).max() > 1e-12:
-        return None  # it moves its origin: prismatic
-    return motion[3:].copy()
-
-
-def _locked(robot: RobotProfile, model: pin.Model, geometry_models):
-    """The model without the profile's locked joints, fixed at their values (an angle for
-    a continuous joint: pinocchio's cos and sin are made from it)."""
-    tangent = np.zeros(model.nv)
-    ids = []
-    for name, value in robot.locked.items():
-        if not model.existJointName(name):
-            raise robot.error("joints.locked", f"the model has no joint {name!r}")
-        joint = model.getJointId(name)
-        if model.joints[joint].nv != 1:
-            raise robot.error("joints.locked", f"{name} has several degrees of freedom")
-        tangent[model.joints[joint].idx_v] = value
-        ids.append(joint)
-    q = pin.integrate(model, pin.neutral(model), tangent)
-    reduced, geometry = pin.buildReducedModel(model, list(geometry_models), ids, q)
-    return reduced, tuple(geometry)
-
-
-def _on_soles(robot: RobotProfile, model, collision, base: Placement) -> Placement:
-    """`base` at the height that puts the lowest collision point of the `base.soles` links
-    (the legs as locked) on the floor, z = 0 (its own z ignored: the same placement again
-    gives the same height): coal's distance of each shape (a mesh's convex hull) to the
-    half-space below z = 0, with the model's base at the origin."""
-    data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
-    placements = pin.GeometryData(collision)
-    pin.updateGeometryPlacements(model, data, collision, placements)
-    below = coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
-    lowest, found = math.inf, set()
-    for index, geometry in enumerate(collision.geometryObjects):
-        link = model.frames[geometry.parentFrame].name
-        if link not in robot.soles:
-            continue
-        found.add(link)
-        shape = geometry.geometry
-        if hasattr(shape, "buildConvexHull"):
-            shape.buildConvexHull(False, "Qt")
-            shape = shape.convex
-        placement = placements.oMg[index]
-        where = coal.Transform3s(placement.rotation, placement.translation)
-        height = coal.distance(
-            shape, where, below, coal.Transform3s(), coal.DistanceRequest(), coal.DistanceResult()
-        )
-        lowest = min(lowest, height)
-    missing = [link for link in robot.soles if link not in found]
-    if missing:
-        raise robot.error("base.soles", f"no collision geometry on {', '.join(missing)}")
-    x, y, _ = base.xyz
-    return Placement((x, y, -lowest), base.yaw)
-
-
-def _collide_visuals(robot: RobotProfile, model, collision, visual) -> None:
-    """Give the links of `collision.from_visual` the convex hulls of their visual meshes as
-    collision geometry (as pybullet does with any mesh)."""
-    for link in robot.collision_from_visual:
-        meshes = [g for g in visual.geometryObjects if model.frames[g.parentFrame].name == link]
-        if not meshes:
-            raise robot.error("collision.from_visual", f"the model has no visual mesh on {link!r}")
-        for geometry in meshes:
-            if not hasattr(geometry.geometry, "buildConvexHull"):
-                raise robot.error("collision.from_visual", f"{link}'s visual is not a mesh")
-            geometry.geometry.buildConvexHull(True, "Qt")
-            collision.addGeometryObject(
-                pin.GeometryObject(
-                    f"{geometry.name}_hull",
-                    geometry.parentJoint,
-                    geometry.parentFrame,
-                    geometry.placement,
-                    geometry.geometry.convex,
-                )
-            )
-
-
-def _continuous(model: pin.Model, joint: int) -> bool:
-    """Whether `joint` is a continuous (unbounded revolute) joint: cos and sin in q."""
-    joint_model = model.joints[joint]
-    return (joint_model.nq, joint_model.nv) == (2, 1) and joint_model.shortname().startswith(
-        "JointModelRUB"
-    )
-
-
-def _check_joints(robot: RobotProfile, model: pin.Model):
-    """Every moving joint must have one degree of freedom: revolute or prismatic, or
-    continuous (see the module docstring). Free-floating bases and other joints of several
-    degrees of freedom are not planned."""
-    other = [
-        model.names[joint]
-        for joint in range(1, model.njoints)
-        if model.joints[joint].nv != 1
-        or (model.joints[joint].nq != 1 and not _continuous(model, joint))
-    ]
-    if other:
-        raise robot.error(
-            "joints.locked",
-            f"{', '.join(other)}: joints of several degrees of freedom (a free-floating "
-            "base?): the workbench plans revolute, prismatic and continuous joints; lock them",
-        )
-
-
-def _tangent_limits(model: pin.Model) -> tuple[np.ndarray, np.ndarray]:
-    """The position limits per velocity coordinate: the URDF's for revolute and prismatic
-    joints, infinite for continuous ones (their cos and sin have no limits to keep)."""
-    lower, upper = np.full(model.nv, -np.inf), np.full(model.nv, np.inf)
-    low, high = model.lowerPositionLimit, model.upperPositionLimit
-    for joint in range(1, model.njoints):
-        joint_model = model.joints[joint]
-        if joint_model.nq == joint_model.nv:
-            q, v, n = joint_model.idx_q, joint_model.idx_v, joint_model.nv
-            lower[v : v + n], upper[v : v + n] = low[q : q + n], high[q : q + n]
-    return lower, upper
-
-
-def _check_srdf_links(robot: RobotProfile, model: pin.Model, srdf: Path):
-    """An SRDF whose disabled pairs name links the model lacks is another robot's (or
-    another version's): pinocchio would skip those pairs silently, disabling nothing."""
-    try:
-        root = ElementTree.parse(srdf).getroot()
-    except ElementTree.ParseError as error:
-        raise ModelFileError(srdf, error) from error
-    known = {frame.name for frame in model.frames}
-    unknown = sorted(
-        {
-            link
-            for pair in root.iter("disable_collisions")
-            for link in (pair.get("link1"), pair.get("link2"))
-            if link is not None and link not in known
-        }
-    )
-    if unknown:
-        more = f" and {len(unknown) - 6} more" if len(unknown) > 6 else ""
-        shown = ", ".join(unknown[:6]) + more
-        raise robot.error(
-            "model.srdf",
-            f"{srdf} disables pairs of links the model has not: {shown} (another robot's SRDF?)",
-        )
-
-
-def _adjacent(model: pin.Model, joint_a: int, joint_b: int) -> bool:
-    """Whether links on these joints are adjacent: one joint the other's parent (the links
-    fixed to a joint, through fixed joints, move with it)."""
-    return model.parents[joint_a] == joint_b or model.parents[joint_b] == joint_a
-
-
-def _remove_pairs(collision: pin.GeometryModel, disabled) -> None:
-    """Remove the robot's pairs of geometries (a, b) for which `disabled(a, b)`."""
-    objects = collision.geometryObjects
-    kept = [
-        pin.CollisionPair(p.first, p.second)
-        for p in collision.collisionPairs
-        if not disabled(objects[p.first], objects[p.second])
-    ]
-    collision.removeAllCollisionPairs()
-    for pair in kept:
-        collision.addCollisionPair(pair)
-
-
-def _remove_profile_pairs(robot: RobotProfile, model: pin.Model, collision: pin.GeometryModel):
-    """Remove the pairs of links of the profile's `collision.disable`."""
-    if not robot.disabled_pairs:
-        return
-    known = {frame.name for frame in model.frames}
-    for index, pair in enumerate(robot.disabled_pairs):
-        for link in pair:
-            if link not in known:
-                raise robot.error(f"collision.disable[{index}]", f"the model has no link {link!r}")
-    disabled = {frozenset(pair) for pair in robot.disabled_pairs}
-
-    def link(geometry) -> str:
-        return model.frames[geometry.parentFrame].name
-
-    _remove_pairs(collision, lambda a, b: frozenset((link(a), link(b))) in disabled)
-
-
-def _with_profile_values(robot: RobotProfile, model: pin.Model, limits, values, where: str):
-    """A copy of the per-joint `limits` with the profile's `values` (joint name -> value) in
-    place; a name the model lacks is an error naming `where`."""
-    limits = limits.copy()
-    for name, value in values.items():
-        if not model.existJointName(name):
-            raise robot.error(where, f"the model has no moving joint {name!r}")
-        limits[model.joints[model.getJointId(name)].idx_v] = value
-    return limits
-
-
-def _set_effort_limits(robot: RobotProfile, model: pin.Model):
-    """Put the profile's effort limits in place of the URDF's."""
-    model.effortLimit = _with_profile_values(
-        robot, model, model.effortLimit, robot.effort_limits, "limits.effort"
-    )
-
-
-def _fill_velocity_limits(robot: RobotProfile, model: pin.Model):
-    """Put the profile's velocity limits where the URDF gives none (zero)."""
-    limits = _with_profile_values(
-        robot, model, model.velocityLimit, robot.velocity_limits, "limits.velocity"
-    )
-    missing = [name for name, limit in zip(model.names[1:], limits) if not limit > 0]
-    if missing:
-        raise robot.error(
-            "limits.velocity", f"the URDF gives no velocity limit for {', '.join(missing)}"
-        )
-    model.velocityLimit = limits
-
-
-def _frame_id(robot: RobotProfile, model: pin.Model, name: str, field_name: str) -> int:
-    if not model.existFrame(name):
-        raise robot.error(field_name, f"the model has no frame {name!r}")
-    return model.getFrameId(name)
-
-
-def _add_hook_frame(model: pin.Model, hand: int, grasp: pin.SE3, side: str) -> int:
-    """Add a frame `workbench_<side>_hook` at `grasp` in the hand frame `hand`."""
-    frame = model.frames[hand]
-    return model.addFrame(
-        pin.Frame(
-            f"workbench_{side}_hook",
-            frame.parentJoint,
-            hand,
-            frame.placement * grasp,
-            pin.FrameType.OP_FRAME,
-        )
-    )
-
-
-def _chain(model: pin.Model, frame: int) -> list[int]:
-    """The joints that move `frame`, from the root: pinocchio's `supports` of its joint,
-    the universe left out."""
-    return list(model.supports[model.frames[frame].parentJoint])[1:]
-
-
-def _joint_groups(model: pin.Model, hand_frames) -> tuple[tuple[str, tuple[str, ...]], ...]:
-    """The joints of the torso (those of both arms' chains, and of neither), of the left
-    arm alone and of the right arm alone, by name in model order."""
-    chains = [set(_chain(model, frame)) for frame in hand_frames]
-    left, right = chains[0] - chains[1], chains[1] - chains[0]
-    members = {"torso": [], "left_arm": [], "right_arm": []}
-    for joint in range(1, model.njoints):
-        group = "left_arm" if joint in left else "right_arm" if joint in right else "torso"
-        members[group].append(model.names[joint])
-    return tuple((name, tuple(names)) for name, names in members.items() if names)
-
-
-def _loaded(path: Path, load):
-    """`load()`; a failure (pinocchio's and coal's parsers raise ValueError, RuntimeError,
-    IndexError...) becomes a `ModelFileError` naming the file."""
-    try:
-        return load()
-    except Exception as error:
-        raise ModelFileError(path, error) from error
