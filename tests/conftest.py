@@ -1,5 +1,5 @@
 """Shared fixtures: the model files, the default scenario and its scene, the Baxter scenario
-and its scene (each built once)."""
+and its scene, the small two-arm test robot's scenario and scene (each built once)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,9 @@ from workbench.scenario import load_scenario
 from workbench.scene import Scene
 
 PROJECT = Path(__file__).resolve().parent.parent
+TWO_ARM = Path(__file__).resolve().parent / "models" / "two_arm"
+"""The small test robot (the project's own URDF, profile and scenario): a lift and two
+planar 3-joint arms with continuous wrists, on which the stages run in milliseconds."""
 
 
 @pytest.fixture(scope="session")
@@ -54,3 +57,15 @@ def robots_extra() -> Path:
 def baxter_scene(robots_extra, baxter_scenario, assets_dir) -> Scene:
     """Baxter, from example-robot-data."""
     return Scene(baxter_scenario, assets_dir)
+
+
+@pytest.fixture(scope="session")
+def two_arm_scenario():
+    """The small robot's scenario: its profile by a relative path, its model in a folder."""
+    return load_scenario(TWO_ARM / "scenario.toml")
+
+
+@pytest.fixture(scope="session")
+def two_arm_scene(two_arm_scenario, assets_dir) -> Scene:
+    """The small robot's scene (the table is the lab's: `assets_dir`)."""
+    return Scene(two_arm_scenario, assets_dir)
