@@ -299,3 +299,7 @@ def test_the_simulator_delivers_the_box_the_wrist_crossing_a_half_turn(two_arm_s
     assert _crosses_half_turn(measured)
     assert np.abs(np.diff(measured)).max() < 0.01  # pybullet's angle, never wrapped
     assert run.metrics.tracking_max_rad < 0.05
+    goal = scene.scenario.cube_goal
+    moved = dataclasses.replace(goal, xyz=(goal.xyz[0] + 0.05, *goal.xyz[1:]))
+    missed = verify_delivery(scene.scenario.replace(cube_goal=moved), run, scene)
+    assert missed.reason == "missed_goal"  # a planted defect: the box 5 cm from this goal
