@@ -1,5 +1,6 @@
 """Shared fixtures: the model files, the default scenario and its scene, the Baxter scenario
-and its scene (each built once), and a case file of two cases for the benchmark's tests."""
+and its scene, a case file of two cases for the benchmark's tests, and the small two-arm
+test robot's scenario and scene (each built once)."""
 
 from __future__ import annotations
 
@@ -26,6 +27,9 @@ start = { xyz = [0.33, -0.3, 0.93], yaw = 0.0 }
 goal = { xyz = [0.4, 0.11, 0.93], yaw = 0.0 }
 expect = "nothing"
 """
+TWO_ARM = Path(__file__).resolve().parent / "models" / "two_arm"
+"""The small test robot (the project's own URDF, profile and scenario): a lift and two
+planar 3-joint arms with continuous wrists, on which the stages run in milliseconds."""
 
 
 @pytest.fixture(scope="session")
@@ -76,3 +80,15 @@ def two_cases_file(tmp_path_factory) -> Path:
     shutil.copyfile(PROJECT / "assets" / "scenarios" / "default.toml", folder / "scenario.toml")
     (folder / "cases.toml").write_text(TWO_CASES, encoding="utf-8")
     return folder / "cases.toml"
+
+
+@pytest.fixture(scope="session")
+def two_arm_scenario():
+    """The small robot's scenario: its profile by a relative path, its model in a folder."""
+    return load_scenario(TWO_ARM / "scenario.toml")
+
+
+@pytest.fixture(scope="session")
+def two_arm_scene(two_arm_scenario, assets_dir) -> Scene:
+    """The small robot's scene (the table is the lab's: `assets_dir`)."""
+    return Scene(two_arm_scenario, assets_dir)
