@@ -125,6 +125,16 @@ def test_without_an_srdf_adjacent_links_alone_are_left_unchecked(two_arm_scene):
 # ---------------------------------------------------------------------------- the grasp
 
 
+def test_an_arm_on_a_lift_still_has_a_reach_bound(two_arm_scene, two_arm_scenario):
+    """The arms hang on a prismatic lift: their reach is a sphere about the lift's origin
+    (before, no bound at all: a cube 3 m away cost the IK's attempts)."""
+    far = dataclasses.replace(two_arm_scenario.cube_start, xyz=(3.0, 0.0, 0.93))
+    assert "beyond the left arm's reach" in two_arm_scene.out_of_reach(far)
+    assert solve_grasp(two_arm_scene, far).reason == "unreachable"
+    assert two_arm_scene.out_of_reach(two_arm_scenario.cube_start) is None
+    assert two_arm_scene.out_of_reach(two_arm_scenario.cube_goal) is None
+
+
 def test_the_grasp_ik_holds_both_ends_a_wrist_past_a_half_turn(two_arm_scene, grasps):
     """Both grasps verify; the goal's left wrist is past pi: the IK's steps add to the angle
     (from the rest posture's 3.1), pinocchio's cos and sin say the same turn, and the angle

@@ -110,8 +110,8 @@ class Reach:
 
 
 def arm_reach(model: pin.Model, hand_frame: int) -> Reach | None:
-    """The reach of the arm that carries `hand_frame` (see `Reach`), or None when the
-    chain does not start with a revolute joint (no bound then).
+    """The reach of the arm that carries `hand_frame` (see `Reach`); for a chain that starts
+    with a prismatic joint, a sphere about its origin (`_sphere_reach`).
 
     Joints whose axes the next joint's origin sits on do not move it: the shoulder is past
     them (the Nextage's JOINT0 turns its JOINT1 about the axis it sits on). The origin must
@@ -119,8 +119,10 @@ def arm_reach(model: pin.Model, hand_frame: int) -> Reach | None:
     origin, and the elbow, on the roll's axis, is still swung by the lift."""
     chain = _chain(model, hand_frame)
     axes = [_revolute_axis(model, joint) for joint in chain]
-    if len(chain) < 2 or axes[0] is None:
+    if len(chain) < 2:
         return None
+    if axes[0] is None:  # a lift (prismatic) first, as a torso's: a sphere about its origin
+        return _sphere_reach(model, hand_frame, chain, axes)
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))
 
@@ -156,6 +158,34 @@ def arm_reach(model: pin.Model, hand_frame: int) -> Reach | None:
         axis=anchor.rotation @ axes[0],
         radius=math.hypot(*(shoulder - along * axes[0])),
         height=along,
+        length=length,
+    )
+
+
+def _sphere_reach(model: pin.Model, hand_frame: int, chain, axes) -> Reach | None:
+    """A looser bound for chains that do not start with a revolute joint: the hand is no
+    farther from the first joint's origin than the links between them are long, plus the
+    travel of each prismatic joint on the way. None when a joint is neither revolute nor
+    prismatic, or a prismatic one is unbounded."""
+    length = float(np.linalg.norm(model.frames[hand_frame].placement.translation))
+    for joint, axis in zip(chain, axes):
+        if joint != chain[0]:
+            length += float(np.linalg.norm(model.jointPlacements[joint].translation))
+        if axis is not None:
+            continue
+        if model.joints[joint].nv != 1:
+            return None
+        i = model.joints[joint].idx_q
+        travel = max(abs(model.lowerPositionLimit[i]), abs(model.upperPositionLimit[i]))
+        if not math.isfinite(travel):
+            return None
+        length += travel
+    anchor = model.jointPlacements[chain[0]]
+    return Reach(
+        anchor=anchor.translation.copy(),
+        axis=np.array([0.0, 0.0, 1.0]),
+        radius=0.0,
+        height=0.0,
         length=length,
     )
 
