@@ -91,13 +91,13 @@ class SimSteps:
     phase: np.ndarray
     """(k,) int index into `task.PHASES`."""
     q: np.ndarray
-    """(k, nq) measured joint positions."""
+    """(k, nv) measured joint positions (one coordinate per degree of freedom)."""
     dq: np.ndarray
     """(k, nv) measured joint velocities."""
     tau: np.ndarray
     """(k, nv) commanded torques."""
     q_ref: np.ndarray
-    """(k, nq) reference positions."""
+    """(k, nv) reference positions."""
     dq_ref: np.ndarray
     """(k, nv) reference velocities."""
     cube: np.ndarray
