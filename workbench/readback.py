@@ -1,6 +1,6 @@
 """A recording read back: the series, phases, paths and boxes of one run's .rrd file.
 
-The recorder (workbench/record.py) writes everything a run did to a rerun file; this reads
+The recorder (workbench/record/) writes everything a run did to a rerun file; this reads
 the part that figures need back into numpy arrays, with rerun's own reader
 (`rerun.chunk.RrdReader`), so that plots are drawn from the file a run left behind and
 never from the stages themselves. Nothing here knows the phase names or the joint groups:

@@ -2,7 +2,7 @@
 
 A recording is ``<dir>/<scenario>-<UTC time>-<seed>.rrd`` (``_2``, ``_3``... appended when
 that name is taken) with its JSON sidecar ``<name>.json`` beside it; a run that did not get
-to its end is kept as ``<name>.incomplete.rrd`` (see workbench/record.py, which writes
+to its end is kept as ``<name>.incomplete.rrd`` (see workbench/record/recorder.py, which writes
 them). This module reads and names them without importing rerun (or numpy, or pinocchio),
 so that ``workbench recordings`` and the page's folder logic start at once.
 """

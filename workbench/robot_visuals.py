@@ -3,7 +3,8 @@
 `load_robot_visuals` reads the meshes of the scene's visual model (trimesh); a
 `RobotTransforms` names each link's entity (``world/robot/<link>/.../<link>``, nested as the
 kinematic tree) and computes each link's placement in its parent's frame from q samples,
-in columns. Plain arrays and names: rerun itself is imported by workbench/record.py only.
+in columns. Plain arrays and names: rerun itself is imported by the recorder
+(workbench/record/) only.
 """
 
 from __future__ import annotations
