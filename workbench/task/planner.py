@@ -18,7 +18,7 @@ from workbench.planner import (
     plan_transport,
 )
 from workbench.scene import Scene, format_pairs
-from workbench.task.ends import EndPlanner, Failed
+from workbench.task.ends import End, EndPlanner, Failed
 from workbench.task.plan import (
     BOXED_IN_RISE,
     PHASES,
@@ -101,6 +101,13 @@ class TaskPlanner(EndPlanner):
         super().__init__(scene, options, carry, rng, on_event, deadline)
         self.deadline = deadline.deadline
         self.caller_cancel = cancel
+        self.resting: dict[str, object] = {}
+        """The resting placements of the cube at the "start" and the "goal" (`run`)."""
+        self.q_rest: np.ndarray | None = None
+        self.matched: list[str] = []
+        """The ends planned again, matched to the other's grasp (`replace_matched`)."""
+        self.original: dict[str, End] | None = None
+        """Both ends as chosen before the first match."""
 
     def run(self, start: Placement, goal: Placement, q_rest, hints) -> TaskPlan:
         started = time.perf_counter()
@@ -127,6 +134,7 @@ class TaskPlanner(EndPlanner):
             if scene.collides(q_rest, pick, options.clearance, options.hands_clearance):
                 pairs = format_pairs(scene.collision_pairs(q_rest, pick, options.clearance))
                 raise Failed("rest_in_collision", f"the rest posture collides: {pairs}")
+            self.resting, self.q_rest = {"start": pick, "goal": place}, q_rest
             ends = {
                 "start": self.ends("start", pick, q_rest, hints[0]),
                 "goal": self.ends("goal", place, q_rest, hints[1]),
@@ -214,6 +222,11 @@ class TaskPlanner(EndPlanner):
                     if again:
                         replaced.append(" and the ".join(again) + "'s end")
                         continue
+                    if timeout or result.reason == "max_iterations":
+                        matched = self.replace_matched(ends, chosen, phases)
+                        if matched:
+                            replaced.append(f"{matched}'s end matched to the other's grasp")
+                            continue
                     if timeout:
                         continue  # a fresh search in the time that is left
                 said = f"no path in {limit:g} s" if timeout else result.message
@@ -243,6 +256,41 @@ class TaskPlanner(EndPlanner):
                 phases.update(other.phases(end))
                 replaced.append(end)
         return replaced
+
+    def replace_matched(self, ends, chosen, phases) -> str | None:
+        """After a carry search that ran out of its time (or iterations) without a boxed-in
+        tree: plan one end again from a grasp warm-started from the other end's (the same
+        family of arm postures), and return its name; None when neither end can be matched any more.
+        The ends' grasps are found independently, and one of them can be in another family
+        (a wrist turned half a turn the other way, the chest turned far round) that the held
+        cube cannot reach without passing a singularity, which the carry's search seldom
+        finds: anywhere-085 seed 1, its start's left wrist at -3.14 rad and the goal's at 0,
+        ran out of time three times, and carries in 0.14 s once the goal's grasp is found
+        from the start's. The goal is matched to the start first, then the start to the
+        goal's grasp as it was first planned."""
+        if self.original is None:
+            self.original = dict(chosen)
+        for end, other in (("goal", "start"), ("start", "goal")):
+            if end in self.matched:
+                continue
+            self.matched.append(end)
+            reference = self.original[other]  # the other end as it was first planned
+            if chosen[other] is not reference:
+                chosen[other] = reference
+                phases.update(reference.phases(other))
+            hint = reference.lift.path.q[0]  # its grasp of its resting cube
+            planned = self.ends(end, self.resting[end], self.q_rest, hint)
+            try:
+                found = next(planned, None)
+            except Failed as failure:
+                if failure.reason == "cancelled":
+                    raise
+                continue
+            if found is not None:
+                chosen[end], ends[end] = found, planned
+                phases.update(found.phases(end))
+                return end
+        return None
 
     def boxed_in(self, result: PlanResult, lifted: tuple[Path, Path]) -> str:
         """When the carry's search failed: each tree that never rose `BOXED_IN_RISE` above
