@@ -7,6 +7,7 @@ import pinocchio as pin
 import pybullet
 import pytest
 
+from workbench import sim as sim_module
 from workbench.scenario import (
     TABLE_TOP_CENTER_Z,
     TABLE_TOP_SIZE,
@@ -198,3 +199,27 @@ def test_loading_prints_nothing_on_stdout(scene, capfd):
 def test_unknown_joint_is_an_error(scene):
     with pytest.raises(KeyError, match="NO_SUCH_JOINT"):
         SimWorld(scene.scenario, scene.package_dir, ["NO_SUCH_JOINT"])
+
+
+def test_contact_groups_pair_everything_that_can_touch():
+    """The broad phase's groups are symmetric, and pair the moving robot links with the
+    table, the obstacles and the cube, the links fixed to the base with the cube, and the
+    cube with the table and obstacles; only robot-robot and fixed-fixed pairs are left out."""
+    groups = sim_module._CONTACT_GROUPS
+    for name, (_, touches) in groups.items():
+        for other in touches:
+            assert name in groups[other][1], (name, other)
+    assert set(groups["robot"][1]) == {"world", "cube"}
+    assert set(groups["robot_fixed"][1]) == {"cube"}
+    assert set(groups["cube"][1]) == {"robot", "robot_fixed", "world"}
+    assert "world" not in groups["world"][1] and "robot" not in groups["robot"][1]
+
+
+def test_a_forearm_in_the_cube_is_a_contact(scene, default_scenario):
+    """Not only the hands touch the cube: any moving link does (the filters keep it)."""
+    with SimWorld.for_scene(scene) as sim:
+        sim.reset(scene.q_rest)
+        sim.place_cube(pin.SE3(np.eye(3), sim.link_position("LARM_JOINT3_Link")))
+        sim.step(np.zeros(scene.model.nv))
+        assert sim.contact_counts()[2] >= 1
+        assert "LARM_JOINT3_Link" in sim.contacts().cube_hands

@@ -193,6 +193,7 @@ class SimWorld:
         self.joint_names = tuple(joint_names)
         self.joint_indices = [by_name[name] for name in joint_names]
         self._make_rigid_body_model(client)
+        self._filter_contacts(client)
         # Torque control: the default velocity motors would hold every joint still.
         pybullet.setJointMotorControlArray(
             self.robot,
@@ -216,6 +217,30 @@ class SimWorld:
             if index >= 0 and name in self._massless_links:  # (the fixed base is massless)
                 changes.update(mass=0.0, localInertiaDiagonal=[0.0, 0.0, 0.0])
             pybullet.changeDynamics(self.robot, index, physicsClientId=client, **changes)
+
+    def _filter_contacts(self, client: int) -> None:
+        """Let the broad phase pair only what can touch (`_CONTACT_GROUPS`): the moving robot
+        links with the table, the obstacles and the cube; the robot's links fixed to its
+        base with the cube alone; the table and the obstacles with the cube. Left out are
+        pairs pybullet never turned into contacts anyway (its robot has no self-collision,
+        static bodies none with each other) but still paired and rejected at every step,
+        and the links fixed to the base against the fixed world (neither moves, and a scene
+        where they met would plan nothing). The contacts, hence the run, are the same."""
+        moving = _moving_links(self.robot, client)
+        for link in self.link_names:
+            group = "robot" if link in moving else "robot_fixed"
+            self._set_group(self.robot, link, group, client)
+        for body in (self.table, *self.obstacles):
+            self._set_group(body, -1, "world", client)
+        self._set_group(self.cube, -1, "cube", client)
+
+    @staticmethod
+    def _set_group(body: int, link: int, group: str, client: int) -> None:
+        bit, touches = _CONTACT_GROUPS[group]
+        mask = 0
+        for other in touches:
+            mask |= _CONTACT_GROUPS[other][0]
+        pybullet.setCollisionFilterGroupMask(body, link, bit, mask, physicsClientId=client)
 
     def _add_cube(self, box: Box, placement: Placement) -> int:
         client = self._client
@@ -425,6 +450,27 @@ class SimWorld:
 
     def __exit__(self, *exc):
         self.close()
+
+
+_CONTACT_GROUPS = {
+    "robot": (1, ("world", "cube")),
+    "robot_fixed": (2, ("cube",)),
+    "world": (4, ("robot", "cube")),
+    "cube": (8, ("robot", "robot_fixed", "world")),
+}
+"""Contact groups (`SimWorld._filter_contacts`): each one's bit and the groups it touches
+(symmetric: pybullet pairs two bodies when each one's mask has the other's bit)."""
+
+
+def _moving_links(robot: int, client: int) -> frozenset[int]:
+    """The robot's links below at least one moving joint (the others are fixed to its base)."""
+    moving: set[int] = set()
+    for index in range(pybullet.getNumJoints(robot, physicsClientId=client)):
+        info = pybullet.getJointInfo(robot, index, physicsClientId=client)
+        parent = info[16]
+        if info[2] != pybullet.JOINT_FIXED or parent in moving:
+            moving.add(index)
+    return frozenset(moving)
 
 
 def _links_without_inertia(urdf: Path) -> frozenset[str]:
