@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.events import EventSink, Progress, SimSteps
+from workbench.frame_positions import FramePositions
 from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, Range, check_ranges
 from workbench.quaternions import rotation_matrices
 from workbench.scenario import Placement, Scenario
@@ -217,6 +218,12 @@ class ControlLaw:
         self.effort_limit = scene.model.effortLimit.copy()
         self._effort_floor = -self.effort_limit
         self.half_weight = np.array([0.0, 0.0, scene.scenario.cube.mass * GRAVITY / 2])
+        feeds_weight = options.weight_feedforward and options.squeeze_force > 0
+        self._weight_per_newton = (
+            scene.scenario.cube.mass * GRAVITY / 2 / options.squeeze_force if feeds_weight else 0.0
+        )
+        """The weight's upward share per newton of squeeze (the weight scales like F)."""
+        self._hooks_are_hands = tuple(self.hooks) == (self.left, self.right)
         self.kp, self.kd = _gains(scene, options)
         self._acceleration = np.empty(scene.model.nv)
         self._error = np.empty(scene.model.nv)
@@ -229,7 +236,7 @@ class ControlLaw:
         Clipped to the URDF's effort limits; written into `out` when given. Leaves the hand
         placements at q in `self.hands` (and `self.data.oMf`).
         """
-        model, data, options = self.model, self.data, self.options
+        model, data = self.model, self.data
         # q - q_ref is pinocchio's difference in the workbench's chart (`Scene.pin_q`).
         # ddq* = ddq_ref + kp (q_ref - q) + kd (dq_ref - dq), in place, in that order.
         acceleration, error = self._acceleration, self._error
@@ -245,24 +252,26 @@ class ControlLaw:
             pin.computeJointJacobians(model, data, configuration)  # and the placements
         else:
             pin.forwardKinematics(model, data, configuration)  # the placements alone
-        self.hands = (
-            pin.updateFramePlacement(model, data, self.left),
-            pin.updateFramePlacement(model, data, self.right),
-        )
+        frame = pin.updateFramePlacement
+        self.hands = (frame(model, data, self.left), frame(model, data, self.right))
         if force > 0.0:
-            left = pin.updateFramePlacement(model, data, self.hooks[0]).translation
-            right = pin.updateFramePlacement(model, data, self.hooks[1]).translation
-            between = right - left
-            push = force / math.sqrt(between @ between) * between
-            weight = (
-                self.half_weight * (force / options.squeeze_force)
-                if options.weight_feedforward and options.squeeze_force > 0
-                else 0.0
-            )
+            # The squeeze along the hooks' line and the weight's share, on plain floats
+            # (numpy's calls on 3-vectors cost more than their arithmetic), then J^T f.
+            if self._hooks_are_hands:
+                left, right = self.hands[0].translation, self.hands[1].translation
+            else:
+                left = frame(model, data, self.hooks[0]).translation
+                right = frame(model, data, self.hooks[1]).translation
+            (lx, ly, lz), (rx, ry, rz) = left.tolist(), right.tolist()
+            dx, dy, dz = rx - lx, ry - ly, rz - lz
+            scale = force / math.sqrt(dx * dx + dy * dy + dz * dz)
+            px, py, pz = scale * dx, scale * dy, scale * dz
+            up = self._weight_per_newton * force
             rotation = pin.LOCAL_WORLD_ALIGNED
             jacobian_left = pin.getFrameJacobian(model, data, self.hooks[0], rotation)[:3]
             jacobian_right = pin.getFrameJacobian(model, data, self.hooks[1], rotation)[:3]
-            tau += jacobian_left.T @ (push + weight) + jacobian_right.T @ (weight - push)
+            tau += np.dot((px, py, pz + up), jacobian_left)
+            tau += np.dot((-px, -py, up - pz), jacobian_right)
         # (np.minimum/np.maximum: half the cost of np.clip on small vectors)
         np.maximum(tau, self._effort_floor, out=tau)
         return np.minimum(tau, self.effort_limit, out=tau if out is None else out)
@@ -379,16 +388,30 @@ def _run(scene, sim: SimWorld, reference: TaskTrajectory, options, on_event, can
         q_log, dq_log, tau_log = np.empty((k, nq)), np.empty((k, nq)), np.empty((k, nq))
         cube_log, contact_log = np.empty((k, 7)), np.empty((k, 3))
         hands = np.empty((k, 2, 4, 4))  # the hand frames' homogeneous placements
-        for i in range(k):
-            q, dq = q_log[i], dq_log[i]
+        # The rows of the logs and the reference, and the forces as plain floats: the
+        # loop indexes nothing and compares no NumPy scalars.
+        rows_of_step = zip(
+            range(batch_start, batch_start + k),
+            q_log,
+            dq_log,
+            tau_log,
+            cube_log,
+            hands,
+            contact_log,
+            q_ref,
+            dq_ref,
+            ddq_ref,
+            force.tolist(),
+        )
+        for index, q, dq, tau, cube, hand, contact, qr, dqr, ddqr, f in rows_of_step:
             read_state(q, dq)
-            read_cube(cube_log[i])
-            step(torque(q, dq, q_ref[i], dq_ref[i], ddq_ref[i], force[i], tau_log[i]))
+            read_cube(cube)
+            step(torque(q, dq, qr, dqr, ddqr, f, tau))
             left, right = law.hands
-            hands[i, 0], hands[i, 1] = left.homogeneous, right.homogeneous
-            if (batch_start + i) % every == 0:
+            hand[0], hand[1] = left.homogeneous, right.homogeneous
+            if index % every == 0:
                 contacts = contact_counts()
-            contact_log[i] = contacts
+            contact[:] = contacts
         batch = SimSteps(
             t=t,
             phase=phase,
@@ -525,8 +548,6 @@ def _max_slip(scene: Scene, steps: SimSteps, rows: np.ndarray) -> float:
     up the gripper from the box (Talos's) swings its offset round as the box turns."""
     if rows.size == 0:
         return math.inf
-    offsets = np.empty((rows.size, 3))
-    for row, index in enumerate(rows):
-        left, right = scene.hook_positions(steps.q[index])
-        offsets[row] = steps.cube[index, :3] - (left + right) / 2
+    hooks = FramePositions(scene.model, scene.hook_ids, scene.pin_q)(steps.q[rows])
+    offsets = steps.cube[rows, :3] - (hooks[:, 0] + hooks[:, 1]) / 2
     return float(np.max(np.linalg.norm(offsets - offsets[0], axis=1)))

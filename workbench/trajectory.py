@@ -61,6 +61,7 @@ import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
 from workbench.curves import Bezier, PiecewiseBezier, SplineFit, bernstein, segment_demand
+from workbench.frame_positions import FramePositions
 from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, Range, check_ranges
 from workbench.path import Path
 from workbench.quaternions import quaternions_of, rotation_matrices
@@ -424,10 +425,11 @@ def _smoothest_fit(
     cube = CubeMotion(times, path.placements)
     samples = _waypoint_samples(times, options.deviation_samples)
     hooks = _hooks(scene, *cube.frames_at(samples))
+    hands = _hand_positions(scene)
 
     def deviation(trajectory: Trajectory, rows=slice(None)) -> float:
         q = trajectory.positions(samples[rows])
-        return float(_hand_deviations(scene, q, hooks[rows]).max())
+        return float(_hand_deviations(hands, q, hooks[rows]).max())
 
     def attempt(log_smoothing: float) -> tuple[Trajectory, float]:
         """The fit and its deviation, or, when too far, a lower bound of it: a fit that
@@ -591,9 +593,14 @@ def _hooks(scene: Scene, rotations: np.ndarray, centres: np.ndarray) -> np.ndarr
     return centres[:, None, :] + np.einsum("kab,hb->kha", rotations, offsets)
 
 
-def _hand_deviations(scene: Scene, q: np.ndarray, hooks: np.ndarray) -> np.ndarray:
+def _hand_positions(scene: Scene) -> FramePositions:
+    """The hand frames' positions at many configurations at once (`frame_positions`)."""
+    return FramePositions(scene.model, scene.hand_ids, scene.pin_q)
+
+
+def _hand_deviations(hand_positions: FramePositions, q: np.ndarray, hooks: np.ndarray):
     """(k,) distance (m) of the farther hand from its hook, for each q and (2, 3) hooks."""
-    hands = scene.hand_positions(q)
+    hands = hand_positions(q)
     return np.linalg.norm(hands - hooks, axis=2).max(axis=1).reshape(len(q))
 
 
@@ -885,7 +892,7 @@ def verify_trajectory(
         )
     cubes = trajectory.cube_placements(times)
     hooks = _hooks(scene, rotation_matrices(cubes[:, 3:]), cubes[:, :3])
-    deviations = _hand_deviations(scene, q, hooks)
+    deviations = _hand_deviations(_hand_positions(scene), q, hooks)
     deviation = float(deviations.max())
     figures = dict(ratios, max_hand_deviation_m=deviation)
     if deviation > tolerances.max_deviation:
