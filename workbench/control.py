@@ -443,9 +443,10 @@ def _hand_errors(hands, cube_placements, hook_offsets) -> np.ndarray:
     hand_positions, hand_rotations = hands[:, :, :3, 3], hands[:, :, :3, :3]
     cube_rotations = rotation_matrices(cube_placements[:, 3:])
     errors = np.empty((len(cube_placements), 4))
+    rows = cube_rotations.reshape(-1, 3)  # the stacked rotations' rows, for plain products
     for side, offset in enumerate(hook_offsets):
-        hook_positions = cube_placements[:, :3] + cube_rotations @ offset.translation
-        hook_rotations = cube_rotations @ offset.rotation
+        hook_positions = cube_placements[:, :3] + np.dot(cube_rotations, offset.translation)
+        hook_rotations = np.dot(rows, offset.rotation).reshape(cube_rotations.shape)
         errors[:, 2 * side] = np.linalg.norm(hook_positions - hand_positions[:, side], axis=1)
         # trace(R_hand^T R_hook) = 1 + 2 cos(angle)
         trace = np.einsum("kij,kij->k", hand_rotations[:, side], hook_rotations)

@@ -120,7 +120,8 @@ class TaskTrajectory:
         phase = np.empty(k, dtype=int)
         q, dq, ddq = np.empty((k, nq)), np.empty((k, nq)), np.empty((k, nq))
         grip, cube = np.empty(k), np.empty((k, 7))
-        for index in np.unique(which):
+        # (np.bincount, not np.unique: its first call imports numpy.ma, 20-50 ms)
+        for index in np.flatnonzero(np.bincount(which, minlength=len(self.segments))):
             segment = self.segments[index]
             rows = which == index
             local = t[rows] - self._starts[index]
@@ -207,7 +208,9 @@ def build_task_trajectory(
     with threadpool_limits(1, "blas"):  # see trajectory.build_trajectory
         for phase in phases:
             if phase.held:
-                built = build_trajectory(scene, phase.path, options, tolerances)
+                built = build_trajectory(
+                    scene, phase.path, options, tolerances, one_blas_thread_already=True
+                )
                 if not built.ok:
                     return TaskTrajectoryResult(
                         False,
