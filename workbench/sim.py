@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import operator
 import os
 import sys
 import tempfile
@@ -315,8 +316,8 @@ class SimWorld:
         states = pybullet.getJointStates(
             self.robot, self.joint_indices, physicsClientId=self._client
         )
-        q[:] = [s[0] for s in states]
-        dq[:] = [s[1] for s in states]
+        q[:] = list(map(_POSITION, states))
+        dq[:] = list(map(_VELOCITY, states))
 
     def step(self, tau: np.ndarray):
         """Apply joint torques (pinocchio's order) for one time step."""
@@ -452,6 +453,8 @@ class SimWorld:
         self.close()
 
 
+_POSITION, _VELOCITY = operator.itemgetter(0), operator.itemgetter(1)
+"""A joint state's position and velocity (`read_state`: faster than a comprehension)."""
 _CONTACT_GROUPS = {
     "robot": (1, ("world", "cube")),
     "robot_fixed": (2, ("cube",)),
