@@ -410,7 +410,7 @@ def test_quaternions_of_rotations_have_pinocchios_signs():
 
 
 def _plain_passes(ceiling, acceleration, turn, slope, step) -> np.ndarray:
-    """`_profiled_times`' passes as first written: one point at a time, in NumPy."""
+    """`profiled_times`' passes as first written: one point at a time, in NumPy."""
 
     def rise(k, x):
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -428,7 +428,7 @@ def _plain_passes(ceiling, acceleration, turn, slope, step) -> np.ndarray:
 def test_phase_plane_passes_are_the_point_by_point_passes():
     """The passes computed where they bind only are the plain loops' numbers, exactly
     (joints standing still included: their 0 / 0 bounds nothing)."""
-    from workbench.trajectory import _phase_plane_passes
+    from workbench.trajectory_timing import _phase_plane_passes
 
     rng = np.random.default_rng(11)
     for trial in range(30):
