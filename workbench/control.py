@@ -218,11 +218,8 @@ class ControlLaw:
         self.effort_limit = scene.model.effortLimit.copy()
         self._effort_floor = -self.effort_limit
         self.half_weight = np.array([0.0, 0.0, scene.scenario.cube.mass * GRAVITY / 2])
-        feeds_weight = options.weight_feedforward and options.squeeze_force > 0
-        self._weight_per_newton = (
-            scene.scenario.cube.mass * GRAVITY / 2 / options.squeeze_force if feeds_weight else 0.0
-        )
-        """The weight's upward share per newton of squeeze (the weight scales like F)."""
+        self._feeds_weight = options.weight_feedforward and options.squeeze_force > 0
+        self._squeeze = options.squeeze_force
         self._hooks_are_hands = tuple(self.hooks) == (self.left, self.right)
         self.kp, self.kd = _gains(scene, options)
         self._acceleration = np.empty(scene.model.nv)
@@ -255,23 +252,20 @@ class ControlLaw:
         frame = pin.updateFramePlacement
         self.hands = (frame(model, data, self.left), frame(model, data, self.right))
         if force > 0.0:
-            # The squeeze along the hooks' line and the weight's share, on plain floats
-            # (numpy's calls on 3-vectors cost more than their arithmetic), then J^T f.
+            # (The expression of the docstring as first written, operation for operation:
+            # rounding differently, a run's contacts end up elsewhere, 1-2 mrad of tracking.)
             if self._hooks_are_hands:
                 left, right = self.hands[0].translation, self.hands[1].translation
             else:
                 left = frame(model, data, self.hooks[0]).translation
                 right = frame(model, data, self.hooks[1]).translation
-            (lx, ly, lz), (rx, ry, rz) = left.tolist(), right.tolist()
-            dx, dy, dz = rx - lx, ry - ly, rz - lz
-            scale = force / math.sqrt(dx * dx + dy * dy + dz * dz)
-            px, py, pz = scale * dx, scale * dy, scale * dz
-            up = self._weight_per_newton * force
+            between = right - left
+            push = force / math.sqrt(between @ between) * between
+            weight = self.half_weight * (force / self._squeeze) if self._feeds_weight else 0.0
             rotation = pin.LOCAL_WORLD_ALIGNED
             jacobian_left = pin.getFrameJacobian(model, data, self.hooks[0], rotation)[:3]
             jacobian_right = pin.getFrameJacobian(model, data, self.hooks[1], rotation)[:3]
-            tau += np.dot((px, py, pz + up), jacobian_left)
-            tau += np.dot((-px, -py, up - pz), jacobian_right)
+            tau += jacobian_left.T @ (push + weight) + jacobian_right.T @ (weight - push)
         # (np.minimum/np.maximum: half the cost of np.clip on small vectors)
         np.maximum(tau, self._effort_floor, out=tau)
         return np.minimum(tau, self.effort_limit, out=tau if out is None else out)
