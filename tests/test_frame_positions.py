@@ -53,3 +53,21 @@ def test_the_rest_posture_puts_the_hands_where_the_scene_does(scene):
     qs = np.repeat(scene.q_rest[None], frame_positions.VECTORISED_FROM, axis=0)
     left, right = scene.hand_placements(scene.q_rest)
     assert np.allclose(positions(qs)[0], [left.translation, right.translation], atol=1e-12)
+
+
+def test_other_joints_fall_back_to_pinocchio_row_by_row():
+    """A model with a joint of another kind (pinocchio's sample humanoid: a free flyer,
+    spherical joints) is computed by pinocchio, row by row, and says so."""
+    model = pin.buildSampleModelHumanoid()
+    model.lowerPositionLimit[:3], model.upperPositionLimit[:3] = -1.0, 1.0  # the free flyer's
+    frames = [model.getFrameId("larm_effector_body"), model.getFrameId("rarm_effector_body")]
+    positions = FramePositions(model, frames, lambda q: q)  # the model's own coordinates
+    assert not positions.vectorised
+    count = frame_positions.VECTORISED_FROM
+    qs = np.array([pin.randomConfiguration(model) for _ in range(count)])
+    data = model.createData()
+    expected = []
+    for q in qs:
+        pin.forwardKinematics(model, data, q)
+        expected.append([pin.updateFramePlacement(model, data, f).translation for f in frames])
+    assert np.allclose(positions(qs), expected, rtol=0, atol=1e-12)
