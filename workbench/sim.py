@@ -18,6 +18,9 @@ URDF and pinocchio's are removed here (tests/test_sim.py checks that the two mod
   zero, the controller's PD supplies the damping. (pybullet ignores the URDF's joint
   `friction`, as pinocchio's dynamics do.)
 
+The broad phase pairs only what can touch (`SimWorld._filter_contacts`): pybullet's robot
+has no self-collision, so its own pairs, and the static ones, are never paired.
+
 The box is the scenario's: a convex hull of its corners (as the lab's cube, a mesh: it rests
 on pybullet's collision margins, 1 mm up), of its mass, with the friction of the lab's cube
 and three times the inertia pybullet computes for it (the lab's cube URDF asks for that
@@ -226,7 +229,9 @@ class SimWorld:
         pairs pybullet never turned into contacts anyway (its robot has no self-collision,
         static bodies none with each other) but still paired and rejected at every step,
         and the links fixed to the base against the fixed world (neither moves, and a scene
-        where they met would plan nothing). The contacts, hence the run, are the same."""
+        where they met would plan nothing). The contacts are the same, step for step; the
+        solver may meet them in another order (on obstacles.toml, 2 runs of 30 moved within
+        its tolerance: tracking RMS 0.93 -> 0.74 mrad), for about 2 us a step less."""
         moving = _moving_links(self.robot, client)
         for link in self.link_names:
             group = "robot" if link in moving else "robot_fixed"
