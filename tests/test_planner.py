@@ -11,7 +11,7 @@ import pytest
 
 from workbench.events import PathFound, PathImproved, TreeExtended
 from workbench.grasp import solve_grasp
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.planner import PlanOptions, plan_transport, verify_path
 from workbench.scenario import Placement
 
@@ -61,20 +61,20 @@ def test_events_arrive_in_tree_order(planned):
     assert kinds == [PathFound, PathImproved]
 
 
-def _broken(path: Path, index: int, placement=None, q=None) -> Path:
+def _broken(path: GraspPath, index: int, placement=None, q=None) -> GraspPath:
     placements = list(path.placements)
     qs = path.q.copy()
     if placement is not None:
         placements[index] = placement
     if q is not None:
         qs[index] = q
-    return Path(tuple(placements), qs)
+    return GraspPath(tuple(placements), qs)
 
 
 def test_verify_path_rejects_a_gap(scene, default_scenario, planned):
     path = planned[0].path
     middle = len(path) // 2
-    gapped = Path(
+    gapped = GraspPath(
         path.placements[:middle] + path.placements[middle + 3 :],
         np.delete(path.q, range(middle, middle + 3), axis=0),
     )

@@ -31,7 +31,7 @@ from workbench.events import (
     TreeExtended,
 )
 from workbench.grasp import solve_grasp
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.planner import PlanResult, PlanStats, Tree
 from workbench.record import Recorder, RecorderOptions
 from workbench.record import entities as e
@@ -92,7 +92,7 @@ class Run:
 
     events: tuple
     steps: SimSteps
-    path: Path
+    path: GraspPath
     """The carry's."""
     plan: TaskPlan
 
@@ -130,7 +130,7 @@ def run(scene, grasps) -> Run:
         pin.SE3.Interpolate(scenario.cube_start.se3(), scenario.cube_goal.se3(), s)
         for s in np.linspace(0, 1, 11)
     ]
-    path = Path(tuple(placements), np.linspace(start.q, goal.q, 11))
+    path = GraspPath(tuple(placements), np.linspace(start.q, goal.q, 11))
     grasp = GraspStageResult(True, "ok", "verified", start, goal, 0.01)
     events = [StageStarted("grasp"), StageFinished("grasp", grasp), StageStarted("plan")]
     roots = (placements[0].translation, placements[-1].translation)
@@ -162,7 +162,7 @@ def run(scene, grasps) -> Run:
     return Run(tuple(events), steps, path, plan)
 
 
-def task_phases(scene, carry: Path) -> tuple[Phase, ...]:
+def task_phases(scene, carry: GraspPath) -> tuple[Phase, ...]:
     """The carry, and the other phases as two waypoints each: rest -> start grasp before
     it, goal grasp -> rest after it, the cube resting at its ends."""
     start, goal = carry.placements[0], carry.placements[-1]
@@ -180,7 +180,7 @@ def task_phases(scene, carry: Path) -> tuple[Phase, ...]:
             if name in ("approach", "retreat")
             else np.array([ends[1 if before else 0]] * 2)
         )
-        phases.append(Phase(name, Path((cube, cube), q), name in ("lift", "set_down"), 0.01))
+        phases.append(Phase(name, GraspPath((cube, cube), q), name in ("lift", "set_down"), 0.01))
     return tuple(phases)
 
 

@@ -22,7 +22,7 @@ import pytest
 
 from workbench.control import simulate_task, verify_delivery
 from workbench.grasp import solve_grasp, verify_grasp
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.planner import PlanOptions, plan_straight, plan_transport, verify_path
 from workbench.sim import SimWorld
 from workbench.task import PHASES, plan_task, verify_task_plan
@@ -44,10 +44,10 @@ def _wrists(scene) -> list[int]:
     return [scene.joint_names.index(name) for name in WRISTS]
 
 
-def _wrapped(scene, path: Path) -> Path:
+def _wrapped(scene, path: GraspPath) -> GraspPath:
     """The path with each configuration's continuous angles taken into (-pi, pi] (through
     pinocchio's cos and sin): the same grasps, the angles in another chart."""
-    return Path(path.placements, np.array([scene.from_pin_q(scene.pin_q(q)) for q in path.q]))
+    return GraspPath(path.placements, np.array([scene.from_pin_q(scene.pin_q(q)) for q in path.q]))
 
 
 def _turn_jump(angles: np.ndarray) -> int:
@@ -230,7 +230,7 @@ def test_the_task_plan_check_catches_a_wrapped_wrist_and_a_wrong_end(two_arm_sce
     middle = len(q) // 2
     q[middle, _wrists(scene)[0]] -= 2 * math.pi
     assert verify_grasp(scene, q[middle], carry.placements[middle]).ok
-    phases[index] = dataclasses.replace(phases[index], path=Path(carry.placements, q))
+    phases[index] = dataclasses.replace(phases[index], path=GraspPath(carry.placements, q))
     verdict = verify_task_plan(scene, tuple(phases), scenario.cube_start, scenario.cube_goal)
     assert (verdict.reason, verdict.phase, verdict.index) == ("held", "carry", middle)
 
@@ -238,7 +238,7 @@ def test_the_task_plan_check_catches_a_wrapped_wrist_and_a_wrong_end(two_arm_sce
     retreat = phases[-1].path
     q = retreat.q.copy()
     q[-1, 0] += 0.01  # the lift 1 cm off the rest posture
-    phases[-1] = dataclasses.replace(phases[-1], path=Path(retreat.placements, q))
+    phases[-1] = dataclasses.replace(phases[-1], path=GraspPath(retreat.placements, q))
     verdict = verify_task_plan(scene, tuple(phases), scenario.cube_start, scenario.cube_goal)
     assert (verdict.reason, verdict.phase) == ("wrong_end", "retreat")
 
@@ -272,9 +272,9 @@ def test_a_carry_fitted_through_wrapped_angles_is_refused(two_arm_scene, task_pl
     wrapped = _wrapped(scene, carry)
     crossing = _turn_jump(wrapped.q[:, _wrists(scene)[0]])
     window = slice(max(0, crossing - 3), crossing + 3)
-    around = Path(carry.placements[window], carry.q[window])
+    around = GraspPath(carry.placements[window], carry.q[window])
     assert build_trajectory(scene, around).ok
-    built = build_trajectory(scene, Path(around.placements, wrapped.q[window]))
+    built = build_trajectory(scene, GraspPath(around.placements, wrapped.q[window]))
     assert (built.ok, built.reason) == (False, "off_grasp"), built.message
 
 

@@ -16,7 +16,7 @@ import pytest
 from workbench.control import DeliveryTolerances, simulate_task
 from workbench.events import PathFound, PhaseStarted, TreeExtended
 from workbench.grasp import solve_grasp, solve_hands, verify_grasp
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.planner import PlanOptions, plan_straight
 from workbench.scenario import Obstacle, Placement
 from workbench.scene import Scene
@@ -58,7 +58,7 @@ def _with_phase(plan, name: str, q: np.ndarray):
     phases = list(plan.phases)
     index = PHASES.index(name)
     old = phases[index]
-    phases[index] = dataclasses.replace(old, path=Path(old.path.placements, q))
+    phases[index] = dataclasses.replace(old, path=GraspPath(old.path.placements, q))
     return tuple(phases)
 
 
@@ -157,7 +157,7 @@ def test_verify_catches_a_close_that_does_not_end_on_the_hooks(scene, default_sc
     lifted = lift.path.q.copy()
     lifted[0] = close[-1]
     phases[PHASES.index("lift")] = dataclasses.replace(
-        lift, path=Path(lift.path.placements, lifted)
+        lift, path=GraspPath(lift.path.placements, lifted)
     )
     verdict = verify_task_plan(scene, tuple(phases), start, goal)
     assert not verdict.ok and verdict.reason == "not_grasped" and verdict.phase == "close"
@@ -351,7 +351,7 @@ def test_verify_catches_a_lift_off_the_vertical_or_too_low(scene, default_scenar
     lift = phases[PHASES.index("lift")].path
     placements = list(lift.placements)
     placements[2] = pin.SE3(placements[2].rotation, placements[2].translation + [0.001, 0, 0])
-    moved = Path(tuple(placements), lift.q)
+    moved = GraspPath(tuple(placements), lift.q)
     phases[PHASES.index("lift")] = dataclasses.replace(phases[PHASES.index("lift")], path=moved)
     verdict = verify_task_plan(scene, tuple(phases), start, goal)
     assert not verdict.ok and verdict.reason == "lift", verdict.message
@@ -421,7 +421,7 @@ class _FirstLiftBent(TaskPlanner):
             first = next(planned)
             q = first.lift.path.q.copy()
             q[len(q) // 2, 3] += 0.05  # a left-arm joint: the hand leaves its hook
-            bent = dataclasses.replace(first.lift, path=Path(first.lift.path.placements, q))
+            bent = dataclasses.replace(first.lift, path=GraspPath(first.lift.path.placements, q))
             yield dataclasses.replace(first, lift=bent)
         yield from planned
 
@@ -468,7 +468,7 @@ def test_verify_catches_an_approach_past_a_joint_limit(scene, default_scenario, 
     joint = scene.joint_names.index("LARM_JOINT0")
     q[1, joint] = scene.upper[joint] + 0.01
     placements = (approach.path.placements[0], *approach.path.placements)
-    phases[0] = dataclasses.replace(approach, path=Path(placements, q))
+    phases[0] = dataclasses.replace(approach, path=GraspPath(placements, q))
     verdict = verify_task_plan(
         scene, tuple(phases), default_scenario.cube_start, default_scenario.cube_goal
     )

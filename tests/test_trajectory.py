@@ -11,7 +11,7 @@ import pytest
 
 from workbench.curves import Bezier, PiecewiseBezier, bernstein, fit_spline, segment_demand
 from workbench.grasp import GraspOptions, solve_grasp
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.quaternions import quaternions_of
 from workbench.scenario import Obstacle, Placement
 from workbench.scene import Scene
@@ -26,7 +26,7 @@ from workbench.trajectory import (
 )
 
 
-def polyline_path(scene, start: pin.SE3, offsets, step: float = 0.005) -> Path:
+def polyline_path(scene, start: pin.SE3, offsets, step: float = 0.005) -> GraspPath:
     """Cube placements along a polyline from `start` (offsets in metres), every `step`,
     each held by a warm-started grasp; fails the test if a grasp is not verified."""
     corners = [start.translation.copy()]
@@ -44,11 +44,11 @@ def polyline_path(scene, start: pin.SE3, offsets, step: float = 0.005) -> Path:
         assert grasp.ok, grasp.message
         q = grasp.q
         waypoints.append((placement, q))
-    return Path.from_waypoints(waypoints)
+    return GraspPath.from_waypoints(waypoints)
 
 
 @pytest.fixture(scope="module")
-def path(scene, default_scenario) -> Path:
+def path(scene, default_scenario) -> GraspPath:
     """Up 8 cm, 10 cm away from the robot, down: two right-angle corners."""
     return polyline_path(
         scene, default_scenario.cube_start.se3(), [(0, 0, 0.08), (0.1, 0, 0), (0, 0, -0.08)]
@@ -237,7 +237,7 @@ def test_uniform_time_scaling_alone_is_verified_too(scene, path, built):
 
 
 def test_a_path_of_one_waypoint_is_refused(scene, path):
-    result = build_trajectory(scene, Path(path.placements[:1], path.q[:1]))
+    result = build_trajectory(scene, GraspPath(path.placements[:1], path.q[:1]))
     assert not result.ok
     assert result.reason == "bad_path"
     assert result.trajectory is None
@@ -273,7 +273,7 @@ def test_verify_rejects_a_trajectory_that_leaves_the_grasp(scene, path, built):
 
 
 def test_verify_rejects_a_trajectory_that_does_not_end_at_the_path(scene, path, built):
-    reversed_path = Path(path.placements[::-1], path.q[::-1])
+    reversed_path = GraspPath(path.placements[::-1], path.q[::-1])
     verdict = verify_trajectory(scene, built.trajectory, reversed_path)
     assert not verdict.ok
     assert verdict.reason == "endpoints"
@@ -361,7 +361,9 @@ def test_verify_rejects_a_trajectory_off_the_path(scene, path, built):
     """The trajectory of the path's corners checked against the straight path between the
     same ends: the cube leaves that path's polyline."""
     straight = polyline_path(scene, path.placements[0], [(0.1, 0, 0)])
-    moved = Path((path.placements[0], straight.placements[-1]), np.array([path.q[0], path.q[-1]]))
+    moved = GraspPath(
+        (path.placements[0], straight.placements[-1]), np.array([path.q[0], path.q[-1]])
+    )
     verdict = verify_trajectory(scene, built.trajectory, moved)
     assert not verdict.ok and verdict.reason == "off_path"
 

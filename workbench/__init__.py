@@ -61,7 +61,7 @@ _EXPORTS = {
         "JointPathResult",
         "plan_joint_path",
     ),
-    "workbench.path": ("Path",),
+    "workbench.path": ("GraspPath",),
     "workbench.pipeline": (
         "PipelineOptions",
         "RunReport",

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.results import StageResult
 
 
@@ -64,7 +64,7 @@ class PathFound:
     trees meet (before shortcutting; `PathImproved` follows); for the other phases, the
     one the task keeps."""
 
-    path: Path
+    path: GraspPath
     iteration: int
     seconds: float
     phase: str = "carry"
@@ -74,7 +74,7 @@ class PathFound:
 class PathImproved:
     """The path after shortcutting and densifying (the one the planner returns)."""
 
-    path: Path
+    path: GraspPath
     seconds: float
 
 

@@ -9,7 +9,7 @@ import pinocchio as pin
 
 
 @dataclass(frozen=True)
-class Path:
+class GraspPath:
     """Waypoints of a transport: at waypoint i the cube is at `placements[i]` and the robot,
     at `q[i]`, holds it with both hands on its hooks."""
 
@@ -35,10 +35,10 @@ class Path:
         return float(np.sum(np.linalg.norm(np.diff(self.cube_positions, axis=0), axis=1)))
 
     @staticmethod
-    def from_waypoints(waypoints) -> Path:
+    def from_waypoints(waypoints) -> GraspPath:
         """From an iterable of (placement, q) pairs."""
         waypoints = list(waypoints)
-        return Path(
+        return GraspPath(
             tuple(p.copy() for p, _ in waypoints),
             np.array([q for _, q in waypoints], dtype=float).reshape(len(waypoints), -1),
         )

@@ -13,7 +13,7 @@ import pinocchio as pin
 
 from workbench.events import PathFound, PathImproved, Progress, TreeExtended
 from workbench.grasp import GraspOptions, solve_grasp, verify_grasp
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.placement import Placement, nearest_yaws
 from workbench.planner_types import BETWEEN, STEP_SPACING, PlanOptions, PlanResult, PlanStats, Tree
 from workbench.planner_verify import verify_path
@@ -239,7 +239,7 @@ class CarrySearch:
             )
         except Cancelled:
             return finish(False, "cancelled", "cancelled")
-        path = Path.from_waypoints((_pose_se3(p), q) for p, q in waypoints)
+        path = GraspPath.from_waypoints((_pose_se3(p), q) for p, q in waypoints)
         if not reached:
             done = np.linalg.norm(pose[:3] - start_pose[:3]) * 100
             return finish(
@@ -443,7 +443,7 @@ class CarrySearch:
         self.walk(tree.pose(index), tree.q[index], pose_to, max_distance, on_step)
         return last[0] if last[0] is not None else (index if from_index is not None else None)
 
-    def _path(self, trees, meeting, ends) -> Path:
+    def _path(self, trees, meeting, ends) -> GraspPath:
         start_tree = trees[0]
         start_index, goal_index = meeting
         waypoints = [(start_tree.pose(i), start_tree.q[i]) for i in start_tree.branch(start_index)]
@@ -455,7 +455,7 @@ class CarrySearch:
             joint_pose = goal_tree.pose(branch[0])
             self._join_into(waypoints, goal_tree.q[branch[0]], joint_pose)
             waypoints += [(goal_tree.pose(i), goal_tree.q[i]) for i in branch[1:]]
-        return Path.from_waypoints((_pose_se3(p), q) for p, q in waypoints)
+        return GraspPath.from_waypoints((_pose_se3(p), q) for p, q in waypoints)
 
     def _join_into(self, waypoints, q_to, pose):
         """Append the self-motion steps that join the two trees' grasps at the meeting
@@ -467,7 +467,7 @@ class CarrySearch:
 
     # -------------------------------------------------------------- after the search
 
-    def _shortcut(self, path: Path) -> Path:
+    def _shortcut(self, path: GraspPath) -> GraspPath:
         """Replace stretches of the path by direct walked edges where those verify."""
         options = self.options
         poses = [_pose(p) for p in path.placements]
@@ -498,9 +498,9 @@ class CarrySearch:
                 continue
             poses[i + 1 : j] = [p for p, _ in segment]
             qs[i + 1 : j] = [q for _, q in segment]
-        return Path.from_waypoints((_pose_se3(p), q) for p, q in zip(poses, qs))
+        return GraspPath.from_waypoints((_pose_se3(p), q) for p, q in zip(poses, qs))
 
-    def _densify(self, path: Path) -> Path:
+    def _densify(self, path: GraspPath) -> GraspPath:
         """Resample the path at even spacing (just under the steps), projecting each new
         waypoint by IK warm-started from the path's own neighbouring configuration.
         Keeps the path as it is when a projection fails (it is already dense)."""
@@ -535,7 +535,7 @@ class CarrySearch:
         if not self.close(*waypoints[-1], poses[-1], path.q[-1]):
             return path
         waypoints.append((poses[-1], path.q[-1]))
-        return Path.from_waypoints((_pose_se3(p), q) for p, q in waypoints)
+        return GraspPath.from_waypoints((_pose_se3(p), q) for p, q in waypoints)
 
 
 def _pose(placement: pin.SE3 | Placement) -> np.ndarray:

@@ -9,7 +9,7 @@ import numpy as np
 
 from workbench.grasp import GraspTolerances
 from workbench.options import AT_LEAST_ONE, FRACTION, NON_NEGATIVE, POSITIVE, check_ranges
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.tree_edges import tree_segments
 
 REASONS = (
@@ -167,7 +167,7 @@ class PlanResult:
     reason: str
     """One of REASONS."""
     message: str
-    path: Path | None
+    path: GraspPath | None
     trees: tuple[Tree, ...]
     stats: PlanStats
 

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.grasp import verify_grasp
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.placement import Placement
 from workbench.planner_types import BETWEEN, PathTolerances, PathVerdict
 from workbench.scene import Scene
@@ -14,7 +14,7 @@ from workbench.scene import Scene
 
 def verify_path(
     scene: Scene,
-    path: Path,
+    path: GraspPath,
     start: pin.SE3 | Placement,
     goal: pin.SE3 | Placement,
     tolerances: PathTolerances = PathTolerances(),

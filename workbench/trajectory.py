@@ -1,4 +1,4 @@
-"""Timed trajectories: a verified grasp-constrained `Path` -> q(t), dq(t), ddq(t) and cube(t).
+"""Timed trajectories: a verified grasp-constrained `GraspPath` -> q(t), dq(t), ddq(t) and cube(t).
 
 `build_trajectory` fits a C2 spline to the path as smoothly as the hands on the hooks
 allow (`trajectory_fit`), times it as fast as the joint velocity and acceleration limits
@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.scene import Scene
 from workbench.trajectory_check import verify_trajectory
 from workbench.trajectory_fit import fastest_fit
@@ -66,7 +66,7 @@ __all__ = [
 
 def build_trajectory(
     scene: Scene,
-    path: Path,
+    path: GraspPath,
     options: TrajectoryOptions = TrajectoryOptions(),
     tolerances: TrajectoryTolerances = TrajectoryTolerances(),
     *,
@@ -87,7 +87,7 @@ def build_trajectory(
 
 
 def _build_trajectory(
-    scene: Scene, path: Path, options: TrajectoryOptions, tolerances: TrajectoryTolerances
+    scene: Scene, path: GraspPath, options: TrajectoryOptions, tolerances: TrajectoryTolerances
 ) -> TrajectoryResult:
     started = time.perf_counter()
     problem = _path_problem(scene, path)
@@ -144,7 +144,7 @@ def _refits(options: TrajectoryOptions) -> list[TrajectoryOptions]:
     return [*closer, doubled]
 
 
-def through_waypoints(scene: Scene, path: Path, options: TrajectoryOptions) -> Trajectory:
+def through_waypoints(scene: Scene, path: GraspPath, options: TrajectoryOptions) -> Trajectory:
     """The path's own joint polyline, stopping at every waypoint (`joint_motion`), the cube
     interpolated along each leg as the joints are (the leg's quintic): what the planner
     verified, the motion between waypoints included, at the cost of time."""
@@ -169,7 +169,7 @@ _THROUGH_CUBE_SAMPLES = 16
 quintic's parameter within a fraction of a per cent of the leg)."""
 
 
-def _path_problem(scene: Scene, path: Path) -> str | None:
+def _path_problem(scene: Scene, path: GraspPath) -> str | None:
     if len(path) < 2:
         return f"a path needs at least two waypoints, got {len(path)}"
     if path.q.shape[1] != scene.model.nv:

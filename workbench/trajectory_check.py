@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.frame_positions import FramePositions
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.quaternions import rotation_matrices
 from workbench.scene import Scene, format_pairs
 from workbench.trajectory_motion import Trajectory
@@ -47,7 +47,7 @@ def hand_deviations(hand_positions: FramePositions, q: np.ndarray, hooks: np.nda
 def verify_trajectory(
     scene: Scene,
     trajectory: Trajectory,
-    path: Path,
+    path: GraspPath,
     options: TrajectoryOptions = TrajectoryOptions(),
     tolerances: TrajectoryTolerances = TrajectoryTolerances(),
 ) -> TrajectoryVerdict:

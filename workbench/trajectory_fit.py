@@ -30,7 +30,7 @@ import math
 import numpy as np
 
 from workbench.curves import SplineFit, segment_demand
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.scene import Scene
 from workbench.trajectory_check import hand_deviations, hand_positions, hooks_of
 from workbench.trajectory_motion import CubeMotion, Trajectory
@@ -40,7 +40,7 @@ from workbench.trajectory_timing import profiled_times, time_scale_for
 
 def fastest_fit(
     scene: Scene,
-    path: Path,
+    path: GraspPath,
     parameters: np.ndarray,
     velocity: np.ndarray,
     acceleration: np.ndarray,
@@ -72,7 +72,7 @@ def fastest_fit(
 def smoothest_fit(
     scene: Scene,
     times: np.ndarray,
-    path: Path,
+    path: GraspPath,
     segments: int,
     options: TrajectoryOptions,
 ) -> tuple[Trajectory, float]:

@@ -28,7 +28,7 @@ from workbench.joint_path import (
     plan_joint_path,
     segment_is_free,
 )
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.planner import (
     PlanOptions,
     PlanResult,
@@ -169,14 +169,14 @@ class EndPlanner:
             phases = End(
                 free=Phase(
                     free_name,
-                    Path((resting,) * len(free_path), free_path),
+                    GraspPath((resting,) * len(free_path), free_path),
                     False,
                     time.perf_counter() - clock,
                     free_message,
                 ),
                 close=Phase(
                     close_name,
-                    Path((resting,) * len(opening), opening[::-1]),
+                    GraspPath((resting,) * len(opening), opening[::-1]),
                     False,
                     close_seconds,
                     f"hands {candidate.describe()}",
@@ -503,8 +503,8 @@ def _openings(options: TaskOptions):
     return [(s, r, t) for (_, s), (_, r), (_, t) in ordered]
 
 
-def _reversed_path(path: Path) -> Path:
-    return Path(path.placements[::-1], path.q[::-1].copy())
+def _reversed_path(path: GraspPath) -> GraspPath:
+    return GraspPath(path.placements[::-1], path.q[::-1].copy())
 
 
 def _reversed(phase: Phase, name: str) -> Phase:

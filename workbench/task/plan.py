@@ -13,7 +13,7 @@ from workbench.joint_path import (
     JointPathOptions,
 )
 from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, OptionError, check_ranges
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.placement import Placement
 from workbench.planner import (
     PathTolerances,
@@ -168,7 +168,7 @@ class Phase:
     are joined by straight joint-space lines (free phases) or are dense grasps (held)."""
 
     name: str
-    path: Path
+    path: GraspPath
     held: bool
     seconds: float
     """Planning time."""
@@ -276,12 +276,12 @@ class TaskPlan:
         return sum(len(p.path) for p in self.phases)
 
     @property
-    def path(self) -> Path | None:
+    def path(self) -> GraspPath | None:
         """Every waypoint of the task, phase after phase, each once (a phase's first
         waypoint is the one before's last): the whole motion, for display."""
         if not self.phases:
             return None
-        return Path(
+        return GraspPath(
             tuple(x for i, p in enumerate(self.phases) for x in p.path.placements[(i > 0) :]),
             np.concatenate([p.path.q[(i > 0) :] for i, p in enumerate(self.phases)]),
         )

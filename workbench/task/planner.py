@@ -9,7 +9,7 @@ import time
 import numpy as np
 
 from workbench.events import EventSink, PhaseStarted
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.placement import Placement, nearest_yaws
 from workbench.planner import (
     PlanOptions,
@@ -292,7 +292,7 @@ class TaskPlanner(EndPlanner):
                 return end
         return None
 
-    def boxed_in(self, result: PlanResult, lifted: tuple[Path, Path]) -> str:
+    def boxed_in(self, result: PlanResult, lifted: tuple[GraspPath, GraspPath]) -> str:
         """When the carry's search failed: each tree that never rose `BOXED_IN_RISE` above
         its root (the lifted start or goal), with what stops its grasp straight above the
         root, so that a person can check why (near the chest, the upper arms)."""

@@ -14,7 +14,7 @@ from workbench.joint_path import (
     coarse_to_fine,
     segment_is_free,
 )
-from workbench.path import Path
+from workbench.path import GraspPath
 from workbench.placement import Placement
 from workbench.planner import (
     verify_path,
@@ -120,7 +120,7 @@ def verify_task_plan(
     return TaskVerdict(True, "ok", "every phase verified")
 
 
-def _not_straight_up(path: Path, rise: float) -> str:
+def _not_straight_up(path: GraspPath, rise: float) -> str:
     """What is wrong with a lift (or a set-down) that should carry the cube straight up (or
     down) by at least `rise`: "" when nothing is."""
     first, last = path.placements[0], path.placements[-1]
@@ -192,7 +192,9 @@ def _verify_free(scene: Scene, phase: Phase, resting: pin.SE3, tolerances: TaskT
     return TaskVerdict(True, "ok", f"{name} verified", name)
 
 
-def path_interpolation_is_free(scene: Scene, path: Path, step: float, clearance: float) -> bool:
+def path_interpolation_is_free(
+    scene: Scene, path: GraspPath, step: float, clearance: float
+) -> bool:
     """Whether the motion between each two waypoints of a held path (joints and cube
     interpolated) keeps `clearance` from the table and the obstacles (and touches nothing
     else), checked every `step` rad of the joint that moves most, coarse to fine."""
