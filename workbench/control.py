@@ -312,7 +312,7 @@ def simulate_task(
         return _failed(
             scene,
             "wrong_start",
-            f"the reference starts with the cube {offset * 100:.1f} cm from the scenario's start",
+            f"the reference starts with the cube {offset * 1e3:.1f} mm from the scenario's start",
             started,
         )
     owned = not isinstance(sim_or_factory, SimWorld)
@@ -511,28 +511,28 @@ def verify_delivery(
         return DeliveryVerdict(
             False,
             "dropped",
-            f"the cube slipped {slip * 100:.1f} cm from between the hands while held",
+            f"the cube slipped {slip * 1e3:.1f} mm from between the hands while held",
             *figures,
         )
     if lifted < tolerances.lift:
         return DeliveryVerdict(
             False,
             "not_lifted",
-            f"the cube was lifted only {lifted * 100:.1f} cm off the table",
+            f"the cube was lifted only {lifted * 1e3:.0f} mm off the table",
             *figures,
         )
     if position_error > tolerances.position or yaw_error > tolerances.yaw:
         return DeliveryVerdict(
             False,
             "missed_goal",
-            f"the cube ended {position_error * 100:.1f} cm and {yaw_error:.3f} rad from the goal",
+            f"the cube ended {position_error * 1e3:.1f} mm and {yaw_error:.3f} rad from the goal",
             *figures,
         )
     return DeliveryVerdict(
         True,
         "ok",
-        f"delivered: {position_error * 100:.1f} cm and {yaw_error:.3f} rad from the goal, "
-        f"lifted {lifted * 100:.1f} cm, slipped at most {slip * 100:.1f} cm",
+        f"delivered: {position_error * 1e3:.1f} mm and {yaw_error:.3f} rad from the goal, "
+        f"lifted {lifted * 1e3:.0f} mm, slipped at most {slip * 1e3:.1f} mm",
         *figures,
     )
 
