@@ -52,7 +52,7 @@ def framed_points(scene: Scene, scenario: Scenario) -> np.ndarray:
     """The points the view must show: the robot's joints at rest (and above them), the
     cubes, the obstacles' corners."""
     data = scene.model.createData()
-    pin.forwardKinematics(scene.model, data, scene.q_rest)
+    pin.forwardKinematics(scene.model, data, scene.pin_q(scene.q_rest))
     joints = np.array([placement.translation for placement in data.oMi[1:]])
     top = joints[np.argmax(joints[:, 2])] + np.array([0.0, 0.0, HEAD_ROOM])
     cubes = np.array([scenario.cube_start.xyz, scenario.cube_goal.xyz])
