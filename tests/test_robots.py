@@ -206,3 +206,38 @@ def test_the_page_title_follows_the_loaded_robot(pr2_scene, tiago_scene):
         title.render(SimpleNamespace(scene=scene))
     assert workbench_label(pr2_scene) == "PR2 Workbench"
     assert labels == ["Tiago Pro Workbench"]
+
+
+def test_the_view_frames_a_robot_with_continuous_joints(pr2_scene):
+    """The camera's framing runs the kinematics at the rest posture in pinocchio's
+    coordinates: PR2's 14 angles are 18 coordinates there (it raised at every Load of PR2)."""
+    from panels.camera import framed_points, framing
+
+    points = framed_points(pr2_scene, pr2_scene.scenario)
+    view = framing(pr2_scene, pr2_scene.scenario)
+    assert np.isfinite(points).all() and np.isfinite(view.position).all()
+    assert points[:, 2].max() > 1.2  # the shoulders, 20 cm of torso lift above the table
+
+
+@pytest.mark.parametrize("name", ["tiago_pro", "pr2", "talos", "g1"])
+def test_the_rest_posture_clears_every_box_of_the_case_file(name, robots_extra, assets_dir):
+    """The robot starts and ends at rest with the box resting at either end: a rest that
+    touches a resting box refuses the case before planning (Tiago Pro's old rest, its
+    forearms low over the table, touched 5 of its case file's 20 placements)."""
+    from workbench.cases import load_cases
+    from workbench.task.plan import TaskOptions, resting_placement
+
+    scene = Scene(load_scenario(SCENARIOS / f"{name}.toml"), assets_dir)
+    options = TaskOptions()
+    touching = [
+        (case.name, end)
+        for case in load_cases(PROJECT / "assets" / "cases" / f"{name}.toml").cases
+        for end, placement in (("start", case.start), ("goal", case.goal))
+        if scene.collides(
+            scene.q_rest,
+            resting_placement(scene.scenario, placement),
+            options.clearance,
+            options.hands_clearance,
+        )
+    ]
+    assert touching == []
