@@ -1,7 +1,7 @@
 """Take the README's screenshot: the page after Run all, the whole task drawn.
 
     python examples/screenshot.py [SCENARIO] [--out assets/screenshots/workbench.png]
-                                  [--at SECONDS] [--seed N]
+                                  [--at SECONDS] [--seed N] [--time-limit SECONDS]
 
 Starts the workbench on a free port (loopback), runs every stage in its worker, shows the
 simulated run at `--at` seconds (the robot and the cube where they were then; the trees,
@@ -35,16 +35,31 @@ CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networki
 VIEWPORT = {"width": 1280, "height": 800}
 
 
-def main(scenario_name: str, out: Path, at: float, seed: int | None) -> None:
+def main(
+    scenario_name: str, out: Path, at: float, seed: int | None, time_limit: float | None
+) -> None:
     scenario = load_scenario(scenario_path(scenario_name, PROJECT / "assets" / "scenarios"))
     app = WorkbenchApp(Scene(scenario, ensure_assets().package_dir), port=0)
     try:
         if seed is not None:
             app.planner_panel.seed_input.value = seed
+        if time_limit is not None:
+            app.planner_panel.set_option("time_limit", time_limit)
         ended = app.run_panel.run_all(record=False).wait(600)
         print(f"run all: {ended.state} {getattr(ended, 'reason', '')}")
         app.wait_idle(60)
         motion = app.motion_panel
+        if "simulation" not in motion.timelines:  # the plan (or a later stage) failed
+            snapshot = app.state.snapshot()
+            failed = next(
+                (r for r in (snapshot.plan, snapshot.trajectory) if r is not None and not r.ok),
+                None,
+            )
+            why = f"{failed.reason}: {failed.message}" if failed is not None else ended.state
+            raise SystemExit(
+                f"Run all did not simulate ({why}); nothing written. On a busy machine, "
+                "try --time-limit 30."
+            )
         motion.source.value = "simulation"
         motion.time_slider.value = min(at, motion.timelines["simulation"].duration)
         app.renderer.invalidate()
@@ -81,5 +96,8 @@ if __name__ == "__main__":  # the page's worker is a spawned process: guard the 
     parser.add_argument("--out", type=Path, default=PROJECT / "assets/screenshots/workbench.png")
     parser.add_argument("--at", type=float, default=8.0, help="simulated time shown (s)")
     parser.add_argument("--seed", type=int, default=None)
+    parser.add_argument(
+        "--time-limit", type=float, default=None, help="the whole plan's limit (s; default 10)"
+    )
     args = parser.parse_args()
-    main(args.scenario, args.out, args.at, args.seed)
+    main(args.scenario, args.out, args.at, args.seed, args.time_limit)
