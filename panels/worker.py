@@ -199,12 +199,11 @@ class _Worker:
     def scene_for(self, scenario: Scenario):
         """The scene of `scenario`: built once per robot, table and obstacles."""
         from panels.memory import release_freed_memory
-        from panels.state import scene_for
         from workbench.scene import Scene
 
         if self._scene is None:
             self._scene = Scene(scenario, self.assets_dir)
-        old, self._scene = self._scene, scene_for(self._scene, scenario)
+        old, self._scene = self._scene, self._scene.for_scenario(scenario)
         if old.model is not self._scene.model:  # another world: give the old one back
             del old
             release_freed_memory()
