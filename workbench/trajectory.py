@@ -102,11 +102,12 @@ def _build_trajectory(
     # the target deviation allows can cross it: fit closer to the path (then with twice the
     # knots) and check again; as a last resort, stop at every verified waypoint, so that a
     # verified path always gets a verified trajectory.
-    for fit_options in _refits(options):
+    for refits, fit_options in enumerate(_refits(options)):
         trajectory, uniform_duration = fastest_fit(
             scene, path, parameters, velocity, acceleration, fit_options
         )
         verdict = verify_trajectory(scene, trajectory, path, options, tolerances)
+        fit = f"refitted {refits}" if refits else "fitted"
         if verdict.ok:
             break
     else:
@@ -118,6 +119,7 @@ def _build_trajectory(
             verdict = dataclasses.replace(
                 checked, message=f"{checked.message} (stopping at each waypoint: every fit {why})"
             )
+            fit = "through_waypoints"
     return TrajectoryResult(
         ok=verdict.ok,
         reason=verdict.reason,
@@ -130,6 +132,7 @@ def _build_trajectory(
         seconds=_since(started),
         segments=len(trajectory.positions.segments),
         uniform_duration_s=uniform_duration,
+        fit=fit,
     )
 
 

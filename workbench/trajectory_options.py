@@ -154,6 +154,10 @@ class TrajectoryResult:
     segments: int = 0
     uniform_duration_s: float = math.nan
     """The duration that uniform time scaling of the first timing would have needed."""
+    fit: str = ""
+    """Which fit the trajectory is: "fitted" (the first), "refitted N" (the Nth closer or
+    finer refit), "through_waypoints" (the last resort); for a failed build, the last fit
+    tried."""
 
     def figures(self) -> dict:
         """The trajectory's duration, its peaks against the limits, the build's time."""
@@ -162,6 +166,7 @@ class TrajectoryResult:
             "duration_s": self.duration_s,
             "segments": self.segments,
             "uniform_duration_s": self.uniform_duration_s,
+            "fit": self.fit,
             "max_hand_deviation_m": self.max_hand_deviation_m,
             "max_velocity_ratio": self.max_velocity_ratio,
             "max_acceleration_ratio": self.max_acceleration_ratio,
