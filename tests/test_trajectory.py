@@ -261,6 +261,19 @@ def test_verify_rejects_a_trajectory_above_the_velocity_limit(scene, path, built
     assert verdict.max_velocity_ratio > 1.0
 
 
+def test_verify_rejects_a_trajectory_above_the_acceleration_limit_alone(scene, path, built):
+    """The same trajectory against acceleration limits drawn 1 % inside its own peak
+    acceleration, the velocity limits as built (it runs below them): the acceleration
+    check, exactly, refuses it."""
+    assert built.max_velocity_ratio < 0.99
+    tight = TrajectoryOptions(acceleration_scale=built.max_acceleration_ratio / 1.01)
+    verdict = verify_trajectory(scene, built.trajectory, path, tight)
+    assert not verdict.ok
+    assert verdict.reason == "acceleration"
+    assert verdict.max_acceleration_ratio == pytest.approx(1.01, rel=1e-9)
+    assert verdict.max_velocity_ratio == pytest.approx(built.max_velocity_ratio, rel=1e-9)
+
+
 def test_verify_rejects_a_trajectory_that_leaves_the_grasp(scene, path, built):
     # The straight joint-space line between the path's ends, with the path's cube motion,
     # at a pace within the limits: right ends, right limits, hands off the hooks between.
@@ -277,6 +290,34 @@ def test_verify_rejects_a_trajectory_that_does_not_end_at_the_path(scene, path, 
     verdict = verify_trajectory(scene, built.trajectory, reversed_path)
     assert not verdict.ok
     assert verdict.reason == "endpoints"
+
+
+def test_verify_rejects_joints_that_end_off_the_path_while_the_cube_ends_on_it(scene, path, built):
+    """A planted defect: the path's last configuration moved 0.1 mrad on one joint, its
+    placements kept, so the trajectory's cube still starts and ends where the path's does
+    and only its joints end elsewhere (every later check passes: 0.1 mrad moves the hands
+    by far less than the grasp's tolerance)."""
+    q = path.q.copy()
+    q[-1, 3] += 1e-4
+    verdict = verify_trajectory(scene, built.trajectory, GraspPath(path.placements, q))
+    assert not verdict.ok
+    assert verdict.reason == "endpoints"
+    assert "from the path's ends" in verdict.message
+
+
+def test_verify_rejects_a_cube_that_ends_off_the_path_while_the_joints_end_on_it(
+    scene, path, built
+):
+    """A planted defect: the path's last placement moved 0.1 mm, its configurations kept,
+    so the trajectory's joints start and end where the path's do and only its cube ends
+    elsewhere (0.1 mm is within the path and grasp tolerances of the later checks)."""
+    last = path.placements[-1]
+    moved = pin.SE3(last.rotation, last.translation + np.array([1e-4, 0.0, 0.0]))
+    shifted = GraspPath((*path.placements[:-1], moved), path.q)
+    verdict = verify_trajectory(scene, built.trajectory, shifted)
+    assert not verdict.ok
+    assert verdict.reason == "endpoints"
+    assert "the cube does not start and end" in verdict.message
 
 
 # ---------------------------------------------------------------------------- joint motion
@@ -334,6 +375,23 @@ def test_a_fit_that_cuts_the_corners_gives_way_to_the_verified_waypoints(scene, 
     assert verify_trajectory(scene, result.trajectory, path, coarse).ok
     q = result.trajectory.evaluate(np.array([0.0, result.trajectory.duration]))[0]
     assert np.abs(q - path.q[[0, -1]]).max() < 1e-9
+    assert result.fit == "through_waypoints"
+
+
+def test_a_fit_that_cuts_the_corners_is_refitted_closer_without_the_waypoints(scene, path, built):
+    """Aiming at 2 cm, the first fit rounds the corners so wide that a hand leaves its hook
+    by ~2 cm (off_grasp), and the first refit (a third of that) by ~6 mm; the second
+    refit (a ninth) follows the grasp and is verified: the builder keeps it, not the
+    curve stopping at each waypoint (which it would only take if every refit failed)."""
+    loose = TrajectoryOptions(target_deviation=0.02)
+    result = build_trajectory(scene, path, loose)
+    assert result.ok, result.message
+    assert result.fit == "refitted 2"
+    assert result.figures()["fit"] == "refitted 2"
+    assert "stopping at each waypoint" not in result.message
+    assert verify_trajectory(scene, result.trajectory, path, loose).ok
+    assert result.max_hand_deviation_m < loose.target_deviation / 3
+    assert built.fit == "fitted"  # the defaults' first fit needs no refit
 
 
 def test_through_waypoints_is_the_path_itself(scene, path):
