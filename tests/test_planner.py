@@ -115,6 +115,19 @@ def test_verify_path_checks_the_ends(scene, default_scenario, planned):
     assert verdict.reason == "wrong_start"
 
 
+def test_verify_path_rejects_a_last_waypoint_off_the_goal(scene, default_scenario, planned):
+    """A planted defect: the planned (verified) path, checked against a goal 2 cm beside its
+    own; the start is right, so only the goal's check can refuse it."""
+    path = planned[0].path
+    x, y, z = default_scenario.cube_goal.xyz
+    beside = Placement((x, y + 0.02, z), default_scenario.cube_goal.yaw)
+    verdict = verify_path(scene, path, default_scenario.cube_start, beside)
+    assert not verdict.ok
+    assert verdict.reason == "wrong_goal"
+    assert verdict.index == len(path) - 1
+    assert verdict.message.startswith("the last waypoint is 0.02 m")
+
+
 def test_goal_inside_the_obstacle_fails_fast(scene, default_scenario, grasps):
     wall = default_scenario.obstacles[0].placement
     goal = Placement((wall.xyz[0], wall.xyz[1], 0.93))
