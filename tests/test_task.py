@@ -17,7 +17,8 @@ from workbench.control import DeliveryTolerances, simulate_task
 from workbench.events import PathFound, PhaseStarted, TreeExtended
 from workbench.grasp import solve_grasp, solve_hands, verify_grasp
 from workbench.path import GraspPath
-from workbench.planner import PlanOptions, plan_straight
+from workbench.planner import PlanOptions, plan_straight, verify_path
+from workbench.planner_types import BETWEEN
 from workbench.scenario import Obstacle, Placement
 from workbench.scene import Scene
 from workbench.sim import SimWorld
@@ -116,6 +117,31 @@ def test_verify_catches_a_waypoint_moved_into_the_wall(scene, default_scenario, 
     )
     assert not verdict.ok and verdict.reason == "collision"
     assert verdict.phase == "approach" and "obstacle:wall" in verdict.message
+
+
+def test_verify_catches_an_approach_whose_line_between_free_waypoints_collides(
+    scene, default_scenario, planned
+):
+    """The approach's inner vertex dropped (a planted defect): its two remaining waypoints,
+    the rest posture and the pre-grasp, are free, but the straight line between them is not
+    (the vertex was there to go around): collision, between waypoints 0 and 1."""
+    plan, _ = planned
+    approach = plan.phase("approach").path
+    assert len(approach) == 3, "the test drops the one inner vertex"
+    phases = list(plan.phases)
+    phases[PHASES.index("approach")] = dataclasses.replace(
+        plan.phase("approach"),
+        path=GraspPath(approach.placements[::2], approach.q[::2]),
+    )
+    resting = resting_placement(default_scenario, default_scenario.cube_start)
+    for q in approach.q[::2]:
+        assert not scene.collides(q, resting, TaskTolerances().clearance)
+    verdict = verify_task_plan(
+        scene, tuple(phases), default_scenario.cube_start, default_scenario.cube_goal
+    )
+    assert not verdict.ok and verdict.reason == "collision"
+    assert verdict.phase == "approach" and verdict.index == 1
+    assert "collides between waypoints 0 and 1" in verdict.message
 
 
 def test_verify_catches_a_jump_between_phases(scene, default_scenario, planned):
@@ -328,6 +354,44 @@ def test_held_paths_between_waypoints_keep_the_clearance_asked_for(planned, scen
     set_down = plan.phase("set_down").path
     assert path_interpolation_is_free(scene, set_down, 0.003, TaskOptions().clearance)
     assert not path_interpolation_is_free(scene, set_down, 0.003, 0.0025)
+
+
+class _SomethingOnALine:
+    """The scene, with something planted on the straight motion from `q_a` to `q_b` only,
+    where `verify_path` does not look (it checks the motion at `BETWEEN`, halfway): every
+    configuration strictly between them but there collides (a defect that the waypoints'
+    checks and the halfway check cannot see)."""
+
+    def __init__(self, scene, q_a, q_b):
+        self._scene, self._q_a, self._line = scene, q_a, q_b - q_a
+
+    def __getattr__(self, name):
+        return getattr(self._scene, name)
+
+    def collides(self, q, cube, *args, **kwargs):
+        fraction = float((q - self._q_a) @ self._line / (self._line @ self._line))
+        on_the_line = np.abs(q - self._q_a - fraction * self._line).max() < 1e-12
+        seen = min(abs(fraction - f) for f in (0.0, *BETWEEN, 1.0)) < 1e-9
+        if on_the_line and 0.0 < fraction < 1.0 and not seen:
+            return True
+        return self._scene.collides(q, cube, *args, **kwargs)
+
+
+def test_verify_catches_a_carry_that_touches_something_between_two_waypoints(
+    scene, default_scenario, planned
+):
+    """Something planted between two middle waypoints of the carry, off its halfway point:
+    `verify_path` (waypoints, halfway) passes the carry, and the task's own check of the
+    held motion between waypoints, every `collision_step`, refuses it."""
+    plan, _ = planned
+    carry = plan.phase("carry").path
+    k = len(carry) // 2
+    planted = _SomethingOnALine(scene, carry.q[k - 1], carry.q[k])
+    start, goal = default_scenario.cube_start, default_scenario.cube_goal
+    assert verify_path(planted, carry, carry.placements[0], carry.placements[-1]).ok
+    verdict = verify_task_plan(planted, plan, start, goal)
+    assert not verdict.ok and verdict.reason == "collision" and verdict.phase == "carry"
+    assert verdict.message == "carry: touches something between two waypoints"
 
 
 def test_searches_go_to_the_first_searched_grasp_then_one_to_each_of_the_next(scene):
