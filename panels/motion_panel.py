@@ -8,6 +8,9 @@ slider with play/pause and speed then scrubs the path, the trajectory or the sim
 torques (N m) and the hand-to-hook error (mm) of the simulated run against its time in
 seconds, with a line at the slider's time, and the delivery verdict.
 
+A run started by a dropped cube ("Replan on drop") plays its simulation as soon as it is
+delivered, from the start, as Play would.
+
 The robot is drawn here: the running simulation while it runs, else the chosen timeline
 at the slider's time, else the start cube's grasp; with the results cleared, nothing of
 them stays on screen.
@@ -159,7 +162,8 @@ class MotionPanel:
         simulating = snapshot.stage == "control"
         self.progress.visible = simulating
         self.verdict.content = in_mm(_verdict(snapshot))
-        self._update_timelines(snapshot)
+        if self._update_timelines(snapshot) == "simulation" and _plays(snapshot):
+            self._playing, self._clock = True, None  # a dropped cube's run: play it
         self.play_button.label = "Pause" if self._playing else "Play"
         if control is not self._drawn_control:
             self._drawn_control = control
@@ -179,8 +183,9 @@ class MotionPanel:
             for plot in self.plots.values():
                 plot.cursor(at)
 
-    def _update_timelines(self, snapshot: Snapshot) -> None:
-        """The scrubbable runs of the results on the page, made once per result."""
+    def _update_timelines(self, snapshot: Snapshot) -> str | None:
+        """The scrubbable runs of the results on the page, made once per result; returns
+        the source of the newest, if one is new."""
         plan, trajectory, control = snapshot.plan, snapshot.trajectory, snapshot.control
         wanted = {
             "path": plan if plan is not None and plan.ok else None,
@@ -205,6 +210,7 @@ class MotionPanel:
         elif self.source.value not in available and available:
             self.source.value = available[-1]
         self._configure_slider()
+        return newest
 
     def _timeline(self, source: str, result, snapshot: Snapshot) -> timelines.Timeline:
         if source == "path":
@@ -300,6 +306,13 @@ class MotionPanel:
         self.plots["tracking"].show(t, tracking)
         self.plots["torque"].show(t, *torque)
         self.plots["hands"].show(t, hands[:, 0] * 1e3, hands[:, 2] * 1e3)
+
+
+def _plays(snapshot: Snapshot) -> bool:
+    """Whether the robot plays the simulation on the page as it arrives: the run was
+    started by a dropped cube ("Replan on drop") and delivered."""
+    control = snapshot.control
+    return snapshot.play_delivered and control is not None and control.ok
 
 
 def _verdict(snapshot: Snapshot) -> str:

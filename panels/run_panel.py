@@ -7,6 +7,12 @@ worker records the run with `workbench.record.Recorder` into the recordings fold
 the panel names the file. Scenarios are loaded by name from a list of the library's
 folders (re-read every `LIST_REFRESH_S`, so a file deleted meanwhile leaves it), and saved
 under a validated plain name, only in the library's folders (`panels.library`).
+
+"Replan on drop" (on by default): releasing a cube's gizmo where it may rest, with both
+grasps found, runs Run all at once (the scene panel calls `dropped`; the running job is
+cancelled first), the trees grow live, the trajectory and the simulation follow in the
+worker, and once delivered the robot plays the run (panels.motion_panel). A red cube
+starts nothing. The status line gives each stage's time as it finishes.
 """
 
 from __future__ import annotations
@@ -49,6 +55,12 @@ class RunPanel:
         """A name to list and select at the next tick (a scenario just saved)."""
         with server.gui.add_folder("Run"):
             self.run_button = server.gui.add_button("Run all", hint=f"Runs: {', '.join(STAGES)}")
+            self.replan_checkbox = server.gui.add_checkbox(
+                "Replan on drop",
+                True,
+                hint="Releasing a cube where it may rest runs all stages at once (the running "
+                "job is cancelled), and the robot plays the delivery",
+            )
             self.refused = server.gui.add_markdown("")
             self.run_status = server.gui.add_markdown("")
             self.record_checkbox = server.gui.add_checkbox(
@@ -82,26 +94,47 @@ class RunPanel:
 
     # ------------------------------------------------------------------ actions
 
-    def run_all(self, record: bool | None = None) -> Ticket | None:
-        """Every stage, in the worker, with the planner panel's options and seed."""
+    def run_all(self, record: bool | None = None, play: bool = False) -> Ticket | None:
+        """Every stage, in the worker, with the planner panel's options and seed; `play`:
+        the robot plays the simulation once it is delivered."""
         record = bool(self.record_checkbox.value) if record is None else record
         inputs = self.app.planner_panel.inputs()
         return self.app.runner.start(
-            "run", inputs, record_to=self.app.recordings_dir if record else None
+            "run", inputs, record_to=self.app.recordings_dir if record else None, play=play
         )
 
+    def dropped(self) -> Ticket | None:
+        """A cube's gizmo was released and its grasp checked (the preview thread calls
+        this): with "Replan on drop" on, Run all at once and play the delivery, unless a
+        cube is red (refused, or no grasp) or the scene is refused: a refused placement
+        is never used (issue 25), and nothing runs on the one before it."""
+        if not self.replan_checkbox.value:
+            return None
+        snapshot = self.app.state.snapshot()
+        previews = (snapshot.start, snapshot.goal)
+        if snapshot.refused or any(preview is None or not preview.ok for preview in previews):
+            return None
+        return self.run_all(play=True)
+
     def load(self, name: str) -> Job | None:
-        """Load a scenario of the library by name (in the preview thread: it builds a Scene)."""
+        """Load a scenario of the library by name (in the preview thread: it builds a Scene).
+        The page is busy from the click on, so Plan and Run all are off (and refused from
+        code) until the new scene is built, even while the preview thread finishes
+        another job first."""
         try:
             path = self.app.library.path_of(name)
         except ScenarioAccessError as error:
             self._refuse("Load", error)
             return None
-        return self.app.jobs.submit(
+        self.app.state.update(busy="load")
+        job = self.app.jobs.submit(
             "load",
             lambda cancel: self._load(path),
             on_error=lambda error: self.app.notifier.error(f"Loading {name}", error),
         )
+        if job.outcome is not None:  # dropped at once (the preview thread is stopping)
+            self.app.state.update(busy=None)
+        return job
 
     def _load(self, path: Path):
         self.app.state.update(busy="load")
@@ -209,20 +242,27 @@ class RunPanel:
 
 
 def _run_status(snapshot: Snapshot) -> str:
+    times = stage_times(snapshot)
     if snapshot.busy == "run":
-        return f"Running: {snapshot.stage or 'starting'}..."
+        return f"Running: {snapshot.stage or 'starting'}...  \n{times}".rstrip()
     ended = snapshot.run
     if ended is None:
         return ""
+    if times:
+        times = f"  \n{times}"
     if ended.state == "failed":
-        return failure("Run failed", ended.reason, ended.message)
+        return failure("Run failed", ended.reason, ended.message) + times
     if ended.failed_stage is not None:
-        return failure(
-            f"Run stopped at the {ended.failed_stage} stage", ended.reason, ended.message
-        )
+        stopped = f"Run stopped at the {ended.failed_stage} stage"
+        return failure(stopped, ended.reason, ended.message) + times
     if ended.state == "cancelled":
-        return "**Run cancelled**"
-    return f"**Run ok**: {', '.join(ended.stages)} in {ended.seconds:.1f} s"
+        return "**Run cancelled**" + times
+    return f"**Run ok**: {', '.join(ended.stages)} in {ended.seconds:.1f} s" + times
+
+
+def stage_times(snapshot: Snapshot) -> str:
+    """Each finished stage's time, in words: "grasp 0.02 s, plan 0.24 s"."""
+    return ", ".join(f"{name} {seconds:.2f} s" for name, seconds in snapshot.stage_times)
 
 
 def _bounds(budget) -> str:

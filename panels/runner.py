@@ -18,6 +18,7 @@ from __future__ import annotations
 import itertools
 import logging
 import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,6 +52,9 @@ JOBS = {
     "simulate": JobKind("control", "Simulation", "Simulating", "Delivered"),
     "run": JobKind("control", "Run all", "Running all stages", "Run ok"),
 }
+REBUILDING = ("load", "undo")
+"""The `Snapshot.busy` of the page's own jobs that replace the scenario: no stage starts
+meanwhile (it would run on the scenario they replace)."""
 RESULT_FIELDS = {"plan": "plan", "trajectory": "trajectory", "control": "control"}
 """Which Snapshot field holds each stage's result (the grasp stage's go to the previews)."""
 
@@ -59,9 +63,13 @@ class Ticket:
     """A started job: `wait()` returns how it ended (`JobEnded`; state "dropped" when a
     newer job replaced it before it started)."""
 
-    def __init__(self, job: StageJob, kind: str):
+    def __init__(self, job: StageJob, kind: str, play: bool = False):
         self.job = job
         self.kind = kind
+        self.play = play
+        """Play the simulation once it is delivered (a run started by a dropped cube)."""
+        self.stage_started: float | None = None
+        """When the running stage's start arrived (the listener's clock)."""
         self.superseded = False
         """A newer job cancelled this one: what it still sends is not shown."""
         self.ended: JobEnded | None = None
@@ -101,13 +109,22 @@ class PipelineRunner:
     # ------------------------------------------------------------------ API
 
     def start(
-        self, kind: str, inputs: StageInputs | None, record_to: Path | None = None
+        self,
+        kind: str,
+        inputs: StageInputs | None,
+        record_to: Path | None = None,
+        play: bool = False,
     ) -> Ticket | None:
-        """Start job `kind` (see JOBS) on `inputs`; None (and a notice) if there are none."""
+        """Start job `kind` (see JOBS) on `inputs`; None (and a notice) if there are none,
+        if the scene is refused, or while a load or an Undo rebuilds the scene. `play`:
+        the robot plays the simulation once it is delivered (`Snapshot.play_delivered`)."""
         if inputs is None:
             self.state.update(notice=Notice(JOBS[kind].name, "plan a path first", error=True))
             return None
-        refused = self.state.snapshot().refused
+        snapshot = self.state.snapshot()
+        refused = snapshot.refused
+        if snapshot.busy in REBUILDING:  # the scenario on the page is about to change
+            refused = f"the scene is being rebuilt ({snapshot.busy})"
         if refused:  # what the page shows is not what the scenario holds: use neither
             self.state.update(notice=Notice(f"{JOBS[kind].name} refused", refused, error=True))
             return None
@@ -119,7 +136,7 @@ class PipelineRunner:
             inputs.seed,
             record_to,
         )
-        ticket = Ticket(job, kind)
+        ticket = Ticket(job, kind, play)
         with self._changed:
             if self._running is None:
                 self._begin(ticket)
@@ -176,6 +193,8 @@ class PipelineRunner:
             run=None,
             busy=ticket.kind,
             stage=None,
+            stage_times=(),
+            play_delivered=ticket.play,
             notice=Notice(f"{JOBS[ticket.kind].running}...", about_results=True),
         )
         self.worker.send(job)
@@ -202,12 +221,19 @@ class PipelineRunner:
         for sink in self._live:
             sink(event)
         if isinstance(event, StageStarted):
+            ticket.stage_started = time.monotonic()
             self.state.update(stage=event.name)
         elif isinstance(event, StageFinished):
+            changes = {}
             if event.name == "grasp":
-                self.state.update(**_previews(ticket.job.scenario, event.result))
+                changes.update(_previews(ticket.job.scenario, event.result))
             elif event.name in RESULT_FIELDS:
-                self.state.update(**{RESULT_FIELDS[event.name]: event.result})
+                changes[RESULT_FIELDS[event.name]] = event.result
+            started, ticket.stage_started = ticket.stage_started, None
+            took = () if started is None else ((event.name, time.monotonic() - started),)
+            self.state.change(
+                lambda snapshot: {**changes, "stage_times": (*snapshot.stage_times, *took)}
+            )
 
     def _ended(self, ticket: Ticket, ended: JobEnded) -> None:
         if ended.error:  # the worker's traceback: the page says only its first line

@@ -301,7 +301,8 @@ class ScenePanel:
                 return
             gizmo = event.target
             placement = self._snap(gizmo.position, gizmo.wxyz)
-            self.move_cube(which, placement, final=event.phase == "end")
+            final = event.phase == "end"
+            self.move_cube(which, placement, final=final, dropped=final)
 
         return on_update
 
@@ -319,12 +320,16 @@ class ScenePanel:
         rest_z = self.app.state.snapshot().scenario.cube_rest_z
         return Placement((float(position[0]), float(position[1]), rest_z), yaw_of(wxyz))
 
-    def move_cube(self, which: str, placement: Placement, final: bool = True) -> Job:
+    def move_cube(
+        self, which: str, placement: Placement, final: bool = True, dropped: bool = False
+    ) -> Job:
         """Move the start or goal cube and preview its grasp (in the preview thread).
 
         A drag in progress (`final=False`) gets one fast IK attempt; a release or a call
         from code gets the grasp stage's full solve and becomes one Undo step. A move
-        stops the running job (a plan for the old cube). Returns the preview job.
+        stops the running job (a plan for the old cube). `dropped` (a gizmo's release):
+        once the grasp is checked, the run panel replans if "Replan on drop" is on
+        (`RunPanel.dropped`). Returns the preview job.
         """
         if which not in CUBES:
             raise ValueError(f"no cube {which!r} (expected one of {CUBES})")
@@ -332,9 +337,15 @@ class ScenePanel:
         self.app.runner.cancel(discard=True)
         return self.app.jobs.submit(
             f"preview:{which}",
-            lambda cancel: self._preview(which, placement, final, origin),
+            lambda cancel: self._dropped(self._preview(which, placement, final, origin), dropped),
             on_error=lambda error: self.app.notifier.error(f"Grasp preview of the {which}", error),
         )
+
+    def _dropped(self, preview: GraspPreview, dropped: bool) -> GraspPreview:
+        """After a release's preview (preview thread): the run panel may replan."""
+        if dropped:
+            self.app.run_panel.dropped()
+        return preview
 
     def _edit_origin(self, key: str, final: bool) -> Scenario:
         """The scenario before the edit that this move is part of (a drag is one edit)."""

@@ -95,6 +95,12 @@ class Snapshot:
     "load" or "undo" (here); None when idle."""
     stage: str | None = None
     """The stage the worker runs now."""
+    stage_times: tuple[tuple[str, float], ...] = ()
+    """(stage, seconds) of each stage of the job on the page, as it finished (wall time
+    from its start to its result, as the server saw them arrive)."""
+    play_delivered: bool = False
+    """The job on the page was started by a dropped cube ("Replan on drop"): once its
+    simulation is delivered the robot plays it, without another click."""
     seed: int = 0
     recording: str | None = None
     """The .rrd file the last recorded run wrote."""
@@ -132,6 +138,8 @@ RESULTS_CLEARED = {
     "inputs": None,
     "failure": None,
     "run": None,
+    "stage_times": (),
+    "play_delivered": False,
 }
 """What `clear_results` forgets."""
 

@@ -57,6 +57,7 @@ def app(scene, tmp_path_factory):
     recordings = tmp_path_factory.mktemp("recordings")
     workbench = WorkbenchApp(scene, port=0, scenario_dirs=[folder], recordings_dir=recordings)
     assert workbench.wait_idle(WAIT)
+    assert workbench.run_panel.replan_checkbox.value, "Replan on drop is on by default"
     yield workbench
     workbench.stop()
 
@@ -66,6 +67,7 @@ def fresh(app, default_scenario):
     """The app with both cubes back at the default scenario's placements, no results."""
     app.scene_panel.edit_obstacles.value = False
     app.run_panel.record_checkbox.value = False
+    app.run_panel.replan_checkbox.value = False  # the tests that drop a cube turn it on
     set_options(app, {})
     for which in ("start", "goal"):
         app.scene_panel.move_cube(which, getattr(default_scenario, f"cube_{which}"))
@@ -567,6 +569,95 @@ def test_a_drag_while_planning_cancels_the_plan_and_the_trees_are_drawn_live(
         assert sum(panel.trees.edges_drawn) == 0
     finally:
         set_options(fresh, {})
+
+
+def release(app, which: str, placement: Placement) -> None:
+    """Release a cube's gizmo at `placement`, through the gizmo's own callback."""
+    gizmo = app.scene_panel.cube_gizmos[which]
+    gizmo.position, gizmo.wxyz = placement.xyz, yaw_wxyz(placement.yaw)
+    callback = app.scene_panel._cube_callback(which)
+    asyncio.run(callback(SimpleNamespace(phase="end", target=gizmo)))
+
+
+def test_a_cube_released_mid_plan_cancels_it_replans_and_the_robot_plays_the_delivery(
+    fresh, default_scenario
+):
+    """Replan on drop: the running plan is cancelled, Run all runs on the dropped goal
+    (the trees grow live), the status line gives each stage's time, and once delivered
+    the robot plays the simulation without another click."""
+    from workbench.pipeline import STAGES
+
+    fresh.run_panel.replan_checkbox.value = True
+    set_options(fresh, LONG_PLAN)
+    ticket = fresh.planner_panel.plan()
+    set_options(fresh, {})  # the replan runs with the default options
+    assert fresh.planner_panel.buffer.wait_for_nodes(50, WAIT), "the long plan does not grow"
+    goal = on_table(default_scenario, 0.42, 0.14, 0.1)
+    release(fresh, "goal", goal)
+    assert ticket.wait(WAIT).state == "cancelled"
+    running = fresh.state.wait_for(lambda s: s.busy == "run" and s.stage == "plan", WAIT)
+    assert running is not None
+    dropped = running.inputs.scenario.cube_goal
+    assert dropped.xyz == pytest.approx(goal.xyz) and dropped.yaw == pytest.approx(goal.yaw)
+    assert fresh.planner_panel.buffer.wait_for_nodes(20, WAIT), "no live trees"
+    ended = fresh.state.wait_for(lambda s: s.busy is None and s.run is not None, WAIT)
+    assert ended is not None and ended.run.failed_stage is None, ended and ended.run
+    assert ended.control.ok, ended.control.message
+    assert [name for name, _ in ended.stage_times] == list(STAGES)
+    assert fresh.renderer.wait_rendered(WAIT)
+    motion = fresh.motion_panel
+    assert motion.source.value == "simulation"
+    assert motion._playing and motion.play_button.label == "Pause", "the robot does not play"
+    status = fresh.run_panel.run_status.content
+    for name, seconds in ended.stage_times:
+        assert f"{name} {seconds:.2f} s" in status, status
+    motion.toggle_play()  # pause: the next tests start still
+    assert fresh.wait_idle(WAIT)
+
+
+def test_a_release_where_the_cube_is_red_or_with_replan_off_starts_nothing(fresh, default_scenario):
+    """A refused placement (in the wall), an unreachable one (far) and, with the toggle
+    off, a good one: none starts a job (the rule of issue 25: a refused placement is never
+    used, and the last valid one is not used in its place)."""
+    wall = default_scenario.obstacles[0].placement
+    fresh.run_panel.replan_checkbox.value = True
+    for placement in (
+        on_table(default_scenario, wall.xyz[0], wall.xyz[1] - 0.03),
+        on_table(default_scenario, *FAR),
+    ):
+        release(fresh, "goal", placement)
+        assert fresh.wait_idle(WAIT)
+        snapshot = fresh.state.snapshot()
+        assert not snapshot.goal.ok
+        assert snapshot.inputs is None and snapshot.run is None and snapshot.busy is None
+    fresh.run_panel.replan_checkbox.value = False
+    release(fresh, "goal", on_table(default_scenario, 0.42, 0.14))
+    assert fresh.wait_idle(WAIT)
+    snapshot = fresh.state.snapshot()
+    assert snapshot.goal.ok and snapshot.inputs is None and snapshot.run is None
+
+
+def test_plan_and_run_all_are_off_from_a_load_until_its_scene_is_built(fresh):
+    """The load waits behind another job of the preview thread: the page is busy from the
+    click on, so Plan and Run all are off (and refused from code), not only once the
+    load's own job starts building the scene."""
+    block = threading.Event()
+    fresh.jobs.submit("hold", lambda cancel: block.wait(WAIT))
+    try:
+        job = fresh.run_panel.load("two_obstacles")
+        assert fresh.renderer.wait_rendered(WAIT)
+        assert fresh.planner_panel.plan_button.disabled and fresh.run_panel.run_button.disabled
+        assert fresh.planner_panel.plan() is None and fresh.run_panel.run_all() is None
+        assert "being rebuilt" in fresh.state.snapshot().notice.body
+    finally:
+        block.set()
+    assert job.wait(WAIT).state == "done"
+    assert fresh.wait_idle(WAIT)
+    snapshot = fresh.state.snapshot()
+    assert snapshot.scenario.name == "two_obstacles" and snapshot.busy is None
+    assert not fresh.planner_panel.plan_button.disabled
+    assert fresh.run_panel.load("default").wait(WAIT).state == "done"
+    assert fresh.wait_idle(WAIT)
 
 
 def test_cancel_keeps_the_trees_grown_so_far_and_says_cancelled(fresh):
