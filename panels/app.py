@@ -96,6 +96,9 @@ class WorkbenchApp:
         self.planner_panel = PlannerPanel(self)
         self.motion_panel = MotionPanel(self)
         self.run_panel = RunPanel(self)
+        # The scene after every panel's GUI: a new tab shows the panel before the meshes.
+        self.scene_panel.draw_scene()
+        self.motion_panel.draw_scene()
         self.runner = PipelineRunner(
             self.state,
             self.assets_dir,

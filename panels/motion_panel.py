@@ -114,9 +114,13 @@ class MotionPanel:
         self.source.on_update(lambda _: self._source_changed())
         self.time_slider.on_update(lambda _: app.renderer.invalidate())
         self.play_button.on_click(lambda _: self.toggle_play())
-        self.cube = server.scene.add_box(
+        self.cube = None
+
+    def draw_scene(self) -> None:
+        """The simulated cube (hidden until a run plays), after every panel's GUI."""
+        self.cube = self.app.server.scene.add_box(
             "/playback/cube",
-            dimensions=app.state.snapshot().scenario.cube.size,
+            dimensions=self.app.state.snapshot().scenario.cube.size,
             color=palette.CARRIED,
             visible=False,
         )

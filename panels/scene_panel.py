@@ -108,7 +108,6 @@ class ScenePanel:
             self.shadows_checkbox,
         ):
             toggle.on_update(lambda _: app.renderer.invalidate())
-        server.scene.add_grid("/floor", width=4.0, height=4.0, cell_size=0.25, position=(0, 0, 0))
         self._lock = threading.Lock()
         self._dragging: set[str] = set()
         self._edit_origins: dict[str, Scenario] = {}
@@ -128,7 +127,15 @@ class ScenePanel:
         self.cube_gizmos: dict[str, viser.TransformControlsHandle] = {}
         self.cube_boxes: dict[str, viser.BoxHandle] = {}
         self.hook_frames: list[viser.FrameHandle] = []
-        snapshot = app.state.snapshot()
+
+    def draw_scene(self) -> None:
+        """The floor, the robots, the table, the obstacles and the cubes, once, after every
+        panel's GUI: a new tab gets its messages in the order they were made, and a batch of
+        GUI alone is applied at once, while one with meshes waits for the scene's first
+        frame (with software WebGL, seconds of shader compiling), so the panel comes first."""
+        server = self.app.server
+        server.scene.add_grid("/floor", width=4.0, height=4.0, cell_size=0.25, position=(0, 0, 0))
+        snapshot = self.app.state.snapshot()
         self._draw_world(snapshot.scenario, snapshot.scene)
         self._add_cubes(snapshot.scenario, snapshot.scene)
 
