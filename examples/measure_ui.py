@@ -1,12 +1,18 @@
 """Measure the browser workbench: time to panel, previews, cancel, a killed worker, memory.
 
     python examples/measure_ui.py [--assets DIR] [--no-browser] [--rounds 5] [--runs 20]
+        [--plan-seconds 60] [--only MEASURE ...]
+
+    python examples/measure_ui.py --only panel-beside-a-tab --rounds 3 --plan-seconds 60
 
 Prints, for the default scenario (medians over `--rounds`, with the range):
 
 - time from opening a new tab (headless Chromium, /usr/bin/chromium) to its panel, on an
   idle server and during a long plan (options with no way over the wall, 30 s limit), in
   interleaved rounds so that the machine's other load weighs on both alike;
+- the same with a first tab open and rendering beside the new one (it draws the growing
+  trees during the plan), during a `--plan-seconds` plan against idle: what a user who
+  opens a second tab sees (issue 24);
 - grasp-preview rate while "dragging" the start cube (updates sent at 120 Hz through the
   same handler as the gizmo, for 3 s): IK solves drawn per second, and updates dropped;
 - what the server process does while the worker plans: its CPU, the tree redraws a
@@ -41,6 +47,19 @@ CHROMIUM_ARGS = [
     "--no-first-run",
     "--disable-sync",
 ]
+WAIT = 600.0
+"""The bound on every wait, which only a hang reaches (on a loaded shared machine the
+worker, which yields the CPU to everything else, may grow a tree slowly)."""
+MEASURES = (
+    "panel",
+    "panel-beside-a-tab",
+    "previews",
+    "server",
+    "cancel",
+    "killed-worker",
+    "recorded-runs",
+)
+"""What `--only` may choose (default: all of them)."""
 LONG_PLAN = {"lift": 0.0, "margin_xy": 0.3, "time_limit": 30.0, "max_iterations": 10**7}
 
 
@@ -72,7 +91,7 @@ def long_plan(app):
     set_options(app, LONG_PLAN)
     ticket = app.planner_panel.plan()
     set_options(app, {})
-    assert app.planner_panel.buffer.wait_for_nodes(50, 60), "the long plan does not grow"
+    assert app.planner_panel.buffer.wait_for_nodes(50, WAIT), "the long plan does not grow"
     return ticket
 
 
@@ -83,30 +102,62 @@ def stop(app, ticket) -> None:
 
 
 def measure_time_to_panel(app, browser, rounds: int) -> None:
-    from playwright.sync_api import expect
-
-    def open_tab() -> float:
-        context = browser.new_context(viewport={"width": 1280, "height": 800})
-        try:
-            page = context.new_page()
-            started = time.perf_counter()
-            page.goto(app.url)
-            expect(page.get_by_text("Start cube")).to_be_visible(timeout=120_000)
-            return time.perf_counter() - started
-        finally:
-            context.close()
-
-    open_tab()  # the browser's first tab is slower
+    open_tab(app, browser)  # the browser's first tab is slower
     idle, planning = [], []
     for _ in range(rounds):
-        idle.append(open_tab())
+        idle.append(open_tab(app, browser))
         ticket = long_plan(app)
-        planning.append(open_tab())
+        planning.append(open_tab(app, browser))
         assert app.runner.running == "plan", "the plan ended before the tab had its panel"
         stop(app, ticket)
     ratio = statistics.median(planning) / statistics.median(idle)
     print(f"time to panel, new tab, idle server:  {spread(idle)}")
     print(f"time to panel, new tab, during a plan: {spread(planning)} ({ratio:.2f}x idle)")
+
+
+def measure_time_to_panel_beside_a_tab(app, browser, rounds: int, plan_seconds: float) -> None:
+    """A new tab's seconds to its panel's text while a first tab is open (and, during the
+    plan, drawing the trees), idle server against a `plan_seconds` plan, interleaved."""
+    from playwright.sync_api import expect
+
+    first = browser.new_context(viewport={"width": 1280, "height": 800})
+    try:
+        page = first.new_page()
+        page.goto(app.url)
+        expect(page.get_by_text("Start cube")).to_be_visible(timeout=WAIT * 1000)
+        idle, planning = [], []
+        for _ in range(rounds):
+            idle.append(open_tab(app, browser))
+            set_options(app, {**LONG_PLAN, "time_limit": plan_seconds})
+            ticket = app.planner_panel.plan()
+            set_options(app, {})
+            assert app.planner_panel.buffer.wait_for_nodes(50, WAIT), "the long plan does not grow"
+            planning.append(open_tab(app, browser))
+            assert app.runner.running == "plan", "the plan ended before the tab had its panel"
+            stop(app, ticket)
+    finally:
+        first.close()
+    ratio = statistics.median(planning) / statistics.median(idle)
+    print(f"time to panel beside a rendering tab, idle server:  {spread(idle)}")
+    print(
+        f"time to panel beside a rendering tab, during a {plan_seconds:g} s plan: "
+        f"{spread(planning)} ({ratio:.2f}x idle)"
+    )
+
+
+def open_tab(app, browser) -> float:
+    """Seconds from opening a new tab to its panel's text visible (the tab is closed)."""
+    from playwright.sync_api import expect
+
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    try:
+        page = context.new_page()
+        started = time.perf_counter()
+        page.goto(app.url)
+        expect(page.get_by_text("Start cube")).to_be_visible(timeout=WAIT * 1000)
+        return time.perf_counter() - started
+    finally:
+        context.close()
 
 
 def measure_preview_rate(app, seconds: float = 3.0, input_hz: float = 120.0) -> None:
@@ -236,27 +287,47 @@ def main():
     parser.add_argument("--no-browser", action="store_true", help="skip the page timings")
     parser.add_argument("--rounds", type=int, default=5, help="repetitions of each timing")
     parser.add_argument("--runs", type=int, default=20, help="recorded runs in a row")
+    parser.add_argument(
+        "--plan-seconds",
+        type=float,
+        default=60.0,
+        help="the long plan's time limit beside a rendering tab (s)",
+    )
+    parser.add_argument(
+        "--only", choices=MEASURES, action="append", help="only these measures (repeatable)"
+    )
     args = parser.parse_args()
+    chosen = set(args.only or MEASURES)
     assets = find_assets(args.assets).package_dir
     started = time.perf_counter()
     app = WorkbenchApp(PROJECT / "assets/scenarios/default.toml", assets, port=0)
     assert app.wait_idle(60)
     print(f"server built and idle: {time.perf_counter() - started:.2f} s ({app.url})")
     try:
-        if not args.no_browser:
+        pages = {"panel", "panel-beside-a-tab"} & chosen
+        if pages and not args.no_browser:
             from playwright.sync_api import sync_playwright
 
             with sync_playwright() as playwright:
                 browser = playwright.chromium.launch(
                     executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS, headless=True
                 )
-                measure_time_to_panel(app, browser, args.rounds)
+                if "panel" in chosen:
+                    measure_time_to_panel(app, browser, args.rounds)
+                if "panel-beside-a-tab" in chosen:
+                    open_tab(app, browser)  # the browser's first tab is slower
+                    measure_time_to_panel_beside_a_tab(app, browser, args.rounds, args.plan_seconds)
                 browser.close()
-        measure_preview_rate(app)
-        measure_server_during_plan(app)
-        measure_cancel(app, args.rounds)
-        measure_killed_worker(app)
-        measure_recorded_runs(app, args.runs)
+        if "previews" in chosen:
+            measure_preview_rate(app)
+        if "server" in chosen:
+            measure_server_during_plan(app)
+        if "cancel" in chosen:
+            measure_cancel(app, args.rounds)
+        if "killed-worker" in chosen:
+            measure_killed_worker(app)
+        if "recorded-runs" in chosen:
+            measure_recorded_runs(app, args.runs)
     finally:
         app.stop()
 

@@ -1,14 +1,16 @@
 """The workbench in headless Chromium (Debian's, driven by Playwright): what a user sees.
 
 The page must get its panels as fast during a long plan as on an idle server (the plan
-runs in the worker process), draw the robot (a pixel check: the robot's projected region
-changes when the server hides the robot), grow a tree and find a verified path when its
-Plan button is clicked, say one reason for an unreachable goal in the scene panel, the
-planner and Run all, keep the loaded scenario's rotations when a gizmo is dragged after a
-load, let a goal dragged onto the wall be dragged off again (not the wall) and Undo it,
-keep serving when a page closes mid-plan, run a simulation from its Simulate button and
-plot it in seconds, and record runs without growing. Screenshots go to test-artifacts/
-(git-ignored).
+runs in the worker process), with or without a first tab open and rendering, draw the
+robot (a pixel check: the robot's projected region changes when the server hides the
+robot), grow a tree and find a verified path when its Plan button is clicked, say one
+reason for an unreachable goal in the scene panel, the planner and Run all, keep the
+loaded scenario's rotations when a gizmo is dragged after a load, let a goal dragged onto
+the wall be dragged off again (not the wall) and Undo it, keep serving when a page closes
+mid-plan, run a simulation from its Simulate button and plot it in seconds, record runs
+without growing, and replan when the goal is dropped somewhere new, the robot playing the
+delivery (the seconds from drop to playing are printed and written to test-artifacts/).
+Screenshots go to test-artifacts/ (git-ignored).
 
 Chromium renders with SwiftShader (software WebGL): a frame takes tens of milliseconds,
 and the first one after the page loads up to several seconds (shader compilation), so
@@ -58,6 +60,10 @@ PLAN_TIME = 600.0
 """The tests' time limit for plans that must succeed, which a busy machine never reaches
 (it bounds the whole task plan, and the worker yields the CPU to everything else): the
 iteration cap bounds a test's plan, so that its verdict does not depend on the speed."""
+RUN_WAIT = 3 * WAIT
+"""The bound on a whole Run all with a tab open, which only a hung run reaches: the worker
+yields the CPU to the browser and to everything else on a shared machine (a plan of
+0.3 s took 80 s here with a load of 8 on 2 cores)."""
 FAR = (1.3, -0.3)
 """A cube placement on the table, out of the hands' reach."""
 
@@ -93,6 +99,7 @@ def fresh(app, default_scenario):
     """The app with the default cubes, no results, default planner options."""
     app.scene_panel.edit_obstacles.value = False
     app.run_panel.record_checkbox.value = False
+    app.run_panel.replan_checkbox.value = False  # the tests that drop a cube turn it on
     set_plan_options(app, {})
     for which in ("start", "goal"):
         app.scene_panel.move_cube(which, getattr(default_scenario, f"cube_{which}"))
@@ -295,6 +302,41 @@ def test_a_tab_opened_during_a_long_plan_gets_its_panel_as_fast_as_on_an_idle_se
         rounds.append((idle, planning))
     ratio = statistics.median(planning / idle for idle, planning in rounds)
     assert ratio <= 1.5, f"during a plan / idle: {ratio:.2f}, rounds (idle, planning): {rounds}"
+
+
+def test_a_new_tab_beside_a_rendering_tab_gets_its_panel_as_fast_during_a_plan_as_idle(
+    fresh, browser, record_property
+):
+    """Issue 24, as a user sees it: a first tab stays open (and draws the growing trees
+    during the plan); a new tab's seconds to its panel's text, idle against during a long
+    plan, in interleaved rounds; the median of the rounds' ratios. (Before the panel was
+    sent ahead of the meshes: 18.7 s during a 60 s plan against 11.1 s idle, 1.7x.)"""
+    app = fresh
+    first, _ = open_page(browser, app, responsive=False)
+    rounds = []
+    try:
+        time_to_panel(browser, app)  # the browser's second tab is slower too
+        for _ in range(3):
+            idle = time_to_panel(browser, app)
+            set_plan_options(app, LONG_PLAN)
+            ticket = app.planner_panel.plan()
+            set_plan_options(app, {})
+            try:
+                assert app.planner_panel.buffer.wait_for_nodes(50, WAIT), "the plan does not run"
+                planning = time_to_panel(browser, app)
+                assert app.runner.running == "plan", "the plan ended before the tab's panel"
+            finally:
+                app.runner.cancel()
+                assert ticket.wait(WAIT) is not None
+            rounds.append((idle, planning))
+    finally:
+        first.close()
+    ratio = statistics.median(planning / idle for idle, planning in rounds)
+    line = f"new tab beside a rendering tab, (idle, during a plan) s: {rounds}; {ratio:.2f}x"
+    print(line)
+    record_property("panel_beside_a_tab_rounds", rounds)
+    (ARTIFACTS / "panel-beside-a-tab.txt").write_text(line + "\n")
+    assert ratio <= 1.5, line
 
 
 def test_a_page_closed_mid_plan_leaves_the_server_serving(fresh, browser):
@@ -786,3 +828,45 @@ def test_the_page_reads_at_a_glance_legend_plain_labels_one_unit_and_a_cleared_s
     app.clear_results()
     assert app.wait_idle(WAIT)
     assert (slider.value, slider.max, slider.disabled) == (0.0, 1.0, True)
+
+
+# ---------------------------------------------------------------------------- issue 24
+
+
+def test_the_goal_dropped_somewhere_new_replans_and_the_robot_plays_the_delivery(
+    app, page, record_property
+):
+    """Replan on drop, in the page: drag the goal's arrow and let go; the run starts by
+    itself, and the robot plays the delivered run (Play turns to Pause, the time runs)
+    without another click. The seconds from the drop to the playing are printed and
+    recorded (test-artifacts/drop-to-playing.txt); nothing is asserted on them."""
+    app.run_panel.replan_checkbox.value = True
+    checkbox = page.get_by_role("checkbox", name="Replan on drop")
+    expect(checkbox).to_be_checked(timeout=WAIT * 1000)
+    before = app.state.snapshot().scenario.cube_goal
+    settle(page, gizmo_region(app, before))
+    drag_arrow(page, app, before, "y", 30)
+    dropped = time.perf_counter()
+    started = app.state.wait_for(lambda s: s.busy == "run", WAIT)
+    assert started is not None, "the drop started no run"
+    goal = started.inputs.scenario.cube_goal
+    assert goal.xyz[1] > before.xyz[1] + 0.01, f"the goal did not move: {goal}"
+    pause = page.get_by_role("button", name="Pause", exact=True)
+    expect(pause).to_be_visible(timeout=RUN_WAIT * 1000)
+    playing = time.perf_counter() - dropped
+    snapshot = app.state.snapshot()
+    assert snapshot.run is not None and snapshot.run.failed_stage is None, snapshot.run
+    assert snapshot.control.ok and snapshot.inputs.scenario.cube_goal == goal
+    slider = app.motion_panel.time_slider
+    deadline = time.monotonic() + WAIT
+    while float(slider.value) <= 0.0 and time.monotonic() < deadline:
+        time.sleep(0.05)  # the renderer moves the slider as the robot plays
+    assert float(slider.value) > 0.0, "the playback does not advance"
+    times = ", ".join(f"{name} {seconds:.2f} s" for name, seconds in snapshot.stage_times)
+    expect(page.locator("p", has_text="Run ok")).to_contain_text(times, timeout=WAIT * 1000)
+    line = f"drop to playing: {playing:.2f} s ({times})"
+    print(line)
+    record_property("drop_to_playing_s", round(playing, 3))
+    (ARTIFACTS / "drop-to-playing.txt").write_text(line + "\n")
+    app.motion_panel.toggle_play()  # pause: the next tests start still
+    assert app.wait_idle(WAIT)
