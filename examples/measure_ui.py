@@ -131,7 +131,9 @@ def measure_time_to_panel_beside_a_tab(app, browser, rounds: int, plan_seconds: 
             set_options(app, {**LONG_PLAN, "time_limit": plan_seconds})
             ticket = app.planner_panel.plan()
             set_options(app, {})
-            assert app.planner_panel.buffer.wait_for_nodes(50, WAIT), "the long plan does not grow"
+            # The plan stage has begun (with a tab rendering beside it, the worker, which
+            # yields the CPU, may grow its trees slowly: that is the point of the page).
+            assert app.state.wait_for(lambda s: s.stage == "plan", WAIT), "no plan runs"
             planning.append(open_tab(app, browser))
             assert app.runner.running == "plan", "the plan ended before the tab had its panel"
             stop(app, ticket)

@@ -322,7 +322,9 @@ def test_a_new_tab_beside_a_rendering_tab_gets_its_panel_as_fast_during_a_plan_a
             ticket = app.planner_panel.plan()
             set_plan_options(app, {})
             try:
-                assert app.planner_panel.buffer.wait_for_nodes(50, WAIT), "the plan does not run"
+                # The plan stage runs (beside a rendering tab the worker, which yields the
+                # CPU, may grow its trees slowly on a busy machine).
+                assert app.state.wait_for(lambda s: s.stage == "plan", WAIT), "no plan runs"
                 planning = time_to_panel(browser, app)
                 assert app.runner.running == "plan", "the plan ended before the tab's panel"
             finally:
