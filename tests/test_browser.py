@@ -865,7 +865,8 @@ def test_the_goal_dropped_somewhere_new_replans_and_the_robot_plays_the_delivery
         time.sleep(0.05)  # the renderer moves the slider as the robot plays
     assert float(slider.value) > 0.0, "the playback does not advance"
     times = ", ".join(f"{name} {seconds:.2f} s" for name, seconds in snapshot.stage_times)
-    expect(page.locator("p", has_text="Run ok")).to_contain_text(times, timeout=WAIT * 1000)
+    run_status = page.locator("p", has_text="Run ok").last  # the run panel's, not the status
+    expect(run_status).to_contain_text(times, timeout=WAIT * 1000)
     line = f"drop to playing: {playing:.2f} s ({times})"
     print(line)
     record_property("drop_to_playing_s", round(playing, 3))
