@@ -34,7 +34,7 @@ from panels.camera import View, framing
 from panels.jobs import Job
 from panels.robot_view import RobotView
 from panels.rotations import wxyz, yaw_of, yaw_wxyz
-from panels.state import UNDO_DEPTH, GraspPreview, Snapshot, same_world, scene_for
+from panels.state import UNDO_DEPTH, GraspPreview, Snapshot
 from panels.widgets import failure, set_disabled
 from workbench import palette
 from workbench.grasp import GraspOptions, solve_grasp
@@ -65,12 +65,6 @@ DRAG_GRASP = GraspOptions(restarts=0)
 RELEASE_GRASP = GraspOptions()
 """At release: the grasp stage's own solve (from the rest posture, restarts included)."""
 POSE_TOLERANCE = 1e-6
-
-
-def world_key(scenario: Scenario) -> tuple:
-    """The part of a scenario the environment is drawn from (not the cubes' placements):
-    the robot and its base, the table, the obstacles, the box's size and hooks."""
-    return (scenario.robot, scenario.robot_base, scenario.table, scenario.obstacles, scenario.cube)
 
 
 class ScenePanel:
@@ -143,7 +137,7 @@ class ScenePanel:
 
     def render(self, snapshot: Snapshot) -> None:
         scenario = snapshot.scenario
-        if world_key(scenario) != self._drawn_world:
+        if scenario.world_key() != self._drawn_world:
             self._draw_world(scenario, snapshot.scene)
         editing = bool(self.edit_obstacles.value)
         dropped = dict([snapshot.obstacle_dropped] if snapshot.obstacle_dropped else [])
@@ -226,7 +220,7 @@ class ScenePanel:
             box.dimensions = scenario.cube.size
         for frame, offset in zip(self.hook_frames, scene.hook_offsets * len(CUBES)):
             frame.position, frame.wxyz = offset.translation, wxyz(offset.rotation)
-        self._drawn_world = world_key(scenario)
+        self._drawn_world = scenario.world_key()
 
     def _add_cubes(self, scenario: Scenario, scene: Scene) -> None:
         """The start and goal cubes: made once, moved by `render` (never re-added)."""
@@ -371,7 +365,7 @@ class ScenePanel:
             name = f"cube_{which}"
             if getattr(snapshot.scenario, name) != placement:
                 changes["scenario"] = snapshot.scenario.replace(**{name: placement})
-                changes["scene"] = scene_for(snapshot.scene, changes["scenario"])
+                changes["scene"] = snapshot.scene.for_scenario(changes["scenario"])
         scenario = changes.get("scenario", snapshot.scenario)
         if final and scenario != origin:
             changes["history"] = _pushed(snapshot.history, origin)
@@ -474,9 +468,9 @@ class ScenePanel:
         cubes, forget the results (preview thread: an obstacle move, Undo, a load)."""
         self.app.runner.cancel(discard=True)
         snapshot = self.app.state.snapshot()
-        if same_world(snapshot.scenario, scenario):
-            scene = scene_for(snapshot.scene, scenario)
-        else:
+        if scenario.world_key() == snapshot.scenario.world_key():
+            scene = snapshot.scene.for_scenario(scenario)
+        else:  # another world: built here, and the worker told to build it too
             scene = Scene(scenario, self.app.assets_dir)
             self.app.runner.prepare(scenario)
         previews = {

@@ -144,22 +144,6 @@ RESULTS_CLEARED = {
 """What `clear_results` forgets."""
 
 
-def scene_for(scene: Scene, scenario: Scenario) -> Scene:
-    """`scene` for `scenario` when only the cube's placements differ (the stages read the
-    cube's start and goal from `scene.scenario`); a new Scene when more changed."""
-    if scene.scenario == scenario:
-        return scene
-    if same_world(scene.scenario, scenario):
-        return scene.with_cube(scenario.cube_start, scenario.cube_goal)
-    return Scene(scenario, scene.package_dir)
-
-
-def same_world(a: Scenario, b: Scenario) -> bool:
-    """Whether two scenarios differ at most in the cube's placements (one Scene serves
-    both)."""
-    return a == dataclasses.replace(b, cube_start=a.cube_start, cube_goal=a.cube_goal)
-
-
 class WorkbenchState:
     def __init__(self, scenario: Scenario, scene: Scene):
         self._changed = threading.Condition()
