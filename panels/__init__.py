@@ -4,7 +4,7 @@
 in-process (tests, scripts). See panels/app.py for the processes, the threads and the
 shared state.
 
-The names below are imported on first use, so that the worker process (panels.worker),
+The names below are imported on first use, so that the worker process (panels.stage_worker),
 which imports this package, never imports viser.
 """
 
@@ -23,7 +23,7 @@ _EXPORTS = {
     "ScenarioLibrary": "panels.library",
     "default_scenarios_dir": "panels.library",
     "plain_name": "panels.library",
-    "StageWorker": "panels.worker",
+    "StageWorker": "panels.stage_worker",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -8,7 +8,7 @@ panels draw lives at the server level (`server.scene`, `server.gui`), so every o
 shows the same state, and a tab that closes mid-job changes nothing.
 
 Processes and threads:
-- the worker process (panels.worker): Plan, Build trajectory, Simulate and Run all, one
+- the worker process (panels.stage_worker): Plan, Build trajectory, Simulate and Run all, one
   at a time (panels.runner), so that no tab ever waits on the planner's GIL;
 - viser's threads: GUI callbacks, which only change the state or start jobs;
 - the preview thread (panels.jobs): grasp previews while dragging (a few ms), obstacle

@@ -1,6 +1,6 @@
 """The page's long jobs (Plan, Build trajectory, Simulate, Run all) in the worker process.
 
-`PipelineRunner.start` turns a button into a `StageJob` for the worker (panels.worker):
+`PipelineRunner.start` turns a button into a `StageJob` for the worker (panels.stage_worker):
 one job runs at a time, and a new one cancels the running one and waits for it to end.
 What comes back is applied in the worker's listener thread: each stage's result goes
 into the shared state (the renderer draws it), and the stream of events (tree nodes,
@@ -23,9 +23,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from panels.stage_worker import Events, JobEnded, StageJob, StageWorker, WorkerLost
 from panels.state import Failure, GraspPreview, Notice, StageInputs, WorkbenchState
 from panels.widgets import said_once
-from panels.worker import Events, JobEnded, StageJob, StageWorker, WorkerLost
 from workbench.events import Event, StageFinished, StageStarted
 from workbench.pipeline import STAGES
 from workbench.recordings import RecordingBudget, prune_recordings

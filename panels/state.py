@@ -89,7 +89,7 @@ class Snapshot:
     inputs: StageInputs | None = None
     failure: Failure | None = None
     run: Any = None
-    """How the last Run all ended (panels.worker.JobEnded), while its results stand."""
+    """How the last Run all ended (panels.stage_worker.JobEnded), while its results stand."""
     busy: str | None = None
     """The long job running: "plan", "trajectory", "simulate", "run" (in the worker),
     "load" or "undo" (here); None when idle."""

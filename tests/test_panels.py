@@ -29,10 +29,10 @@ from panels import (
 from panels.plots import with_cursor
 from panels.rotations import yaw_of, yaw_wxyz
 from panels.scene_panel import COLORS
+from panels.stage_worker import AUTOGROUP_NICENESS, NICENESS
 from panels.state import UNDO_DEPTH
 from panels.tree_view import TreeBuffer, TreeView
 from panels.widgets import said_once
-from panels.worker import AUTOGROUP_NICENESS, NICENESS
 from workbench.grasp import verify_grasp
 from workbench.planner import PlanOptions
 from workbench.scenario import Placement, load_scenario
