@@ -92,3 +92,43 @@ def two_arm_scenario():
 def two_arm_scene(two_arm_scenario, assets_dir) -> Scene:
     """The small robot's scene (the table is the lab's: `assets_dir`)."""
     return Scene(two_arm_scenario, assets_dir)
+
+
+@pytest.fixture(scope="module")
+def app(scene, tmp_path_factory):
+    """A workbench server of the default scenario on a free port (the page's tests), with
+    scenario and recording folders of its own; one per test module."""
+    from page_support import WAIT
+
+    from panels import WorkbenchApp
+
+    workbench = WorkbenchApp(
+        scene,
+        port=0,
+        scenario_dirs=[tmp_path_factory.mktemp("scenarios")],
+        recordings_dir=tmp_path_factory.mktemp("recordings"),
+    )
+    assert workbench.wait_idle(WAIT)
+    assert workbench.run_panel.replan_checkbox.value, "Replan on drop is on by default"
+    yield workbench
+    workbench.stop()
+
+
+@pytest.fixture
+def fresh(app, default_scenario):
+    """The app with both cubes back at the default scenario's placements, no results,
+    the default planner options (`page_support.set_plan_options`) and seed 0."""
+    from page_support import WAIT, set_plan_options
+
+    app.scene_panel.edit_obstacles.value = False
+    app.run_panel.record_checkbox.value = False
+    app.run_panel.replan_checkbox.value = False  # the tests that drop a cube turn it on
+    set_plan_options(app, {})
+    for which in ("start", "goal"):
+        app.scene_panel.move_cube(which, getattr(default_scenario, f"cube_{which}"))
+    assert app.wait_idle(WAIT)
+    app.clear_results()
+    assert app.wait_idle(WAIT)
+    snapshot = app.state.snapshot()
+    assert snapshot.start.ok and snapshot.goal.ok
+    return app

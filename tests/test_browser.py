@@ -28,12 +28,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from page_support import FAR, LONG_PLAN, WAIT, resident_mb, set_plan_options, threads_of
 from PIL import Image
 from playwright.sync_api import expect, sync_playwright
 
-from panels import WorkbenchApp
 from panels.rotations import yaw_of
-from workbench.planner import PlanOptions
 from workbench.scenario import Placement, load_scenario
 from workbench.task import verify_task_plan
 
@@ -51,62 +50,23 @@ CHROMIUM_ARGS = [
     "--disable-sync",
 ]
 VIEWPORT = {"width": 1280, "height": 800}
-WAIT = 300.0
-"""The bound on every wait, which only a hung test reaches: each wait returns as soon as
-its condition holds (a job's end, a redraw), however slow a busy machine makes it."""
-LONG_PLAN = {"lift": 0.0, "margin_xy": 0.3, "time_limit": 300.0, "max_iterations": 1_000_000}
-"""Planner options with no way over the wall: the planner searches until cancelled."""
-PLAN_TIME = 600.0
-"""The tests' time limit for plans that must succeed, which a busy machine never reaches
-(it bounds the whole task plan, and the worker yields the CPU to everything else): the
-iteration cap bounds a test's plan, so that its verdict does not depend on the speed."""
 RUN_WAIT = 3 * WAIT
 """The bound on a whole Run all with a tab open, which only a hung run reaches: the worker
 yields the CPU to the browser and to everything else on a shared machine (a plan of
 0.3 s took 80 s here with a load of 8 on 2 cores)."""
-FAR = (1.3, -0.3)
-"""A cube placement on the table, out of the hands' reach."""
 
 
 @pytest.fixture(scope="module")
 def browser():
     if not CHROMIUM.is_file():
         pytest.fail(f"{CHROMIUM} is missing: apt-get install -y chromium")
+    ARTIFACTS.mkdir(exist_ok=True)  # the screenshots and figures the tests leave
     with sync_playwright() as playwright:
         launched = playwright.chromium.launch(
             executable_path=str(CHROMIUM), args=CHROMIUM_ARGS, headless=True
         )
         yield launched
         launched.close()
-
-
-@pytest.fixture(scope="module")
-def app(scene, tmp_path_factory):
-    workbench = WorkbenchApp(
-        scene,
-        port=0,
-        scenario_dirs=[tmp_path_factory.mktemp("scenarios")],
-        recordings_dir=tmp_path_factory.mktemp("recordings"),
-    )
-    assert workbench.wait_idle(WAIT)
-    ARTIFACTS.mkdir(exist_ok=True)
-    yield workbench
-    workbench.stop()
-
-
-@pytest.fixture
-def fresh(app, default_scenario):
-    """The app with the default cubes, no results, default planner options."""
-    app.scene_panel.edit_obstacles.value = False
-    app.run_panel.record_checkbox.value = False
-    app.run_panel.replan_checkbox.value = False  # the tests that drop a cube turn it on
-    set_plan_options(app, {})
-    for which in ("start", "goal"):
-        app.scene_panel.move_cube(which, getattr(default_scenario, f"cube_{which}"))
-    assert app.wait_idle(WAIT)
-    app.clear_results()
-    assert app.wait_idle(WAIT)
-    return app
 
 
 def open_page(browser, app, responsive: bool = True):
@@ -151,16 +111,6 @@ def shared_page(browser, app):
 @pytest.fixture
 def page(shared_page, fresh):
     return shared_page
-
-
-def set_plan_options(app, values: dict):
-    """Set the planner panel's inputs (defaults for the fields not in `values`, but a
-    time limit that a busy machine never reaches: the iteration cap bounds a test's plan,
-    so that its verdict does not depend on the machine's speed)."""
-    defaults = PlanOptions(time_limit=PLAN_TIME)
-    for name in app.planner_panel.option_inputs:
-        app.planner_panel.set_option(name, values.get(name, getattr(defaults, name)))
-    app.state.update(seed=0)
 
 
 def redraw(app):
@@ -262,17 +212,6 @@ def drag_arrow(page, app, placement: Placement, axis: str, pixels: float) -> flo
     page.mouse.move(*(grip + pixels * direction), steps=8)
     page.mouse.up()
     return pixels / per_metre
-
-
-def threads_of(pid: int) -> int:
-    return len(os.listdir(f"/proc/{pid}/task"))
-
-
-def resident_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    raise RuntimeError("no VmRSS")
 
 
 # ---------------------------------------------------------------------------- tests

@@ -17,12 +17,12 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from page_support import FAR, LONG_PLAN, WAIT, resident_mb, set_plan_options, threads_of
 
 from panels import (
     JobRunner,
     ScenarioAccessError,
     ScenarioLibrary,
-    WorkbenchApp,
     plain_name,
     serve,
 )
@@ -34,49 +34,8 @@ from panels.state import UNDO_DEPTH
 from panels.tree_view import TreeBuffer, TreeView
 from panels.widgets import said_once
 from workbench.grasp import verify_grasp
-from workbench.planner import PlanOptions
 from workbench.scenario import Placement, load_scenario
 from workbench.task import verify_task_plan
-
-WAIT = 300.0
-"""The bound on every wait, which only a hung test reaches: each wait returns as soon as
-its condition holds (a job's end, a redraw), however slow a busy machine makes it."""
-LONG_PLAN = {"lift": 0.0, "margin_xy": 0.3, "time_limit": 300.0, "max_iterations": 10**6}
-"""Planner options with no way over the wall: the planner searches until cancelled."""
-PLAN_TIME = 600.0
-"""The tests' time limit for plans that must succeed, which a busy machine never reaches
-(it bounds the whole task plan, and the worker yields the CPU to everything else): the
-iteration cap bounds a test's plan, so that its verdict does not depend on the speed."""
-FAR = (1.3, -0.3)
-"""A cube placement on the table, out of the hands' reach."""
-
-
-@pytest.fixture(scope="module")
-def app(scene, tmp_path_factory):
-    folder = tmp_path_factory.mktemp("scenarios")
-    recordings = tmp_path_factory.mktemp("recordings")
-    workbench = WorkbenchApp(scene, port=0, scenario_dirs=[folder], recordings_dir=recordings)
-    assert workbench.wait_idle(WAIT)
-    assert workbench.run_panel.replan_checkbox.value, "Replan on drop is on by default"
-    yield workbench
-    workbench.stop()
-
-
-@pytest.fixture
-def fresh(app, default_scenario):
-    """The app with both cubes back at the default scenario's placements, no results."""
-    app.scene_panel.edit_obstacles.value = False
-    app.run_panel.record_checkbox.value = False
-    app.run_panel.replan_checkbox.value = False  # the tests that drop a cube turn it on
-    set_options(app, {})
-    for which in ("start", "goal"):
-        app.scene_panel.move_cube(which, getattr(default_scenario, f"cube_{which}"))
-    assert app.wait_idle(WAIT)
-    app.clear_results()
-    assert app.wait_idle(WAIT)
-    snapshot = app.state.snapshot()
-    assert snapshot.start.ok and snapshot.goal.ok
-    return app
 
 
 def on_table(scenario, x, y, yaw=0.0) -> Placement:
@@ -85,17 +44,6 @@ def on_table(scenario, x, y, yaw=0.0) -> Placement:
 
 def box_color(app, which):
     return tuple(int(c) for c in app.scene_panel.cube_boxes[which].color)
-
-
-def set_options(app, values: dict):
-    # A time limit a busy machine never reaches: the iteration cap bounds a test's plan.
-    defaults = PlanOptions(time_limit=PLAN_TIME)
-    for name in app.planner_panel.option_inputs:
-        app.planner_panel.set_option(name, values.get(name, getattr(defaults, name)))
-
-
-def threads_of(pid: int) -> int:
-    return len(os.listdir(f"/proc/{pid}/task"))
 
 
 # ---------------------------------------------------------------------------- gizmos
@@ -551,7 +499,7 @@ def test_an_unreachable_goal_has_one_reason_in_the_scene_the_planner_and_run_all
 def test_a_drag_while_planning_cancels_the_plan_and_the_trees_are_drawn_live(
     fresh, default_scenario
 ):
-    set_options(fresh, LONG_PLAN)
+    set_plan_options(fresh, LONG_PLAN)
     try:
         panel = fresh.planner_panel
         ticket = panel.plan()
@@ -568,7 +516,7 @@ def test_a_drag_while_planning_cancels_the_plan_and_the_trees_are_drawn_live(
         assert fresh.state.snapshot().plan is None  # the stale plan is not shown
         assert sum(panel.trees.edges_drawn) == 0
     finally:
-        set_options(fresh, {})
+        set_plan_options(fresh, {})
 
 
 def release(app, which: str, placement: Placement) -> None:
@@ -588,9 +536,9 @@ def test_a_cube_released_mid_plan_cancels_it_replans_and_the_robot_plays_the_del
     from workbench.pipeline import STAGES
 
     fresh.run_panel.replan_checkbox.value = True
-    set_options(fresh, LONG_PLAN)
+    set_plan_options(fresh, LONG_PLAN)
     ticket = fresh.planner_panel.plan()
-    set_options(fresh, {})  # the replan runs with the default options
+    set_plan_options(fresh, {})  # the replan runs with the default options
     assert fresh.planner_panel.buffer.wait_for_nodes(50, WAIT), "the long plan does not grow"
     goal = on_table(default_scenario, 0.42, 0.14, 0.1)
     release(fresh, "goal", goal)
@@ -661,7 +609,7 @@ def test_plan_and_run_all_are_off_from_a_load_until_its_scene_is_built(fresh):
 
 
 def test_cancel_keeps_the_trees_grown_so_far_and_says_cancelled(fresh):
-    set_options(fresh, LONG_PLAN)
+    set_plan_options(fresh, LONG_PLAN)
     try:
         ticket = fresh.planner_panel.plan()
         assert fresh.planner_panel.buffer.wait_for_nodes(100, WAIT)
@@ -672,11 +620,11 @@ def test_cancel_keeps_the_trees_grown_so_far_and_says_cancelled(fresh):
         assert plan.reason == "cancelled" and plan.carry.stats.nodes >= 100
         assert "cancelled" in fresh.planner_panel.stats.content
     finally:
-        set_options(fresh, {})
+        set_plan_options(fresh, {})
 
 
 def test_a_killed_worker_is_a_notice_and_the_next_plan_works(fresh):
-    set_options(fresh, LONG_PLAN)
+    set_plan_options(fresh, LONG_PLAN)
     worker = fresh.runner.worker
     try:
         killed = worker.pid
@@ -690,7 +638,7 @@ def test_a_killed_worker_is_a_notice_and_the_next_plan_works(fresh):
         assert "SIGKILL" in fresh.notifier.status.content
         assert worker.pid not in (None, killed)
     finally:
-        set_options(fresh, {})
+        set_plan_options(fresh, {})
     ended = fresh.planner_panel.plan().wait(WAIT)
     assert ended.state == "done" and ended.failed_stage is None, ended
     assert fresh.wait_idle(WAIT)
@@ -815,13 +763,6 @@ def test_a_scenario_with_another_robot_and_box_redraws_them(
     finally:
         panel.apply_scenario(default_scenario)
         assert fresh.wait_idle(WAIT)
-
-
-def resident_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    raise RuntimeError("no VmRSS")
 
 
 def test_loading_baxter_and_the_default_in_turn_gives_the_old_robots_memory_back(
