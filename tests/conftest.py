@@ -116,13 +116,17 @@ def app(scene, tmp_path_factory):
 
 @pytest.fixture
 def fresh(app, default_scenario):
-    """The app with both cubes back at the default scenario's placements, no results,
-    the default planner options (`page_support.set_plan_options`) and seed 0."""
+    """The app back on the default scenario (its world loaded again if a test loaded
+    another), both cubes at its placements, no results, the default planner options
+    (`page_support.set_plan_options`) and seed 0."""
     from page_support import WAIT, set_plan_options
 
     app.scene_panel.edit_obstacles.value = False
     app.run_panel.record_checkbox.value = False
     app.run_panel.replan_checkbox.value = False  # the tests that drop a cube turn it on
+    if app.state.snapshot().scenario.world_key() != default_scenario.world_key():
+        app.scene_panel.apply_scenario(default_scenario)  # a test before loaded another
+        assert app.wait_idle(WAIT)
     set_plan_options(app, {})
     for which in ("start", "goal"):
         app.scene_panel.move_cube(which, getattr(default_scenario, f"cube_{which}"))
