@@ -226,7 +226,7 @@ def test_a_tab_opened_during_a_long_plan_gets_its_panel_while_the_plan_runs(fres
     time_to_panel(browser, app)  # the browser's first tab is slower
     set_plan_options(app, {**LONG_PLAN, "time_limit": 30.0})
     rounds = []
-    for _ in range(3):
+    for _ in range(5):
         idle = time_to_panel(browser, app)
         ticket = app.planner_panel.plan()
         try:
@@ -411,6 +411,7 @@ def test_after_a_load_a_drag_keeps_the_loaded_scenarios_yaw(app, page, tmp_path)
     for name in ("tall_obstacle", "default"):
         assert panel.load(name).wait(WAIT).state == "done"
         assert app.wait_idle(WAIT)
+    wait_for_view(app, framing_of(app))  # the Load moved the camera: drag where it now looks
     before = app.state.snapshot().scenario
     settle(page, gizmo_region(app, before.cube_start))
     expected = drag_arrow(page, app, before.cube_start, "x", 40)
