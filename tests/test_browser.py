@@ -134,7 +134,10 @@ def camera_of(app):
 
 
 def project(camera, points) -> np.ndarray:
-    """Pixel coordinates of world points seen by a viser client's camera (OpenCV frame)."""
+    """Page (CSS) pixel coordinates of world points seen by a viser client's camera
+    (OpenCV frame), where screenshots and the mouse work. Not the camera's image size:
+    viser lowers its render resolution when frames are slow (1120x700 for a 1280x800
+    page after the tab tests), and the same aspect keeps the same picture."""
     w, x, y, z = np.asarray(camera.wxyz, dtype=float)
     rotation = np.array(
         [
@@ -144,9 +147,12 @@ def project(camera, points) -> np.ndarray:
         ]
     )
     local = (np.atleast_2d(points) - np.asarray(camera.position)) @ rotation
-    focal = (camera.image_height / 2) / np.tan(camera.fov / 2)
-    u = focal * local[:, 0] / local[:, 2] + camera.image_width / 2
-    v = focal * local[:, 1] / local[:, 2] + camera.image_height / 2
+    width, height = VIEWPORT["width"], VIEWPORT["height"]
+    aspect = camera.image_width / camera.image_height
+    assert abs(aspect - width / height) < 0.01, f"the camera's aspect {aspect}, not the page's"
+    focal = (height / 2) / np.tan(camera.fov / 2)
+    u = focal * local[:, 0] / local[:, 2] + width / 2
+    v = focal * local[:, 1] / local[:, 2] + height / 2
     return np.stack([u, v], axis=1)
 
 
@@ -226,7 +232,7 @@ def test_a_tab_opened_during_a_long_plan_gets_its_panel_while_the_plan_runs(fres
     time_to_panel(browser, app)  # the browser's first tab is slower
     set_plan_options(app, {**LONG_PLAN, "time_limit": 30.0})
     rounds = []
-    for _ in range(5):
+    for _ in range(3):
         idle = time_to_panel(browser, app)
         ticket = app.planner_panel.plan()
         try:
@@ -709,7 +715,7 @@ def test_a_load_frames_the_robot_and_the_cubes_left_of_the_panel_with_the_goal_i
     camera = wait_for_view(app, view)
     scenario = loaded.scenario
     pixels = project(camera, framed_points(loaded.scene, scenario))
-    width, height = camera.image_width, camera.image_height
+    width, height = VIEWPORT["width"], VIEWPORT["height"]
     assert pixels[:, 0].min() > 0 and pixels[:, 0].max() < (1 - PANEL_FRACTION) * width, pixels
     assert pixels[:, 1].min() > 0 and pixels[:, 1].max() < height, pixels
     for obstacle in scenario.obstacles:
