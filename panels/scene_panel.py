@@ -46,6 +46,7 @@ from workbench.scenario import (
     cube_placement_problem,
 )
 from workbench.scene import Scene
+from workbench.task import resting_placement
 
 if TYPE_CHECKING:
     from panels.app import WorkbenchApp
@@ -381,13 +382,14 @@ class ScenePanel:
         problem = cube_placement_problem(scenario, placement)
         if problem is not None:
             return GraspPreview(placement, False, "placement", problem)
+        resting = resting_placement(scenario, placement)  # where the task grasps it
         if thorough:
-            result = solve_grasp(scene, placement, options=RELEASE_GRASP)
+            result = solve_grasp(scene, resting, options=RELEASE_GRASP)
         else:
             warm = self._warm_q[which]
             if warm is None and which == "goal":
                 warm = self._warm_q["start"]
-            result = solve_grasp(scene, placement, warm, DRAG_GRASP)
+            result = solve_grasp(scene, resting, warm, DRAG_GRASP)
         if result.ok:
             self._warm_q[which] = result.q
         return GraspPreview(

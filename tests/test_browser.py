@@ -203,10 +203,11 @@ def gizmo_region(app, placement: Placement) -> tuple[slice, slice]:
     return box_around(pixels, 60, (VIEWPORT["height"], VIEWPORT["width"]))
 
 
-def drag_arrow(page, app, placement: Placement, axis: str, pixels: float) -> float:
-    """Drag the gizmo at `placement` by its x or y arrow for `pixels` on screen, as a user
-    would; returns the expected move in metres (the arrow's length on screen gives the
-    scale)."""
+def drag_arrow(page, app, placement: Placement, axis: str, metres: float) -> None:
+    """Drag the gizmo at `placement` by its x or y arrow, as a user would, for the pixels
+    that move it by `metres` (the arrow's length on screen gives the scale): in metres, so
+    that where the cube lands does not depend on the camera (a goal 9 cm over instead of 4
+    took the replan test from 4 s of planning to the plan's limit)."""
     angle = placement.yaw + (0.0 if axis == "x" else np.pi / 2)
     centre = np.array(placement.xyz)
     along = np.array([np.cos(angle), np.sin(angle), 0.0])
@@ -215,9 +216,8 @@ def drag_arrow(page, app, placement: Placement, axis: str, pixels: float) -> flo
     direction = (grip - origin) / np.linalg.norm(grip - origin)
     page.mouse.move(*grip)
     page.mouse.down()
-    page.mouse.move(*(grip + pixels * direction), steps=8)
+    page.mouse.move(*(grip + metres * per_metre * direction), steps=8)
     page.mouse.up()
-    return pixels / per_metre
 
 
 # ---------------------------------------------------------------------------- tests
@@ -420,7 +420,8 @@ def test_after_a_load_a_drag_keeps_the_loaded_scenarios_yaw(app, page, tmp_path)
     wait_for_view(app, framing_of(app))  # the Load moved the camera: drag where it now looks
     before = app.state.snapshot().scenario
     settle(page, gizmo_region(app, before.cube_start))
-    expected = drag_arrow(page, app, before.cube_start, "x", 40)
+    expected = 0.08
+    drag_arrow(page, app, before.cube_start, "x", expected)
     moved = app.state.wait_for(
         lambda s: s.scenario.cube_start.xyz[0] > before.cube_start.xyz[0] + 0.01, WAIT
     )
@@ -450,7 +451,7 @@ def test_a_goal_dragged_onto_the_wall_drags_off_it_not_the_wall_and_undo_takes_i
     settle(page, gizmo_region(app, onto))
     undo = page.get_by_role("button", name="Undo", exact=True)
     history = len(app.state.snapshot().history)
-    drag_arrow(page, app, onto, "y", 60)  # off the wall, toward the default goal
+    drag_arrow(page, app, onto, "y", 0.12)  # off the wall, toward the default goal
     released = app.state.wait_for(lambda s: len(s.history) == history + 1, WAIT)
     assert released is not None, "the drag was not one edit"
     assert app.wait_idle(WAIT)
@@ -797,17 +798,19 @@ def test_the_goal_dropped_somewhere_new_replans_and_the_robot_plays_the_delivery
     expect(checkbox).to_be_checked(timeout=WAIT * 1000)
     before = app.state.snapshot().scenario.cube_goal
     settle(page, gizmo_region(app, before))
-    drag_arrow(page, app, before, "y", 30)
+    drag_arrow(page, app, before, "y", 0.04)  # planned in 0.2-0.4 s headless
     dropped = time.perf_counter()
     started = app.state.wait_for(lambda s: s.busy == "run", WAIT)
     assert started is not None, "the drop started no run"
     goal = started.inputs.scenario.cube_goal
     assert goal.xyz[1] > before.xyz[1] + 0.01, f"the goal did not move: {goal}"
+    ended = app.state.wait_for(lambda s: s.busy != "run", RUN_WAIT)
+    assert ended is not None, "the run never ended"
+    assert ended.run is not None and ended.run.failed_stage is None, ended.run  # not Pause
     pause = page.get_by_role("button", name="Pause", exact=True)
-    expect(pause).to_be_visible(timeout=RUN_WAIT * 1000)
+    expect(pause).to_be_visible(timeout=WAIT * 1000)
     playing = time.perf_counter() - dropped
     snapshot = app.state.snapshot()
-    assert snapshot.run is not None and snapshot.run.failed_stage is None, snapshot.run
     assert snapshot.control.ok and snapshot.inputs.scenario.cube_goal == goal
     slider = app.motion_panel.time_slider
     deadline = time.monotonic() + WAIT

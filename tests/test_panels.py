@@ -35,7 +35,7 @@ from panels.tree_view import TreeBuffer, TreeView
 from panels.widgets import said_once
 from workbench.grasp import verify_grasp
 from workbench.scenario import Placement, load_scenario
-from workbench.task import verify_task_plan
+from workbench.task import resting_placement, verify_task_plan
 
 
 def on_table(scenario, x, y, yaw=0.0) -> Placement:
@@ -61,7 +61,8 @@ def test_a_reachable_start_moves_the_robot_onto_a_verified_grasp(fresh, default_
     q = fresh.scene_panel.robot.q
     np.testing.assert_allclose(q, snapshot.start.q)
     assert np.max(np.abs(q - before)) > 0.01
-    assert verify_grasp(snapshot.scene, q, placement).ok
+    resting = resting_placement(default_scenario, placement)  # where the task grasps it
+    assert verify_grasp(snapshot.scene, q, resting).ok
     assert box_color(fresh, "start") == COLORS["start"]
     assert "grasp ok" in fresh.scene_panel.cube_status["start"].content
     gizmo = fresh.scene_panel.cube_gizmos["start"]

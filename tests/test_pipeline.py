@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 from workbench.cases import load_cases
 from workbench.events import StageFinished, StageStarted
 from workbench.files import PROJECT_DIR
+from workbench.grasp import solve_grasp
 from workbench.pipeline import STAGES, PipelineOptions, run_pipeline, stages_through
 from workbench.results import StageResult
 from workbench.scenario import Placement
@@ -91,3 +93,16 @@ def test_every_stage_is_described_once_in_the_order_they_run():
 
     assert tuple(STAGE) == STAGES
     assert all(STAGE[name].name == name for name in STAGES)
+
+
+def test_the_grasp_stage_grasps_the_cube_where_the_task_picks_it(scene, default_scenario):
+    """anywhere-050's goal, beside the wall: at the scenario's height (the lab's 5 mm gap)
+    one arm posture clears the wall by 2.5 mm, but the task sets the cube down on the
+    table, 4 mm lower, where none does (searched over the whole chest range). The stage
+    grasps where the task does, so its verdict is one the task can use."""
+    goal = Placement((0.3353, -0.4022, default_scenario.cube_rest_z), 0.4034)
+    assert solve_grasp(scene, goal).ok  # 4 mm above where it rests
+    case = dataclasses.replace(default_scenario, cube_goal=goal)
+    grasps = run_pipeline(scene, "grasp", seed=0, scenario=case).results["grasp"]
+    assert grasps.start.ok and not grasps.goal.ok
+    assert grasps.goal.reason == "collision" and "wall" in grasps.goal.message

@@ -98,6 +98,28 @@ def test_out_of_reach(scene):
     assert scene.out_of_reach(Placement((0.33, -0.3, 0.93))) is None
 
 
+def test_the_reach_bound_counts_the_hooks_turn(scene):
+    """random.toml's random-001 goal: the hooks' positions are within the arms' length, but
+    the left hand, turned as its hook asks, puts its wrist out of reach (the IK stalled
+    over 70 ms on it before the bound knew the wrist)."""
+    cube = Placement((0.574, 0.3159, 0.926), -0.7956)
+    assert "beyond the left arm's reach" in scene.out_of_reach(cube)
+    for hook, reach in zip(scene.hook_placements(cube), scene._reach):
+        assert reach.distance(hook.translation) < reach.length + np.linalg.norm(reach.wrist)
+
+
+@pytest.mark.parametrize("robot", ["scene", "two_arm_scene", "baxter_scene"])
+def test_the_reach_bound_never_refuses_where_a_configuration_puts_the_hands(robot, request):
+    """The bound is sound: at random configurations within the limits, each hand's wrist
+    is within its arm's length of the shoulder's circle (and exactly so at no slack)."""
+    scene = request.getfixturevalue(robot)
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        q = rng.uniform(np.maximum(scene.lower, -np.pi), np.minimum(scene.upper, np.pi))
+        for hand, reach in zip(scene.hand_placements(q), scene._reach):
+            assert reach.distance(hand.act(reach.wrist)) <= reach.length + 1e-9
+
+
 def test_threads_get_their_own_workspace(scene, default_scenario):
     rng = np.random.default_rng(1)
     configurations = [scene.q_rest + rng.normal(0, 0.4, scene.model.nq) for _ in range(200)]

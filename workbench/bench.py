@@ -46,7 +46,7 @@ from workbench.options import AT_LEAST_ONE, NON_NEGATIVE, POSITIVE, check_ranges
 from workbench.pipeline import RunReport, pipeline_options, run_pipeline, stages_through
 from workbench.scenario import Scenario, scenario_from_toml, scenario_to_toml
 from workbench.scene import Scene
-from workbench.stages import STAGE
+from workbench.stages import STAGE, grasped_placements
 
 
 @dataclass(frozen=True)
@@ -366,16 +366,15 @@ def _grasp_summary(scene: Scene, report: RunReport, options: BenchOptions | None
     verified = STAGE["grasp"].verified(scene, result, report)
     scenario = scene.scenario
     rng = np.random.default_rng(seed)
-    for end, grasp, placement in (
-        ("start", result.start, scenario.cube_start),
-        ("goal", result.goal, scenario.cube_goal),
+    for end, grasp, placement in zip(
+        ("start", "goal"), (result.start, result.goal), grasped_placements(scenario)
     ):
         entry = summary[end]
         entry["verified"] = verified[end]
         if options is None:
             continue
         if grasp.ok:
-            entry.update(_warm_start(scene, placement.se3(), rng))
+            entry.update(_warm_start(scene, placement, rng))
         if options.reachability_restarts > 0:
             entry["reachable"] = grasp.ok or _reachable(scene, placement, options, seed)
     return summary

@@ -404,9 +404,12 @@ def _graspable(scenario: Scenario) -> Callable[[Placement], bool]:
     from workbench.assets import ensure_assets
     from workbench.grasp import solve_grasp
     from workbench.scene import Scene
+    from workbench.task import resting_placement
 
     scene = Scene(scenario, ensure_assets().package_dir)
-    return lambda placement: solve_grasp(scene, placement, rng=np.random.default_rng(0)).ok
+    return lambda placement: (
+        solve_grasp(scene, resting_placement(scenario, placement), rng=np.random.default_rng(0)).ok
+    )
 
 
 def _random_header(

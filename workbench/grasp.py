@@ -186,7 +186,7 @@ def solve_grasp(
     postures were tried)."""
     started = time.perf_counter()
     cube = cube.se3() if isinstance(cube, Placement) else cube
-    too_far = scene.out_of_reach(cube)
+    too_far = scene.out_of_reach(cube, tolerances.position, tolerances.rotation)
     if too_far is not None:
         q = scene.q_rest.copy() if q_init is None else np.asarray(q_init, dtype=float)
         return GraspResult(

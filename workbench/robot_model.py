@@ -92,14 +92,22 @@ def _place_base(model: pin.Model, geometry_models, base: pin.SE3):
 class Reach:
     """How far one arm reaches. Its shoulder (the first joint origin along the hand's chain
     that only the chain's first joint moves) lies on a circle about that joint's axis
-    (`radius` from it, `height` along it, from `anchor`); from there the arm is at most
-    `length` long (the distances between the joints that follow, and to the hand frame)."""
+    (`radius` from it, `height` along it, from `anchor`); from there the arm's `wrist`, a
+    point fixed to the hand, is at most `length` away (the distances between the joint
+    origins on the way).
+
+    The wrist is the origin of the first of the last joints whose origins sit on the axes
+    of all the joints after them (the Nextage's wrist pitch, on its wrist roll's axis), in
+    the hand frame: so the hook's orientation counts, not only its position (a hook turned
+    away asks the wrist to sit farther out), and the bound refuses at once most placements
+    the IK would stall on."""
 
     anchor: np.ndarray
     axis: np.ndarray
     radius: float
     height: float
     length: float
+    wrist: np.ndarray
 
     def distance(self, point: np.ndarray) -> float:
         """Distance from `point` to the nearest position of the shoulder."""
@@ -145,11 +153,22 @@ def arm_reach(model: pin.Model, hand_frame: int) -> Reach | None:
     ):
         in_anchor = in_anchor * model.jointPlacements[chain[first + 1]]
         first += 1
+    last = wrist = len(chain) - 1
+    while wrist - 1 > first and on_axes(
+        data.oMi[chain[wrist - 1]].translation, range(wrist, last + 1)
+    ):
+        wrist -= 1
     length = sum(
         float(np.linalg.norm(model.jointPlacements[joint].translation))
-        for joint in chain[first + 1 :]
+        for joint in chain[first + 1 : wrist + 1]
     )
-    length += float(np.linalg.norm(model.frames[hand_frame].placement.translation))
+    pin.updateFramePlacement(model, data, hand_frame)
+    in_hand = data.oMf[hand_frame].actInv(data.oMi[chain[wrist]].translation)
+    if wrist <= first:  # no joint after the shoulder: the hand frame itself
+        length, in_hand = (
+            float(np.linalg.norm(model.frames[hand_frame].placement.translation)),
+            np.zeros(3),
+        )
     anchor = model.jointPlacements[chain[0]]  # the first joint's parent is the world
     shoulder = in_anchor.translation
     along = float(shoulder @ axes[0])
@@ -159,6 +178,7 @@ def arm_reach(model: pin.Model, hand_frame: int) -> Reach | None:
         radius=math.hypot(*(shoulder - along * axes[0])),
         height=along,
         length=length,
+        wrist=np.array(in_hand),
     )
 
 
@@ -187,6 +207,7 @@ def _sphere_reach(model: pin.Model, hand_frame: int, chain, axes) -> Reach | Non
         radius=0.0,
         height=0.0,
         length=length,
+        wrist=np.zeros(3),
     )
 
 

@@ -386,18 +386,26 @@ class Scene:
             positions[row, 1] = frame(model, data, right).translation
         return positions
 
-    def out_of_reach(self, cube: pin.SE3 | Placement) -> str | None:
+    def out_of_reach(
+        self,
+        cube: pin.SE3 | Placement,
+        position_tolerance: float = 0.0,
+        rotation_tolerance: float = 0.0,
+    ) -> str | None:
         """Which hook no configuration can reach, or None. A quick bound, not a proof of
-        reachability: a hook is out of reach when it is farther from every position its
-        arm's shoulder can take than the arm is long (`_Reach`)."""
+        reachability: a hook is out of reach when, with the hand frame on it, the arm's
+        wrist is farther from every position its shoulder can take than the arm is long
+        (`robot_model.Reach`). The tolerances are how far a hand may be off its hook and
+        still count (`GraspTolerances`): they widen the bound."""
         for hook, side, reach in zip(self.hook_placements(cube), ("left", "right"), self._reach):
             if reach is None:
                 continue
-            distance = reach.distance(hook.translation)
-            if distance > reach.length:
+            slack = position_tolerance + rotation_tolerance * float(np.linalg.norm(reach.wrist))
+            beyond = reach.distance(hook.act(reach.wrist)) - reach.length - slack
+            if beyond > 0:
                 return (
-                    f"the {side} hook is {distance - reach.length:.2f} m beyond the {side} "
-                    "arm's reach"
+                    f"the {side} hook is {beyond * 1e3:.0f} mm beyond the {side} arm's reach "
+                    "(its wrist, with the hand as the hook turns it)"
                 )
         return None
 

@@ -20,7 +20,7 @@ from workbench.grasp import GraspResult, solve_grasp, verify_grasp
 from workbench.results import StageResult, said_once
 from workbench.scene import Scene
 from workbench.sim import SimWorld
-from workbench.task import TaskTolerances, plan_task, verify_task_plan
+from workbench.task import TaskTolerances, plan_task, resting_placement, verify_task_plan
 from workbench.task_trajectory import build_task_trajectory, verify_task_trajectory
 
 if TYPE_CHECKING:
@@ -64,11 +64,21 @@ class Stage:
 # ---------------------------------------------------------------------------- grasp
 
 
+def grasped_placements(scenario) -> tuple:
+    """Where the grasp stage grasps the cube: the start and the goal where the task picks
+    and places it (`resting_placement`: on the table top, not the scenario's 5 mm gap), so
+    that a verified grasp is one the task can use (beside the wall, 4 mm decide it)."""
+    return (
+        resting_placement(scenario, scenario.cube_start),
+        resting_placement(scenario, scenario.cube_goal),
+    )
+
+
 def _run_grasp(scene: Scene, results, options: PipelineOptions, rng, emit, cancel):
     started = time.perf_counter()
-    scenario = scene.scenario
-    start = solve_grasp(scene, scenario.cube_start, options=options.grasp, rng=rng)
-    goal = solve_grasp(scene, scenario.cube_goal, options=options.grasp, rng=rng)
+    pick, place = grasped_placements(scene.scenario)
+    start = solve_grasp(scene, pick, options=options.grasp, rng=rng)
+    goal = solve_grasp(scene, place, options=options.grasp, rng=rng)
     failed = [(name, r) for name, r in (("start", start), ("goal", goal)) if not r.ok]
     if failed:  # the grasp's own reason word; the message says where, and the word once
         name, result = failed[0]
@@ -80,12 +90,10 @@ def _run_grasp(scene: Scene, results, options: PipelineOptions, rng, emit, cance
 
 
 def _grasps_verified(scene: Scene, result: GraspStageResult, report: RunReport) -> dict:
-    scenario = scene.scenario
     return {
         end: grasp.ok and verify_grasp(scene, grasp.q, placement).ok
-        for end, grasp, placement in (
-            ("start", result.start, scenario.cube_start),
-            ("goal", result.goal, scenario.cube_goal),
+        for end, grasp, placement in zip(
+            ("start", "goal"), (result.start, result.goal), grasped_placements(scene.scenario)
         )
     }
 
