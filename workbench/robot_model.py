@@ -109,11 +109,19 @@ class Reach:
     length: float
     wrist: np.ndarray
 
+    @property
+    def wrist_distance(self) -> float:
+        """How far the wrist is from the hand frame (a hand turned by an angle moves it by
+        at most that angle times this)."""
+        return math.hypot(*self.wrist)
+
     def distance(self, point: np.ndarray) -> float:
-        """Distance from `point` to the nearest position of the shoulder."""
-        offset = point - self.anchor
-        along = float(offset @ self.axis)
-        across = math.hypot(*(offset - along * self.axis)) - self.radius
+        """Distance from `point` to the nearest position of the shoulder (in floats: the
+        grasp IK asks it before every solve, 20 000 times in a hard carry)."""
+        offset = [p - a for p, a in zip(point.tolist(), self.anchor.tolist())]
+        axis = self.axis.tolist()
+        along = sum(o * a for o, a in zip(offset, axis))
+        across = math.hypot(*(o - along * a for o, a in zip(offset, axis))) - self.radius
         return math.hypot(across, along - self.height)
 
 

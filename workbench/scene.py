@@ -160,6 +160,10 @@ class Scene:
         for name, factor in robot.redundant.items():
             self.redundant_direction[self._index(name, "joints.redundant")] = factor
         self._reach = [arm_reach(model, hand_id) for hand_id in self.hand_ids]
+        self._wrists_in_box = [  # where each wrist is, in the box's frame, when held
+            None if reach is None else offset.act(reach.wrist)
+            for offset, reach in zip(self.hook_offsets, self._reach)
+        ]
         self.joint_groups = joint_groups(model, self.hand_ids)
         """(group name, joint names) of the torso (joints of neither arm alone), the left
         arm and the right arm, each in model order; empty groups left out."""
@@ -397,11 +401,12 @@ class Scene:
         wrist is farther from every position its shoulder can take than the arm is long
         (`robot_model.Reach`). The tolerances are how far a hand may be off its hook and
         still count (`GraspTolerances`): they widen the bound."""
-        for hook, side, reach in zip(self.hook_placements(cube), ("left", "right"), self._reach):
+        cube = _se3(cube)
+        for wrist, side, reach in zip(self._wrists_in_box, ("left", "right"), self._reach):
             if reach is None:
                 continue
-            slack = position_tolerance + rotation_tolerance * float(np.linalg.norm(reach.wrist))
-            beyond = reach.distance(hook.act(reach.wrist)) - reach.length - slack
+            slack = position_tolerance + rotation_tolerance * reach.wrist_distance
+            beyond = reach.distance(cube.act(wrist)) - reach.length - slack
             if beyond > 0:
                 return (
                     f"the {side} hook is {beyond * 1e3:.0f} mm beyond the {side} arm's reach "
