@@ -185,3 +185,17 @@ def test_arm_restarts_clear_an_elbow_on_the_wall(scene):
 def test_an_unreachable_placement_is_refused_without_a_search(scene):
     result = solve_grasp(scene, Placement((1.2, 0.0, 0.93)))
     assert result.reason == "unreachable" and result.iterations == 0
+
+
+def test_the_restarts_leave_the_joints_that_move_no_hand_where_they_were(scene, default_scenario):
+    """The drop test's goal (0.4, 0.19): its grasp needs random restarts, which drew the
+    head too (the IK never moves it back: it moves no hand), and the carry could not join
+    that goal's grasp, head turned 1 rad, to the start's (seed 3: no path in 10 s)."""
+    goal = resting_placement(default_scenario, Placement((0.4, 0.19, 0.93), 0.0))
+    rng = np.random.default_rng(3)
+    solve_grasp(scene, resting_placement(default_scenario, default_scenario.cube_start), rng=rng)
+    grasp = solve_grasp(scene, goal, rng=rng)  # the grasp stage's draws, in its order
+    assert grasp.ok
+    head = scene.still_indices
+    assert len(head) == 2
+    np.testing.assert_array_equal(grasp.q[head], scene.q_rest[head])
