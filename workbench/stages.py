@@ -24,7 +24,10 @@ from workbench.task import TaskTolerances, plan_task, resting_placement, verify_
 from workbench.task_trajectory import build_task_trajectory, verify_task_trajectory
 
 if TYPE_CHECKING:
+    import pinocchio as pin
+
     from workbench.pipeline import PipelineOptions, RunReport
+    from workbench.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -64,7 +67,7 @@ class Stage:
 # ---------------------------------------------------------------------------- grasp
 
 
-def grasped_placements(scenario) -> tuple:
+def grasped_placements(scenario: Scenario) -> tuple[pin.SE3, pin.SE3]:
     """Where the grasp stage grasps the cube: the start and the goal where the task picks
     and places it (`resting_placement`: on the table top, not the scenario's 5 mm gap), so
     that a verified grasp is one the task can use (beside the wall, 4 mm decide it)."""
