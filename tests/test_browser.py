@@ -206,8 +206,8 @@ def gizmo_region(app, placement: Placement) -> tuple[slice, slice]:
 def drag_arrow(page, app, placement: Placement, axis: str, metres: float) -> None:
     """Drag the gizmo at `placement` by its x or y arrow, as a user would, for the pixels
     that move it by `metres` (the arrow's length on screen gives the scale): in metres, so
-    that where the cube lands does not depend on the camera (a goal 9 cm over instead of 4
-    took the replan test from 4 s of planning to the plan's limit)."""
+    that where the cube lands does not depend on the camera (the replan test's goal 9 cm
+    over instead of 4 took its plan from under a second to the limit)."""
     angle = placement.yaw + (0.0 if axis == "x" else np.pi / 2)
     centre = np.array(placement.xyz)
     along = np.array([np.cos(angle), np.sin(angle), 0.0])
