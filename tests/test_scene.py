@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import threading
 
 import numpy as np
@@ -108,16 +109,33 @@ def test_the_reach_bound_counts_the_hooks_turn(scene):
         assert reach.distance(hook.translation) < reach.length + np.linalg.norm(reach.wrist)
 
 
+def test_the_reach_bound_asks_one_chest_turn_for_both_wrists(scene):
+    """lab.toml's table2-05 start: each wrist is within reach at some turn of the chest,
+    but the left's turns and the right's do not meet (the IK stalled on a joint limit)."""
+    cube = Placement((0.6, -0.3, 0.93), 0.0)
+    message = scene.out_of_reach(cube)
+    assert message.startswith("no turn of CHEST_JOINT0 brings both wrists within reach")
+    for hook, reach in zip(scene.hook_placements(cube), scene._reach):
+        assert reach.turns(hook.act(reach.wrist)) is not None  # each arm alone: a turn
+
+
 @pytest.mark.parametrize("robot", ["scene", "two_arm_scene", "baxter_scene"])
 def test_the_reach_bound_never_refuses_where_a_configuration_puts_the_hands(robot, request):
     """The bound is sound: at random configurations within the limits, each hand's wrist
-    is within its arm's length of the shoulder's circle (and exactly so at no slack)."""
+    is within its arm's length of the shoulder's circle, and the first joint's turn is in
+    the arc of turns that each wrist asks for (exactly so, at no slack)."""
     scene = request.getfixturevalue(robot)
     rng = np.random.default_rng(3)
     for _ in range(300):
         q = rng.uniform(np.maximum(scene.lower, -np.pi), np.minimum(scene.upper, np.pi))
         for hand, reach in zip(scene.hand_placements(q), scene._reach):
-            assert reach.distance(hand.act(reach.wrist)) <= reach.length + 1e-9
+            wrist = hand.act(reach.wrist)
+            assert reach.distance(wrist) <= reach.length + 1e-9
+            centre, half = reach.turns(wrist)
+            joint = scene.model.joints[scene.model.getJointId(reach.joint)]
+            if joint.nv == 1 and reach.radius > 0:  # a revolute first joint: its turn
+                turn = q[joint.idx_v]
+                assert abs(math.remainder(turn - centre, 2 * math.pi)) <= half + 1e-6
 
 
 def test_threads_get_their_own_workspace(scene, default_scenario):

@@ -100,7 +100,11 @@ class Reach:
     of all the joints after them (the Nextage's wrist pitch, on its wrist roll's axis), in
     the hand frame: so the hook's orientation counts, not only its position (a hook turned
     away asks the wrist to sit farther out), and the bound refuses at once most placements
-    the IK would stall on."""
+    the IK would stall on.
+
+    Both arms of a robot often hang from one joint (the Nextage's chest): each wrist then
+    asks for an arc of its turns (`turns`), and no turn serves both when the arcs miss each
+    other. `zero` is the shoulder's direction from the axis at the joint's zero."""
 
     anchor: np.ndarray
     axis: np.ndarray
@@ -108,6 +112,8 @@ class Reach:
     height: float
     length: float
     wrist: np.ndarray
+    joint: str
+    zero: np.ndarray
 
     @property
     def wrist_distance(self) -> float:
@@ -123,6 +129,35 @@ class Reach:
         along = sum(o * a for o, a in zip(offset, axis))
         across = math.hypot(*(o - along * a for o, a in zip(offset, axis))) - self.radius
         return math.hypot(across, along - self.height)
+
+    def turns(self, point: np.ndarray, slack: float = 0.0) -> tuple[float, float] | None:
+        """The turns of the first joint that bring the shoulder within `length + slack` of
+        `point`, as (centre, half width) in radians (a half width of pi: every turn), or
+        None when no turn does. The shoulder at turn t is at distance d with d^2 =
+        rho^2 + radius^2 + dz^2 - 2 rho radius cos(t - centre), rho and centre the point's
+        distance from the axis and direction about it."""
+        offset = [p - a for p, a in zip(point.tolist(), self.anchor.tolist())]
+        axis, zero = self.axis.tolist(), self.zero.tolist()
+        along = sum(o * a for o, a in zip(offset, axis))
+        radial = [o - along * a for o, a in zip(offset, axis)]
+        rho = math.hypot(*radial)
+        excess = rho**2 + self.radius**2 + (along - self.height) ** 2 - (self.length + slack) ** 2
+        if rho * self.radius < 1e-12:  # the distance does not depend on the turn
+            return (0.0, math.pi) if excess <= 0 else None
+        cosine = excess / (2 * rho * self.radius)
+        if cosine > 1:
+            return None
+        if cosine <= -1:
+            return (0.0, math.pi)
+        cross = [
+            zero[1] * radial[2] - zero[2] * radial[1],
+            zero[2] * radial[0] - zero[0] * radial[2],
+            zero[0] * radial[1] - zero[1] * radial[0],
+        ]
+        centre = math.atan2(
+            sum(c * a for c, a in zip(cross, axis)), sum(z * r for z, r in zip(zero, radial))
+        )
+        return centre, math.acos(cosine)
 
 
 def arm_reach(model: pin.Model, hand_frame: int) -> Reach | None:
@@ -180,13 +215,17 @@ def arm_reach(model: pin.Model, hand_frame: int) -> Reach | None:
     anchor = model.jointPlacements[chain[0]]  # the first joint's parent is the world
     shoulder = in_anchor.translation
     along = float(shoulder @ axes[0])
+    radial = shoulder - along * axes[0]
+    radius = math.hypot(*radial)
     return Reach(
         anchor=anchor.translation.copy(),
         axis=anchor.rotation @ axes[0],
-        radius=math.hypot(*(shoulder - along * axes[0])),
+        radius=radius,
         height=along,
         length=length,
         wrist=np.array(in_hand),
+        joint=model.names[chain[0]],
+        zero=anchor.rotation @ radial / radius if radius > 0 else np.zeros(3),
     )
 
 
@@ -216,6 +255,8 @@ def _sphere_reach(model: pin.Model, hand_frame: int, chain, axes) -> Reach | Non
         height=0.0,
         length=length,
         wrist=np.zeros(3),
+        joint=model.names[chain[0]],
+        zero=np.zeros(3),
     )
 
 

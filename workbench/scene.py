@@ -402,15 +402,28 @@ class Scene:
         (`robot_model.Reach`). The tolerances are how far a hand may be off its hook and
         still count (`GraspTolerances`): they widen the bound."""
         cube = _se3(cube)
+        arcs = []
         for wrist, side, reach in zip(self._wrists_in_box, ("left", "right"), self._reach):
-            if reach is None:
+            if reach is None:  # no bound for this arm: every turn
+                arcs.append((0.0, math.pi))
                 continue
             slack = position_tolerance + rotation_tolerance * reach.wrist_distance
-            beyond = reach.distance(cube.act(wrist)) - reach.length - slack
-            if beyond > 0:
+            point = cube.act(wrist)
+            arcs.append(reach.turns(point, slack))
+            if arcs[-1] is None:
+                beyond = reach.distance(point) - reach.length - slack
                 return (
                     f"the {side} hook is {beyond * 1e3:.0f} mm beyond the {side} arm's reach "
                     "(its wrist, with the hand as the hook turns it)"
+                )
+        (left, left_half), (right, right_half) = arcs
+        if None not in self._reach and self._reach[0].joint == self._reach[1].joint:
+            apart = abs(math.remainder(left - right, 2 * math.pi))
+            if apart > left_half + right_half:
+                return (
+                    f"no turn of {self._reach[0].joint} brings both wrists within reach: the "
+                    f"left asks {math.degrees(left):.0f} +- {math.degrees(left_half):.0f} deg, "
+                    f"the right {math.degrees(right):.0f} +- {math.degrees(right_half):.0f} deg"
                 )
         return None
 
