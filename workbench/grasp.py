@@ -237,10 +237,11 @@ def solve_grasp(
 def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
     """The IK's starting postures, lazily (`failed` fills as they are tried): `start`;
     the redundant joints (the Nextage's chest) turned from its solution, which is what most
-    often clears a collision; random postures around the rest posture; then, when all of
-    those failed, `arm_restarts` more that each keep one of those that failed only by a
-    collision (else one stalled at a joint limit) and draw one arm again within its
-    limits (the left, the right, both in turn), the redundant joints nudged: the two arms
+    often clears a collision; random postures around the rest posture (of the joints that
+    move a hand; the others stay at `start`); then, when all of those failed,
+    `arm_restarts` more that each keep one of those that failed only by a collision (else
+    one stalled at a joint limit) and draw one arm again within its limits (the left, the
+    right, both in turn), the redundant joints nudged: the two arms
     are nearly independent, and the colliding arm's family (elbow, wrist) is what has to
     change, which draws around the rest posture seldom reach (near the wall, the right
     elbow comes down onto it)."""
