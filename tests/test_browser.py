@@ -675,11 +675,13 @@ def test_the_time_limit_bounds_the_whole_plan_clicked_in_the_page(app, page):
     page.get_by_role("button", name="Plan", exact=True).click(timeout=WAIT * 1000)
     running = app.state.wait_for(lambda s: s.stage == "plan", WAIT)
     assert running is not None, "the plan did not start"
-    done = app.state.wait_for(
-        lambda s: (lines.append(app.planner_panel.stats.content) or True) and s.plan is not None,
-        WAIT,
-    )
-    assert done is not None and done.plan.reason == "timeout", done and done.plan.message
+    deadline = time.monotonic() + WAIT
+    while app.state.snapshot().plan is None and time.monotonic() < deadline:
+        # The line changes on the renderer's ticks, not with the state: read it as it goes.
+        lines.append(app.planner_panel.stats.content)
+        time.sleep(0.05)
+    done = app.state.snapshot()
+    assert done.plan is not None and done.plan.reason == "timeout", done.plan
     # Not 5.5 s here: the worker yields the CPU to the browser (and to anything else on a
     # shared machine), and what runs after the deadline runs that slowly too (6-7 s seen
     # with a load of 8 on 2 cores; 5.0 s here and from the command line on a quiet machine).
