@@ -247,21 +247,20 @@ def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
     elbow comes down onto it)."""
     model = scene.model
     yield start
-    if options.restarts:
-        rng = rng if rng is not None else np.random.default_rng(0)  # not per warm start
+    if not options.restarts:
+        return
+    rng = rng if rng is not None else np.random.default_rng(0)  # not per warm start
     # Only the joints that move a hand are drawn: the IK never moves the others (a head),
     # and a grasp with the head turned at random is one the carry cannot join to the
     # other end's grasp, which keeps it still.
     moving = np.zeros(model.nv, dtype=bool)
-    moving[sorted(set.union(*_hand_chains(scene)))] = True
+    moving[list(frozenset.union(*scene.hand_dofs))] = True
     for attempt in range(options.restarts):
         if attempt < len(REDUNDANT_TURNS):
             yield failed[0][0] + REDUNDANT_TURNS[attempt] * scene.redundant_direction
         else:
             drawn = rng.normal(0.0, options.restart_spread, model.nv)
             yield np.where(moving, scene.q_rest + drawn, start)
-    if not options.restarts:
-        return
     kind, count = "collision", options.arm_restarts
     if not any(a[2] == kind for a in failed):  # seldom a grasp, and most refusals: fewer
         kind, count = "joint_limits", count // 4
@@ -283,17 +282,8 @@ def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
 def arm_indices(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """The q indices (one per degree of freedom) of the joints that move only the left
     hand, and only the right (the joints between the root and both hands, a chest, out)."""
-    left, right = _hand_chains(scene)
+    left, right = scene.hand_dofs
     return np.array(sorted(left - right)), np.array(sorted(right - left))
-
-
-def _hand_chains(scene: Scene) -> list[set[int]]:
-    """The q indices of the joints that move the left hand, and the right."""
-    model = scene.model
-    return [
-        {model.joints[j].idx_v for j in model.supports[model.frames[frame].parentJoint] if j > 0}
-        for frame in scene.hand_ids
-    ]
 
 
 def _grasp_result(q, verdict: GraspVerdict, reason, message, iterations, started) -> GraspResult:

@@ -7,6 +7,7 @@ the profile's own), the limits filled in; and what the scene asks of the kinemat
 
 from __future__ import annotations
 
+import functools
 import math
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
@@ -115,20 +116,16 @@ class Reach:
     joint: str
     zero: np.ndarray
 
-    @property
+    @functools.cached_property
     def wrist_distance(self) -> float:
         """How far the wrist is from the hand frame (a hand turned by an angle moves it by
         at most that angle times this)."""
         return math.hypot(*self.wrist)
 
     def distance(self, point: np.ndarray) -> float:
-        """Distance from `point` to the nearest position of the shoulder (in floats: the
-        grasp IK asks it before every solve, 20 000 times in a hard carry)."""
-        offset = [p - a for p, a in zip(point.tolist(), self.anchor.tolist())]
-        axis = self.axis.tolist()
-        along = sum(o * a for o, a in zip(offset, axis))
-        across = math.hypot(*(o - along * a for o, a in zip(offset, axis))) - self.radius
-        return math.hypot(across, along - self.height)
+        """Distance from `point` to the nearest position of the shoulder."""
+        along, radial = self._about_axis(point)
+        return math.hypot(math.hypot(*radial) - self.radius, along - self.height)
 
     def turns(self, point: np.ndarray, slack: float = 0.0) -> tuple[float, float] | None:
         """The turns of the first joint that bring the shoulder within `length + slack` of
@@ -136,10 +133,8 @@ class Reach:
         None when no turn does. The shoulder at turn t is at distance d with d^2 =
         rho^2 + radius^2 + dz^2 - 2 rho radius cos(t - centre), rho and centre the point's
         distance from the axis and direction about it."""
-        offset = [p - a for p, a in zip(point.tolist(), self.anchor.tolist())]
+        along, radial = self._about_axis(point)
         axis, zero = self.axis.tolist(), self.zero.tolist()
-        along = sum(o * a for o, a in zip(offset, axis))
-        radial = [o - along * a for o, a in zip(offset, axis)]
         rho = math.hypot(*radial)
         excess = rho**2 + self.radius**2 + (along - self.height) ** 2 - (self.length + slack) ** 2
         if rho * self.radius < 1e-12:  # the distance does not depend on the turn
@@ -158,6 +153,14 @@ class Reach:
             sum(c * a for c, a in zip(cross, axis)), sum(z * r for z, r in zip(zero, radial))
         )
         return centre, math.acos(cosine)
+
+    def _about_axis(self, point: np.ndarray) -> tuple[float, list[float]]:
+        """`point` from `anchor`: along the axis, and the part across it (in floats: the
+        grasp IK asks before every solve, 20 000 times in a hard carry)."""
+        offset = [p - a for p, a in zip(point.tolist(), self.anchor.tolist())]
+        axis = self.axis.tolist()
+        along = sum(o * a for o, a in zip(offset, axis))
+        return along, [o - along * a for o, a in zip(offset, axis)]
 
 
 def arm_reach(model: pin.Model, hand_frame: int) -> Reach | None:
@@ -207,11 +210,6 @@ def arm_reach(model: pin.Model, hand_frame: int) -> Reach | None:
     )
     pin.updateFramePlacement(model, data, hand_frame)
     in_hand = data.oMf[hand_frame].actInv(data.oMi[chain[wrist]].translation)
-    if wrist <= first:  # no joint after the shoulder: the hand frame itself
-        length, in_hand = (
-            float(np.linalg.norm(model.frames[hand_frame].placement.translation)),
-            np.zeros(3),
-        )
     anchor = model.jointPlacements[chain[0]]  # the first joint's parent is the world
     shoulder = in_anchor.translation
     along = float(shoulder @ axes[0])
@@ -500,6 +498,14 @@ def _chain(model: pin.Model, frame: int) -> list[int]:
     """The joints that move `frame`, from the root: pinocchio's `supports` of its joint,
     the universe left out."""
     return list(model.supports[model.frames[frame].parentJoint])[1:]
+
+
+def hand_dofs(model: pin.Model, hand_frames) -> tuple[frozenset[int], ...]:
+    """For each hand frame, the v indices of the joints that move it (a chest in each)."""
+    return tuple(
+        frozenset(model.joints[joint].idx_v for joint in _chain(model, frame))
+        for frame in hand_frames
+    )
 
 
 def joint_groups(model: pin.Model, hand_frames) -> tuple[tuple[str, tuple[str, ...]], ...]:

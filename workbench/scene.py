@@ -54,6 +54,7 @@ from workbench.robot_model import (
     build_robot_model,
     build_visual_model,
     frame_id,
+    hand_dofs,
     is_continuous,
     joint_groups,
     tangent_limits,
@@ -164,6 +165,9 @@ class Scene:
             None if reach is None else offset.act(reach.wrist)
             for offset, reach in zip(self.hook_offsets, self._reach)
         ]
+        self.hand_dofs = hand_dofs(model, self.hand_ids)
+        """The q indices (one per degree of freedom) of the joints that move the left hand,
+        and the right (a chest in both)."""
         self.joint_groups = joint_groups(model, self.hand_ids)
         """(group name, joint names) of the torso (joints of neither arm alone), the left
         arm and the right arm, each in model order; empty groups left out."""
