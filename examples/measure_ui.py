@@ -125,6 +125,7 @@ def measure_time_to_panel_beside_a_tab(app, browser, rounds: int, plan_seconds: 
         page = first.new_page()
         page.goto(app.url)
         expect(page.get_by_text("Start cube")).to_be_visible(timeout=WAIT * 1000)
+        open_tab(app, browser)  # the browser's second tab is slower
         idle, planning = [], []
         for _ in range(rounds):
             idle.append(open_tab(app, browser))
@@ -317,7 +318,6 @@ def main():
                 if "panel" in chosen:
                     measure_time_to_panel(app, browser, args.rounds)
                 if "panel-beside-a-tab" in chosen:
-                    open_tab(app, browser)  # the browser's first tab is slower
                     measure_time_to_panel_beside_a_tab(app, browser, args.rounds, args.plan_seconds)
                 browser.close()
         if "previews" in chosen:

@@ -220,6 +220,34 @@ def drag_arrow(page, app, placement: Placement, axis: str, metres: float) -> Non
     page.mouse.up()
 
 
+def panel_rounds(browser, app, plan_options: dict, plan_runs) -> list[tuple[float, float]]:
+    """Three rounds of a new tab's seconds to its panel: on the idle server, then during a
+    plan with `plan_options` once `plan_runs()` says it has begun. The tab opened during the
+    plan must get its panel before the plan ends (the server never waits on the worker)."""
+    rounds = []
+    for _ in range(3):
+        idle = time_to_panel(browser, app)
+        set_plan_options(app, plan_options)
+        ticket = app.planner_panel.plan()
+        try:
+            assert plan_runs(), "the plan does not run"
+            planning = time_to_panel(browser, app)
+            assert app.runner.running == "plan", "the plan ended before the tab had its panel"
+        finally:
+            app.runner.cancel()
+            assert ticket.wait(WAIT) is not None
+        rounds.append((idle, planning))
+    return rounds
+
+
+def write_rounds(what: str, rounds, file_name: str) -> None:
+    """Print the rounds' seconds and the median of their ratios, and write them down."""
+    ratio = statistics.median(planning / idle for idle, planning in rounds)
+    line = f"{what}, (idle, during a plan) s: {rounds}; {ratio:.2f}x"
+    print(line)
+    (ARTIFACTS / file_name).write_text(line + "\n")
+
+
 # ---------------------------------------------------------------------------- tests
 
 
@@ -230,26 +258,16 @@ def test_a_tab_opened_during_a_long_plan_gets_its_panel_while_the_plan_runs(fres
     worker), and the seconds of both are written down."""
     app = fresh
     time_to_panel(browser, app)  # the browser's first tab is slower
-    set_plan_options(app, {**LONG_PLAN, "time_limit": 30.0})
-    rounds = []
-    for _ in range(3):
-        idle = time_to_panel(browser, app)
-        ticket = app.planner_panel.plan()
-        try:
-            assert app.planner_panel.buffer.wait_for_nodes(50, WAIT), "the plan does not run"
-            planning = time_to_panel(browser, app)
-            assert app.runner.running == "plan", "the plan ended before the tab had its panel"
-        finally:
-            app.runner.cancel()
-            assert ticket.wait(WAIT) is not None
-        rounds.append((idle, planning))
-    # The bound is that each tab got its panel while the plan ran (asserted above). The
-    # seconds are a figure, not a pass mark: on a shared machine their ratio swings
-    # (0.8-1.9x seen here); examples/measure_ui.py measures it.
-    ratio = statistics.median(planning / idle for idle, planning in rounds)
-    line = f"new tab, (idle, during a plan) s: {rounds}; {ratio:.2f}x"
-    print(line)
-    (ARTIFACTS / "panel-during-a-plan.txt").write_text(line + "\n")
+    rounds = panel_rounds(
+        browser,
+        app,
+        {**LONG_PLAN, "time_limit": 30.0},
+        lambda: app.planner_panel.buffer.wait_for_nodes(50, WAIT),
+    )
+    # The bound is that each tab got its panel while the plan ran (asserted in
+    # `panel_rounds`). The seconds are a figure, not a pass mark: on a shared machine their
+    # ratio swings (0.8-1.9x seen here); examples/measure_ui.py measures it.
+    write_rounds("new tab", rounds, "panel-during-a-plan.txt")
 
 
 def test_a_new_tab_beside_a_rendering_tab_gets_its_panel_while_the_plan_runs(
@@ -261,31 +279,17 @@ def test_a_new_tab_beside_a_rendering_tab_gets_its_panel_while_the_plan_runs(
     sent ahead of the meshes: 18.7 s during a 60 s plan against 11.1 s idle, 1.7x.)"""
     app = fresh
     first, _ = open_page(browser, app, responsive=False)
-    rounds = []
     try:
         time_to_panel(browser, app)  # the browser's second tab is slower too
-        for _ in range(3):
-            idle = time_to_panel(browser, app)
-            set_plan_options(app, LONG_PLAN)
-            ticket = app.planner_panel.plan()
-            set_plan_options(app, {})
-            try:
-                # The plan stage runs (beside a rendering tab the worker, which yields the
-                # CPU, may grow its trees slowly on a busy machine).
-                assert app.state.wait_for(lambda s: s.stage == "plan", WAIT), "no plan runs"
-                planning = time_to_panel(browser, app)
-                assert app.runner.running == "plan", "the plan ended before the tab's panel"
-            finally:
-                app.runner.cancel()
-                assert ticket.wait(WAIT) is not None
-            rounds.append((idle, planning))
+        # The plan stage runs (beside a rendering tab the worker, which yields the CPU, may
+        # grow its trees slowly on a busy machine).
+        rounds = panel_rounds(
+            browser, app, LONG_PLAN, lambda: app.state.wait_for(lambda s: s.stage == "plan", WAIT)
+        )
     finally:
         first.close()
-    ratio = statistics.median(planning / idle for idle, planning in rounds)
-    line = f"new tab beside a rendering tab, (idle, during a plan) s: {rounds}; {ratio:.2f}x"
-    print(line)
     record_property("panel_beside_a_tab_rounds", rounds)
-    (ARTIFACTS / "panel-beside-a-tab.txt").write_text(line + "\n")
+    write_rounds("new tab beside a rendering tab", rounds, "panel-beside-a-tab.txt")
     # As above: the bound is the panel while the plan runs; the ratio is a figure (1.1-2.3x
     # seen on a shared machine), measured by examples/measure_ui.py.
 
