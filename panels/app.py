@@ -26,14 +26,17 @@ from pathlib import Path
 
 import viser
 
+from panels.context import PageContext
 from panels.jobs import JobRunner
 from panels.library import ScenarioLibrary, default_scenarios_dir
+from panels.live import LivePlan, LiveRun
 from panels.motion_panel import MotionPanel
 from panels.notify import Notifier
 from panels.planner_panel import PlannerPanel
 from panels.renderer import Renderer
 from panels.run_panel import RunPanel
 from panels.runner import PipelineRunner
+from panels.scene_edits import SceneEdits
 from panels.scene_panel import ScenePanel
 from panels.state import WorkbenchState
 from workbench.cases import SCENARIOS_DIR
@@ -91,25 +94,45 @@ class WorkbenchApp:
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         self.notifier = Notifier(self.server, self.state)
         self.jobs = JobRunner(name="workbench-previews")
-        self.scene_panel = ScenePanel(self)
-        self.scene_panel.reset_view()  # the robot, the cubes, the goal in sight
-        self.planner_panel = PlannerPanel(self)
-        self.motion_panel = MotionPanel(self)
-        self.run_panel = RunPanel(self)
-        # The scene after every panel's GUI: a new tab shows the panel before the meshes.
-        self.scene_panel.draw_scene()
-        self.motion_panel.draw_scene()
+        self.renderer = Renderer(self.state)
+        live_plan, live_run = LivePlan(), LiveRun()
         self.runner = PipelineRunner(
             self.state,
             self.assets_dir,
-            live=[self.planner_panel.on_event, self.motion_panel.on_event],
+            live=[live_plan.on_event, live_run.on_event],
             budget=recording_budget,
         )
         self.runner.prepare(scenario)
+        context = PageContext(
+            server=self.server,
+            state=self.state,
+            notifier=self.notifier,
+            jobs=self.jobs,
+            runner=self.runner,
+            renderer=self.renderer,
+            live_plan=live_plan,
+            live_run=live_run,
+            library=self.library,
+            assets_dir=self.assets_dir,
+            recordings_dir=self.recordings_dir,
+            recording_budget=recording_budget,
+        )
+        # Each panel gets what it needs of another in its constructor; `ORDER` keeps
+        # their folders in reading order (the run panel is built before the scene panel,
+        # which calls its `dropped`).
+        self.edits = SceneEdits(context)
+        self.planner_panel = PlannerPanel(context)
+        self.run_panel = RunPanel(context, inputs=self.planner_panel.inputs, edits=self.edits)
+        self.scene_panel = ScenePanel(context, self.edits, on_drop=self.run_panel.dropped)
+        self.scene_panel.reset_view()  # the robot, the cubes, the goal in sight
+        self.motion_panel = MotionPanel(context, robot=self.scene_panel.robot_view)
+        # The scene after every panel's GUI: a new tab shows the panel before the meshes.
+        self.scene_panel.draw_scene()
+        self.motion_panel.draw_scene()
         panels = (self.scene_panel, self.planner_panel, self.motion_panel, self.run_panel)
         title = _Title(self.server, workbench_label(scene))
-        self.renderer = Renderer(self.state, (self.notifier, title, *panels))
-        self.scene_panel.refresh_previews()
+        self.renderer.start((self.notifier, title, *panels))
+        self.edits.refresh_previews()
         log.info("workbench serving %s at %s", scenario.name, self.url)
 
     # ------------------------------------------------------------------ API

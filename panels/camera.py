@@ -86,6 +86,16 @@ def framing(scene: Scene, scenario: Scenario) -> View:
     return View(tuple(float(v) for v in chosen + shift), tuple(float(v) for v in centre + shift))
 
 
+def frame_all(server, snapshot) -> View:
+    """Frame `snapshot`'s scene (`framing`) in every open page (a `viser.ViserServer`'s
+    clients) and in pages opened later; the view."""
+    view = framing(snapshot.scene, snapshot.scenario)
+    for camera in (server.initial_camera, *(c.camera for c in server.get_clients().values())):
+        camera.position = view.position  # viser moves look_at with it: then set it
+        camera.look_at = view.look_at
+    return view
+
+
 def _corners(obstacle) -> list[np.ndarray]:
     placement = obstacle.placement.se3()
     half = np.array(obstacle.size) / 2

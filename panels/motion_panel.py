@@ -19,24 +19,21 @@ them stays on screen.
 from __future__ import annotations
 
 import math
-import threading
-from typing import TYPE_CHECKING
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
 
 from panels import timeline as timelines
+from panels.context import ORDER, PageContext
 from panels.plots import TimePlot
+from panels.robot_view import RobotView
 from panels.rotations import wxyz_of_xyzw
 from panels.runner import Ticket
 from panels.state import Snapshot
 from panels.widgets import failure, in_mm, said_once, set_disabled
 from workbench import palette
 from workbench.control import HELD
-from workbench.events import Event, Progress, SimSteps, StageStarted
-
-if TYPE_CHECKING:
-    from panels.app import WorkbenchApp
 
 SOURCES = ("path", "trajectory", "simulation")
 SPEEDS = {"0.25x": 0.25, "0.5x": 0.5, "1x": 1.0, "2x": 2.0, "4x": 4.0}
@@ -44,47 +41,30 @@ PLOT_POINTS = 800
 """Samples per plotted series: enough for the eye, small enough to resend with the cursor."""
 CURSOR_HZ = 8.0
 """Highest rate at which the plots' time line follows the slider (each move resends them)."""
-
-
-class _LiveRun:
-    """The simulation's latest state, written by the worker's listener, read by the
-    renderer."""
-
-    def __init__(self):
-        self._lock = threading.Lock()
-        self._latest: tuple[np.ndarray, np.ndarray] | None = None
-        self._fraction = 0.0
-
-    def reset(self):
-        with self._lock:
-            self._latest, self._fraction = None, 0.0
-
-    def add(self, steps: SimSteps):
-        with self._lock:
-            self._latest = (steps.q[-1].copy(), steps.cube[-1].copy())
-
-    def progress(self, fraction: float):
-        with self._lock:
-            self._fraction = fraction
-
-    def latest(self):
-        with self._lock:
-            return self._latest, self._fraction
+LIVE_HZ = 10.0
+"""Highest rate at which the running simulation is drawn: each pose redraws every open
+tab, and a tab's software WebGL takes the CPU the simulation runs on (the playback that
+follows, from the timeline, is drawn at the renderer's rate)."""
 
 
 class MotionPanel:
-    def __init__(self, app: WorkbenchApp):
-        self.app = app
-        server = app.server
+    def __init__(self, context: PageContext, robot: Callable[[], RobotView | None]):
+        self.context = context
+        self.robot = robot
+        """The robot as drawn now (the scene panel's: another after a load)."""
+        server = context.server
         self.timelines: dict[str, timelines.Timeline] = {}
         self._sources_of: dict[str, object] = {}
-        self._live = _LiveRun()
+        self._live = context.live_run
         self._playing = False
         self._clock: float | None = None
         self._cursor_at = 0.0
+        self._live_drawn_at = 0.0
         self._drawn_control = None
         self._slider_line: timelines.Timeline | None = None
-        with server.gui.add_folder("Trajectory and simulation"):
+        with server.gui.add_folder(
+            "Trajectory and simulation", order=ORDER["Trajectory and simulation"]
+        ):
             self.trajectory_button = server.gui.add_button("Build trajectory", disabled=True)
             self.simulate_button = server.gui.add_button("Simulate", disabled=True)
             self.progress = server.gui.add_progress_bar(0.0, visible=False)
@@ -112,15 +92,15 @@ class MotionPanel:
         self.trajectory_button.on_click(lambda _: self.trajectory())
         self.simulate_button.on_click(lambda _: self.simulate())
         self.source.on_update(lambda _: self._source_changed())
-        self.time_slider.on_update(lambda _: app.renderer.invalidate())
+        self.time_slider.on_update(lambda _: context.renderer.invalidate())
         self.play_button.on_click(lambda _: self.toggle_play())
         self.cube = None
 
     def draw_scene(self) -> None:
         """The simulated cube (hidden until a run plays), after every panel's GUI."""
-        self.cube = self.app.server.scene.add_box(
+        self.cube = self.context.server.scene.add_box(
             "/playback/cube",
-            dimensions=self.app.state.snapshot().scenario.cube.size,
+            dimensions=self.context.state.snapshot().scenario.cube.size,
             color=palette.CARRIED,
             visible=False,
         )
@@ -129,26 +109,17 @@ class MotionPanel:
 
     def trajectory(self) -> Ticket | None:
         """Build the trajectory of the plan on the page (the run's next stage)."""
-        return self.app.runner.start("trajectory", self.app.state.snapshot().inputs)
+        return self.context.runner.start("trajectory", self.context.state.snapshot().inputs)
 
     def simulate(self) -> Ticket | None:
         """Simulate the trajectory on the page (the run's next stage)."""
-        return self.app.runner.start("simulate", self.app.state.snapshot().inputs)
-
-    def on_event(self, event: Event) -> None:
-        """The worker's events (listener thread): keep the latest simulated state only."""
-        if isinstance(event, SimSteps) and len(event):
-            self._live.add(event)
-        elif isinstance(event, Progress) and event.stage == "control":
-            self._live.progress(event.fraction or 0.0)
-        elif isinstance(event, StageStarted) and event.name == "control":
-            self._live.reset()
+        return self.context.runner.start("simulate", self.context.state.snapshot().inputs)
 
     def toggle_play(self) -> None:
         """Play or pause (the renderer moves the slider)."""
         self._clock = None
         self._playing = not self._playing and self.source.value in self.timelines
-        self.app.renderer.invalidate()
+        self.context.renderer.invalidate()
 
     def stop(self) -> None:
         self._playing = False
@@ -179,7 +150,8 @@ class MotionPanel:
         if self._playing:
             self._advance(now)
             self._draw_placement(snapshot)
-        elif snapshot.stage == "control":
+        elif snapshot.stage == "control" and now - self._live_drawn_at >= 1.0 / LIVE_HZ:
+            self._live_drawn_at = now
             self._draw_placement(snapshot)
         if now - self._cursor_at >= 1.0 / CURSOR_HZ:
             self._cursor_at = now
@@ -226,7 +198,7 @@ class MotionPanel:
 
     def _source_changed(self) -> None:
         """The dropdown's callback: the next render sets the slider for the new source."""
-        self.app.renderer.invalidate()
+        self.context.renderer.invalidate()
 
     def _configure_slider(self) -> None:
         """Fit the slider to the chosen timeline when it changed (rewound to 0)."""
@@ -245,7 +217,7 @@ class MotionPanel:
     def _draw_placement(self, snapshot: Snapshot) -> None:
         """The robot and the cube: the running simulation, else the chosen timeline at the
         slider's time, else the start cube's grasp (and no carried cube)."""
-        robot = self.app.scene_panel.robot
+        robot = self.robot()
         cube = None
         latest, fraction = self._live.latest()
         line = self.timelines.get(self.source.value)

@@ -23,7 +23,7 @@ class Notifier:
         self._server = server
         self._state = state
         self._shown: Notice | None = None
-        self.status = server.gui.add_markdown("Ready.")
+        self.status = server.gui.add_markdown("Ready.", order=0.0)  # above every panel
 
     def error(self, title: str, error: BaseException | str, trace: bool = True) -> None:
         """A failure the user must see; the last good result stays on screen. `trace`:

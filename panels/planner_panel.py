@@ -17,24 +17,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
-from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
 
+from panels.context import ORDER, PageContext
 from panels.rotations import wxyz
 from panels.runner import JOBS, Ticket
 from panels.state import Snapshot, StageInputs
-from panels.tree_view import TreeBuffer, TreeView
+from panels.tree_view import TreeView
 from panels.widgets import failure, in_mm, legend, refused_note, set_disabled
 from workbench import palette
-from workbench.events import Event, PhaseStarted, StageStarted, TreeExtended
 from workbench.pipeline import PipelineOptions
 from workbench.planner import PlanOptions
-
-if TYPE_CHECKING:
-    from panels.app import WorkbenchApp
 
 TREE_REDRAW_HZ = 10.0
 """Highest rate at which the live trees are sent to the pages (each redraw sends the
@@ -62,15 +57,13 @@ DEGREES = frozenset({"rotation_step", "joint_step", "margin_yaw"})
 
 
 class PlannerPanel:
-    def __init__(self, app: WorkbenchApp):
-        self.app = app
-        server = app.server
-        self.buffer = TreeBuffer()
+    def __init__(self, context: PageContext):
+        self.context = context
+        server = context.server
+        self.live = context.live_plan
+        self.buffer = self.live.trees
         self.trees = TreeView(server, buffer=self.buffer)
         self._last_redraw = 0.0
-        self._plan_started: float | None = None
-        self._attempt = 0
-        """The carry attempt running (1, 2...; 0 before the carry), from the events."""
         self._drawn_plan = None
         self.trail = None
         """The carried cube along the carry as drawn (batched boxes), None without a plan."""
@@ -78,11 +71,11 @@ class PlannerPanel:
         self.hand_paths: list = []
         """The hands' paths drawn, one line-segments object per phase but the carry."""
         self.option_inputs: dict = {}
-        with server.gui.add_folder("Planner"):
+        with server.gui.add_folder("Planner", order=ORDER["Planner"]):
             # The options in plain sight: a collapsed folder of them looks like an empty input.
             self._add_option_inputs(server)
             self.seed_input = server.gui.add_number(
-                "Seed", int(app.state.snapshot().seed), min=0, step=1
+                "Seed", int(context.state.snapshot().seed), min=0, step=1
             )
             self.plan_button = server.gui.add_button("Plan")
             self.refused = server.gui.add_markdown("")
@@ -91,8 +84,8 @@ class PlannerPanel:
             self.stats = server.gui.add_markdown("")
             self.legend = server.gui.add_markdown(legend())
         self.plan_button.on_click(lambda _: self.plan())
-        self.cancel_button.on_click(lambda _: self.app.runner.cancel())
-        self.seed_input.on_update(lambda _: app.state.update(seed=int(self.seed_input.value)))
+        self.cancel_button.on_click(lambda _: self.context.runner.cancel())
+        self.seed_input.on_update(lambda _: context.state.update(seed=int(self.seed_input.value)))
 
     def _add_option_inputs(self, server):
         for field in dataclasses.fields(PlanOptions):
@@ -133,31 +126,14 @@ class PlannerPanel:
 
     def inputs(self, **overrides) -> StageInputs:
         """What Plan and Run all run on: the scenario, the panel's options, the seed."""
-        snapshot = self.app.state.snapshot()
+        snapshot = self.context.state.snapshot()
         return StageInputs(
             snapshot.scenario, PipelineOptions(plan=self.options(**overrides)), snapshot.seed
         )
 
     def plan(self, **overrides) -> Ticket | None:
         """Plan from the start to the goal (the grasp and plan stages, in the worker)."""
-        return self.app.runner.start("plan", self.inputs(**overrides))
-
-    def on_event(self, event: Event) -> None:
-        """The worker's events (listener thread): keep the growing trees."""
-        if isinstance(event, TreeExtended):
-            self.buffer.add(
-                event.tree,
-                event.parent_index,
-                event.node_index,
-                event.placement.translation,
-                event.iteration,
-            )
-        elif isinstance(event, StageStarted) and event.name == "plan":
-            self.buffer.reset()
-            self._plan_started = time.monotonic()
-            self._attempt = 0
-        elif isinstance(event, PhaseStarted) and event.name == "carry":
-            self._attempt += 1
+        return self.context.runner.start("plan", self.inputs(**overrides))
 
     # ------------------------------------------------------------------ drawing
 
@@ -191,7 +167,7 @@ class PlannerPanel:
             return
         self._last_redraw = now
         self.trees.redraw()
-        started, inputs = self._plan_started, snapshot.inputs
+        (started, attempt), inputs = self.live.progress(), snapshot.inputs
         if snapshot.stage == "plan" and started is not None and inputs is not None:
             options = inputs.options.plan
             fraction = max(
@@ -200,7 +176,7 @@ class PlannerPanel:
             )
             self.progress.value = float(min(99.0, 100.0 * fraction))
             self.stats.content = _planning(
-                self._attempt, inputs.options.task.carry_attempts, now - started, options
+                attempt, inputs.options.task.carry_attempts, now - started, options
             )
 
     def _show_hands(self, plan, snapshot: Snapshot) -> None:
@@ -221,7 +197,7 @@ class PlannerPanel:
                 [np.stack([hands[:-1, side], hands[1:, side]], axis=1) for side in (0, 1)]
             )
             self.hand_paths.append(
-                self.app.server.scene.add_line_segments(
+                self.context.server.scene.add_line_segments(
                     f"/plan/hands/{phase.name}",
                     points=segments,
                     colors=palette.PHASES.get(phase.name, palette.CARRIED),
@@ -241,7 +217,7 @@ class PlannerPanel:
         picks = np.unique(np.linspace(0, len(path) - 1, min(len(path), TRAIL_CUBES)).astype(int))
         wxyzs = wxyz(np.array([path.placements[i].rotation for i in picks]))
         box = trimesh.creation.box(extents=snapshot.scenario.cube.size)
-        scene = self.app.server.scene
+        scene = self.context.server.scene
         self.trail = scene.add_batched_meshes_simple(
             "/plan/trail",
             box.vertices,

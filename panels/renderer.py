@@ -30,15 +30,21 @@ class Panel(Protocol):
 
 
 class Renderer:
-    def __init__(self, state: WorkbenchState, panels: Sequence[Panel], rate_hz: float = 30.0):
+    """Built before the panels (they call `invalidate`), drawing once `start` gives it them."""
+
+    def __init__(self, state: WorkbenchState, rate_hz: float = 30.0):
         self.state = state
-        self._panels = tuple(panels)
+        self._panels: tuple[Panel, ...] = ()
         self._period = 1.0 / rate_hz
         self._changed = threading.Condition()
         self._rendered = -1
         self._invalid = True
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="renderer", daemon=True)
+
+    def start(self, panels: Sequence[Panel]) -> None:
+        """Draw `panels`, in this order, from now on (once)."""
+        self._panels = tuple(panels)
         self._thread.start()
 
     def invalidate(self) -> None:
@@ -60,7 +66,8 @@ class Renderer:
 
     def stop(self, timeout: float = 2.0) -> None:
         self._stop.set()
-        self._thread.join(timeout)
+        if self._thread.is_alive():
+            self._thread.join(timeout)
 
     def _loop(self) -> None:
         while not self._stop.wait(self._period):

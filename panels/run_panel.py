@@ -9,30 +9,31 @@ folders (re-read every `LIST_REFRESH_S`, so a file deleted meanwhile leaves it),
 under a validated plain name, only in the library's folders (`panels.library`).
 
 "Replan on drop" (on by default): releasing a cube's gizmo where it may rest, with both
-grasps found, runs Run all at once (the scene panel calls `dropped`; the running job is
-cancelled first), the trees grow live, the trajectory and the simulation follow in the
-worker, and once delivered the robot plays the run (panels.motion_panel). A red cube
-starts nothing. The status line gives each stage's time as it finishes.
+grasps found, runs Run all at once (the scene panel calls `dropped`, as the app wired
+it; the running job is cancelled first), the trees grow live, the trajectory and the
+simulation follow in the worker, and once delivered the robot plays the run
+(panels.motion_panel). A red cube starts nothing. The status line gives each stage's
+time as it finishes.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
 
+from panels.camera import frame_all
+from panels.context import ORDER, PageContext
 from panels.jobs import Job
 from panels.library import ScenarioAccessError, ScenarioExists
 from panels.memory import release_freed_memory
 from panels.runner import Ticket
-from panels.state import Notice, Snapshot
+from panels.scene_edits import SceneEdits
+from panels.state import Notice, Snapshot, StageInputs
 from panels.widgets import failure, refused_note, set_disabled
 from workbench.pipeline import STAGES
 from workbench.scenario import ScenarioError, load_scenario
-
-if TYPE_CHECKING:
-    from panels.app import WorkbenchApp
 
 LIST_REFRESH_S = 2.0
 """How often the scenario list is re-read from its folders."""
@@ -42,18 +43,27 @@ LOAD_DRAWN_S = 30.0
 
 
 class RunPanel:
-    def __init__(self, app: WorkbenchApp):
-        self.app = app
-        server = app.server
-        names = tuple(app.library.names()) or (NO_SCENARIOS,)
-        current = app.state.snapshot().scenario.name
+    def __init__(
+        self,
+        context: PageContext,
+        inputs: Callable[[], StageInputs],
+        edits: SceneEdits,
+    ):
+        """`inputs`: what Run all runs on (the planner panel's options and seed);
+        `edits`: where a loaded scenario is made current."""
+        self.context = context
+        self.inputs = inputs
+        self.edits = edits
+        server = context.server
+        names = tuple(context.library.names()) or (NO_SCENARIOS,)
+        current = context.state.snapshot().scenario.name
         self._lock = threading.Lock()
-        self._library_note = f"Scenarios folder: `{app.library.save_folder}`"
+        self._library_note = f"Scenarios folder: `{context.library.save_folder}`"
         self._listed_at = time.monotonic()
         self._shown_name = current
         self._select: str | None = None
         """A name to list and select at the next tick (a scenario just saved)."""
-        with server.gui.add_folder("Run"):
+        with server.gui.add_folder("Run", order=ORDER["Run"]):
             self.run_button = server.gui.add_button("Run all", hint=f"Runs: {', '.join(STAGES)}")
             self.replan_checkbox = server.gui.add_checkbox(
                 "Replan on drop",
@@ -66,8 +76,8 @@ class RunPanel:
             self.record_checkbox = server.gui.add_checkbox(
                 "Record runs (.rrd)",
                 False,
-                hint=f"Run all writes a rerun recording into {app.recordings_dir}; the oldest "
-                f"go beyond {_bounds(app.recording_budget)}",
+                hint=f"Run all writes a rerun recording into {context.recordings_dir}; the oldest "
+                f"go beyond {_bounds(context.recording_budget)}",
             )
             self.recording = server.gui.add_markdown("")
             self.scenario_dropdown = server.gui.add_dropdown(
@@ -77,7 +87,7 @@ class RunPanel:
             )
             self.load_button = server.gui.add_button("Load", disabled=names == (NO_SCENARIOS,))
             self.save_name = server.gui.add_text(
-                "Save as", current, hint=f"A file name in {app.library.save_folder}"
+                "Save as", current, hint=f"A file name in {context.library.save_folder}"
             )
             self.save_button = server.gui.add_button("Save")
             self.overwrite_button = server.gui.add_button(
@@ -98,9 +108,9 @@ class RunPanel:
         """Every stage, in the worker, with the planner panel's options and seed; `play`:
         the robot plays the simulation once it is delivered."""
         record = bool(self.record_checkbox.value) if record is None else record
-        inputs = self.app.planner_panel.inputs()
-        return self.app.runner.start(
-            "run", inputs, record_to=self.app.recordings_dir if record else None, play=play
+        inputs = self.inputs()
+        return self.context.runner.start(
+            "run", inputs, record_to=self.context.recordings_dir if record else None, play=play
         )
 
     def dropped(self) -> Ticket | None:
@@ -110,7 +120,7 @@ class RunPanel:
         is never used (issue 25), and nothing runs on the one before it."""
         if not self.replan_checkbox.value:
             return None
-        snapshot = self.app.state.snapshot()
+        snapshot = self.context.state.snapshot()
         previews = (snapshot.start, snapshot.goal)
         if snapshot.refused or any(preview is None or not preview.ok for preview in previews):
             return None
@@ -122,32 +132,30 @@ class RunPanel:
         code) until the new scene is built, even while the preview thread finishes
         another job first."""
         try:
-            path = self.app.library.path_of(name)
+            path = self.context.library.path_of(name)
         except ScenarioAccessError as error:
             self._refuse("Load", error)
             return None
-        self.app.state.update(busy="load")
-        job = self.app.jobs.submit(
+        self.context.state.update(busy="load")
+        job = self.context.jobs.submit(
             "load",
             lambda cancel: self._load(path),
-            on_error=lambda error: self.app.notifier.error(f"Loading {name}", error),
+            on_error=lambda error: self.context.notifier.error(f"Loading {name}", error),
         )
         if job.outcome is not None:  # dropped at once (the preview thread is stopping)
-            self.app.state.update(busy=None)
+            self.context.state.update(busy=None)
         return job
 
     def _load(self, path: Path):
-        self.app.state.update(busy="load")
+        self.context.state.update(busy="load")
         try:
             scenario = load_scenario(path)
-            self.app.scene_panel.apply_scenario(
-                scenario, seed=int(scenario.seed), history=(), recording=None
-            )
-            self.app.scene_panel.reset_view()
+            self.edits.apply_scenario(scenario, seed=int(scenario.seed), history=(), recording=None)
+            frame_all(self.context.server, self.context.state.snapshot())
         finally:
-            self.app.state.update(busy=None)
-        self.app.state.update(notice=Notice("Loaded", str(path), notify=True))
-        if self.app.renderer.wait_rendered(LOAD_DRAWN_S):  # the old robot is drawn no more:
+            self.context.state.update(busy=None)
+        self.context.state.update(notice=Notice("Loaded", str(path), notify=True))
+        if self.context.renderer.wait_rendered(LOAD_DRAWN_S):  # the old robot is drawn no more:
             release_freed_memory()  # its models and meshes go back to the system
         return scenario
 
@@ -156,13 +164,13 @@ class RunPanel:
         that name is not replaced unless `overwrite`: the panel asks (its Overwrite
         button) and None is returned meanwhile."""
         self._ask(None)
-        snapshot = self.app.state.snapshot()
+        snapshot = self.context.state.snapshot()
         if snapshot.refused:  # the scenario holds the last valid placement, not the drop
             self._refuse("Save", ScenarioAccessError(snapshot.refused), "placement")
             return None
         scenario = snapshot.scenario
         try:
-            path = self.app.library.save(scenario, name, overwrite=overwrite)
+            path = self.context.library.save(scenario, name, overwrite=overwrite)
         except ScenarioExists as exists:
             self._ask(exists.path.stem)
             self._note(f"`{exists.path}` exists: **Overwrite** replaces it, or change the name")
@@ -171,12 +179,12 @@ class RunPanel:
             self._refuse("Save", error)
             return None
         except (ScenarioError, OSError) as error:
-            self.app.notifier.error("Save", error)
+            self.context.notifier.error("Save", error)
             return None
         with self._lock:
             self._select = path.stem
         self._note(f"Saved `{path}`")
-        self.app.state.update(notice=Notice("Saved", str(path), notify=True))
+        self.context.state.update(notice=Notice("Saved", str(path), notify=True))
         return path
 
     def overwrite(self) -> Path | None:
@@ -188,16 +196,16 @@ class RunPanel:
     def _ask(self, name: str | None) -> None:
         with self._lock:
             self._asked = name
-        self.app.renderer.invalidate()
+        self.context.renderer.invalidate()
 
     def _refuse(self, action: str, error: ScenarioAccessError, reason: str = "not allowed"):
         self._note(failure(f"{action} refused", reason, str(error)))
-        self.app.notifier.error(f"{action} refused", error, trace=False)
+        self.context.notifier.error(f"{action} refused", error, trace=False)
 
     def _note(self, text: str) -> None:
         with self._lock:
             self._library_note = text
-        self.app.renderer.invalidate()
+        self.context.renderer.invalidate()
 
     # ------------------------------------------------------------------ drawing
 
@@ -230,7 +238,7 @@ class RunPanel:
         if select is None and now - self._listed_at < LIST_REFRESH_S:
             return
         self._listed_at = now
-        names = tuple(self.app.library.names()) or (NO_SCENARIOS,)
+        names = tuple(self.context.library.names()) or (NO_SCENARIOS,)
         if tuple(self.scenario_dropdown.options) != names:
             self.scenario_dropdown.options = names
         if select in names:

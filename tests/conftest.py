@@ -125,7 +125,7 @@ def fresh(app, default_scenario):
     app.run_panel.record_checkbox.value = False
     app.run_panel.replan_checkbox.value = False  # the tests that drop a cube turn it on
     if app.state.snapshot().scenario.world_key() != default_scenario.world_key():
-        app.scene_panel.apply_scenario(default_scenario)  # a test before loaded another
+        app.edits.apply_scenario(default_scenario)  # a test before loaded another
         assert app.wait_idle(WAIT)
     set_plan_options(app, {})
     for which in ("start", "goal"):

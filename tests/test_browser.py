@@ -19,10 +19,10 @@ every visual check retakes screenshots until it holds or a deadline passes.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import os
 import shutil
-import statistics
 import time
 from pathlib import Path
 
@@ -220,30 +220,28 @@ def drag_arrow(page, app, placement: Placement, axis: str, metres: float) -> Non
     page.mouse.up()
 
 
-def panel_rounds(browser, app, plan_options: dict, plan_runs) -> list[tuple[float, float]]:
-    """Three rounds of a new tab's seconds to its panel: on the idle server, then during a
-    plan with `plan_options` once `plan_runs()` says it has begun. The tab opened during the
-    plan must get its panel before the plan ends (the server never waits on the worker)."""
-    rounds = []
-    for _ in range(3):
-        idle = time_to_panel(browser, app)
-        set_plan_options(app, plan_options)
-        ticket = app.planner_panel.plan()
-        try:
-            assert plan_runs(), "the plan does not run"
-            planning = time_to_panel(browser, app)
-            assert app.runner.running == "plan", "the plan ended before the tab had its panel"
-        finally:
-            app.runner.cancel()
-            assert ticket.wait(WAIT) is not None
-        rounds.append((idle, planning))
-    return rounds
+def panel_round(browser, app, plan_options: dict, plan_runs) -> tuple[float, float]:
+    """A new tab's seconds to its panel on the idle server, then during a plan with
+    `plan_options` once `plan_runs()` says it has begun. The tab opened during the plan
+    must get its panel before the plan ends (the server never waits on the worker). One
+    round: the seconds are a figure, and examples/measure_ui.py takes them in rounds."""
+    idle = time_to_panel(browser, app)
+    set_plan_options(app, plan_options)
+    ticket = app.planner_panel.plan()
+    try:
+        assert plan_runs(), "the plan does not run"
+        planning = time_to_panel(browser, app)
+        assert app.runner.running == "plan", "the plan ended before the tab had its panel"
+    finally:
+        app.runner.cancel()
+        assert ticket.wait(WAIT) is not None
+    return idle, planning
 
 
-def write_rounds(what: str, rounds, file_name: str) -> None:
-    """Print the rounds' seconds and the median of their ratios, and write them down."""
-    ratio = statistics.median(planning / idle for idle, planning in rounds)
-    line = f"{what}, (idle, during a plan) s: {rounds}; {ratio:.2f}x"
+def write_round(what: str, seconds: tuple[float, float], file_name: str) -> None:
+    """Print a round's seconds and their ratio, and write them down."""
+    idle, planning = seconds
+    line = f"{what}: {idle:.2f} s idle, {planning:.2f} s during a plan ({planning / idle:.2f}x)"
     print(line)
     (ARTIFACTS / file_name).write_text(line + "\n")
 
@@ -253,21 +251,21 @@ def write_rounds(what: str, rounds, file_name: str) -> None:
 
 def test_a_tab_opened_during_a_long_plan_gets_its_panel_while_the_plan_runs(fresh, browser):
     """First in the module: no other tab renders meanwhile (software WebGL on two cores).
-    Rounds of one tab on the idle server, then one during a 30 s plan: the tab opened
-    during the plan gets its panel before the plan ends (the server never waits on the
-    worker), and the seconds of both are written down."""
+    A tab on the idle server, then one during a 30 s plan: the tab opened during the
+    plan gets its panel before the plan ends (the server never waits on the worker), and
+    the seconds of both are written down."""
     app = fresh
     time_to_panel(browser, app)  # the browser's first tab is slower
-    rounds = panel_rounds(
+    seconds = panel_round(
         browser,
         app,
         {**LONG_PLAN, "time_limit": 30.0},
         lambda: app.planner_panel.buffer.wait_for_nodes(50, WAIT),
     )
-    # The bound is that each tab got its panel while the plan ran (asserted in
-    # `panel_rounds`). The seconds are a figure, not a pass mark: on a shared machine their
-    # ratio swings (0.8-1.9x seen here); examples/measure_ui.py measures it.
-    write_rounds("new tab", rounds, "panel-during-a-plan.txt")
+    # The bound is that the tab got its panel while the plan ran (asserted in
+    # `panel_round`). The seconds are a figure, not a pass mark: on a shared machine their
+    # ratio swings (0.8-1.9x seen here); examples/measure_ui.py measures it in rounds.
+    write_round("new tab", seconds, "panel-during-a-plan.txt")
 
 
 def test_a_new_tab_beside_a_rendering_tab_gets_its_panel_while_the_plan_runs(
@@ -275,7 +273,7 @@ def test_a_new_tab_beside_a_rendering_tab_gets_its_panel_while_the_plan_runs(
 ):
     """Issue 24, as a user sees it: a first tab stays open (and draws the growing trees
     during the plan); a new tab's seconds to its panel's text, idle against during a long
-    plan, in interleaved rounds; the median of the rounds' ratios. (Before the panel was
+    plan. (Before the panel was
     sent ahead of the meshes: 18.7 s during a 60 s plan against 11.1 s idle, 1.7x.)"""
     app = fresh
     first, _ = open_page(browser, app, responsive=False)
@@ -283,13 +281,13 @@ def test_a_new_tab_beside_a_rendering_tab_gets_its_panel_while_the_plan_runs(
         time_to_panel(browser, app)  # the browser's second tab is slower too
         # The plan stage runs (beside a rendering tab the worker, which yields the CPU, may
         # grow its trees slowly on a busy machine).
-        rounds = panel_rounds(
+        seconds = panel_round(
             browser, app, LONG_PLAN, lambda: app.state.wait_for(lambda s: s.stage == "plan", WAIT)
         )
     finally:
         first.close()
-    record_property("panel_beside_a_tab_rounds", rounds)
-    write_rounds("new tab beside a rendering tab", rounds, "panel-beside-a-tab.txt")
+    record_property("panel_beside_a_tab_seconds", seconds)
+    write_round("new tab beside a rendering tab", seconds, "panel-beside-a-tab.txt")
     # As above: the bound is the panel while the plan runs; the ratio is a figure (1.1-2.3x
     # seen on a shared machine), measured by examples/measure_ui.py.
 
@@ -609,8 +607,9 @@ def test_save_goes_to_the_users_folder_never_the_shipped_scenarios_and_asks_to_o
 
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))
     shipped = (SCENARIOS_DIR / "default.toml").read_bytes()
-    monkeypatch.setattr(app, "library", scenario_library())  # as `workbench serve` has it
     panel = app.run_panel
+    plain = dataclasses.replace(panel.context, library=scenario_library())
+    monkeypatch.setattr(panel, "context", plain)  # the library as `workbench serve` has it
     save = page.get_by_role("button", name="Save", exact=True)
     expect(save).to_be_enabled(timeout=WAIT * 1000)
     panel.save_name.value = "default"

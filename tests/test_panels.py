@@ -158,7 +158,7 @@ def test_a_drag_is_one_undo_step_and_undo_puts_the_cube_and_its_gizmo_back(fresh
     assert moved.scenario.cube_goal.yaw == pytest.approx(0.3)
     assert len(moved.history) == min(depth + 1, UNDO_DEPTH)
     assert not panel.undo_button.disabled
-    panel.undo().wait(WAIT)
+    fresh.edits.undo().wait(WAIT)
     assert fresh.wait_idle(WAIT)
     undone = fresh.state.snapshot()
     assert undone.scenario.cube_goal == before.scenario.cube_goal
@@ -200,13 +200,13 @@ def test_moving_the_obstacle_rebuilds_the_scene_or_says_why_it_cannot(fresh, def
     wall = default_scenario.obstacles[0]
     old_scene = fresh.state.snapshot().scene
     onto_start = Placement((0.33, -0.3, wall.placement.xyz[2]), 0.0)
-    panel.move_obstacle(0, onto_start)
+    fresh.edits.move_obstacle(0, onto_start)
     assert fresh.wait_idle(WAIT)
     assert fresh.state.snapshot().scene is old_scene
     assert tuple(int(c) for c in panel.obstacle_boxes[0].color) == COLORS["invalid"]
     assert "overlaps obstacle" in panel.obstacle_status.content
     moved = dataclasses.replace(wall.placement, xyz=(0.45, 0.4, wall.placement.xyz[2]))
-    panel.move_obstacle(0, moved)
+    fresh.edits.move_obstacle(0, moved)
     assert fresh.wait_idle(WAIT)
     snapshot = fresh.state.snapshot()
     assert snapshot.scene is not old_scene
@@ -214,7 +214,7 @@ def test_moving_the_obstacle_rebuilds_the_scene_or_says_why_it_cannot(fresh, def
     assert snapshot.start.ok and snapshot.goal.ok
     assert panel.obstacle_status.content == ""
     np.testing.assert_allclose(panel.obstacle_gizmos[0].position, moved.xyz)
-    panel.undo().wait(WAIT)
+    fresh.edits.undo().wait(WAIT)
     assert fresh.wait_idle(WAIT)
     assert fresh.state.snapshot().scenario.obstacles == default_scenario.obstacles
     np.testing.assert_allclose(panel.obstacle_gizmos[0].position, wall.placement.xyz)
@@ -226,7 +226,7 @@ def test_an_obstacle_dropped_where_it_is_refused_stays_there_and_nothing_runs(
     panel = fresh.scene_panel
     wall = default_scenario.obstacles[0]
     onto_start = Placement((0.33, -0.3, wall.placement.xyz[2]), 0.0)
-    panel.move_obstacle(0, onto_start)
+    fresh.edits.move_obstacle(0, onto_start)
     assert fresh.wait_idle(WAIT)
     snapshot = fresh.state.snapshot()
     assert snapshot.scenario.obstacles == default_scenario.obstacles  # never used
@@ -234,7 +234,7 @@ def test_an_obstacle_dropped_where_it_is_refused_stays_there_and_nothing_runs(
     np.testing.assert_allclose(panel.obstacle_gizmos[0].position, onto_start.xyz)
     assert fresh.planner_panel.plan() is None and fresh.run_panel.run_all() is None
     assert fresh.planner_panel.plan_button.disabled and fresh.run_panel.save_button.disabled
-    panel.move_obstacle(0, wall.placement)  # back where it was: a valid drop
+    fresh.edits.move_obstacle(0, wall.placement)  # back where it was: a valid drop
     assert fresh.wait_idle(WAIT)
     assert not fresh.state.snapshot().refused and not fresh.planner_panel.plan_button.disabled
 
@@ -752,7 +752,7 @@ def test_a_scenario_with_another_robot_and_box_redraws_them(
     and hooks, the robot views its profile (they used to keep the Nextage's 10 cm cube)."""
     panel = fresh.scene_panel
     try:
-        panel.apply_scenario(baxter_scenario)
+        fresh.edits.apply_scenario(baxter_scenario)
         assert fresh.wait_idle(WAIT)
         scene = fresh.state.snapshot().scene
         for box in panel.cube_boxes.values():
@@ -762,7 +762,7 @@ def test_a_scenario_with_another_robot_and_box_redraws_them(
             assert np.allclose(frame.position, offset.translation)
         assert scene.robot.name == "baxter" and panel.robot.model is scene.model
     finally:
-        panel.apply_scenario(default_scenario)
+        fresh.edits.apply_scenario(default_scenario)
         assert fresh.wait_idle(WAIT)
 
 

@@ -560,7 +560,7 @@ class Recorder:
         if cube is None:  # a free motion of the arms: no cube to draw
             return
         cube = np.asarray(cube, dtype=float)
-        strip = rr.LineStrips3D.columns(strips=[cube[:, :3]], radii=[0.002], colors=[(40, 90, 230)])
+        strip = rr.LineStrips3D.columns(strips=[cube[:, :3]], radii=[0.002], colors=[CARRIED])
         self._rec.send_columns(
             e.TRAJECTORY_CUBE, indexes=cols.indexes(sim=[0.0]), columns=strip.partition([1])
         )
