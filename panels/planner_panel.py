@@ -1,9 +1,10 @@
 """The planner panel: options, seed, Plan and Cancel, a progress bar, the live trees, the task.
 
-The options are made from `workbench.planner.PlanOptions` itself (every int, float and
-bool field, with its default and its unit), so the panel shows what the planner really
-takes. Plan runs the pipeline's grasp and plan stages in the worker process with these
-options and the seed, the same way Run all does. Tree nodes stream into a `TreeBuffer`
+The options are made from `workbench.planner.CarryOptions` itself (every int, float and
+bool field, with its default and its unit) and the task plan's time limit
+(`TaskOptions.time_limit`), so the panel shows what the planner really takes. Plan
+runs the pipeline's grasp and plan stages in the worker process with these options and
+the seed, the same way Run all does. Tree nodes stream into a `TreeBuffer`
 (the worker's listener only appends) and the renderer pushes the trees to the page at
 most `TREE_REDRAW_HZ`; when the plan ends the trees are redrawn from the result (the
 authoritative copy), the path is drawn as a trail of translucent cubes, with the stats
@@ -31,7 +32,8 @@ from panels.widgets import failure, in_mm, legend, refused_note, set_disabled
 from workbench import palette
 from workbench.events import Event, PhaseStarted, StageStarted, TreeExtended
 from workbench.pipeline import PipelineOptions
-from workbench.planner import PlanOptions
+from workbench.planner import CarryOptions
+from workbench.task import TaskOptions
 
 if TYPE_CHECKING:
     from panels.app import WorkbenchApp
@@ -56,7 +58,9 @@ LABELS = {
     "shortcut_attempts": "Shortcut tries",
 }
 """The inputs' labels in plain words, with their units (fields not here get their name);
-each input's hint names the option's field (`plan.rotation_step`: what `--set` takes)."""
+each input's hint names the option's field (`carry.rotation_step`: what `--set` takes)."""
+TASK_INPUTS = ("time_limit",)
+"""The inputs that are the task plan's options (`task.*`), not the carry's."""
 DEGREES = frozenset({"rotation_step", "joint_step", "margin_yaw"})
 """Angles shown in degrees (the options hold radians)."""
 
@@ -95,10 +99,12 @@ class PlannerPanel:
         self.seed_input.on_update(lambda _: app.state.update(seed=int(self.seed_input.value)))
 
     def _add_option_inputs(self, server):
-        for field in dataclasses.fields(PlanOptions):
+        carry = [("carry", field) for field in dataclasses.fields(CarryOptions)]
+        task = [("task", f) for f in dataclasses.fields(TaskOptions) if f.name in TASK_INPUTS]
+        for group, field in [carry[0], *task, *carry[1:]]:  # the two bounds side by side
             default = field.default
             label = LABELS.get(field.name, field.name.replace("_", " ").capitalize())
-            hint = f"plan.{field.name}"
+            hint = f"{group}.{field.name}"
             if isinstance(default, bool):
                 handle = server.gui.add_checkbox(label, default, hint=hint)
             elif isinstance(default, int):
@@ -125,18 +131,18 @@ class PlannerPanel:
 
     # ------------------------------------------------------------------ actions
 
-    def options(self, **overrides) -> PlanOptions:
-        """The PlanOptions the inputs say, with `overrides` on top."""
+    def options(self, **overrides) -> PipelineOptions:
+        """The options the inputs say (the carry's, the task plan's time limit), with
+        `overrides` on top."""
         values = {name: self.option_value(name) for name in self.option_inputs}
         values.update(overrides)
-        return PlanOptions(**values)
+        task = TaskOptions(**{name: values.pop(name) for name in TASK_INPUTS})
+        return PipelineOptions(carry=CarryOptions(**values), task=task)
 
     def inputs(self, **overrides) -> StageInputs:
         """What Plan and Run all run on: the scenario, the panel's options, the seed."""
         snapshot = self.app.state.snapshot()
-        return StageInputs(
-            snapshot.scenario, PipelineOptions(plan=self.options(**overrides)), snapshot.seed
-        )
+        return StageInputs(snapshot.scenario, self.options(**overrides), snapshot.seed)
 
     def plan(self, **overrides) -> Ticket | None:
         """Plan from the start to the goal (the grasp and plan stages, in the worker)."""
@@ -193,15 +199,13 @@ class PlannerPanel:
         self.trees.redraw()
         started, inputs = self._plan_started, snapshot.inputs
         if snapshot.stage == "plan" and started is not None and inputs is not None:
-            options = inputs.options.plan
+            carry, task = inputs.options.carry, inputs.options.task
             fraction = max(
-                self.buffer.iteration / max(1, options.max_iterations),
-                (now - started) / max(1e-9, options.time_limit),
+                self.buffer.iteration / max(1, carry.max_iterations),
+                (now - started) / max(1e-9, task.time_limit),
             )
             self.progress.value = float(min(99.0, 100.0 * fraction))
-            self.stats.content = _planning(
-                self._attempt, inputs.options.task.carry_attempts, now - started, options
-            )
+            self.stats.content = _planning(self._attempt, task, now - started)
 
     def _show_hands(self, plan, snapshot: Snapshot) -> None:
         """The hands' paths (left and right) of each phase of the task but the carry."""
@@ -287,10 +291,11 @@ def _stats(snapshot: Snapshot) -> str:
     return ""
 
 
-def _planning(attempt: int, attempts: int, elapsed: float, options: PlanOptions) -> str:
+def _planning(attempt: int, options: TaskOptions, elapsed: float) -> str:
     """The planner panel's line while a plan runs: the phase, the carry attempt, the time
     left of the plan's time limit (which bounds the whole task plan)."""
     left = max(0.0, options.time_limit - elapsed)
+    attempts = options.carry_attempts
     what = (
         "the ends (grasps, approach)" if not attempt else f"carry attempt {attempt} of {attempts}"
     )

@@ -7,13 +7,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from workbench.planner import PlanOptions
+from workbench.planner import CarryOptions
 
 WAIT = 300.0
 """The bound on every wait, which only a hung test reaches: each wait returns as soon as
 its condition holds (a job's end, a redraw), however slow a busy machine makes it."""
 LONG_PLAN = {"lift": 0.0, "margin_xy": 0.3, "time_limit": 300.0, "max_iterations": 1_000_000}
-"""Planner options with no way over the wall: the planner searches until cancelled."""
+"""The planner panel's inputs (the carry's options, the task plan's time limit) with no way
+over the wall: the planner searches until cancelled."""
 PLAN_TIME = 600.0
 """The tests' time limit for plans that must succeed, which a busy machine never reaches
 (it bounds the whole task plan, and the worker yields the CPU to everything else): the
@@ -26,9 +27,10 @@ def set_plan_options(app, values: dict) -> None:
     """Set the planner panel's inputs (defaults for the fields not in `values`, but a
     time limit that a busy machine never reaches: the iteration cap bounds a test's plan,
     so that its verdict does not depend on the machine's speed), and the seed to 0."""
-    defaults = PlanOptions(time_limit=PLAN_TIME)
+    defaults = CarryOptions()
     for name in app.planner_panel.option_inputs:
-        app.planner_panel.set_option(name, values.get(name, getattr(defaults, name)))
+        default = PLAN_TIME if name == "time_limit" else getattr(defaults, name)
+        app.planner_panel.set_option(name, values.get(name, default))
     app.state.update(seed=0)
 
 

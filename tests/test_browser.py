@@ -772,7 +772,7 @@ def test_the_page_reads_at_a_glance_legend_plain_labels_one_unit_and_a_cleared_s
         expect(legend).to_contain_text(entry, timeout=WAIT * 1000)
     expect(page.get_by_text("Cube turn step (deg)")).to_be_visible(timeout=WAIT * 1000)
     assert app.planner_panel.option_inputs["rotation_step"][0].value == pytest.approx(2.0)
-    assert app.planner_panel.options().rotation_step == pytest.approx(np.radians(2.0))
+    assert app.planner_panel.options().carry.rotation_step == pytest.approx(np.radians(2.0))
     assert "Rotation step (rad)" not in page.locator("body").inner_text()
     ended = app.planner_panel.plan().wait(WAIT)
     assert ended is not None and ended.failed_stage is None, ended

@@ -135,31 +135,32 @@ BAD_INPUT = [
         f"--recordings-dir: cannot write in {LAB_CASES}",
     ),
     (
-        ["run", "--set", "plan.max_iterations=-5"],
-        "--set plan.max_iterations=-5: must be at least 1",
+        ["run", "--set", "carry.max_iterations=-5"],
+        "--set carry.max_iterations=-5: must be at least 1",
     ),
-    (["run", "--set", "plan.time_limit=nan"], "--set plan.time_limit=nan: must be a finite"),
+    (["run", "--set", "task.time_limit=nan"], "--set task.time_limit=nan: must be a finite"),
     (
-        ["run", "--set", "plan.goal_bias=2"],
-        "--set plan.goal_bias=2: must be at least 0 and at most 1",
+        ["run", "--set", "carry.goal_bias=2"],
+        "--set carry.goal_bias=2: must be at least 0 and at most 1",
     ),
+    (["run", "--set", "plan.goal_bias=2"], "--set plan.goal_bias=2: must be at least 0 and"),
     (["run", "--set", "control.squeeze_force=hard"], "cannot use 'hard' for a float"),
     (
         ["run", "--set", "control.squeeze_force=1e308"],
         "--set control.squeeze_force=1e308: must be at least 0 and at most 200",
     ),
     (["run", "--set", "control.kp=1e9"], "--set control.kp=1e9: must be at least 0 and at most"),
-    (["run", "--set", "plan.no_such_option=1"], "--set plan.no_such_option=1: unknown setting"),
+    (["run", "--set", "carry.no_such_option=1"], "--set carry.no_such_option=1: unknown setting"),
     (
         ["run", "--set", "control.squeze_force=1"],
         "unknown setting; did you mean control.squeeze_force? (control has control.kp, "
         "control.kd, control.min_stiffness, control.squeeze_force,",
     ),
-    (["run", "--set", "nosuch.x=1"], "(expected stage.field, a stage one of grasp, plan, task,"),
-    (["run", "--set", "plan.max_iterations"], "--set plan.max_iterations: expected STAGE.FIELD"),
+    (["run", "--set", "nosuch.x=1"], "(expected stage.field, a stage one of grasp, carry, task,"),
+    (["run", "--set", "carry.max_iterations"], "--set carry.max_iterations: expected STAGE"),
     (
-        ["bench", "--cases", LAB_CASES, "--sweep", "plan.max_iterations=10,-5"],
-        "--sweep plan.max_iterations=10,-5: plan.max_iterations=-5: must be at least 1",
+        ["bench", "--cases", LAB_CASES, "--sweep", "carry.max_iterations=10,-5"],
+        "--sweep carry.max_iterations=10,-5: carry.max_iterations=-5: must be at least 1",
     ),
     (["run", "--stages", "grasp,nosuch"], "--stages grasp,nosuch: unknown stage"),
     (["bench", "--cases", LAB_CASES, "--case", "nosuch"], "--case: no case named nosuch"),
@@ -291,7 +292,7 @@ def workbench_command() -> str:
 # ---------------------------------------------------------------------------- interrupted
 
 
-SEARCH_UNTIL_STOPPED = ["plan.lift=0", "plan.max_iterations=1000000", "plan.time_limit=120"]
+SEARCH_UNTIL_STOPPED = ["carry.lift=0", "carry.max_iterations=1000000", "task.time_limit=120"]
 """lift 0 cannot clear the wall: the planner searches until its (raised) limits."""
 
 
@@ -419,9 +420,9 @@ def test_bench_sweep_runs_once_per_value(tmp_path, assets_args):
             "--stages",
             "plan",
             "--sweep",
-            "plan.max_iterations=1,500",
+            "carry.max_iterations=1,500",
             "--set",
-            "plan.bidirectional=false",
+            "carry.bidirectional=false",
             "--json",
             str(out),
             *assets_args,
@@ -433,6 +434,30 @@ def test_bench_sweep_runs_once_per_value(tmp_path, assets_args):
     capped, free = (run["cases"][0]["plan"] for run in data["runs"])
     assert capped["reason"] == "max_iterations"
     assert free["verified"]
+
+
+def test_the_old_plan_keys_still_work_saying_their_new_names_once(tmp_path, capsys, assets_args):
+    """`plan.*` (the carry's options, and the task plan's time limit) until the next
+    release: each is said once on stderr and the run, its report and its sweep name the
+    new key only."""
+    cases = tmp_path / "cases.toml"
+    cases.write_text(
+        'scenario = "default"\n[[case]]\nname = "lab"\n'
+        "start = { xyz = [0.33, -0.3, 0.93] }\ngoal = { xyz = [0.4, 0.11, 0.93] }\n"
+    )
+    out = tmp_path / "sweep.json"
+    argv = ["bench", "--cases", str(cases), "--stages", "plan", "--json", str(out)]
+    argv += ["--set", "plan.time_limit=60", "--sweep", "plan.max_iterations=1,500"]
+    assert main([*argv, *assets_args]) == 0
+    _, err = outputs(capsys)
+    renamed = "{} is now {}; the plan.* keys are accepted until the next release"
+    for old, new in (("time_limit", "task.time_limit"), ("max_iterations", "carry.max_iterations")):
+        assert err.count(renamed.format(f"plan.{old}", new)) == 1, err
+    data = json.loads(out.read_text())
+    assert data["sweep"]["setting"] == "carry.max_iterations"
+    capped, free = (run["cases"][0] for run in data["runs"])
+    assert capped["settings"] == {"task.time_limit": "60", "carry.max_iterations": "1"}
+    assert capped["plan"]["reason"] == "max_iterations" and free["plan"]["verified"]
 
 
 HEAVY = ("numpy", "pinocchio", "pybullet", "coal", "rerun")

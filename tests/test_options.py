@@ -12,8 +12,8 @@ from workbench.control import ControlOptions
 from workbench.grasp import GraspOptions
 from workbench.joint_path import JointPathOptions
 from workbench.options import OptionError, Range
-from workbench.pipeline import PipelineOptions, apply_setting
-from workbench.planner import PlanOptions
+from workbench.pipeline import PipelineOptions, apply_setting, pipeline_options
+from workbench.planner import CarryOptions
 from workbench.sim import SimOptions
 from workbench.task import TaskOptions
 from workbench.trajectory import TrajectoryOptions, TrajectoryTolerances
@@ -22,7 +22,7 @@ from workbench.workers import LocalProcesses, RayCluster
 EVERY_OPTIONS_CLASS = (
     TrajectoryTolerances,
     GraspOptions,
-    PlanOptions,
+    CarryOptions,
     TaskOptions,
     JointPathOptions,
     TrajectoryOptions,
@@ -55,9 +55,9 @@ def test_the_defaults_are_in_range_and_nan_is_refused_everywhere(options):
 @pytest.mark.parametrize(
     ("options", "field", "value", "problem"),
     [
-        (PlanOptions, "max_iterations", -5, "must be at least 1, not -5"),
-        (PlanOptions, "time_limit", -1.0, "must be more than 0, not -1.0"),
-        (PlanOptions, "goal_bias", 1.5, "must be at least 0 and at most 1, not 1.5"),
+        (CarryOptions, "max_iterations", -5, "must be at least 1, not -5"),
+        (TaskOptions, "time_limit", -1.0, "must be more than 0, not -1.0"),
+        (CarryOptions, "goal_bias", 1.5, "must be at least 0 and at most 1, not 1.5"),
         (GraspOptions, "restarts", -1, "must be at least 0, not -1"),
         (TrajectoryOptions, "velocity_scale", 1.5, "more than 0 and at most 1"),
         (ControlOptions, "batch_steps", 0, "must be at least 1, not 0"),
@@ -81,13 +81,46 @@ def test_no_limit_stays_allowed():
 
 
 def test_settings_go_through_the_same_checks_and_name_the_setting():
-    options = apply_setting(PipelineOptions(), "plan.max_iterations", "200")
-    assert options.plan.max_iterations == 200
+    options = apply_setting(PipelineOptions(), "carry.max_iterations", "200")
+    assert options.carry.max_iterations == 200
     with pytest.raises(OptionError) as error:
-        apply_setting(PipelineOptions(), "plan.max_iterations", "-5")
-    assert error.value.name == "plan.max_iterations"
+        apply_setting(PipelineOptions(), "carry.max_iterations", "-5")
+    assert error.value.name == "carry.max_iterations"
     assert error.value.problem == "must be at least 1, not -5"
-    with pytest.raises(OptionError, match="plan.time_limit: must be a finite number"):
-        apply_setting(PipelineOptions(), "plan.time_limit", "nan")
-    with pytest.raises(OptionError, match="plan.no_such: unknown setting"):
-        apply_setting(PipelineOptions(), "plan.no_such", "1")
+    with pytest.raises(OptionError, match="task.time_limit: must be a finite number"):
+        apply_setting(PipelineOptions(), "task.time_limit", "nan")
+    with pytest.raises(OptionError, match="carry.no_such: unknown setting"):
+        apply_setting(PipelineOptions(), "carry.no_such", "1")
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "value"),
+    [
+        ("plan.max_iterations", "carry.max_iterations", 200),
+        ("plan.bidirectional", "carry.bidirectional", False),
+        ("plan.time_limit", "task.time_limit", 5.0),
+    ],
+)
+def test_an_old_plan_key_sets_its_new_name_with_a_deprecation_naming_it(old, new, value):
+    with pytest.warns(FutureWarning) as warned:
+        options = apply_setting(PipelineOptions(), old, str(value))
+    assert [str(w.message) for w in warned] == [
+        f"{old} is now {new}; the plan.* keys are accepted until the next release"
+    ]
+    assert options == apply_setting(PipelineOptions(), new, str(value))
+    group, name = new.split(".")
+    assert getattr(getattr(options, group), name) == value
+
+
+def test_an_unknown_old_plan_key_is_matched_against_the_carrys_new_names():
+    with pytest.raises(OptionError) as error:
+        apply_setting(PipelineOptions(), "plan.max_iteratons", "1")
+    assert "did you mean carry.max_iterations" in error.value.problem
+    assert "(carry has carry.max_iterations," in error.value.problem
+
+
+def test_the_time_limit_bounds_each_stage_and_the_task_plan_unless_set():
+    options = pipeline_options((), 20.0)
+    assert options.stage_time_limit == 20.0 and options.task.time_limit == 20.0
+    options = pipeline_options((("task.time_limit", "5"),), 20.0)
+    assert options.stage_time_limit == 20.0 and options.task.time_limit == 5.0

@@ -12,7 +12,7 @@ import pytest
 from workbench.events import PathFound, PathImproved, TreeExtended
 from workbench.grasp import solve_grasp
 from workbench.path import GraspPath
-from workbench.planner import PlanOptions, plan_transport, verify_path
+from workbench.planner import CarryOptions, plan_transport, verify_path
 from workbench.scenario import Placement
 
 
@@ -157,7 +157,7 @@ def test_cancel_stops_the_planner(scene, default_scenario, grasps):
         elif isinstance(event, TreeExtended) and event.node_index >= 20:
             cancel.set()
 
-    options = PlanOptions(goal_bias=0.0)
+    options = CarryOptions(goal_bias=0.0)
     result = plan_transport(
         scene,
         default_scenario.cube_start,
@@ -174,7 +174,7 @@ def test_cancel_stops_the_planner(scene, default_scenario, grasps):
 
 
 def test_iteration_cap_is_reported(scene, default_scenario, grasps):
-    options = PlanOptions(max_iterations=1, goal_bias=0.0, bidirectional=False)
+    options = CarryOptions(max_iterations=1, goal_bias=0.0, bidirectional=False)
     result = plan_transport(
         scene,
         default_scenario.cube_start,
@@ -188,7 +188,7 @@ def test_iteration_cap_is_reported(scene, default_scenario, grasps):
 
 
 def test_single_tree_also_finds_a_path(scene, default_scenario, grasps):
-    options = PlanOptions(bidirectional=False)
+    options = CarryOptions(bidirectional=False)
     result = plan_transport(
         scene,
         default_scenario.cube_start,

@@ -42,8 +42,8 @@ def bench_files(tmp_path_factory, assets_args) -> dict[str, Path]:
     for variant in ("true", "false"):
         files[variant] = folder / f"iterations-{variant}.json"
         command = ["bench", "--cases", LAB_CASES, "--case", "lab-default", "--stages", "plan"]
-        command += ["--seeds", "2", "--set", f"plan.bidirectional={variant}"]
-        command += ["--sweep", "plan.max_iterations=2,300", "--json", str(files[variant])]
+        command += ["--seeds", "2", "--set", f"carry.bidirectional={variant}"]
+        command += ["--sweep", "carry.max_iterations=2,300", "--json", str(files[variant])]
         assert main([*command, *assets_args]) == 0
     files["control"] = folder / "delivery.json"
     command = ["bench", "--cases", LAB_CASES, "--case", "lab-default", "--case", "table2-02"]
@@ -97,28 +97,28 @@ def test_the_sweep_of_two_planner_variants_is_one_figure(bench_files, tmp_path, 
     out = tmp_path / "figures"
     files = [str(bench_files["true"]), str(bench_files["false"])]
     assert main(["plot", *files, "--out", str(out), "--metric", "plan.iterations"]) == 0
-    assert "sweep-plan.max_iterations.png" in capsys.readouterr().out
+    assert "sweep-carry.max_iterations.png" in capsys.readouterr().out
     check_figure(
         out,
-        "sweep-plan.max_iterations",
+        "sweep-carry.max_iterations",
         "verified runs (%)",
         "plan: iterations",
-        "plan.max_iterations (swept), log scale",
-        "plan.bidirectional=true",
-        "plan.bidirectional=false",
+        "carry.max_iterations (swept), log scale",
+        "carry.bidirectional=true",
+        "carry.bidirectional=false",
         source=read_json(bench_files["false"])["command"],
     )
     assert (
-        "--set plan.bidirectional=false --sweep plan.max_iterations=2,300"
+        "--set carry.bidirectional=false --sweep carry.max_iterations=2,300"
         in (read_json(bench_files["false"])["command"])
     )
     # Each file's verdicts per swept value, too.
-    check_figure(out, "verdicts-iterations-true", "runs (cases x seeds)", "plan.max_iterations=2")
+    check_figure(out, "verdicts-iterations-true", "runs (cases x seeds)", "carry.max_iterations=2")
 
 
 def test_verdicts_come_from_the_file_not_from_names_known_in_advance(bench_files):
     sweep = load_bench(bench_files["true"], read_json(bench_files["true"]))
-    assert sweep.setting == "plan.max_iterations" and sweep.values == ("2", "300")
+    assert sweep.setting == "carry.max_iterations" and sweep.values == ("2", "300")
     capped, free = sweep.runs
     assert {verdict(e, sweep.stages) for e in capped} == {"plan: max_iterations"}
     assert {verdict(e, sweep.stages) for e in free} == {OK}

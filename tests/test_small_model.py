@@ -23,9 +23,9 @@ import pytest
 from workbench.control import simulate_task, verify_delivery
 from workbench.grasp import solve_grasp, verify_grasp
 from workbench.path import GraspPath
-from workbench.planner import PlanOptions, plan_straight, plan_transport, verify_path
+from workbench.planner import CarryOptions, plan_straight, plan_transport, verify_path
 from workbench.sim import SimWorld
-from workbench.task import PHASES, plan_task, verify_task_plan
+from workbench.task import PHASES, TaskOptions, plan_task, verify_task_plan
 from workbench.task_trajectory import build_task_trajectory, verify_task_trajectory
 from workbench.trajectory import CONTROL_STEP_S, TrajectoryOptions, build_trajectory, limits
 
@@ -35,9 +35,10 @@ ARMS = {
     "right_arm": ("right_shoulder", "right_elbow", "right_wrist"),
 }
 WRISTS = ["left_wrist", "right_wrist"]
-CARRY = PlanOptions(time_limit=600.0)
-"""The carry's (and the task's) defaults but a time limit no run comes near: the searches
-are bounded by their iteration counts, so that a busy machine plans the same."""
+CARRY = CarryOptions()
+TIME_LIMIT = 600.0
+"""A time limit for the carry's search and the task plan that no run comes near: the
+searches are bounded by their iteration counts, so that a busy machine plans the same."""
 
 
 def _wrists(scene) -> list[int]:
@@ -77,6 +78,7 @@ def task_plan(two_arm_scene):
         two_arm_scene,
         scenario.cube_start,
         scenario.cube_goal,
+        options=TaskOptions(time_limit=TIME_LIMIT),
         rng=np.random.default_rng(0),
         carry=CARRY,
     )
@@ -170,7 +172,14 @@ def test_the_carry_planner_takes_the_box_over_the_wall(two_arm_scene, grasps):
     straight = plan_straight(scene, start, goal, grasps[0].q, CARRY)
     assert not straight.ok and straight.reason == "blocked", straight.message
     result = plan_transport(
-        scene, start, goal, grasps[0].q, grasps[1].q, CARRY, rng=np.random.default_rng(0)
+        scene,
+        start,
+        goal,
+        grasps[0].q,
+        grasps[1].q,
+        CARRY,
+        rng=np.random.default_rng(0),
+        time_limit=TIME_LIMIT,
     )
     assert result.ok, result.message
     assert verify_path(scene, result.path, start, goal).ok
@@ -190,7 +199,14 @@ def test_the_carry_turns_a_wrist_across_a_half_turn_in_one_chart(two_arm_scene, 
     scenario = scene.scenario
     start, goal = scenario.cube_start, scenario.cube_goal
     result = plan_transport(
-        scene, start, goal, grasps[0].q, grasps[1].q, CARRY, rng=np.random.default_rng(1)
+        scene,
+        start,
+        goal,
+        grasps[0].q,
+        grasps[1].q,
+        CARRY,
+        rng=np.random.default_rng(1),
+        time_limit=TIME_LIMIT,
     )
     assert result.ok, result.message
     left = _wrists(scene)[0]

@@ -17,7 +17,7 @@ from workbench.control import DeliveryTolerances, simulate_task
 from workbench.events import PathFound, PhaseStarted, TreeExtended
 from workbench.grasp import solve_grasp, solve_hands, verify_grasp
 from workbench.path import GraspPath
-from workbench.planner import PlanOptions, plan_straight, verify_path
+from workbench.planner import CarryOptions, plan_straight, verify_path
 from workbench.planner_types import BETWEEN
 from workbench.scenario import Obstacle, Placement
 from workbench.scene import Scene
@@ -311,7 +311,7 @@ def test_a_boxed_in_goal_says_what_stops_it(scene):
         *ACROSS_013,
         rng=np.random.default_rng(0),
         options=TaskOptions(carry_attempts=1),
-        carry=PlanOptions(max_iterations=300),
+        carry=CarryOptions(max_iterations=300),
     )
     assert not plan.ok and plan.reason == "max_iterations", plan.message
     assert "the goal's tree" in plan.message and "above the lifted goal" in plan.message
@@ -322,7 +322,7 @@ def test_a_boxed_in_goal_is_planned_again_from_another_grasp(scene):
     """The next carry starts from another grasp of the goal, outside the pocket: the plan
     is found, and verified, with a set-down that the arms stop short of 3 cm."""
     plan = plan_task(
-        scene, *ACROSS_013, rng=np.random.default_rng(0), carry=PlanOptions(max_iterations=300)
+        scene, *ACROSS_013, rng=np.random.default_rng(0), carry=CarryOptions(max_iterations=300)
     )
     assert plan.ok, plan.message
     assert "another grasp at the goal's end" in plan.phase("carry").message
@@ -342,7 +342,7 @@ def test_a_lift_stopped_short_counts_only_above_the_margin(scene, default_scenar
     stopped = dataclasses.replace(line, ok=False, reason="blocked", message="stopped: a test")
     for height, accepted in ((0.03, True), (0.04, False)):
         planner = TaskPlanner(
-            scene, TaskOptions(lift_height=height), PlanOptions(), None, None, None
+            scene, TaskOptions(lift_height=height), CarryOptions(), None, None, None
         )
         assert planner.stopped_short(stopped).ok is accepted
 
@@ -397,7 +397,7 @@ def test_verify_catches_a_carry_that_touches_something_between_two_waypoints(
 def test_searches_go_to_the_first_searched_grasp_then_one_to_each_of_the_next(scene):
     def budgets(searches: int) -> list[int]:
         options = TaskOptions(searched_candidates=searches)
-        return TaskPlanner(scene, options, PlanOptions(), None, None, None).search_budgets()
+        return TaskPlanner(scene, options, CarryOptions(), None, None, None).search_budgets()
 
     assert budgets(3) == [3, 1, 1]
     assert budgets(0) == []  # no searches at all, as the option says
@@ -440,7 +440,7 @@ class _FirstGraspsUnopenable(TaskPlanner):
 def test_a_pre_grasp_found_only_on_the_third_grasp(scene, default_scenario):
     resting = resting_placement(default_scenario, default_scenario.cube_start)
     planner = _FirstGraspsUnopenable(
-        scene, TaskOptions(), PlanOptions(), np.random.default_rng(0), None, None
+        scene, TaskOptions(), CarryOptions(), np.random.default_rng(0), None, None
     )
     end = next(planner.ends("start", resting, scene.q_rest, None))
     assert end.close.message.startswith("hands grasp 2,")
@@ -456,13 +456,13 @@ def test_no_pregrasp_only_after_every_grasp(scene, default_scenario):
     resting = resting_placement(default_scenario, default_scenario.cube_start)
     options = TaskOptions(grasp_restarts=30)
     every = list(
-        TaskPlanner(scene, options, PlanOptions(), np.random.default_rng(0), None, None).grasps(
+        TaskPlanner(scene, options, CarryOptions(), np.random.default_rng(0), None, None).grasps(
             "start", resting, None
         )
     )
     assert len(every) > 3
     planner = _FirstGraspsUnopenable(
-        scene, options, PlanOptions(), np.random.default_rng(0), None, None
+        scene, options, CarryOptions(), np.random.default_rng(0), None, None
     )
     planner.free_from = len(every) + 1
     with pytest.raises(Failed) as failure:
@@ -493,12 +493,14 @@ class _FirstLiftBent(TaskPlanner):
 def test_a_phase_that_fails_the_check_is_planned_again(scene, default_scenario):
     start, goal = default_scenario.cube_start, default_scenario.cube_goal
     planner = _FirstLiftBent(
-        scene, TaskOptions(), PlanOptions(), np.random.default_rng(0), None, None
+        scene, TaskOptions(), CarryOptions(), np.random.default_rng(0), None, None
     )
     plan = planner.run(start, goal, scene.q_rest, (None, None))
     assert plan.ok, plan.message
     assert verify_task_plan(scene, plan.phases, start, goal).ok
-    bent = _FirstLiftBent(scene, TaskOptions(), PlanOptions(), np.random.default_rng(0), None, None)
+    bent = _FirstLiftBent(
+        scene, TaskOptions(), CarryOptions(), np.random.default_rng(0), None, None
+    )
     first = next(bent.ends("start", resting_placement(default_scenario, start), scene.q_rest, None))
     assert not np.array_equal(first.lift.path.q, plan.phase("lift").path.q)
 
@@ -540,7 +542,7 @@ def test_verify_catches_an_approach_past_a_joint_limit(scene, default_scenario, 
     assert verdict.phase == "approach" and verdict.index == 1 and "LARM_JOINT0" in verdict.message
 
 
-def test_the_carrys_time_limit_bounds_the_whole_task_plan_all_attempts_together(
+def test_the_task_time_limit_bounds_the_whole_task_plan_all_attempts_together(
     scene, default_scenario
 ):
     """No way over the wall (no lift, wide margins): the plan ends at its time limit, the
@@ -553,7 +555,8 @@ def test_the_carrys_time_limit_bounds_the_whole_task_plan_all_attempts_together(
         default_scenario.cube_goal,
         rng=np.random.default_rng(0),
         on_event=lambda event: starts.append(event) if event == PhaseStarted("carry") else None,
-        carry=PlanOptions(lift=0.0, margin_xy=0.3, max_iterations=1_000_000, time_limit=limit),
+        options=TaskOptions(time_limit=limit),
+        carry=CarryOptions(lift=0.0, margin_xy=0.3, max_iterations=1_000_000),
     )
     assert plan.reason == "timeout", plan.message
     assert f"no path in {limit:g} s" in plan.message

@@ -7,8 +7,8 @@ import numpy as np
 
 from workbench.grasp import solve_grasp
 from workbench.placement import Placement
-from workbench.planner import PlanOptions
-from workbench.task import plan_task
+from workbench.planner import CarryOptions
+from workbench.task import TaskOptions, plan_task
 
 START = Placement((0.4119, 0.2837, 0.93), 0.5615)
 GOAL = Placement((0.4494, 0.3171, 0.93), -0.3194)
@@ -27,8 +27,9 @@ def test_a_carry_between_two_families_is_planned_from_a_matched_grasp(scene):
         scene,
         START,
         GOAL,
+        options=TaskOptions(time_limit=600),
         rng=np.random.default_rng(1),
-        carry=PlanOptions(max_iterations=60, time_limit=600),
+        carry=CarryOptions(max_iterations=60),
         grasp_hints=hints,
     )
     assert plan.ok, plan.message

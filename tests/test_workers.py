@@ -35,7 +35,7 @@ from workbench.workers import (
 PROJECT = Path(__file__).resolve().parent.parent
 WHERE_AND_HOW_LONG = re.compile(r"seconds|wall_s|real_time_factor|^host$|^pid$")
 """The keys of an entry that may differ between two runs of the same case and seed."""
-SEARCHES_FOR_MINUTES = ["plan.lift=0", "plan.max_iterations=1000000", "plan.time_limit=120"]
+SEARCHES_FOR_MINUTES = ["carry.lift=0", "carry.max_iterations=1000000", "task.time_limit=120"]
 """The lab's task with no room above the wall: the carry's search goes on until stopped."""
 
 

@@ -68,8 +68,8 @@ _EXPORTS = {
         "run_pipeline",
     ),
     "workbench.planner": (
+        "CarryOptions",
         "PathVerdict",
-        "PlanOptions",
         "PlanResult",
         "plan_straight",
         "plan_transport",

@@ -10,7 +10,7 @@ stages asked for, and returns a JSON-able report::
 Every stage entry has `ok` (what the stage said) and `verified` (what the stage's
 `verify_*` function, run here again on the result, says). A case that raises is recorded
 as failed with its error and the run goes on. `settings` overrides options
-(`plan.max_iterations=100`); a sweep runs the whole file once per value of one setting,
+(`carry.max_iterations=100`); a sweep runs the whole file once per value of one setting,
 which is how the report's experiments are reproduced (see the README).
 
 Runs are independent: each is a `BenchRun` that carries all it needs (the scenario as TOML
@@ -55,9 +55,10 @@ class BenchOptions:
     seeds: int = 1
     """Each case runs with seeds 0 .. seeds - 1."""
     time_limit: float | None = None
-    """Wall-clock bound (s) on each stage of each case."""
+    """Wall-clock bound (s) on each stage of each case, and on its task plan
+    (`task.time_limit`) unless a setting gives another (`pipeline_options`)."""
     settings: tuple[tuple[str, str], ...] = ()
-    """Option overrides, as ("plan.max_iterations", "100") pairs."""
+    """Option overrides, as ("carry.max_iterations", "100") pairs."""
     reachability_restarts: int = 0
     """When > 0, also decide whether each grasp placement is reachable at all, by this many
     random restarts: the grasp success rate is then quoted over reachable placements."""
@@ -71,7 +72,7 @@ class BenchOptions:
 ProgressCallback = Callable[[int, int, str], None]
 WARM_START_OFFSET_M = 0.01
 """A warm start is timed from the grasp of a placement this far away in a random
-direction: one translation step of the planner (`PlanOptions.translation_step`)."""
+direction: one translation step of the planner (`CarryOptions.translation_step`)."""
 _REACHABILITY_SEEDS = 10_000
 """The reachability restarts of a run with seed s draw from seed s + this: not the
 run's own draws, and the same for the same seed wherever it runs."""

@@ -1,6 +1,6 @@
 """Options that check themselves: the ranges of the stages' numeric options.
 
-Every options dataclass (`GraspOptions`, `PlanOptions`, ...) declares the range of its
+Every options dataclass (`GraspOptions`, `CarryOptions`, ...) declares the range of its
 numeric fields in a one-line `__post_init__`::
 
     def __post_init__(self) -> None:

@@ -13,6 +13,7 @@ import dataclasses
 import difflib
 import threading
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -22,7 +23,7 @@ from workbench.control import ControlOptions
 from workbench.events import EventSink, StageFinished, StageStarted
 from workbench.grasp import GraspOptions
 from workbench.options import POSITIVE, OptionError, check_ranges
-from workbench.planner import PlanOptions
+from workbench.planner import CarryOptions
 from workbench.results import STAGES, StageResult, stages_through
 from workbench.scenario import Scenario
 from workbench.scene import Scene
@@ -35,10 +36,11 @@ from workbench.trajectory import TrajectoryOptions
 @dataclass(frozen=True)
 class PipelineOptions:
     grasp: GraspOptions = GraspOptions()
-    plan: PlanOptions = PlanOptions()
-    """The carry's planner."""
+    carry: CarryOptions = CarryOptions()
+    """The carry's planner (the held motion between the lifted ends)."""
     task: TaskOptions = TaskOptions()
-    """The phases around the carry (lift height, pre-grasps, approach and retreat)."""
+    """The task plan as a whole (its time limit) and the phases around the carry (lift
+    height, pre-grasps, approach and retreat)."""
     trajectory: TrajectoryOptions = TrajectoryOptions()
     control: ControlOptions = ControlOptions()
     sim: SimOptions = SimOptions()
@@ -50,11 +52,13 @@ class PipelineOptions:
 
 
 def pipeline_options(settings: Sequence[tuple[str, str]], time_limit: float | None):
-    """PipelineOptions with `settings` applied ("stage.field", "text value")."""
+    """PipelineOptions with `settings` applied ("stage.field", "text value"). `time_limit`
+    (`--time-limit`) bounds each stage and the task plan (`task.time_limit`), unless a
+    setting gives the task plan another."""
     options = PipelineOptions(stage_time_limit=time_limit)
     if time_limit is not None:
         options = dataclasses.replace(
-            options, plan=dataclasses.replace(options.plan, time_limit=time_limit)
+            options, task=dataclasses.replace(options.task, time_limit=time_limit)
         )
     for key, text in settings:
         options = apply_setting(options, key, text)
@@ -64,7 +68,12 @@ def pipeline_options(settings: Sequence[tuple[str, str]], time_limit: float | No
 def apply_setting(options: PipelineOptions, key: str, text: str) -> PipelineOptions:
     """Set `stage.field` of the pipeline options from text (`stage.group.field` for nested
     options: task.approach.time_limit), converted to the field's type and checked by the
-    options themselves. Raises `OptionError` naming `key`."""
+    options themselves. Raises `OptionError` naming `key`. An old name (`renamed_setting`)
+    sets the new one, with a `FutureWarning` naming it."""
+    renamed = renamed_setting(key)
+    if renamed is not None:
+        warnings.warn(renamed_message(key, renamed), FutureWarning, stacklevel=2)
+        key = renamed
     *groups, name = key.split(".")
     chain = [options]
     for part in groups:
@@ -84,6 +93,24 @@ def apply_setting(options: PipelineOptions, key: str, text: str) -> PipelineOpti
     return changed
 
 
+def renamed_setting(key: str) -> str | None:
+    """The key that replaced `key` when `key` is an old name, accepted until the next
+    release: `plan.FIELD` is `carry.FIELD` (the options only ever tuned the carry, while
+    the stage named plan plans the whole task), and `plan.time_limit` is
+    `task.time_limit` (it bounds the whole task plan). None for any other key."""
+    group, _, name = key.partition(".")
+    if group != "plan":
+        return None
+    if name == "time_limit":
+        return "task.time_limit"
+    return f"carry.{name}" if name in _field_names(CarryOptions) else None
+
+
+def renamed_message(key: str, renamed: str) -> str:
+    """What a user of an old key is told (`renamed_setting`)."""
+    return f"{key} is now {renamed}; the plan.* keys are accepted until the next release"
+
+
 def settable_keys(options, prefix: str = "") -> list[str]:
     """Every ``stage.field`` (``stage.group.field``) that `apply_setting` can set."""
     keys = []
@@ -98,8 +125,11 @@ def settable_keys(options, prefix: str = "") -> list[str]:
 
 def _unknown_setting(options: PipelineOptions, key: str, found: list[str]) -> str:
     """The message for a key that names no setting: the nearest keys, and the settings of
-    the stage (or group) it reached, or the stages when it reached none."""
+    the stage (or group) it reached, or the stages when it reached none. A key of the old
+    group `plan` is matched as the carry's (`renamed_setting`)."""
     keys = settable_keys(options)
+    if key.startswith("plan."):
+        key, found = "carry." + key[len("plan.") :], ["carry"]
     nearest = difflib.get_close_matches(key, keys, n=3, cutoff=0.6)
     guess = f"; did you mean {' or '.join(nearest)}?" if nearest else ""
     if found:

@@ -39,15 +39,16 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.events import EventSink
+from workbench.options import POSITIVE
 from workbench.placement import Placement
 from workbench.planner_search import LINE_GRASP, STEP_GRASP, CarrySearch
 from workbench.planner_types import (
     BETWEEN,
     REASONS,
     STEP_SPACING,
+    CarryOptions,
     PathTolerances,
     PathVerdict,
-    PlanOptions,
     PlanResult,
     PlanStats,
     Tree,
@@ -60,8 +61,8 @@ __all__ = [
     "REASONS",
     "STEP_SPACING",
     "PathTolerances",
+    "CarryOptions",
     "PathVerdict",
-    "PlanOptions",
     "PlanResult",
     "PlanStats",
     "Tree",
@@ -77,19 +78,24 @@ def plan_transport(
     goal: pin.SE3 | Placement,
     q_start: np.ndarray | None = None,
     q_goal: np.ndarray | None = None,
-    options: PlanOptions = PlanOptions(),
+    options: CarryOptions = CarryOptions(),
     rng: np.random.Generator | None = None,
     on_event: EventSink | None = None,
     cancel: threading.Event | None = None,
+    time_limit: float = 10.0,
 ) -> PlanResult:
     """Plan a grasp-constrained transport of the cube from `start` to `goal`.
 
     `q_start` and `q_goal` are grasps of the start and goal placements (solved here when
-    None). Returns the verified dense path, or the reason there is none; the trees grown
-    so far are kept in the result either way.
+    None). `time_limit` bounds the search (s; shortcutting and densifying come on top,
+    bounded by counts): a task plan passes each carry attempt its share of what is left of
+    `TaskOptions.time_limit`. Returns the verified dense path, or the reason there is none
+    (`timeout` when the time ran out); the trees grown so far are kept in the result
+    either way.
     """
+    POSITIVE.check("time_limit", time_limit)
     return CarrySearch(scene, options, rng or np.random.default_rng(0), on_event, cancel).run(
-        start, goal, q_start, q_goal
+        start, goal, q_start, q_goal, time_limit
     )
 
 
@@ -98,7 +104,7 @@ def plan_straight(
     start: pin.SE3 | Placement,
     goal: pin.SE3 | Placement,
     q_start: np.ndarray,
-    options: PlanOptions = PlanOptions(),
+    options: CarryOptions = CarryOptions(),
     cancel: threading.Event | None = None,
 ) -> PlanResult:
     """The cube carried on the straight line from `start` to `goal` (position and yaw

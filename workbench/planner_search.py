@@ -15,7 +15,7 @@ from workbench.events import PathFound, PathImproved, Progress, TreeExtended
 from workbench.grasp import GraspOptions, solve_grasp, verify_grasp
 from workbench.path import GraspPath
 from workbench.placement import Placement, nearest_yaws
-from workbench.planner_types import BETWEEN, STEP_SPACING, PlanOptions, PlanResult, PlanStats, Tree
+from workbench.planner_types import BETWEEN, STEP_SPACING, CarryOptions, PlanResult, PlanStats, Tree
 from workbench.planner_verify import verify_path
 from workbench.results import said_once
 from workbench.scene import format_pairs
@@ -105,7 +105,7 @@ class CarrySearch:
     """One planning query: holds the counters and the event sink of a single run."""
 
     def __init__(
-        self, scene, options: PlanOptions, rng, on_event, cancel, step_grasps=None, retry=False
+        self, scene, options: CarryOptions, rng, on_event, cancel, step_grasps=None, retry=False
     ):
         self.scene = scene
         self.step_grasps = (STEP_GRASP,) if step_grasps is None else step_grasps
@@ -277,7 +277,8 @@ class CarrySearch:
                 return f"the motion to the next step collides: {format_pairs(pairs)}"
         return "no verified grasp a step on"
 
-    def run(self, start, goal, q_start, q_goal) -> PlanResult:
+    def run(self, start, goal, q_start, q_goal, time_limit: float) -> PlanResult:
+        """The search from `start` to `goal`, for at most `time_limit` s (`plan_transport`)."""
         started = time.perf_counter()
         scene, options = self.scene, self.options
         start_pose, goal_pose = _end_poses(start, goal)
@@ -326,7 +327,7 @@ class CarrySearch:
         if options.bidirectional:
             self._add(trees, 1, goal_pose, ends[1], -1)
         low, high = self._bounds(start_pose, goal_pose)
-        deadline = started + options.time_limit
+        deadline = started + time_limit
         try:
             meeting = None
             while meeting is None:
@@ -335,7 +336,7 @@ class CarrySearch:
                         False, "max_iterations", f"no path in {options.max_iterations} iterations"
                     )
                 if time.perf_counter() > deadline:
-                    return finish(False, "timeout", f"no path in {options.time_limit:g} s")
+                    return finish(False, "timeout", f"no path in {time_limit:g} s")
                 meeting = self._iterate(trees, low, high, start_pose, goal_pose, ends)
                 self.iteration += 1
                 if self.iteration % _PROGRESS_EVERY == 0:

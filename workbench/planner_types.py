@@ -41,16 +41,14 @@ step apart: whole steps of exactly the limit would round to a hair above it, and
 
 
 @dataclass(frozen=True)
-class PlanOptions:
-    """How the planner searches. Distances mix metres and radians through
-    `translation_step / rotation_step`, so that one step of either counts the same."""
+class CarryOptions:
+    """How the carry planner searches (`--set carry.FIELD=...`). Distances mix metres and
+    radians through `translation_step / rotation_step`, so that one step of either counts
+    the same. Its time is not an option: `plan_transport` takes a `time_limit`, and a task
+    plan gives each carry attempt its share of `TaskOptions.time_limit`."""
 
     max_iterations: int = 5000
     """Iterations of the search (each extends the trees toward one random sample)."""
-    time_limit: float = 10.0
-    """Seconds for the search (shortcutting and densifying come on top, bounded below).
-    In a task plan (`workbench.task`) it bounds the whole plan: the ends and every carry
-    attempt together."""
     translation_step: float = 0.01
     """Largest cube translation (m) between consecutive waypoints."""
     rotation_step: float = math.radians(2.0)
@@ -84,7 +82,6 @@ class PlanOptions:
         check_ranges(
             self,
             max_iterations=AT_LEAST_ONE,
-            time_limit=POSITIVE,
             translation_step=POSITIVE,
             rotation_step=POSITIVE,
             joint_step=POSITIVE,

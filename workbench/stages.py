@@ -131,7 +131,7 @@ def _run_plan(scene: Scene, results, options: PipelineOptions, rng, emit, cancel
         rng,
         emit,
         cancel,
-        carry=options.plan,
+        carry=options.carry,
         grasp_hints=(grasps.start.q, grasps.goal.q),
     )
 

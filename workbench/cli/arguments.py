@@ -52,14 +52,14 @@ def build_parser() -> argparse.ArgumentParser:
             action="append",
             default=[],
             metavar="STAGE.FIELD=VALUE",
-            help="override an option, e.g. plan.max_iterations=200 (repeatable)",
+            help="override an option, e.g. carry.max_iterations=200 (repeatable)",
         )
         command.add_argument(
             "--time-limit",
             type=_number(float, _checked_by("workbench.pipeline:PipelineOptions.stage_time_limit")),
             metavar="S",
-            help="wall-clock bound on each stage; also the task plan's own limit (plan.time_limit) "
-            "unless --set plan.time_limit gives another",
+            help="wall-clock bound on each stage; also the task plan's own limit (task.time_limit) "
+            "unless --set task.time_limit gives another",
         )
 
     serve = commands.add_parser("serve", help="start the browser workbench")

@@ -38,8 +38,8 @@ def bench_command(args, terminal: Terminal) -> int:
             raise UsageError(f"--case: no case named {', '.join(unknown)} in {args.cases}")
         cases = tuple(case for case in cases if case.name in args.only)
     stages = stages_from(args.stages)
-    settings = settings_from(args.settings)
-    sweep_key, sweep_values = sweep_from(args.sweep)
+    settings = settings_from(args.settings, terminal)
+    sweep_key, sweep_values = sweep_from(args.sweep, terminal)
     workers = _workers(args, terminal, len(sweep_values) * len(cases) * args.seeds)
     results_path = output_file(args.json, "--json") if args.json else None
     found = model_files_for(args, terminal)

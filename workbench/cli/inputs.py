@@ -11,29 +11,45 @@ from workbench.cli.terminal import STDOUT, Terminal, UsageError, progress_bar
 from workbench.options import OptionError
 
 
-def settings_from(pairs: list[str]) -> tuple[tuple[str, str], ...]:
-    """``--set STAGE.FIELD=VALUE`` pairs, each checked here, before anything runs."""
+def settings_from(pairs: list[str], terminal: Terminal) -> tuple[tuple[str, str], ...]:
+    """``--set STAGE.FIELD=VALUE`` pairs, each checked here, before anything runs (an old
+    key is warned about once and replaced by its new name)."""
     settings = []
     for pair in pairs:
         key, equals, value = (part.strip() for part in pair.partition("="))
         if not equals or not key:
             raise UsageError(f"--set {pair}: expected STAGE.FIELD=VALUE")
+        key = _current_key(key, f"--set {pair}", terminal)
         _check_setting(key, value, f"--set {pair}")
         settings.append((key, value))
     return tuple(settings)
 
 
-def sweep_from(text: str | None) -> tuple[str | None, list[str | None]]:
-    """``--sweep STAGE.FIELD=V1,V2,...``: the setting and its values, each checked here."""
+def sweep_from(text: str | None, terminal: Terminal) -> tuple[str | None, list[str | None]]:
+    """``--sweep STAGE.FIELD=V1,V2,...``: the setting and its values, each checked here (an
+    old key is warned about once and replaced by its new name)."""
     if text is None:
         return None, [None]
     key, equals, values = (part.strip() for part in text.partition("="))
     swept = [value.strip() for value in values.split(",") if value.strip()]
     if not equals or not key or not swept:
         raise UsageError(f"--sweep {text}: expected STAGE.FIELD=V1,V2,...")
+    key = _current_key(key, f"--sweep {text}", terminal)
     for value in swept:
         _check_setting(key, value, f"--sweep {text}: {key}={value}")
     return key, swept
+
+
+def _current_key(key: str, shown: str, terminal: Terminal) -> str:
+    """`key`, or its new name when it is an old one (`pipeline.renamed_setting`), said once
+    on stderr: the runs, their report and their figures then name the new key only."""
+    from workbench.pipeline import renamed_message, renamed_setting
+
+    renamed = renamed_setting(key)
+    if renamed is None:
+        return key
+    terminal.warn("deprecated", f"{shown}: {renamed_message(key, renamed)}")
+    return renamed
 
 
 def _check_setting(key: str, value: str, shown: str) -> None:

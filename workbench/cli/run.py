@@ -37,7 +37,7 @@ def run_command(args, terminal: Terminal) -> int:
 
     scenario = scenario_from(args.scenario)
     stages = stages_from(args.stages)
-    options = pipeline_options(settings_from(args.settings), args.time_limit)
+    options = pipeline_options(settings_from(args.settings, terminal), args.time_limit)
     report_path = output_file(args.json, "--json") if args.json else None
     if args.record:
         writable_folder(recordings_dir(args.recordings_dir), "--recordings-dir")

@@ -8,7 +8,7 @@ or per-phase entries added later are drawn as they come.
 
 - `sweep_figure` (the report's Figures 5 and 6): the share of verified runs and the
   median and interquartile range of chosen fields against the swept value, one line per
-  file (e.g. ``plan.bidirectional=true`` and ``=false``);
+  file (e.g. ``carry.bidirectional=true`` and ``=false``);
 - `verdict_figure` (its Figure 9, as a stacked bar rather than a pie): per case (or per
   swept value) how many runs were verified and how many failed, for which reason;
 - `time_figure`: the time of each stage (and of any timed part inside one);
@@ -170,7 +170,7 @@ def lookup(entry: dict, key: str):
 
 def variant_labels(files: Sequence[BenchFile], labels: Sequence[str | None] = ()) -> list[str]:
     """A legend label per file: the one given (None: none given), else the settings in
-    which the files differ (``plan.bidirectional=false``), else the file's name."""
+    which the files differ (``carry.bidirectional=false``), else the file's name."""
     settings = [f.common_settings() for f in files]
     keys = sorted({k for s in settings for k in s})
     differing = [k for k in keys if len({s.get(k) for s in settings}) > 1]

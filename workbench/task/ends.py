@@ -30,7 +30,7 @@ from workbench.joint_path import (
 )
 from workbench.path import GraspPath
 from workbench.planner import (
-    PlanOptions,
+    CarryOptions,
     PlanResult,
     plan_straight,
     verify_path,
@@ -91,7 +91,7 @@ class EndPlanner:
     """The planning of the task's two ends, and the state they share (the rng, the
     candidates tried, the pockets of boxed-in trees); `TaskPlanner` adds the carry."""
 
-    def __init__(self, scene, options: TaskOptions, carry: PlanOptions, rng, on_event, cancel):
+    def __init__(self, scene, options: TaskOptions, carry: CarryOptions, rng, on_event, cancel):
         self.scene, self.options, self.carry_options = scene, options, carry
         self.rng, self.cancel = rng, cancel
         self.emit = on_event or (lambda event: None)

@@ -65,8 +65,13 @@ as lifted (`verify_task_plan`, `control.verify_delivery`)."""
 
 @dataclass(frozen=True)
 class TaskOptions:
-    """The phases around the carry (the carry's own options are `planner.PlanOptions`)."""
+    """The task plan as a whole (its time limit) and the phases around the carry
+    (`--set task.FIELD=...`; the carry's own options are `planner.CarryOptions`)."""
 
+    time_limit: float = 10.0
+    """Seconds for the whole task plan: the ends and every carry attempt together (each
+    attempt gets its share of what is left), what the user waits for. `--time-limit`
+    sets it too, unless `--set task.time_limit` gives another."""
     lift_height: float = 0.03
     """How far (m) the cube is lifted straight up after the grasp (and lowered before the
     release): the carry runs between the lifted start and the lifted goal."""
@@ -118,6 +123,7 @@ class TaskOptions:
     def __post_init__(self) -> None:
         check_ranges(
             self,
+            time_limit=POSITIVE,
             lift_height=NON_NEGATIVE,
             grasp_restarts=NON_NEGATIVE,
             clearance=NON_NEGATIVE,

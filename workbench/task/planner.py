@@ -12,7 +12,7 @@ from workbench.events import EventSink, PhaseStarted
 from workbench.path import GraspPath
 from workbench.placement import Placement, nearest_yaws
 from workbench.planner import (
-    PlanOptions,
+    CarryOptions,
     PlanResult,
     plan_straight,
     plan_transport,
@@ -47,12 +47,13 @@ def plan_task(
     rng: np.random.Generator | None = None,
     on_event: EventSink | None = None,
     cancel: threading.Event | None = None,
-    carry: PlanOptions = PlanOptions(),
+    carry: CarryOptions = CarryOptions(),
     grasp_hints: tuple[np.ndarray | None, np.ndarray | None] = (None, None),
 ) -> TaskPlan:
     """Plan the whole task (see the module docstring), from the rest posture `q_rest`
     (default the scene's) back to it. `grasp_hints` are grasps near the start and goal
-    (the grasp stage's) to start the IK from; `carry` tunes the carry planner."""
+    (the grasp stage's) to start the IK from; `carry` tunes the carry planner. The whole
+    plan (the ends and every carry attempt together) takes at most `options.time_limit`."""
     planner = TaskPlanner(
         scene,
         options,
@@ -64,8 +65,8 @@ def plan_task(
     q_rest = scene.q_rest if q_rest is None else np.asarray(q_rest, dtype=float)
     plan = planner.run(start, goal, q_rest, grasp_hints)
     if plan.reason == "cancelled" and planner.cancel.expired():  # the ends ran out of time
-        limit = f"{carry.time_limit:g} s"
-        message = f"no task plan in {limit}: the ends took it all (plan.time_limit bounds it)"
+        limit = f"{options.time_limit:g} s"
+        message = f"no task plan in {limit}: the ends took it all (task.time_limit bounds it)"
         return dataclasses.replace(plan, reason="timeout", message=message)
     return plan
 
@@ -91,13 +92,13 @@ class TaskPlanner(EndPlanner):
     """The whole task: both ends (`EndPlanner`), then the carry between them, verified and
     planned again where the check refuses a phase. `plan_task` is its entry point.
 
-    The carry's `time_limit` bounds the whole task plan, what the user waits for: the
-    ends and every carry attempt together (each attempt gets what is left). The ends'
-    cancel token (`self.cancel`) trips at the deadline; the carry's search gets the
+    `TaskOptions.time_limit` bounds the whole task plan, what the user waits for: the
+    ends and every carry attempt together (each attempt gets its share of what is left).
+    The ends' cancel token (`self.cancel`) trips at the deadline; the carry's search gets the
     caller's and stops at its time limit, saying what it grew meanwhile."""
 
-    def __init__(self, scene, options: TaskOptions, carry: PlanOptions, rng, on_event, cancel):
-        deadline = TimeUp(cancel, time.perf_counter() + carry.time_limit)
+    def __init__(self, scene, options: TaskOptions, carry: CarryOptions, rng, on_event, cancel):
+        deadline = TimeUp(cancel, time.perf_counter() + options.time_limit)
         super().__init__(scene, options, carry, rng, on_event, deadline)
         self.deadline = deadline.deadline
         self.caller_cancel = cancel
@@ -178,7 +179,7 @@ class TaskPlanner(EndPlanner):
         planned `ends` when the search found that end's tree boxed in (near the chest, a
         grasp's arms can hold the cube in a pocket of placements it cannot leave, while
         another grasp of the same placement carries it away), or afresh when a search ran out
-        of its share of the time left (`plan.time_limit` over the attempts to come). `chosen`
+        of its share of the time left (`task.time_limit` over the attempts to come). `chosen`
         and `phases` follow the ends replaced. Returns the result and the time of all the
         attempts."""
         options = self.options
@@ -194,7 +195,7 @@ class TaskPlanner(EndPlanner):
         for attempt in range(options.carry_attempts):
             lifted_start, lifted_goal = chosen["start"].lift.path, chosen["goal"].lift.path
             left = self.deadline - time.perf_counter()
-            limit = self.carry_options.time_limit
+            limit = options.time_limit
             if left <= 0:
                 raise Failed("timeout", f"carry: no path in {limit:g} s{note(attempt)}")
             # Each attempt gets its share of what is left: a search's time to a path has a
@@ -208,10 +209,11 @@ class TaskPlanner(EndPlanner):
                 lifted_goal.placements[-1],
                 lifted_start.q[-1],
                 lifted_goal.q[-1],
-                dataclasses.replace(self.carry_options, time_limit=share),
+                self.carry_options,
                 self.rng,
                 self.emit,
                 self.caller_cancel,
+                time_limit=share,
             )
             seconds += result.stats.seconds
             self.carry_result = result  # kept on failure too: its trees
