@@ -79,11 +79,12 @@ def spread(values) -> str:
 
 
 def set_options(app, values: dict) -> None:
-    from workbench.planner import PlanOptions
+    from workbench.planner import CarryOptions
+    from workbench.task import TaskOptions
 
-    defaults = PlanOptions()
+    defaults = {**vars(CarryOptions()), "time_limit": TaskOptions().time_limit}
     for name, (handle, _) in app.planner_panel.option_inputs.items():
-        handle.value = values.get(name, getattr(defaults, name))
+        handle.value = values.get(name, defaults[name])
 
 
 def long_plan(app):
