@@ -22,6 +22,7 @@ import pytest
 
 from workbench.control import simulate_task, verify_delivery
 from workbench.grasp import solve_grasp, verify_grasp
+from workbench.options import OptionError
 from workbench.path import GraspPath
 from workbench.planner import CarryOptions, plan_straight, plan_transport, verify_path
 from workbench.sim import SimWorld
@@ -218,6 +219,19 @@ def test_the_carry_turns_a_wrist_across_a_half_turn_in_one_chart(two_arm_scene, 
     verdict = verify_path(scene, wrapped, start, goal)
     crossing = _turn_jump(wrapped.q[:, left])
     assert (verdict.reason, verdict.index) == ("gap", crossing)
+
+
+def test_the_carry_planner_stops_at_its_time_limit(two_arm_scene, grasps):
+    """No way over the wall (no lift): the search runs until `time_limit`, an argument of
+    the standalone planner (a task plan passes each carry attempt its share)."""
+    scene = two_arm_scene
+    start, goal = scene.scenario.cube_start, scene.scenario.cube_goal
+    boxed = CarryOptions(lift=0.0, max_iterations=10**9)
+    result = plan_transport(scene, start, goal, grasps[0].q, grasps[1].q, boxed, time_limit=0.2)
+    assert (result.reason, result.message) == ("timeout", "no path in 0.2 s")
+    assert 0.2 <= result.stats.search_seconds < 5.0
+    with pytest.raises(OptionError, match="time_limit: must be more than 0"):
+        plan_transport(scene, start, goal, grasps[0].q, grasps[1].q, boxed, time_limit=0.0)
 
 
 # ---------------------------------------------------------------------------- the task
