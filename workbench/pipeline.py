@@ -69,7 +69,7 @@ def apply_setting(options: PipelineOptions, key: str, text: str) -> PipelineOpti
     """Set `stage.field` of the pipeline options from text (`stage.group.field` for nested
     options: task.approach.time_limit), converted to the field's type and checked by the
     options themselves. Raises `OptionError` naming `key`. An old name (`renamed_setting`)
-    sets the new one, with a `FutureWarning` naming it."""
+    sets the new one, with a `FutureWarning` naming it (and errors name the new one)."""
     renamed = renamed_setting(key)
     if renamed is not None:
         warnings.warn(renamed_message(key, renamed), FutureWarning, stacklevel=2)
