@@ -22,10 +22,11 @@ import pytest
 
 from workbench.control import simulate_task, verify_delivery
 from workbench.grasp import solve_grasp, verify_grasp
+from workbench.options import OptionError
 from workbench.path import GraspPath
-from workbench.planner import PlanOptions, plan_straight, plan_transport, verify_path
+from workbench.planner import CarryOptions, plan_straight, plan_transport, verify_path
 from workbench.sim import SimWorld
-from workbench.task import PHASES, plan_task, verify_task_plan
+from workbench.task import PHASES, TaskOptions, plan_task, verify_task_plan
 from workbench.task_trajectory import build_task_trajectory, verify_task_trajectory
 from workbench.trajectory import CONTROL_STEP_S, TrajectoryOptions, build_trajectory, limits
 
@@ -35,9 +36,10 @@ ARMS = {
     "right_arm": ("right_shoulder", "right_elbow", "right_wrist"),
 }
 WRISTS = ["left_wrist", "right_wrist"]
-CARRY = PlanOptions(time_limit=600.0)
-"""The carry's (and the task's) defaults but a time limit no run comes near: the searches
-are bounded by their iteration counts, so that a busy machine plans the same."""
+CARRY = CarryOptions()
+TIME_LIMIT = 600.0
+"""A time limit for the carry's search and the task plan that no run comes near: the
+searches are bounded by their iteration counts, so that a busy machine plans the same."""
 
 
 def _wrists(scene) -> list[int]:
@@ -77,6 +79,7 @@ def task_plan(two_arm_scene):
         two_arm_scene,
         scenario.cube_start,
         scenario.cube_goal,
+        options=TaskOptions(time_limit=TIME_LIMIT),
         rng=np.random.default_rng(0),
         carry=CARRY,
     )
@@ -170,7 +173,14 @@ def test_the_carry_planner_takes_the_box_over_the_wall(two_arm_scene, grasps):
     straight = plan_straight(scene, start, goal, grasps[0].q, CARRY)
     assert not straight.ok and straight.reason == "blocked", straight.message
     result = plan_transport(
-        scene, start, goal, grasps[0].q, grasps[1].q, CARRY, rng=np.random.default_rng(0)
+        scene,
+        start,
+        goal,
+        grasps[0].q,
+        grasps[1].q,
+        CARRY,
+        rng=np.random.default_rng(0),
+        time_limit=TIME_LIMIT,
     )
     assert result.ok, result.message
     assert verify_path(scene, result.path, start, goal).ok
@@ -190,7 +200,14 @@ def test_the_carry_turns_a_wrist_across_a_half_turn_in_one_chart(two_arm_scene, 
     scenario = scene.scenario
     start, goal = scenario.cube_start, scenario.cube_goal
     result = plan_transport(
-        scene, start, goal, grasps[0].q, grasps[1].q, CARRY, rng=np.random.default_rng(1)
+        scene,
+        start,
+        goal,
+        grasps[0].q,
+        grasps[1].q,
+        CARRY,
+        rng=np.random.default_rng(1),
+        time_limit=TIME_LIMIT,
     )
     assert result.ok, result.message
     left = _wrists(scene)[0]
@@ -202,6 +219,19 @@ def test_the_carry_turns_a_wrist_across_a_half_turn_in_one_chart(two_arm_scene, 
     verdict = verify_path(scene, wrapped, start, goal)
     crossing = _turn_jump(wrapped.q[:, left])
     assert (verdict.reason, verdict.index) == ("gap", crossing)
+
+
+def test_the_carry_planner_stops_at_its_time_limit(two_arm_scene, grasps):
+    """No way over the wall (no lift): the search runs until `time_limit`, an argument of
+    the standalone planner (a task plan passes each carry attempt its share)."""
+    scene = two_arm_scene
+    start, goal = scene.scenario.cube_start, scene.scenario.cube_goal
+    boxed = CarryOptions(lift=0.0, max_iterations=10**9)
+    result = plan_transport(scene, start, goal, grasps[0].q, grasps[1].q, boxed, time_limit=0.2)
+    assert (result.reason, result.message) == ("timeout", "no path in 0.2 s")
+    assert 0.2 <= result.stats.search_seconds < 5.0
+    with pytest.raises(OptionError, match="time_limit: must be more than 0"):
+        plan_transport(scene, start, goal, grasps[0].q, grasps[1].q, boxed, time_limit=0.0)
 
 
 # ---------------------------------------------------------------------------- the task
