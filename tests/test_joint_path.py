@@ -6,7 +6,12 @@ import threading
 
 import numpy as np
 
-from workbench.joint_path import JointPathOptions, plan_joint_path, segment_is_free
+from workbench.joint_path import (
+    JointPathOptions,
+    plan_group_by_group,
+    plan_joint_path,
+    segment_is_free,
+)
 
 LOWER, UPPER = np.zeros(2), np.ones(2)
 
@@ -92,3 +97,43 @@ def test_joints_not_moving_keep_their_values():
     )
     assert result.ok
     assert np.all(result.waypoints[:, 2] == 0.7)
+
+
+def two_wells(q: np.ndarray) -> bool:
+    """Two arms of two joints each (q[:2], q[2:]); past x = 0.6 each must keep within 2 cm
+    of y = 0.5, and past x = 0.8 within a funnel that widens from there: a search of both at
+    once must keep both arms in their wells at the same time."""
+    return all(x < 0.6 or abs(y - 0.5) < 0.02 + max(0.0, x - 0.8) for x, y in (q[:2], q[2:]))
+
+
+def test_one_group_at_a_time_passes_what_both_at_once_cannot():
+    start, goal = np.array([0.2, 0.2, 0.2, 0.8]), np.array([0.9, 0.55, 0.9, 0.45])
+    lower, upper = np.zeros(4), np.ones(4)
+    options = JointPathOptions(max_iterations=1000)
+    both = plan_joint_path(two_wells, start, goal, lower, upper, np.random.default_rng(0), options)
+    assert not both.ok and both.reason == "max_iterations"
+    result = plan_group_by_group(
+        two_wells, start, goal, lower, upper, np.random.default_rng(0), [[0, 1], [2, 3]], options
+    )
+    assert result.ok, result.message
+    assert "one group of joints at a time" in result.message
+    path = result.waypoints
+    assert np.array_equal(path[0], start) and np.array_equal(path[-1], goal)
+    assert all(segment_is_free(two_wells, a, b, options.step) for a, b in zip(path, path[1:]))
+
+
+def test_one_group_at_a_time_says_why_not():
+    start, goal = np.array([0.2, 0.5, 0.2, 0.5]), np.array([0.8, 0.5, 0.8, 0.5])
+    walled = lambda q: two_wells(q) and not (0.49 <= q[2] <= 0.51)  # noqa: E731
+    result = plan_group_by_group(
+        walled,
+        start,
+        goal,
+        np.zeros(4),
+        np.ones(4),
+        np.random.default_rng(0),
+        [[0, 1], [2, 3]],
+        JointPathOptions(max_iterations=50),
+    )
+    assert not result.ok and result.reason == "max_iterations"
+    assert result.iterations >= 50 and result.waypoints is None

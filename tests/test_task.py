@@ -16,6 +16,7 @@ import pytest
 from workbench.control import DeliveryTolerances, simulate_task
 from workbench.events import PathFound, PhaseStarted, TreeExtended
 from workbench.grasp import solve_grasp, solve_hands, verify_grasp
+from workbench.joint_path import segment_is_free
 from workbench.path import GraspPath
 from workbench.planner import PlanOptions, plan_straight, verify_path
 from workbench.planner_types import BETWEEN
@@ -560,3 +561,21 @@ def test_the_carrys_time_limit_bounds_the_whole_task_plan_all_attempts_together(
     assert plan.seconds < limit + 0.5, f"the plan took {plan.seconds:.2f} s for a {limit:g} s limit"
     # Each attempt gets its share of the time left (a fresh search beats a stuck one).
     assert 1 <= len(starts) <= TaskOptions().carry_attempts
+
+
+ANYWHERE_048_START = Placement((0.2601, 0.0229, 0.93), -0.2308)
+"""anywhere.toml's anywhere-048 start, in front of the chest: every pre-grasp has a forearm
+turned half a turn onto its limit and both elbows a few mm from the chest."""
+
+
+def test_an_approach_that_only_one_arm_at_a_time_finds(scene, default_scenario):
+    """The searches of every joint at once fail (they did, and the end was
+    approach_blocked); one arm after the other reaches a pre-grasp, every 3 mrad free."""
+    resting = resting_placement(default_scenario, ANYWHERE_048_START)
+    planner = TaskPlanner(scene, TaskOptions(), PlanOptions(), np.random.default_rng(0), None, None)
+    end = next(planner.ends("start", resting, scene.q_rest, None))
+    assert "one group of joints at a time" in end.free.message, end.free.message
+    q = end.free.path.q
+    assert np.array_equal(q[0], scene.q_rest) and np.array_equal(q[-1], end.close.path.q[0])
+    is_free = planner.is_free(resting)
+    assert all(segment_is_free(is_free, a, b, 0.003) for a, b in zip(q, q[1:]))

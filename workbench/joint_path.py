@@ -13,15 +13,23 @@ search goes on. The path found is shortcut greedily: from each kept vertex to th
 later one that a free straight line reaches, so the motion is short and has few corners.
 Every edge of the result is free at the fine step. The result says why when there is no
 path.
+
+`plan_group_by_group` moves one group of joints at a time (a dual-arm robot's arms: one
+arm and the chest, then the other), each leg such a search in fewer dimensions. Next to
+the chest, a pre-grasp can leave both elbows a few millimetres from it, so that a search
+of both arms at once must find two narrow passages at the same time: anywhere-048's
+start, whose forearms are turned half a turn onto their limits, defeats it in 3,000
+iterations 9 times in 10, while one arm after the other gets there in a few hundred.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -161,6 +169,69 @@ def plan_joint_path(
         "max_iterations",
         f"no free path in {options.max_iterations} iterations",
         iterations=options.max_iterations,
+    )
+
+
+def plan_group_by_group(
+    is_free: Callable[[np.ndarray], bool],
+    q_from: np.ndarray,
+    q_to: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    rng: np.random.Generator,
+    groups: Sequence[np.ndarray],
+    options: JointPathOptions = JointPathOptions(),
+    moving: np.ndarray | None = None,
+    cancel: threading.Event | None = None,
+) -> JointPathResult:
+    """A free joint-space polyline from q_from to q_to that moves one of `groups` (index
+    arrays of joints, e.g. each arm's) at a time, each leg a `plan_joint_path` search of
+    its own joints. The moving joints in no group (a chest) move with the first group.
+    Each group is tried first in turn (the legs after it in order), until one order gives
+    a path; its vertices are then shortcut across the legs. Why not, when none does: the
+    last order's failure (its iterations, and its seconds, are those of all the orders)."""
+    started = time.perf_counter()
+    q_from, q_to = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
+    moving = np.ones(len(q_from), dtype=bool) if moving is None else np.asarray(moving, bool)
+    masks = []
+    for group in groups:
+        mask = np.zeros(len(q_from), dtype=bool)
+        mask[np.asarray(group, dtype=int)] = True
+        masks.append(mask & moving)
+    if not masks:
+        return plan_joint_path(is_free, q_from, q_to, lower, upper, rng, options, moving, cancel)
+    shared = moving & ~np.logical_or.reduce(masks)
+    iterations, failure = 0, None
+    for first in range(len(masks)):
+        order = masks[first:] + masks[:first]
+        order[0] = order[0] | shared
+        path, q, failure = [q_from], q_from, None
+        for mask in order:
+            q_next = np.where(mask, q_to, q)
+            if np.array_equal(q_next, q):
+                continue
+            leg = plan_joint_path(is_free, q, q_next, lower, upper, rng, options, mask, cancel)
+            iterations += leg.iterations
+            if not leg.ok:
+                failure = leg
+                break
+            path.extend(leg.waypoints[1:])
+            q = q_next
+        if failure is None:
+            path = _shortcut(path, lambda a, b: segment_is_free(is_free, a, b, options.step))
+            return JointPathResult(
+                True,
+                "ok",
+                f"{len(path)} vertices, one group of joints at a time (group {first + 1} "
+                f"first), after {iterations} iterations",
+                np.array(path),
+                iterations,
+                time.perf_counter() - started,
+            )
+        if failure.reason == "cancelled":
+            break
+    return dataclasses.replace(
+        failure, iterations=iterations, seconds=time.perf_counter() - started
     )
 
 

@@ -25,6 +25,7 @@ from workbench.grasp import (
     solve_hands,
 )
 from workbench.joint_path import (
+    plan_group_by_group,
     plan_joint_path,
     segment_is_free,
 )
@@ -424,27 +425,34 @@ class EndPlanner:
         """(index into kept, joint path rest -> pre-grasp, message) by up to `budget`
         joint-space searches, on kept's pre-grasps in turn (again from the first when there
         are fewer: a fresh search often succeeds where one failed), or None (the searches'
-        messages added to failures)."""
+        messages added to failures). A search of every joint at once that fails is followed
+        by one that moves one arm (and the chest) and then the other (`plan_group_by_group`):
+        with both elbows a few mm from the chest, two narrow passages at once defeat the
+        first (anywhere-048's start)."""
         scene, options = self.scene, self.options
         for attempt in range(max(0, budget)):
             index = attempt % len(kept)
             candidate, opening = kept[index]
+            arguments = (self.is_free(resting), q_rest, opening[-1], *scene.sampling_bounds)
             result = plan_joint_path(
-                self.is_free(resting),
-                q_rest,
-                opening[-1],
-                *scene.sampling_bounds,
-                self.rng,
-                options.approach,
-                self.moving,
-                self.cancel,
+                *arguments, self.rng, options.approach, self.moving, self.cancel
             )
+            if not result.ok and result.reason != "cancelled":
+                failures.append(f"{candidate.describe()}: {result.message}")
+                result = plan_group_by_group(
+                    *arguments,
+                    self.rng,
+                    arm_indices(scene),
+                    options.approach,
+                    self.moving,
+                    self.cancel,
+                )
             if result.reason == "cancelled":
                 raise Failed("cancelled", "cancelled")
             if result.ok:
                 self.settle(kept, index)
                 return index, result.waypoints, f"searched: {result.message}"
-            failures.append(f"{candidate.describe()}: {result.message}")
+            failures.append(f"{candidate.describe()}, one arm at a time: {result.message}")
         self.settle(kept, None, tried=min(len(kept), max(0, budget)))
         return None
 
