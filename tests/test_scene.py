@@ -110,13 +110,40 @@ def test_the_reach_bound_counts_the_hooks_turn(scene):
 
 
 def test_the_reach_bound_asks_one_chest_turn_for_both_wrists(scene):
-    """lab.toml's table2-05 start: each wrist is within reach at some turn of the chest,
-    but the left's turns and the right's do not meet (the IK stalled on a joint limit)."""
-    cube = Placement((0.6, -0.3, 0.93), 0.0)
+    """random.toml's random-052 goal (resting on the table): each wrist is within reach at
+    some turn of the chest, but the left's turns and the right's do not meet (the IK
+    stalled for 25 ms before the arm's length was its elbow's, not its links' sum)."""
+    cube = Placement((0.5408, 0.3221, 0.926), -0.1739)
     message = scene.out_of_reach(cube)
     assert message.startswith("no turn of CHEST_JOINT0 brings both wrists within reach")
     for hook, reach in zip(scene.hook_placements(cube), scene._reach):
         assert reach.turns(hook.act(reach.wrist)) is not None  # each arm alone: a turn
+
+
+def test_the_arms_length_is_the_farthest_its_elbow_puts_the_wrist(scene):
+    """The Nextage's elbow sits 9.5 cm along its own axis from the shoulder, so the wrist is
+    never as far from the shoulder as the links are long together (1.1 cm more): the bound
+    is the largest distance itself, which random configurations come within 1 mm of and
+    never pass. random.toml's random-161 goal is refused by it (the IK stalled 23 ms)."""
+    model = scene.model
+    links = sum(
+        float(np.linalg.norm(model.jointPlacements[model.getJointId(f"LARM_JOINT{k}")].translation))
+        for k in (2, 3, 4)
+    )
+    data = model.createData()
+    shoulder, wrist = model.getJointId("LARM_JOINT1"), model.getJointId("LARM_JOINT4")
+    rng = np.random.default_rng(0)
+    farthest = 0.0
+    for _ in range(2000):
+        q = rng.uniform(scene.lower, scene.upper)
+        pin.forwardKinematics(model, data, scene.pin_q(q))
+        apart = np.linalg.norm(data.oMi[wrist].translation - data.oMi[shoulder].translation)
+        farthest = max(farthest, float(apart))
+    for reach in scene._reach:
+        assert farthest <= reach.length + 1e-9 and reach.length - farthest < 1e-3
+        assert links - reach.length > 0.01
+    cube = Placement((0.444, -0.4178, 0.926), 0.2182)
+    assert "beyond the right arm's reach" in scene.out_of_reach(cube)
 
 
 @pytest.mark.parametrize("robot", ["scene", "two_arm_scene", "baxter_scene"])

@@ -204,10 +204,7 @@ def arm_reach(model: pin.Model, hand_frame: int) -> Reach | None:
         data.oMi[chain[wrist - 1]].translation, range(wrist, last + 1)
     ):
         wrist -= 1
-    length = sum(
-        float(np.linalg.norm(model.jointPlacements[joint].translation))
-        for joint in chain[first + 1 : wrist + 1]
-    )
+    length = _longest_reach(model, chain, axes, first, wrist)
     pin.updateFramePlacement(model, data, hand_frame)
     in_hand = data.oMf[hand_frame].actInv(data.oMi[chain[wrist]].translation)
     anchor = model.jointPlacements[chain[0]]  # the first joint's parent is the world
@@ -225,6 +222,62 @@ def arm_reach(model: pin.Model, hand_frame: int) -> Reach | None:
         joint=model.names[chain[0]],
         zero=anchor.rotation @ radial / radius if radius > 0 else np.zeros(3),
     )
+
+
+def _longest_reach(model: pin.Model, chain, axes, first: int, wrist: int) -> float:
+    """The largest distance from the shoulder (chain[first]'s origin) to the wrist
+    (chain[wrist]'s) that the joints between them give within their limits: exactly, when
+    one of them changes it (the Nextage's elbow: its 9.5 cm offset along its own axis keeps
+    the arm 1.1 cm short of the sum of its links, which is what the IK stalled on at
+    random.toml's random-052 and random-161 goals); else the sum of the distances between
+    the joint origins on the way. A joint changes nothing when the shoulder lies on its axis
+    (the joints before it do too) or the wrist does (the joints after it do too)."""
+    placements = [model.jointPlacements[joint] for joint in chain]
+    links = sum(float(np.linalg.norm(m.translation)) for m in placements[first + 1 : wrist + 1])
+
+    def on_axis(point: np.ndarray, k: int) -> bool:
+        return axes[k] is not None and np.linalg.norm(np.cross(point, axes[k])) <= 1e-9
+
+    low, high = first + 1, wrist - 1  # the joints that may change the distance
+    while low <= high and on_axis(
+        _through(placements[first + 1 : low + 1]).inverse().translation, low
+    ):
+        low += 1
+    while high >= low and on_axis(_through(placements[high + 1 : wrist + 1]).translation, high):
+        high -= 1
+    if low < high:  # several: the bound of the links' lengths
+        return links
+    shoulder = _through(placements[first + 1 : low + 1]).inverse().translation  # in low's frame
+    wrist_point = _through(placements[low + 1 : wrist + 1]).translation
+    if low > high:  # none: a constant distance
+        return min(links, float(np.linalg.norm(wrist_point - shoulder)))
+    # The wrist turns about the axis u of joint `low`: |R(t) w - s|^2 = |w|^2 + |s|^2
+    # - 2 (s.w_par + cos t s.w_perp + sin t s.(u x w_perp)), largest where the bracket is least.
+    u = axes[low]
+    parallel = (wrist_point @ u) * u
+    perpendicular = wrist_point - parallel
+    b, c = float(shoulder @ perpendicular), float(shoulder @ np.cross(u, perpendicular))
+    joint = model.joints[chain[low]]
+    lower = float(model.lowerPositionLimit[joint.idx_q])
+    upper = float(model.upperPositionLimit[joint.idx_q])
+    least = -math.hypot(b, c)  # a joint that turns all the way round reaches it
+    if joint.nq == 1 and upper - lower < 2 * math.pi:
+        turns = [lower, upper]
+        best = math.atan2(c, b) + math.pi  # where b cos t + c sin t = least
+        best += 2 * math.pi * math.ceil((lower - best) / (2 * math.pi))
+        if best <= upper:
+            turns.append(best)
+        least = min(b * math.cos(t) + c * math.sin(t) for t in turns)
+    squared = wrist_point @ wrist_point + shoulder @ shoulder - 2 * (shoulder @ parallel + least)
+    return min(links, math.sqrt(max(0.0, float(squared))))
+
+
+def _through(placements) -> pin.SE3:
+    """The product of joint placements (each joint at its zero), the identity for none."""
+    total = pin.SE3.Identity()
+    for placement in placements:
+        total = total * placement
+    return total
 
 
 def _sphere_reach(model: pin.Model, hand_frame: int, chain, axes) -> Reach | None:
