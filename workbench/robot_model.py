@@ -94,8 +94,8 @@ class Reach:
     """How far one arm reaches. Its shoulder (the first joint origin along the hand's chain
     that only the chain's first joint moves) lies on a circle about that joint's axis
     (`radius` from it, `height` along it, from `anchor`); from there the arm's `wrist`, a
-    point fixed to the hand, is at most `length` away (the distances between the joint
-    origins on the way).
+    point fixed to the hand, is at most `length` away (the farthest the joints on the way put
+    it within their limits: `_longest_reach`).
 
     The wrist is the origin of the first of the last joints whose origins sit on the axes
     of all the joints after them (the Nextage's wrist pitch, on its wrist roll's axis), in
