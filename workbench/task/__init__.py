@@ -4,7 +4,8 @@
 the recording show is what the simulated robot does (the controller only tracks it):
 
 - approach (rest posture -> pre-grasp at the start): free, in joint space
-  (`joint_path.plan_joint_path`: the straight line when it is free, else RRT-Connect);
+  (`joint_path.plan_joint_path`: the straight line when it is free, else RRT-Connect; when
+  that fails, `plan_group_by_group`: one arm and the chest, then the other);
 - close (pre-grasp -> grasp): both hands on straight lines onto their hooks;
 - lift: the cube straight up by `lift_height` (verified grasps every step, like the carry),
   or by at least `lift_height - LIFT_MARGIN` where the arms stop it (`TaskPlanner.ends`);
