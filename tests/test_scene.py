@@ -144,6 +144,8 @@ def test_the_arms_length_is_the_farthest_its_elbow_puts_the_wrist(scene):
         assert links - reach.length > 0.01
     cube = Placement((0.444, -0.4178, 0.926), 0.2182)
     assert "beyond the right arm's reach" in scene.out_of_reach(cube)
+    refused = solve_grasp(scene, cube)
+    assert refused.reason == "unreachable" and refused.iterations == 0  # no IK attempt
 
 
 @pytest.mark.parametrize("robot", ["scene", "two_arm_scene", "baxter_scene"])
