@@ -1,9 +1,10 @@
 """The planner panel: options, seed, Plan and Cancel, a progress bar, the live trees, the task.
 
-The options are made from `workbench.planner.PlanOptions` itself (every int, float and
-bool field, with its default and its unit), so the panel shows what the planner really
-takes. Plan runs the pipeline's grasp and plan stages in the worker process with these
-options and the seed, the same way Run all does. Tree nodes stream into a `TreeBuffer`
+The options are made from `workbench.planner.CarryOptions` itself (every int, float and
+bool field, with its default and its unit) and the task plan's time limit
+(`TaskOptions.time_limit`), so the panel shows what the planner really takes. Plan
+runs the pipeline's grasp and plan stages in the worker process with these options and
+the seed, the same way Run all does. Tree nodes stream into a `TreeBuffer`
 (the worker's listener only appends) and the renderer pushes the trees to the page at
 most `TREE_REDRAW_HZ`; when the plan ends the trees are redrawn from the result (the
 authoritative copy), the path is drawn as a trail of translucent cubes, with the stats
@@ -17,24 +18,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
-from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
 
+from panels.context import ORDER, PageContext
 from panels.rotations import wxyz
 from panels.runner import JOBS, Ticket
 from panels.state import Snapshot, StageInputs
-from panels.tree_view import TreeBuffer, TreeView
+from panels.tree_view import TreeView
 from panels.widgets import failure, in_mm, legend, refused_note, set_disabled
 from workbench import palette
-from workbench.events import Event, PhaseStarted, StageStarted, TreeExtended
 from workbench.pipeline import PipelineOptions
-from workbench.planner import PlanOptions
-
-if TYPE_CHECKING:
-    from panels.app import WorkbenchApp
+from workbench.planner import CarryOptions
+from workbench.task import TaskOptions
 
 TREE_REDRAW_HZ = 10.0
 """Highest rate at which the live trees are sent to the pages (each redraw sends the
@@ -56,21 +53,21 @@ LABELS = {
     "shortcut_attempts": "Shortcut tries",
 }
 """The inputs' labels in plain words, with their units (fields not here get their name);
-each input's hint names the option's field (`plan.rotation_step`: what `--set` takes)."""
+each input's hint names the option's field (`carry.rotation_step`: what `--set` takes)."""
+TASK_INPUTS = ("time_limit",)
+"""The inputs that are the task plan's options (`task.*`), not the carry's."""
 DEGREES = frozenset({"rotation_step", "joint_step", "margin_yaw"})
 """Angles shown in degrees (the options hold radians)."""
 
 
 class PlannerPanel:
-    def __init__(self, app: WorkbenchApp):
-        self.app = app
-        server = app.server
-        self.buffer = TreeBuffer()
+    def __init__(self, context: PageContext):
+        self.context = context
+        server = context.server
+        self.live = context.live_plan
+        self.buffer = self.live.trees
         self.trees = TreeView(server, buffer=self.buffer)
         self._last_redraw = 0.0
-        self._plan_started: float | None = None
-        self._attempt = 0
-        """The carry attempt running (1, 2...; 0 before the carry), from the events."""
         self._drawn_plan = None
         self.trail = None
         """The carried cube along the carry as drawn (batched boxes), None without a plan."""
@@ -78,11 +75,11 @@ class PlannerPanel:
         self.hand_paths: list = []
         """The hands' paths drawn, one line-segments object per phase but the carry."""
         self.option_inputs: dict = {}
-        with server.gui.add_folder("Planner"):
+        with server.gui.add_folder("Planner", order=ORDER["Planner"]):
             # The options in plain sight: a collapsed folder of them looks like an empty input.
             self._add_option_inputs(server)
             self.seed_input = server.gui.add_number(
-                "Seed", int(app.state.snapshot().seed), min=0, step=1
+                "Seed", int(context.state.snapshot().seed), min=0, step=1
             )
             self.plan_button = server.gui.add_button("Plan")
             self.refused = server.gui.add_markdown("")
@@ -91,14 +88,16 @@ class PlannerPanel:
             self.stats = server.gui.add_markdown("")
             self.legend = server.gui.add_markdown(legend())
         self.plan_button.on_click(lambda _: self.plan())
-        self.cancel_button.on_click(lambda _: self.app.runner.cancel())
-        self.seed_input.on_update(lambda _: app.state.update(seed=int(self.seed_input.value)))
+        self.cancel_button.on_click(lambda _: self.context.runner.cancel())
+        self.seed_input.on_update(lambda _: context.state.update(seed=int(self.seed_input.value)))
 
     def _add_option_inputs(self, server):
-        for field in dataclasses.fields(PlanOptions):
+        carry = [("carry", field) for field in dataclasses.fields(CarryOptions)]
+        task = [("task", f) for f in dataclasses.fields(TaskOptions) if f.name in TASK_INPUTS]
+        for group, field in [carry[0], *task, *carry[1:]]:  # the two bounds side by side
             default = field.default
             label = LABELS.get(field.name, field.name.replace("_", " ").capitalize())
-            hint = f"plan.{field.name}"
+            hint = f"{group}.{field.name}"
             if isinstance(default, bool):
                 handle = server.gui.add_checkbox(label, default, hint=hint)
             elif isinstance(default, int):
@@ -125,39 +124,22 @@ class PlannerPanel:
 
     # ------------------------------------------------------------------ actions
 
-    def options(self, **overrides) -> PlanOptions:
-        """The PlanOptions the inputs say, with `overrides` on top."""
+    def options(self, **overrides) -> PipelineOptions:
+        """The options the inputs say (the carry's, the task plan's time limit), with
+        `overrides` on top."""
         values = {name: self.option_value(name) for name in self.option_inputs}
         values.update(overrides)
-        return PlanOptions(**values)
+        task = TaskOptions(**{name: values.pop(name) for name in TASK_INPUTS})
+        return PipelineOptions(carry=CarryOptions(**values), task=task)
 
     def inputs(self, **overrides) -> StageInputs:
         """What Plan and Run all run on: the scenario, the panel's options, the seed."""
-        snapshot = self.app.state.snapshot()
-        return StageInputs(
-            snapshot.scenario, PipelineOptions(plan=self.options(**overrides)), snapshot.seed
-        )
+        snapshot = self.context.state.snapshot()
+        return StageInputs(snapshot.scenario, self.options(**overrides), snapshot.seed)
 
     def plan(self, **overrides) -> Ticket | None:
         """Plan from the start to the goal (the grasp and plan stages, in the worker)."""
-        return self.app.runner.start("plan", self.inputs(**overrides))
-
-    def on_event(self, event: Event) -> None:
-        """The worker's events (listener thread): keep the growing trees."""
-        if isinstance(event, TreeExtended):
-            self.buffer.add(
-                event.tree,
-                event.parent_index,
-                event.node_index,
-                event.placement.translation,
-                event.iteration,
-            )
-        elif isinstance(event, StageStarted) and event.name == "plan":
-            self.buffer.reset()
-            self._plan_started = time.monotonic()
-            self._attempt = 0
-        elif isinstance(event, PhaseStarted) and event.name == "carry":
-            self._attempt += 1
+        return self.context.runner.start("plan", self.inputs(**overrides))
 
     # ------------------------------------------------------------------ drawing
 
@@ -191,17 +173,15 @@ class PlannerPanel:
             return
         self._last_redraw = now
         self.trees.redraw()
-        started, inputs = self._plan_started, snapshot.inputs
+        (started, attempt), inputs = self.live.progress(), snapshot.inputs
         if snapshot.stage == "plan" and started is not None and inputs is not None:
-            options = inputs.options.plan
+            carry, task = inputs.options.carry, inputs.options.task
             fraction = max(
-                self.buffer.iteration / max(1, options.max_iterations),
-                (now - started) / max(1e-9, options.time_limit),
+                self.buffer.iteration / max(1, carry.max_iterations),
+                (now - started) / max(1e-9, task.time_limit),
             )
             self.progress.value = float(min(99.0, 100.0 * fraction))
-            self.stats.content = _planning(
-                self._attempt, inputs.options.task.carry_attempts, now - started, options
-            )
+            self.stats.content = _planning(attempt, task, now - started)
 
     def _show_hands(self, plan, snapshot: Snapshot) -> None:
         """The hands' paths (left and right) of each phase of the task but the carry."""
@@ -221,7 +201,7 @@ class PlannerPanel:
                 [np.stack([hands[:-1, side], hands[1:, side]], axis=1) for side in (0, 1)]
             )
             self.hand_paths.append(
-                self.app.server.scene.add_line_segments(
+                self.context.server.scene.add_line_segments(
                     f"/plan/hands/{phase.name}",
                     points=segments,
                     colors=palette.PHASES.get(phase.name, palette.CARRIED),
@@ -241,7 +221,7 @@ class PlannerPanel:
         picks = np.unique(np.linspace(0, len(path) - 1, min(len(path), TRAIL_CUBES)).astype(int))
         wxyzs = wxyz(np.array([path.placements[i].rotation for i in picks]))
         box = trimesh.creation.box(extents=snapshot.scenario.cube.size)
-        scene = self.app.server.scene
+        scene = self.context.server.scene
         self.trail = scene.add_batched_meshes_simple(
             "/plan/trail",
             box.vertices,
@@ -287,10 +267,11 @@ def _stats(snapshot: Snapshot) -> str:
     return ""
 
 
-def _planning(attempt: int, attempts: int, elapsed: float, options: PlanOptions) -> str:
+def _planning(attempt: int, options: TaskOptions, elapsed: float) -> str:
     """The planner panel's line while a plan runs: the phase, the carry attempt, the time
     left of the plan's time limit (which bounds the whole task plan)."""
     left = max(0.0, options.time_limit - elapsed)
+    attempts = options.carry_attempts
     what = (
         "the ends (grasps, approach)" if not attempt else f"carry attempt {attempt} of {attempts}"
     )
