@@ -44,8 +44,8 @@ class Escape:
 
 def highest_rise(scene, resting: pin.SE3, grasps, options=None) -> tuple[Escape, int]:
     """The best `Escape` over `grasps` (configurations holding the resting cube), and how
-    many grasps there were; `options` the carry's (`PlanOptions`, its step and clearance)."""
-    options = options if options is not None else wb.PlanOptions()
+    many grasps there were; `options` the carry's (`CarryOptions`, its step and clearance)."""
+    options = options if options is not None else wb.CarryOptions()
     directions = [(math.cos(a), math.sin(a), 0.0) for a in np.arange(8) * math.pi / 4]
     best, count = Escape(), 0
 
@@ -91,7 +91,7 @@ def main() -> None:
     placement = case.start if arguments.end == "start" else case.goal
     resting = resting_placement(case.scenario, placement)
     options = TaskOptions(grasp_restarts=arguments.grasp_restarts)
-    ends = EndPlanner(scene, options, wb.PlanOptions(), np.random.default_rng(0), None, None)
+    ends = EndPlanner(scene, options, wb.CarryOptions(), np.random.default_rng(0), None, None)
     best, count = highest_rise(scene, resting, ends.grasps(arguments.end, resting, None))
     print(
         f"{arguments.case} {arguments.end}: {count} grasps; the cube gets at most "

@@ -575,7 +575,9 @@ def test_an_approach_that_only_one_arm_at_a_time_finds(scene, default_scenario):
     """The searches of every joint at once fail (they did, and the end was
     approach_blocked); one arm after the other reaches a pre-grasp, every 3 mrad free."""
     resting = resting_placement(default_scenario, ANYWHERE_048_START)
-    planner = TaskPlanner(scene, TaskOptions(), PlanOptions(), np.random.default_rng(0), None, None)
+    planner = TaskPlanner(
+        scene, TaskOptions(), CarryOptions(), np.random.default_rng(0), None, None
+    )
     end = next(planner.ends("start", resting, scene.q_rest, None))
     assert "one group of joints at a time" in end.free.message, end.free.message
     q = end.free.path.q
