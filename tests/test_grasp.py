@@ -187,6 +187,24 @@ def test_an_unreachable_placement_is_refused_without_a_search(scene):
     assert result.reason == "unreachable" and result.iterations == 0
 
 
+def test_a_warm_start_asks_the_reach_bound_once_its_attempt_fails(scene, default_scenario):
+    """The carry's warm starts skip the bound while they converge; one toward a hook out of
+    reach is refused as unreachable all the same, after its one attempt, from where it
+    started (with and without restarts)."""
+    start = default_scenario.cube_start
+    near = solve_grasp(scene, start)
+    assert near.ok
+    for options in (GraspOptions(restarts=0), GraspOptions()):
+        result = solve_grasp(scene, Placement((1.2, 0.0, 0.93)), near.q, options)
+        assert result.reason == "unreachable" and "beyond" in result.message
+        assert 0 < result.iterations <= options.max_iterations
+        assert np.array_equal(result.q, near.q)
+    x, y, z = start.xyz
+    nearby = Placement((x + 0.01, y, z), start.yaw)
+    step = solve_grasp(scene, nearby, near.q, GraspOptions(restarts=0))
+    assert step.ok and step.iterations <= 3
+
+
 def test_the_restarts_leave_the_joints_that_move_no_hand_where_they_were(scene, default_scenario):
     """The drop test's goal (0.4, 0.19): its grasp needs random restarts, which drew the
     head too (the IK never moves it back: it moves no hand), and the carry could not join

@@ -183,25 +183,34 @@ def solve_grasp(
     out of the collision (`GraspOptions.arm_restarts`, `self_motions`). Deterministic for a
     given rng: a budget of attempts, not of seconds. The result reports the first verified
     grasp, else the first attempt's failure (with a collision, the pairs and how many
-    postures were tried)."""
+    postures were tried). A hook out of reach (`Scene.out_of_reach`) is refused before any
+    attempt from the rest posture, and after the first from a warm start."""
     started = time.perf_counter()
     cube = cube.se3() if isinstance(cube, Placement) else cube
-    too_far = scene.out_of_reach(cube, tolerances.position, tolerances.rotation)
-    if too_far is not None:
-        q = scene.q_rest.copy() if q_init is None else np.asarray(q_init, dtype=float)
+    first = scene.q_rest if q_init is None else np.asarray(q_init, dtype=float)
+    failed = []  # (q, verdict, reason, message) of each attempt, in turn
+    total_iterations = 0
+
+    def unreachable() -> GraspResult | None:
+        too_far = scene.out_of_reach(cube, tolerances.position, tolerances.rotation)
+        if too_far is None:
+            return None
+        q = first.copy()
         return GraspResult(
             q,
             False,
             "unreachable",
             too_far,
             hand_errors(scene, q, cube),
-            0,
+            total_iterations,
             time.perf_counter() - started,
         )
-    first = scene.q_rest if q_init is None else np.asarray(q_init, dtype=float)
+
+    # A cold start asks the reach bound first; a warm start (the carry's thousands of
+    # steps) nearly always converges at once, so it asks only once its attempt has failed.
+    if q_init is None and (refused := unreachable()) is not None:
+        return refused
     hooks = scene.hook_placements(cube)
-    failed = []  # (q, verdict, reason, message) of each attempt, in turn
-    total_iterations = 0
     for start in _starts(scene, first, failed, options, rng):
         q, iterations, error_norm, stalled = _iterate(scene, hooks, start, options)
         total_iterations += iterations
@@ -219,6 +228,8 @@ def solve_grasp(
         if verdict.ok:
             return _grasp_result(q, verdict, reason, message, total_iterations, started)
         failed.append((q, verdict, reason, message))
+        if q_init is not None and len(failed) == 1 and (refused := unreachable()) is not None:
+            return refused
     colliding = [attempt[0] for attempt in failed if attempt[2] == "collision"]
     for q_colliding in colliding[: options.self_motions if options.restarts else 0]:
         other = next(self_motion_grasps(scene, cube, q_colliding), None)
