@@ -228,8 +228,10 @@ def solve_grasp(
         if verdict.ok:
             return _grasp_result(q, verdict, reason, message, total_iterations, started)
         failed.append((q, verdict, reason, message))
-        if q_init is not None and len(failed) == 1 and (refused := unreachable()) is not None:
-            return refused
+        # Hands on their hooks (a collision) is a placement within reach: no bound to ask.
+        if q_init is not None and len(failed) == 1 and reason != "collision":
+            if (refused := unreachable()) is not None:
+                return refused
     colliding = [attempt[0] for attempt in failed if attempt[2] == "collision"]
     for q_colliding in colliding[: options.self_motions if options.restarts else 0]:
         other = next(self_motion_grasps(scene, cube, q_colliding), None)
