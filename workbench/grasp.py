@@ -184,7 +184,8 @@ def solve_grasp(
     given rng: a budget of attempts, not of seconds. The result reports the first verified
     grasp, else the first attempt's failure (with a collision, the pairs and how many
     postures were tried). A hook out of reach (`Scene.out_of_reach`) is refused before any
-    attempt from the rest posture, and after the first from a warm start."""
+    attempt from the rest posture, and from a warm start once its first attempt has missed
+    the hooks."""
     started = time.perf_counter()
     cube = cube.se3() if isinstance(cube, Placement) else cube
     first = scene.q_rest if q_init is None else np.asarray(q_init, dtype=float)
@@ -229,9 +230,9 @@ def solve_grasp(
             return _grasp_result(q, verdict, reason, message, total_iterations, started)
         failed.append((q, verdict, reason, message))
         # Hands on their hooks (a collision) is a placement within reach: no bound to ask.
-        if q_init is not None and len(failed) == 1 and reason != "collision":
-            if (refused := unreachable()) is not None:
-                return refused
+        first_miss = q_init is not None and len(failed) == 1 and reason != "collision"
+        if first_miss and (refused := unreachable()) is not None:
+            return refused
     colliding = [attempt[0] for attempt in failed if attempt[2] == "collision"]
     for q_colliding in colliding[: options.self_motions if options.restarts else 0]:
         other = next(self_motion_grasps(scene, cube, q_colliding), None)
