@@ -134,7 +134,7 @@ class Reach:
         rho^2 + radius^2 + dz^2 - 2 rho radius cos(t - centre), rho and centre the point's
         distance from the axis and direction about it."""
         along, radial = self._about_axis(point)
-        axis, zero = self.axis.tolist(), self.zero.tolist()
+        _, axis, zero = self._floats
         rho = math.hypot(*radial)
         excess = rho**2 + self.radius**2 + (along - self.height) ** 2 - (self.length + slack) ** 2
         if rho * self.radius < 1e-12:  # the distance does not depend on the turn
@@ -154,11 +154,16 @@ class Reach:
         )
         return centre, math.acos(cosine)
 
+    @functools.cached_property
+    def _floats(self) -> tuple[list[float], list[float], list[float]]:
+        """`anchor`, `axis` and `zero` as floats, once: the bound is asked before every cold
+        grasp solve and after every warm one that misses (thousands in a hard carry)."""
+        return self.anchor.tolist(), self.axis.tolist(), self.zero.tolist()
+
     def _about_axis(self, point: np.ndarray) -> tuple[float, list[float]]:
-        """`point` from `anchor`: along the axis, and the part across it (in floats: the
-        grasp IK asks before every solve, 20 000 times in a hard carry)."""
-        offset = [p - a for p, a in zip(point.tolist(), self.anchor.tolist())]
-        axis = self.axis.tolist()
+        """`point` from `anchor`: along the axis, and the part across it."""
+        anchor, axis, _ = self._floats
+        offset = [p - a for p, a in zip(point.tolist(), anchor)]
         along = sum(o * a for o, a in zip(offset, axis))
         return along, [o - along * a for o, a in zip(offset, axis)]
 

@@ -161,6 +161,10 @@ class Scene:
         for name, factor in robot.redundant.items():
             self.redundant_direction[self._index(name, "joints.redundant")] = factor
         self._reach = [arm_reach(model, hand_id) for hand_id in self.hand_ids]
+        left, right = self._reach
+        self._shared_turn = None if None in self._reach or left.joint != right.joint else left.joint
+        """The joint both arms hang from (the Nextage's chest), whose one turn must bring
+        both wrists within reach (`out_of_reach`); None when they hang from different ones."""
         self._wrists_in_box = [  # where each wrist is, in the box's frame, when held
             None if reach is None else offset.act(reach.wrist)
             for offset, reach in zip(self.hook_offsets, self._reach)
@@ -421,11 +425,11 @@ class Scene:
                     "(its wrist, with the hand as the hook turns it)"
                 )
         (left, left_half), (right, right_half) = arcs
-        if None not in self._reach and self._reach[0].joint == self._reach[1].joint:
+        if self._shared_turn is not None:
             apart = abs(math.remainder(left - right, 2 * math.pi))
             if apart > left_half + right_half:
                 return (
-                    f"no turn of {self._reach[0].joint} brings both wrists within reach: the "
+                    f"no turn of {self._shared_turn} brings both wrists within reach: the "
                     f"left asks {math.degrees(left):.0f} +- {math.degrees(left_half):.0f} deg, "
                     f"the right {math.degrees(right):.0f} +- {math.degrees(right_half):.0f} deg"
                 )
