@@ -184,10 +184,8 @@ class SceneEdits:
         cubes, forget the results (preview thread: an obstacle move, Undo, a load)."""
         self.context.runner.cancel(discard=True)
         snapshot = self.context.state.snapshot()
-        if scenario.world_key() == snapshot.scenario.world_key():
-            scene = snapshot.scene.for_scenario(scenario)
-        else:  # another world: built here, and the worker told to build it too
-            scene = Scene(scenario, self.context.assets_dir)
+        scene = snapshot.scene.for_scenario(scenario)  # built here when the world changed
+        if scenario.world_key() != snapshot.scenario.world_key():  # the worker builds it too
             self.context.runner.prepare(scenario)
             if (scenario.robot, scenario.robot_base) != (
                 snapshot.scenario.robot,
