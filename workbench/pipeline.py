@@ -93,22 +93,30 @@ def apply_setting(options: PipelineOptions, key: str, text: str) -> PipelineOpti
     return changed
 
 
+RENAMED_GROUP = ("plan", "carry")
+"""The old options group and its new name, accepted until the next release: the `plan.*`
+options only ever tuned the carry, while the stage named plan plans the whole task."""
+RENAMED_KEYS = {"plan.time_limit": "task.time_limit"}
+"""Old keys whose new name is in another group: the limit bounds the whole task plan."""
+
+
 def renamed_setting(key: str) -> str | None:
-    """The key that replaced `key` when `key` is an old name, accepted until the next
-    release: `plan.FIELD` is `carry.FIELD` (the options only ever tuned the carry, while
-    the stage named plan plans the whole task), and `plan.time_limit` is
-    `task.time_limit` (it bounds the whole task plan). None for any other key."""
+    """The key that replaced `key` when `key` is an old name (`RENAMED_KEYS`, else a field
+    of the old group under the new one, `RENAMED_GROUP`); None for any other key."""
+    if key in RENAMED_KEYS:
+        return RENAMED_KEYS[key]
+    old, new = RENAMED_GROUP
     group, _, name = key.partition(".")
-    if group != "plan":
+    if group != old or name not in _field_names(getattr(PipelineOptions(), new)):
         return None
-    if name == "time_limit":
-        return "task.time_limit"
-    return f"carry.{name}" if name in _field_names(CarryOptions) else None
+    return f"{new}.{name}"
 
 
 def renamed_message(key: str, renamed: str) -> str:
     """What a user of an old key is told (`renamed_setting`)."""
-    return f"{key} is now {renamed}; the plan.* keys are accepted until the next release"
+    return (
+        f"{key} is now {renamed}; the {RENAMED_GROUP[0]}.* keys are accepted until the next release"
+    )
 
 
 def settable_keys(options, prefix: str = "") -> list[str]:
@@ -126,10 +134,12 @@ def settable_keys(options, prefix: str = "") -> list[str]:
 def _unknown_setting(options: PipelineOptions, key: str, found: list[str]) -> str:
     """The message for a key that names no setting: the nearest keys, and the settings of
     the stage (or group) it reached, or the stages when it reached none. A key of the old
-    group `plan` is matched as the carry's (`renamed_setting`)."""
+    group is matched as one of the new group's (`RENAMED_GROUP`)."""
     keys = settable_keys(options)
-    if key.startswith("plan."):
-        key, found = "carry." + key[len("plan.") :], ["carry"]
+    old, new = RENAMED_GROUP
+    group, _, name = key.partition(".")
+    if group == old:
+        key, found = f"{new}.{name}", [new]
     nearest = difflib.get_close_matches(key, keys, n=3, cutoff=0.6)
     guess = f"; did you mean {' or '.join(nearest)}?" if nearest else ""
     if found:
