@@ -42,6 +42,21 @@ TIME_LIMIT = 600.0
 searches are bounded by their iteration counts, so that a busy machine plans the same."""
 
 
+def _carry(scene, grasps, seed: int):
+    """The carry planner between the two grasps, from the scenario's start to its goal."""
+    scenario = scene.scenario
+    return plan_transport(
+        scene,
+        scenario.cube_start,
+        scenario.cube_goal,
+        grasps[0].q,
+        grasps[1].q,
+        CARRY,
+        rng=np.random.default_rng(seed),
+        time_limit=TIME_LIMIT,
+    )
+
+
 def _wrists(scene) -> list[int]:
     return [scene.joint_names.index(name) for name in WRISTS]
 
@@ -172,16 +187,7 @@ def test_the_carry_planner_takes_the_box_over_the_wall(two_arm_scene, grasps):
     start, goal = scenario.cube_start, scenario.cube_goal
     straight = plan_straight(scene, start, goal, grasps[0].q, CARRY)
     assert not straight.ok and straight.reason == "blocked", straight.message
-    result = plan_transport(
-        scene,
-        start,
-        goal,
-        grasps[0].q,
-        grasps[1].q,
-        CARRY,
-        rng=np.random.default_rng(0),
-        time_limit=TIME_LIMIT,
-    )
+    result = _carry(scene, grasps, seed=0)
     assert result.ok, result.message
     assert verify_path(scene, result.path, start, goal).ok
     wall = scenario.obstacles[0]
@@ -199,16 +205,7 @@ def test_the_carry_turns_a_wrist_across_a_half_turn_in_one_chart(two_arm_scene, 
     scene = two_arm_scene
     scenario = scene.scenario
     start, goal = scenario.cube_start, scenario.cube_goal
-    result = plan_transport(
-        scene,
-        start,
-        goal,
-        grasps[0].q,
-        grasps[1].q,
-        CARRY,
-        rng=np.random.default_rng(1),
-        time_limit=TIME_LIMIT,
-    )
+    result = _carry(scene, grasps, seed=1)
     assert result.ok, result.message
     left = _wrists(scene)[0]
     angles = result.path.q[:, left]
