@@ -9,6 +9,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -591,6 +592,30 @@ def test_serve_stops_its_worker_and_exits_on_a_signal(signum, tmp_path, assets_d
     assert server.returncode == 128 + signum, out + err
     assert f"stopped ({signal.Signals(signum).name})" in err and "Traceback" not in err
     assert not [pid for pid in started if alive(pid)]
+
+
+def test_a_stop_signal_sets_the_servers_event_from_another_thread_than_the_handlers():
+    """The handler runs in the main thread, which `serve` keeps waiting on the event: set
+    there, the event's lock can be the main thread's own at that moment (a SIGTERM'd serve
+    hung for good). The handler only notes the signal; a thread sets the event."""
+    from tests.page_support import WAIT
+    from workbench.cli.signals import signals_set_event
+
+    setters: list[threading.Thread] = []
+
+    class Noted(threading.Event):
+        def set(self):
+            setters.append(threading.current_thread())
+            super().set()
+
+    stop, stopped_by = Noted(), []
+    before = signal.getsignal(signal.SIGTERM)
+    with signals_set_event(stop, stopped_by):
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert stop.wait(WAIT), "the signal set nothing"
+    assert stopped_by == [signal.SIGTERM]
+    assert setters and threading.main_thread() not in setters
+    assert signal.getsignal(signal.SIGTERM) is before  # the handler before is back
 
 
 def test_version(capsys):

@@ -4,6 +4,7 @@ files marked, exit 128 + the signal)."""
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import threading
 
@@ -94,11 +95,31 @@ def stop_signals_handled_by(handler):
 @contextlib.contextmanager
 def signals_set_event(stop: threading.Event, stopped_by: list[int]):
     """While the block runs, Ctrl-C, SIGTERM and SIGHUP set `stop` (noted in `stopped_by`):
-    the server stops its worker and returns, and nothing is cut off mid-way."""
+    the server stops its worker and returns, and nothing is cut off mid-way.
+
+    The handler only notes the signal and writes a byte to a pipe, which a thread waits
+    on to set `stop`: the handler runs in the main thread between two of its bytecodes,
+    and setting the event there deadlocks when that thread, waiting on it (`serve`), holds
+    the event's lock at that moment (a SIGTERM'd `workbench serve` that never exited, seen
+    on a loaded machine)."""
+    read_end, write_end = os.pipe()
+
+    def relay() -> None:
+        if os.read(read_end, 1) == b"s":  # a signal, not the block's end
+            stop.set()
+
+    relay_thread = threading.Thread(target=relay, name="stop-signals", daemon=True)
+    relay_thread.start()
 
     def on_signal(signum, frame):
         stopped_by.append(signum)
-        stop.set()
+        os.write(write_end, b"s")
 
-    with stop_signals_handled_by(on_signal):
-        yield
+    try:
+        with stop_signals_handled_by(on_signal):
+            yield
+    finally:
+        os.write(write_end, b"e")  # the relay ends (at once, or it already has)
+        relay_thread.join()
+        os.close(read_end)
+        os.close(write_end)
