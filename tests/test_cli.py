@@ -594,10 +594,12 @@ def test_serve_stops_its_worker_and_exits_on_a_signal(signum, tmp_path, assets_d
     assert not [pid for pid in started if alive(pid)]
 
 
-def test_a_stop_signal_sets_the_servers_event_from_another_thread_than_the_handlers():
-    """The handler runs in the main thread, which `serve` keeps waiting on the event: set
-    there, the event's lock can be the main thread's own at that moment (a SIGTERM'd serve
-    hung for good). The handler only notes the signal; a thread sets the event."""
+@pytest.mark.parametrize("where", ["main thread", "another thread"])
+def test_a_stop_signal_wakes_the_server_wherever_it_lands(where):
+    """`serve`'s main thread sleeps in the stop event's wait: a signal that lands in
+    another thread did not wake it (a SIGTERM'd serve hung for good), and a handler that
+    set the event in the main thread could meet the event's lock held there. The event is
+    set by a thread that the signal wakes, wherever it lands, and the signal is noted."""
     from tests.page_support import WAIT
     from workbench.cli.signals import signals_set_event
 
@@ -610,9 +612,15 @@ def test_a_stop_signal_sets_the_servers_event_from_another_thread_than_the_handl
 
     stop, stopped_by = Noted(), []
     before = signal.getsignal(signal.SIGTERM)
+    other_ends = threading.Event()
+    other = threading.Thread(target=other_ends.wait)
+    other.start()
     with signals_set_event(stop, stopped_by):
-        os.kill(os.getpid(), signal.SIGTERM)
+        target = threading.main_thread() if where == "main thread" else other
+        signal.pthread_kill(target.ident, signal.SIGTERM)
         assert stop.wait(WAIT), "the signal set nothing"
+    other_ends.set()
+    other.join()
     assert stopped_by == [signal.SIGTERM]
     assert setters and threading.main_thread() not in setters
     assert signal.getsignal(signal.SIGTERM) is before  # the handler before is back

@@ -92,34 +92,40 @@ def stop_signals_handled_by(handler):
             signal.signal(signum, handler_before)
 
 
+_END = b"\0"
+"""What ends the relay of `signals_set_event` (no signal has the number 0)."""
+
+
 @contextlib.contextmanager
 def signals_set_event(stop: threading.Event, stopped_by: list[int]):
     """While the block runs, Ctrl-C, SIGTERM and SIGHUP set `stop` (noted in `stopped_by`):
     the server stops its worker and returns, and nothing is cut off mid-way.
 
-    The handler only notes the signal and writes a byte to a pipe, which a thread waits
-    on to set `stop`: the handler runs in the main thread between two of its bytecodes,
-    and setting the event there deadlocks when that thread, waiting on it (`serve`), holds
-    the event's lock at that moment (a SIGTERM'd `workbench serve` that never exited, seen
-    on a loaded machine)."""
+    A thread relays them: Python runs a signal's handler only in the main thread, once that
+    thread runs Python again, and `serve`'s main thread sleeps in `stop.wait()`, which a
+    signal that lands in another of its threads does not wake (a SIGTERM'd `workbench
+    serve` that never exited); a handler that set the event there could also meet the
+    event's lock held by that same thread. So the handlers do nothing, and
+    `signal.set_wakeup_fd` has each signal's number written to a pipe from wherever it
+    lands; the relay thread reads it, notes it and sets `stop`."""
     read_end, write_end = os.pipe()
+    os.set_blocking(write_end, False)  # as set_wakeup_fd asks
 
     def relay() -> None:
-        if os.read(read_end, 1) == b"s":  # a signal, not the block's end
-            stop.set()
+        while (byte := os.read(read_end, 1)) != _END:
+            if byte[0] in STOP_SIGNALS:
+                stopped_by.append(byte[0])
+                stop.set()
 
     relay_thread = threading.Thread(target=relay, name="stop-signals", daemon=True)
     relay_thread.start()
-
-    def on_signal(signum, frame):
-        stopped_by.append(signum)
-        os.write(write_end, b"s")
-
+    previous_fd = signal.set_wakeup_fd(write_end)
     try:
-        with stop_signals_handled_by(on_signal):
+        with stop_signals_handled_by(lambda signum, frame: None):
             yield
     finally:
-        os.write(write_end, b"e")  # the relay ends (at once, or it already has)
+        signal.set_wakeup_fd(previous_fd)
+        os.write(write_end, _END)
         relay_thread.join()
         os.close(read_end)
         os.close(write_end)
