@@ -11,6 +11,7 @@ import pytest
 
 from workbench.grasp import solve_grasp
 from workbench.scenario import Placement
+from workbench.task import resting_placement
 
 
 def test_robot_stands_at_its_base(scene, default_scenario):
@@ -54,6 +55,54 @@ def test_hands_may_hold_the_cube_but_forearms_may_not(scene, default_scenario):
     cube = pin.SE3(np.eye(3), forearm.copy())
     pairs = scene.collision_pairs(grasp.q, cube)
     assert any("cube" in pair and pair[0].startswith("RARM") for pair in pairs)
+
+
+# A "grasp" of random.toml's random-093 start that 1,000 restarts found when the checker
+# asked coal only whether two shapes meet (no penetration computed): that query calls a few
+# pairs in 10,000 apart while they overlap by millimetres.
+_FOREARM_IN_THE_CHEST = [
+    0.13697820455656654, 0.0, 0.0, 0.672086652203384, -1.1230747728882553,
+    1.328660647403358, 3.5392019449644887e-07, -0.20558735548267443, -2.445665461438516,
+    1.1169666460292884, -0.8538255282663114, 0.8861506426447772, 2.6826761791409444e-08,
+    -0.03232526053311888, 0.2526407212219689,
+]  # fmt: skip
+
+
+def _box_gap(a: pin.SE3, half_a, b: pin.SE3, half_b) -> float:
+    """Exact separating-axis test of two boxes: the largest gap (m) along the 15 axes;
+    negative when they overlap (then minus the least depth)."""
+    axes = [a.rotation[:, i] for i in range(3)] + [b.rotation[:, i] for i in range(3)]
+    axes += [np.cross(a.rotation[:, i], b.rotation[:, j]) for i in range(3) for j in range(3)]
+    offset = b.translation - a.translation
+    gaps = []
+    for axis in axes:
+        if np.linalg.norm(axis) > 1e-9:
+            axis = axis / np.linalg.norm(axis)
+            reach_a = half_a @ np.abs(a.rotation.T @ axis)
+            reach_b = half_b @ np.abs(b.rotation.T @ axis)
+            gaps.append(abs(offset @ axis) - reach_a - reach_b)
+    return max(gaps)
+
+
+def test_a_forearm_millimetres_into_the_chest_collides(scene, default_scenario):
+    q = np.array(_FOREARM_IN_THE_CHEST)
+    cube = resting_placement(default_scenario, Placement((0.368, 0.4623, 0.93), yaw=-0.0658))
+    model = scene.collision_model
+    geometry = pin.GeometryData(model)
+    data = scene.model.createData()
+    pin.forwardKinematics(scene.model, data, scene.pin_q(q))
+    pin.updateGeometryPlacements(scene.model, data, model, geometry)
+    ids = [model.getGeometryId(name) for name in ("CHEST_JOINT0_Link_3", "RARM_JOINT1_Link_1")]
+    chest, forearm = (model.geometryObjects[i].geometry for i in ids)
+    gap = _box_gap(
+        geometry.oMg[ids[0]],
+        np.array(chest.halfSide),
+        geometry.oMg[ids[1]],
+        np.array(forearm.halfSide),
+    )
+    assert gap < -0.002  # the boxes overlap by more than 2 mm
+    assert scene.collides(q, cube)
+    assert scene.collision_pairs(q, cube) == [("CHEST_JOINT0_Link", "RARM_JOINT1_Link")]
 
 
 def test_cube_in_the_obstacle_collides(scene, default_scenario):
