@@ -127,6 +127,21 @@ def test_self_motion_finds_the_grasps_beyond_a_collision(scene, default_scenario
     assert any(plan_straight(scene, resting, lifted, q).ok for q in others)
 
 
+def test_a_self_motion_lists_the_configurations_it_passes(scene, default_scenario):
+    """What `solve_grasp` keeps so as not to follow one self-motion twice: every step, the
+    hands on their hooks, the chest turning both ways from the grasp (down to a joint
+    limit, up through the chest and out)."""
+    resting = resting_placement(default_scenario, Placement((0.2, 0.3, 0.93), -0.5))
+    first = solve_grasp(scene, resting)
+    visited = []
+    list(self_motion_grasps(scene, resting, first.q, visited=visited))
+    assert len(visited) > 20
+    for q in visited:
+        assert verify_grasp(scene, q, resting, check_collisions=False).ok
+    chest = np.array([q[0] for q in visited])
+    assert chest.min() < first.q[0] < chest.max() and chest.max() - chest.min() > 0.8
+
+
 def test_self_motion_with_a_spacing_gives_grasps_along_every_free_stretch(scene, default_scenario):
     """With a spacing, the grasps come every so far along each free stretch too (here the
     grasp's own is too short for one): verified, apart, the stretches' first among them."""
@@ -167,6 +182,20 @@ def test_a_grasp_that_only_the_self_motion_clears(scene):
     assert solve_grasp(scene, cube, options=options).reason == "collision"
     result = solve_grasp(scene, cube, options=dataclasses.replace(options, self_motions=1))
     assert result.ok and verify_grasp(scene, result.q, cube).ok
+
+
+def test_a_grasp_far_from_the_rest_posture_is_found_by_whole_draws(scene, default_scenario):
+    """random.toml's random-079 goal, far out on the left: only grasps with the chest
+    turned past 1.1 rad (the left wrist on its limit) are clear. The restarts around the
+    rest posture all collide or stall (and before the whole draws, the arm-by-arm ones
+    did too); drawing every joint within its limits, and following the self-motions of
+    those that collide, reaches them."""
+    cube = resting_placement(default_scenario, Placement((0.2663, 0.3072, 0.93), -0.7638))
+    around_the_rest = GraspOptions(arm_restarts=0, self_motions=0)
+    assert not solve_grasp(scene, cube, options=around_the_rest).ok
+    result = solve_grasp(scene, cube)
+    assert result.ok and verify_grasp(scene, result.q, cube).ok
+    assert result.q[scene.joint_names.index("CHEST_JOINT0")] > 1.1
 
 
 def test_arm_restarts_clear_an_elbow_on_the_wall(scene):

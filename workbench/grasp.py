@@ -29,6 +29,9 @@ REASONS = ("ok", "unreachable", "joint_limits", "collision", "not_converged")
 REDUNDANT_TURNS = (0.3, -0.3, 0.6, -0.6, 0.9, -0.9)
 """Turns (rad) of the profile's redundant joints (`Scene.redundant_direction`: the Nextage's
 chest) that the first restarts try, from the first attempt's solution."""
+_SAME_SELF_MOTION = 0.1
+"""A colliding attempt within this (rad, every joint) of a configuration that a followed
+self-motion passed through lies on that self-motion: `solve_grasp` does not follow it again."""
 _STALL_PROGRESS = 0.01
 """A solve has stalled when its error fell by less than this share over the last
 `GraspOptions.stall_window` iterations (then a restart does better than more steps)."""
@@ -81,18 +84,20 @@ class GraspOptions:
     """Standard deviation (rad) of the random postures of the restarts (0.6 finds 93% of
     the reachable placements with 8 restarts, 1.0 finds 97%, 1.5 fewer again)."""
     arm_restarts: int = 200
-    """Further attempts once every restart has failed: each keeps one of the attempts that
-    failed only by a collision (the hands on their hooks, within the limits) and draws one
-    arm's joints again, uniformly within their limits (`_starts`); a quarter as many from
-    the attempts stalled at a joint limit when none collided. Off without restarts (a warm
-    start asks for the grasp nearest it, not any grasp); an attempt budget, not a time
-    budget, so that a seed gives the same grasp on any machine. A hook beyond the arm's
-    reach is refused before any attempt (`Scene.out_of_reach`)."""
-    self_motions: int = 1
-    """Then the self-motion (`self_motion_grasps`) of this many colliding attempts is followed
-    out of the collision (a few tens of ms each). On the 400 placements of
-    assets/cases/random.toml, 20 restarts alone verify 178, with these 195, and 1000 plain
-    restarts 188 (every one of them among the 195)."""
+    """Further attempts once every restart has failed: every other one keeps one of the
+    attempts that failed only by a collision (the hands on their hooks, within the limits)
+    and draws one arm's joints again, uniformly within their limits; the others draw every
+    joint that moves a hand so (`_starts`). A quarter as many when no attempt collided
+    (from those stalled at a joint limit). Off without restarts (a warm start asks for the
+    grasp nearest it, not any grasp); an attempt budget, not a time budget, so that a seed
+    gives the same grasp on any machine. A hook beyond the arm's reach is refused before
+    any attempt (`Scene.out_of_reach`)."""
+    self_motions: int = 8
+    """Then the self-motion (`self_motion_grasps`) of up to this many colliding attempts is
+    followed out of the collision, each on a self-motion not followed yet (a few ms to a
+    few tens each). On the 400 placements of assets/cases/random.toml these and the whole
+    draws of `arm_restarts` verify 199, every one that 1000 plain restarts verify (196)
+    among them; one self-motion and no whole draws, 195 (see docs/measurements.md)."""
     check_collisions: bool = True
     explain: bool = True
     """Name the colliding pairs (a full pass over every pair: ~1 ms). Off in hot loops."""
@@ -233,9 +238,17 @@ def solve_grasp(
         first_miss = q_init is not None and len(failed) == 1 and reason != "collision"
         if first_miss and (refused := unreachable()) is not None:
             return refused
-    colliding = [attempt[0] for attempt in failed if attempt[2] == "collision"]
-    for q_colliding in colliding[: options.self_motions if options.restarts else 0]:
-        other = next(self_motion_grasps(scene, cube, q_colliding), None)
+    followed = []  # the configurations that the self-motions followed passed through
+    budget = options.self_motions if options.restarts else 0
+    for q_colliding in (attempt[0] for attempt in failed if attempt[2] == "collision"):
+        if budget == 0:
+            break
+        if followed and np.abs(np.array(followed) - q_colliding).max(axis=1).min() < (
+            _SAME_SELF_MOTION
+        ):
+            continue  # on a self-motion already followed
+        budget -= 1
+        other = next(self_motion_grasps(scene, cube, q_colliding, visited=followed), None)
         if other is not None:
             verdict = verify_grasp(scene, other, cube, tolerances)
             if verdict.ok:
@@ -253,12 +266,14 @@ def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
     the redundant joints (the Nextage's chest) turned from its solution, which is what most
     often clears a collision; random postures around the rest posture (of the joints that
     move a hand; the others stay at `start`); then, when all of those failed,
-    `arm_restarts` more that each keep one of those that failed only by a collision (else
-    one stalled at a joint limit) and draw one arm again within its limits (the left, the
-    right, both in turn), the redundant joints nudged: the two arms
-    are nearly independent, and the colliding arm's family (elbow, wrist) is what has to
-    change, which draws around the rest posture seldom reach (near the wall, the right
-    elbow comes down onto it)."""
+    `arm_restarts` more: every other one keeps one of those that failed only by a collision
+    (else one stalled at a joint limit) and draws one arm again within its limits (the
+    left, the right, both in turn), the redundant joints nudged: the two arms are nearly
+    independent, and the colliding arm's family (elbow, wrist) is what has to change, which
+    draws around the rest posture seldom reach (near the wall, the right elbow comes down
+    onto it); the others draw every joint that moves a hand within its limits, which
+    reaches the families far from the rest posture (random.toml's random-079 goal is held
+    only with the chest turned 1.16 rad and the left wrist on its limit)."""
     model = scene.model
     yield start
     if not options.restarts:
@@ -286,6 +301,9 @@ def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
         seen = len(failed)
         if not bases:
             return
+        if attempt % 2:
+            yield np.where(moving, rng.uniform(low, high), start)
+            continue
         q = bases[attempt % len(bases)].copy()
         for index in arms[attempt % 3 : attempt % 3 + 1] if attempt % 3 < 2 else arms:
             q[index] = rng.uniform(low[index], high[index])
@@ -344,7 +362,10 @@ def solve_hands(
     )
 
 
-_SELF_MOTION_IK = GraspOptions(restarts=0, posture_gain=0.0, explain=False)
+_SELF_MOTION_IK = GraspOptions(restarts=0, posture_gain=0.0, explain=False, max_iterations=10)
+"""A step of the self-motion converges in two or three iterations; one that takes more than
+ten is sliding along a joint limit (up to a hundred iterations a step, for a self-motion
+that ends there anyway): there the self-motion ends."""
 
 
 def self_motion_grasps(
@@ -354,6 +375,7 @@ def self_motion_grasps(
     step: float = SELF_MOTION_STEP,
     steps: int = SELF_MOTION_STEPS,
     spacing: float | None = None,
+    visited: list | None = None,
 ) -> Iterator[np.ndarray]:
     """Other grasps of the cube at `cube` on q's self-motion: the hands stay on their hooks
     while the redundant joints turn (the null space of the hands' Jacobian, the still joints
@@ -363,7 +385,8 @@ def self_motion_grasps(
     collision-free stretch after a colliding one, q's own stretch left out, and with
     `spacing`, one every `spacing` (rad along the self-motion) further along each stretch,
     q's own included (when q itself collides, its stretch is a colliding one: the first free
-    stretch either way is another). Lazily. The
+    stretch either way is another). Lazily; each configuration it passes through is appended
+    to `visited` when given. The
     stretches between collide, so these are other grasps to try, not
     motions from q. Near the chest a grasp's own stretch can be a narrow one from which the
     cube cannot rise, while another stretch lifts it, and only part of that one can open
@@ -417,6 +440,8 @@ def self_motion_grasps(
                 yield result.q
                 along = 0.0
             current, previous, in_free = result.q, direction, result.ok
+            if visited is not None:
+                visited.append(current)
 
 
 def _null_space(jacobian: np.ndarray) -> np.ndarray:
