@@ -10,6 +10,10 @@ slide and point give it. Straight lines of verified grasps (`plan_straight`, the
 own motion), so a verdict of "boxed in" is evidence, not a proof: a carry that winds
 (several turns of direction, the chest turning on the way) could still get out. Close in
 front of the chest, the arms meet it first (anywhere-039's and -048's starts, -061's goal).
+With `--draws N` the grasps are also sought beyond what the task tries: N IK attempts from
+postures drawn uniformly within the limits, and the self-motions of those that collide.
+
+    python examples/boxed_in.py assets/cases/anywhere.toml anywhere-061 goal --draws 2000
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import pinocchio as pin
 
 import workbench as wb
 from workbench.cases import load_cases
+from workbench.grasp import SELF_MOTION_SPACING, GraspOptions, self_motion_grasps, solve_grasp
 from workbench.task import EndPlanner, TaskOptions, raised, resting_placement
 
 LIFTS = (0.02, 0.03)
@@ -32,6 +37,10 @@ SLIDE = 0.10
 """Length (m) of each horizontal slide."""
 RISE = 0.08
 """Height (m) of each straight rise tried from the slides."""
+FOLLOWED = 150
+"""Most colliding draws whose self-motion `--draws` follows."""
+DISTINCT = 0.05
+"""Grasps closer than this (rad, every joint) to one already listed are left out."""
 
 
 @dataclass(frozen=True)
@@ -79,12 +88,41 @@ def highest_rise(scene, resting: pin.SE3, grasps, options=None) -> tuple[Escape,
     return best, count
 
 
+def drawn_grasps(scene, resting: pin.SE3, draws: int, rng) -> list[np.ndarray]:
+    """Distinct verified grasps of the resting cube from `draws` single IK attempts, each
+    from a posture drawn uniformly within the limits of the joints that move a hand, and
+    from the self-motions of up to FOLLOWED of those attempts that collide."""
+    moving = np.zeros(scene.model.nv, dtype=bool)
+    moving[list(frozenset.union(*scene.hand_dofs))] = True
+    low, high = scene.sampling_bounds
+    single = GraspOptions(restarts=0, explain=False)
+    grasps, followed = [], 0
+
+    def add(q):
+        if all(np.abs(q - other).max() > DISTINCT for other in grasps):
+            grasps.append(q)
+
+    for _ in range(draws):
+        start = np.where(moving, rng.uniform(low, high), scene.q_rest)
+        result = solve_grasp(scene, resting, start, single)
+        if result.ok:
+            add(result.q)
+        elif result.reason == "collision" and followed < FOLLOWED:
+            followed += 1
+            for q in self_motion_grasps(scene, resting, result.q, spacing=SELF_MOTION_SPACING):
+                add(q)
+    return grasps
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("cases", help="case file (TOML)")
     parser.add_argument("case", help="the case's name")
     parser.add_argument("end", choices=("start", "goal"))
     parser.add_argument("--grasp-restarts", type=int, default=TaskOptions().grasp_restarts)
+    parser.add_argument(
+        "--draws", type=int, default=0, help="also grasps from this many uniform IK draws"
+    )
     arguments = parser.parse_args()
     case = load_cases(arguments.cases).case(arguments.case)
     scene = wb.Scene(case.scenario, wb.ensure_assets().package_dir)
@@ -97,6 +135,13 @@ def main() -> None:
         f"{arguments.case} {arguments.end}: {count} grasps; the cube gets at most "
         f"{best.rise * 100:.1f} cm above where it rests ({best.how})"
     )
+    if arguments.draws:
+        grasps = drawn_grasps(scene, resting, arguments.draws, np.random.default_rng(0))
+        best, count = highest_rise(scene, resting, grasps)
+        print(
+            f"  from {arguments.draws} uniform draws: {count} distinct grasps; at most "
+            f"{best.rise * 100:.1f} cm ({best.how})"
+        )
 
 
 if __name__ == "__main__":
