@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.grasp import solve_grasp
+from workbench.grasp import GraspOptions, solve_grasp
 from workbench.placement import Placement
 from workbench.planner import CarryOptions
 from workbench.task import TaskOptions, plan_task
@@ -16,12 +16,20 @@ GOAL = Placement((0.4494, 0.3171, 0.93), -0.3194)
 
 
 def test_a_carry_between_two_families_is_planned_from_a_matched_grasp(scene):
-    """The grasp stage's start (seed 1) has the left wrist turned half a turn (-3.14 rad)
-    from the goal's (0): no carry of 60 iterations joins them, and the goal's end planned
-    again from the start's grasp carries within them. Main stopped at `max_iterations`."""
+    """A start grasp with the left wrist turned half a turn (-3.14 rad) from the goal's (0),
+    as the grasp stage once gave here (seed 1): no carry of 60 iterations joins them, and
+    the goal's end planned again from the start's grasp carries within them. Main stopped
+    at `max_iterations`."""
     rng = np.random.default_rng(1)
-    hints = (solve_grasp(scene, START, rng=rng).q, solve_grasp(scene, GOAL, rng=rng).q)
+    start, goal = solve_grasp(scene, START, rng=rng).q, solve_grasp(scene, GOAL, rng=rng).q
     left_wrist = scene.joint_names.index("LARM_JOINT3")
+    flipped = start.copy()  # the wrist's other solution: its yaw and roll half a turn on
+    flipped[left_wrist] -= np.pi
+    flipped[left_wrist + 1] *= -1.0
+    flipped[left_wrist + 2] -= np.pi * np.sign(flipped[left_wrist + 2])
+    turned = solve_grasp(scene, START, flipped, GraspOptions(restarts=0))
+    assert turned.ok, turned.message
+    hints = (turned.q, goal)
     assert abs(hints[0][left_wrist] - hints[1][left_wrist]) > 3.0  # the two families
     plan = plan_task(
         scene,
