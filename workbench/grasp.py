@@ -96,8 +96,8 @@ class GraspOptions:
     """Then the self-motion (`self_motion_grasps`) of up to this many colliding attempts is
     followed out of the collision, each on a self-motion not followed yet (a few ms to a
     few tens each). On the 400 placements of assets/cases/random.toml these and the whole
-    draws of `arm_restarts` verify 199, every one that 1000 plain restarts verify (196)
-    among them; one self-motion and no whole draws, 195 (see docs/measurements.md)."""
+    draws of `arm_restarts` verify 199, every one of the 198 that 1000 plain restarts
+    verify among them; one self-motion and no whole draws, 195 (docs/measurements.md)."""
     check_collisions: bool = True
     explain: bool = True
     """Name the colliding pairs (a full pass over every pair: ~1 ms). Off in hot loops."""
@@ -364,8 +364,9 @@ def solve_hands(
 
 _SELF_MOTION_IK = GraspOptions(restarts=0, posture_gain=0.0, explain=False, max_iterations=10)
 """A step of the self-motion converges in two or three iterations; one that takes more than
-ten is sliding along a joint limit (up to a hundred iterations a step, for a self-motion
-that ends there anyway): there the self-motion ends."""
+ten is sliding along a joint limit, and there the self-motion ends (at a hundred, the
+refusal of r77-005's goal of `cases random --seed 77` spent 1.5 s of its 1.7 in such
+steps; at ten, 0.3 s in all, and random.toml's grasps are the same)."""
 
 
 def self_motion_grasps(
@@ -375,7 +376,7 @@ def self_motion_grasps(
     step: float = SELF_MOTION_STEP,
     steps: int = SELF_MOTION_STEPS,
     spacing: float | None = None,
-    visited: list | None = None,
+    visited: list[np.ndarray] | None = None,
 ) -> Iterator[np.ndarray]:
     """Other grasps of the cube at `cube` on q's self-motion: the hands stay on their hooks
     while the redundant joints turn (the null space of the hands' Jacobian, the still joints
@@ -386,9 +387,8 @@ def self_motion_grasps(
     `spacing`, one every `spacing` (rad along the self-motion) further along each stretch,
     q's own included (when q itself collides, its stretch is a colliding one: the first free
     stretch either way is another). Lazily; each configuration it passes through is appended
-    to `visited` when given. The
-    stretches between collide, so these are other grasps to try, not
-    motions from q. Near the chest a grasp's own stretch can be a narrow one from which the
+    to `visited` when given. The stretches between collide, so these are other grasps to
+    try, not motions from q. Near the chest a grasp's own stretch can be a narrow one from which the
     cube cannot rise, while another stretch lifts it, and only part of that one can open
     the hands.
 
