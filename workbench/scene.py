@@ -287,11 +287,11 @@ class Scene:
         for index, request in enumerate(geometry.collisionRequests):
             request.num_max_contacts = 1
             # With the penetration computed (EPA), not only GJK's yes or no: coal 3.0's
-            # boolean query, without it, calls 3-7 in 10,000 pairs of our boxes and
-            # cylinders apart while they overlap by up to 5 mm (random poses, against an
-            # exact separating-axis test and its own signed distance), and a search that
-            # tries hundreds of grasps finds them: random.toml's random-093 start "grasped"
-            # with a forearm 2.5 mm into the chest. With it, none; 2-3% on a task plan.
+            # boolean query, without it, calls 1-11 in 10,000 poses of our boxes and
+            # cylinders apart while they overlap by up to 5 mm (examples/collision_query.py),
+            # and a search that tries hundreds of grasps finds them: random.toml's
+            # random-093 start "grasped" with a forearm 2.5 mm into the chest. With it,
+            # none; 2-3% on a task plan.
             request.enable_contact = True
             # Each GJK from its own default guess, not the pair's last answer: with cached
             # guesses a verdict near a margin depended on the queries before it, so the
