@@ -92,8 +92,6 @@ def drawn_grasps(scene, resting: pin.SE3, draws: int, rng) -> list[np.ndarray]:
     """Distinct verified grasps of the resting cube from `draws` single IK attempts, each
     from a posture drawn uniformly within the limits of the joints that move a hand, and
     from the self-motions of up to FOLLOWED of those attempts that collide."""
-    moving = np.zeros(scene.model.nv, dtype=bool)
-    moving[list(frozenset.union(*scene.hand_dofs))] = True
     low, high = scene.sampling_bounds
     single = GraspOptions(restarts=0, explain=False)
     grasps, followed = [], 0
@@ -103,7 +101,7 @@ def drawn_grasps(scene, resting: pin.SE3, draws: int, rng) -> list[np.ndarray]:
             grasps.append(q)
 
     for _ in range(draws):
-        start = np.where(moving, rng.uniform(low, high), scene.q_rest)
+        start = np.where(scene.moves_a_hand, rng.uniform(low, high), scene.q_rest)
         result = solve_grasp(scene, resting, start, single)
         if result.ok:
             add(result.q)

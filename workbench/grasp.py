@@ -238,17 +238,17 @@ def solve_grasp(
         first_miss = q_init is not None and len(failed) == 1 and reason != "collision"
         if first_miss and (refused := unreachable()) is not None:
             return refused
-    followed = []  # the configurations that the self-motions followed passed through
+    followed = np.empty((0, scene.model.nv))  # where the self-motions followed passed
     budget = options.self_motions if options.restarts else 0
     for q_colliding in (attempt[0] for attempt in failed if attempt[2] == "collision"):
         if budget == 0:
             break
-        if followed and np.abs(np.array(followed) - q_colliding).max(axis=1).min() < (
-            _SAME_SELF_MOTION
-        ):
+        if len(followed) and np.abs(followed - q_colliding).max(axis=1).min() < _SAME_SELF_MOTION:
             continue  # on a self-motion already followed
         budget -= 1
-        other = next(self_motion_grasps(scene, cube, q_colliding, visited=followed), None)
+        passed = []
+        other = next(self_motion_grasps(scene, cube, q_colliding, visited=passed), None)
+        followed = np.concatenate([followed, np.reshape(passed, (-1, scene.model.nv))])
         if other is not None:
             verdict = verify_grasp(scene, other, cube, tolerances)
             if verdict.ok:
@@ -282,8 +282,7 @@ def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
     # Only the joints that move a hand are drawn: the IK never moves the others (a head),
     # and a grasp with the head turned at random is one the carry cannot join to the
     # other end's grasp, which keeps it still.
-    moving = np.zeros(model.nv, dtype=bool)
-    moving[list(frozenset.union(*scene.hand_dofs))] = True
+    moving = scene.moves_a_hand
     for attempt in range(options.restarts):
         if attempt < len(REDUNDANT_TURNS):
             yield failed[0][0] + REDUNDANT_TURNS[attempt] * scene.redundant_direction

@@ -172,6 +172,10 @@ class Scene:
         self.hand_dofs = hand_dofs(model, self.hand_ids)
         """The q indices (one per degree of freedom) of the joints that move the left hand,
         and the right (a chest in both)."""
+        self.moves_a_hand = np.zeros(model.nv, dtype=bool)
+        """Per q index, whether its joint moves a hand (`hand_dofs`): what the grasp IK's
+        restarts draw (a head stays where it is)."""
+        self.moves_a_hand[list(frozenset.union(*self.hand_dofs))] = True
         self.joint_groups = joint_groups(model, self.hand_ids)
         """(group name, joint names) of the torso (joints of neither arm alone), the left
         arm and the right arm, each in model order; empty groups left out."""
