@@ -5,10 +5,12 @@ from __future__ import annotations
 import math
 import threading
 
+import coal
 import numpy as np
 import pinocchio as pin
 import pytest
 
+from examples.collision_query import box_gap
 from workbench.grasp import solve_grasp
 from workbench.scenario import Placement
 from workbench.task import resting_placement
@@ -68,22 +70,6 @@ _FOREARM_IN_THE_CHEST = [
 ]  # fmt: skip
 
 
-def _box_gap(a: pin.SE3, half_a, b: pin.SE3, half_b) -> float:
-    """Exact separating-axis test of two boxes: the largest gap (m) along the 15 axes;
-    negative when they overlap (then minus the least depth)."""
-    axes = [a.rotation[:, i] for i in range(3)] + [b.rotation[:, i] for i in range(3)]
-    axes += [np.cross(a.rotation[:, i], b.rotation[:, j]) for i in range(3) for j in range(3)]
-    offset = b.translation - a.translation
-    gaps = []
-    for axis in axes:
-        if np.linalg.norm(axis) > 1e-9:
-            axis = axis / np.linalg.norm(axis)
-            reach_a = half_a @ np.abs(a.rotation.T @ axis)
-            reach_b = half_b @ np.abs(b.rotation.T @ axis)
-            gaps.append(abs(offset @ axis) - reach_a - reach_b)
-    return max(gaps)
-
-
 def test_a_forearm_millimetres_into_the_chest_collides(scene, default_scenario):
     q = np.array(_FOREARM_IN_THE_CHEST)
     cube = resting_placement(default_scenario, Placement((0.368, 0.4623, 0.93), yaw=-0.0658))
@@ -93,14 +79,15 @@ def test_a_forearm_millimetres_into_the_chest_collides(scene, default_scenario):
     pin.forwardKinematics(scene.model, data, scene.pin_q(q))
     pin.updateGeometryPlacements(scene.model, data, model, geometry)
     ids = [model.getGeometryId(name) for name in ("CHEST_JOINT0_Link_3", "RARM_JOINT1_Link_1")]
-    chest, forearm = (model.geometryObjects[i].geometry for i in ids)
-    gap = _box_gap(
-        geometry.oMg[ids[0]],
-        np.array(chest.halfSide),
-        geometry.oMg[ids[1]],
-        np.array(forearm.halfSide),
+    (chest, chest_pose), (forearm, forearm_pose) = (
+        (
+            model.geometryObjects[i].geometry,
+            coal.Transform3s(geometry.oMg[i].rotation, geometry.oMg[i].translation),
+        )
+        for i in ids
     )
-    assert gap < -0.002  # the boxes overlap by more than 2 mm
+    # the boxes overlap by more than 2 mm, by an exact separating-axis test
+    assert box_gap(chest, chest_pose, forearm, forearm_pose) < -0.002
     assert scene.collides(q, cube)
     assert scene.collision_pairs(q, cube) == [("CHEST_JOINT0_Link", "RARM_JOINT1_Link")]
 
