@@ -46,6 +46,14 @@ from workbench.task.plan import (
 )
 
 _STEP_GRASP = GraspOptions(restarts=0, explain=False)
+FAMILY_GAP = np.pi
+"""How far (rad) a moving joint of two grasps may turn between them and the two still be in
+one family of arm postures (`EndPlanner.ends`); the ends are matched before the first carry
+when their lifted grasps are farther apart (`TaskPlanner.match_families`). More than half a
+turn is a wrist turned the other way, which the carry's search seldom joins: anywhere-085
+seed 1 spent 6.5 s of its 10 on two such searches and carried in 0.1 s once its start was
+matched to the goal's grasp."""
+
 _POCKET = 0.1
 """A grasp is in the pocket of a boxed-in tree when each of its moving joints is within this
 (rad, two joint steps) of one of the tree's grasps."""
@@ -114,10 +122,11 @@ class EndPlanner:
         the still joints (a head) change nothing that the task plans."""
         return np.abs(np.asarray(others) - q)[:, self.moving].max(axis=1)
 
-    def ends(self, end: str, resting: pin.SE3, q_rest, hint) -> Iterator[End]:
+    def ends(self, end: str, resting: pin.SE3, q_rest, hint, family=None) -> Iterator[End]:
         """Grasp, lift, pre-grasp and free motion at one end (see `End`), lazily, one
         grasp after another: for each grasp in turn, the lift, then its pre-grasps by cost,
-        then the free motion to one. Raises `Failed` (why) when no grasp gives any."""
+        then the free motion to one; with a `family` (a grasp), only the grasps within
+        `FAMILY_GAP` of it. Raises `Failed` (why) when no grasp gives any."""
         options = self.options
         planned = 0
         names = (
@@ -129,6 +138,8 @@ class EndPlanner:
         lift_failures, search_failures, started_phases = [], [], set()
         budgets = self.search_budgets()
         for index, q_grasp in enumerate(self.grasps(end, resting, hint)):
+            if family is not None and self.gaps(q_grasp, [family])[0] > FAMILY_GAP:
+                continue
             clock = time.perf_counter()
             lift = plan_straight(
                 self.scene, resting, lifted, q_grasp, self.carry_options, self.cancel

@@ -70,7 +70,7 @@ class TaskOptions:
 
     time_limit: float = 10.0
     """Seconds for the whole task plan: the ends and every carry attempt together (each
-    attempt gets its share of what is left), what the user waits for. `--time-limit`
+    attempt gets its share, see `carry_attempts`), what the user waits for. `--time-limit`
     sets it too, unless `--set task.time_limit` gives another."""
     lift_height: float = 0.03
     """How far (m) the cube is lifted straight up after the grasp (and lowered before the
@@ -115,10 +115,12 @@ class TaskOptions:
     run when no direct motion from the rest posture reaches a pre-grasp; the next grasps
     run one each (`_LATER_SEARCHES` of them), and as many again each time the carry asks
     the end for another grasp."""
-    carry_attempts: int = 3
+    carry_attempts: int = 5
     """Carries planned in turn: again while the path found touches something between two
-    waypoints (checked every `approach.step` rad; the planner checks a few points), and
-    from another grasp of an end whose tree the search found boxed in (`BOXED_IN_RISE`)."""
+    waypoints (checked every `approach.step` rad; the planner checks a few points), from
+    another grasp of an end whose tree the search found boxed in (`BOXED_IN_RISE`), from an
+    end matched to the other's grasp, and afresh when a search ran out of its share of the
+    time (the first a tenth of `time_limit`, each next up to twice the one before)."""
 
     def __post_init__(self) -> None:
         check_ranges(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import threading
 import time
@@ -18,7 +19,7 @@ from workbench.planner import (
     plan_transport,
 )
 from workbench.scene import Scene, format_pairs
-from workbench.task.ends import End, EndPlanner, Failed
+from workbench.task.ends import FAMILY_GAP, End, EndPlanner, Failed
 from workbench.task.plan import (
     BOXED_IN_RISE,
     PHASES,
@@ -36,6 +37,13 @@ _END_OF_PHASE = {
     **dict.fromkeys(("set_down", "release", "retreat"), "goal"),
 }
 """The end of the task (`TaskPlanner.ends`) that plans each phase but the carry."""
+
+_SHARE = 0.1
+"""The first carry search's share of `TaskOptions.time_limit`; each next one may take twice
+the one before, and no more than an even share of what is left. A search that finds a path
+finds it soon (every one of the 168 that did on anywhere.toml, across_wall.toml and
+obstacles.toml, 2 seeds, in at most 0.8 s), and one that runs on seldom does: a fresh one
+(another grasp, a matched end) is the better use of the time."""
 
 
 def plan_task(
@@ -93,7 +101,7 @@ class TaskPlanner(EndPlanner):
     planned again where the check refuses a phase. `plan_task` is its entry point.
 
     `TaskOptions.time_limit` bounds the whole task plan, what the user waits for: the
-    ends and every carry attempt together (each attempt gets its share of what is left).
+    ends and every carry attempt together (each attempt gets its share: `_SHARE`).
     The ends' cancel token (`self.cancel`) trips at the deadline; the carry's search gets the
     caller's and stops at its time limit, saying what it grew meanwhile."""
 
@@ -109,6 +117,8 @@ class TaskPlanner(EndPlanner):
         """The ends planned again, matched to the other's grasp (`replace_matched`)."""
         self.original: dict[str, End] | None = None
         """Both ends as chosen before the first match."""
+        self.matched_first: str | None = None
+        """The end matched before the first carry (`match_families`), if any."""
 
     def run(self, start: Placement, goal: Placement, q_rest, hints) -> TaskPlan:
         started = time.perf_counter()
@@ -144,6 +154,7 @@ class TaskPlanner(EndPlanner):
             for end, planned in ends.items():
                 chosen[end] = next(planned)
                 phases.update(chosen[end].phases(end))
+            self.matched_first = self.match_families(ends, chosen, phases)
             self.emit(PhaseStarted("carry"))
             tolerances = TaskTolerances.for_task(options)
             for _ in range(options.carry_attempts):
@@ -179,18 +190,22 @@ class TaskPlanner(EndPlanner):
         planned `ends` when the search found that end's tree boxed in (near the chest, a
         grasp's arms can hold the cube in a pocket of placements it cannot leave, while
         another grasp of the same placement carries it away), or afresh when a search ran out
-        of its share of the time left (`task.time_limit` over the attempts to come). `chosen`
+        of its share of the time (`_SHARE`). `chosen`
         and `phases` follow the ends replaced. Returns the result and the time of all the
         attempts."""
         options = self.options
         seconds = 0.0
         replaced: list[str] = []  # the ends planned again, in turn
+        first = self.matched_first
+        before = [f"the {first}'s end matched to the other's grasp first"] if first else []
 
         def note(attempt: int) -> str:
-            if not attempt:
-                return ""
-            again = f"; another grasp at the {', then the '.join(replaced)}" if replaced else ""
-            return f" (attempt {attempt + 1}{again})"
+            said = before + ([f"attempt {attempt + 1}"] if attempt else [])
+            if replaced:  # in the order first replaced, each once, with how often
+                counts = collections.Counter(replaced)
+                again = [what + (f" ({n}x)" if n > 1 else "") for what, n in counts.items()]
+                said.append(f"another grasp at the {', then the '.join(again)}")
+            return f" ({'; '.join(said)})" if said else ""
 
         for attempt in range(options.carry_attempts):
             lifted_start, lifted_goal = chosen["start"].lift.path, chosen["goal"].lift.path
@@ -198,9 +213,8 @@ class TaskPlanner(EndPlanner):
             limit = options.time_limit
             if left <= 0:
                 raise Failed("timeout", f"carry: no path in {limit:g} s{note(attempt)}")
-            # Each attempt gets its share of what is left: a search's time to a path has a
-            # heavy tail, and a fresh one beats waiting longer on a stuck one.
-            share = left / (options.carry_attempts - attempt)
+            # A search's time to a path has a heavy tail: fresh ones beat a stuck one.
+            share = min(left / (options.carry_attempts - attempt), limit * _SHARE * 2**attempt)
             if attempt:  # the page says which attempt runs (and times what is left)
                 self.emit(PhaseStarted("carry"))
             result = plan_transport(
@@ -259,6 +273,16 @@ class TaskPlanner(EndPlanner):
                 replaced.append(end)
         return replaced
 
+    def match_families(self, ends, chosen, phases) -> str | None:
+        """Before the first carry: when a moving joint of the chosen ends' lifted grasps
+        turns more than `FAMILY_GAP` between them, match an end to the other's grasp
+        (`replace_matched`) at once, rather than after a search that seldom succeeds; the
+        name of the end matched, or None."""
+        start, goal = (chosen[end].lift.path.q[-1] for end in ("start", "goal"))
+        if self.gaps(start, [goal])[0] <= FAMILY_GAP:
+            return None
+        return self.replace_matched(ends, chosen, phases)
+
     def replace_matched(self, ends, chosen, phases) -> str | None:
         """After a carry search that ran out of its time (or iterations) without a boxed-in
         tree: plan one end again from a grasp warm-started from the other end's (the same
@@ -269,7 +293,8 @@ class TaskPlanner(EndPlanner):
         finds: anywhere-085 seed 1, its start's left wrist at -3.14 rad and the goal's at 0,
         ran out of time three times, and carries in 0.14 s once the goal's grasp is found
         from the start's. The goal is matched to the start first, then the start to the
-        goal's grasp as it was first planned."""
+        goal's grasp as it was first planned; a match is planned from the grasps in the
+        other's family only (`match`)."""
         if self.original is None:
             self.original = dict(chosen)
         for end, other in (("goal", "start"), ("start", "goal")):
@@ -280,19 +305,31 @@ class TaskPlanner(EndPlanner):
             if chosen[other] is not reference:
                 chosen[other] = reference
                 phases.update(reference.phases(other))
-            hint = reference.lift.path.q[0]  # its grasp of its resting cube
-            planned = self.ends(end, self.resting[end], self.q_rest, hint)
-            try:
-                found = next(planned, None)
-            except Failed as failure:
-                if failure.reason == "cancelled":
-                    raise
-                continue
+            found = self.match(end, reference)
             if found is not None:
-                chosen[end], ends[end] = found, planned
-                phases.update(found.phases(end))
+                self.choose(end, found, ends, chosen, phases)
                 return end
         return None
+
+    def match(self, end: str, reference: End):
+        """The `end` planned again from the other end's grasp of its resting cube
+        (`reference`), only from grasps in its family (within `FAMILY_GAP`), as (its first
+        End, the generator of the next), or None."""
+        grasp = reference.lift.path.q[0]
+        planned = self.ends(end, self.resting[end], self.q_rest, grasp, family=grasp)
+        try:
+            found = next(planned, None)
+        except Failed as failure:
+            if failure.reason == "cancelled":
+                raise
+            return None
+        return None if found is None else (found, planned)
+
+    @staticmethod
+    def choose(end: str, found, ends, chosen, phases) -> None:
+        """Make `found` (an End and the generator of the next) the `end`'s."""
+        chosen[end], ends[end] = found
+        phases.update(chosen[end].phases(end))
 
     def boxed_in(self, result: PlanResult, lifted: tuple[GraspPath, GraspPath]) -> str:
         """When the carry's search failed: each tree that never rose `BOXED_IN_RISE` above
