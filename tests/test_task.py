@@ -28,6 +28,7 @@ from workbench.task import (
     LIFT_MARGIN,
     PHASES,
     Candidate,
+    EndPlanner,
     Failed,
     TaskOptions,
     TaskPlanner,
@@ -331,6 +332,26 @@ def test_a_boxed_in_goal_is_planned_again_from_another_grasp(scene):
     drop = set_down[0].translation[2] - set_down[-1].translation[2]
     assert TaskOptions().lift_height - LIFT_MARGIN <= drop < TaskOptions().lift_height
     assert "stopped" in plan.phase("set_down").message
+
+
+def test_the_pocket_flood_gets_out_from_the_grasps_outside_across_013s_pocket(
+    scene, default_scenario
+):
+    """examples/pocket_flood.py, the evidence for a boxed-in end: from the grasps of
+    across-013's goal with the chest turned away from the pocket, the fill reaches 10 cm
+    up in a few hundred states; from the pocket's first grasp, not within 500."""
+    from examples.pocket_flood import ESCAPE_RISE, chest_index, flood
+
+    start, goal = (resting_placement(default_scenario, p) for p in ACROSS_013)
+    ends = EndPlanner(scene, TaskOptions(), CarryOptions(), np.random.default_rng(0), None, None)
+    grasps = list(ends.grasps("goal", goal, None))
+    pocket = [q for q in grasps if q[chest_index(scene)] > 0.1]
+    away = [q for q in grasps if q[chest_index(scene)] < -0.1]
+    assert pocket and away
+    fill = flood(scene, goal, start, pocket[0], most_states=500)
+    assert fill.verdict == "stopped" and fill.highest < ESCAPE_RISE, fill
+    fill = flood(scene, goal, start, away[0], most_states=500)
+    assert fill.verdict == "escaped" and fill.highest >= ESCAPE_RISE, fill
 
 
 def test_a_lift_stopped_short_counts_only_above_the_margin(scene, default_scenario):
