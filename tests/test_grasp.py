@@ -198,6 +198,20 @@ def test_a_grasp_far_from_the_rest_posture_is_found_by_whole_draws(scene, defaul
     assert result.q[scene.joint_names.index("CHEST_JOINT0")] > 1.1
 
 
+def test_a_grasp_past_attempts_stalled_at_the_limits_is_found(scene, default_scenario):
+    """random.toml's random-097 goal, as the grasp stage of seed 1 meets it (the start
+    solved first): no attempt collides, all stall at a joint limit, and the draws that
+    follow them (as many as after a collision) find a grasp; a quarter as many did not."""
+    start, goal = (
+        resting_placement(default_scenario, Placement(xyz, yaw))
+        for xyz, yaw in (((0.5407, 0.1502, 0.93), -0.3613), ((0.3715, 0.3372, 0.93), -0.7767))
+    )
+    rng = np.random.default_rng(1)
+    assert solve_grasp(scene, start, rng=rng).ok
+    result = solve_grasp(scene, goal, rng=rng)
+    assert result.ok and verify_grasp(scene, result.q, goal).ok, result.message
+
+
 def test_arm_restarts_clear_an_elbow_on_the_wall(scene):
     """The lab's table3-06 goal: the restarts around the rest posture all put the right
     elbow on the wall; drawing the right arm again, within its limits, finds a free grasp.

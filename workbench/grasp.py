@@ -87,17 +87,17 @@ class GraspOptions:
     """Further attempts once every restart has failed: every other one keeps one of the
     attempts that failed only by a collision (the hands on their hooks, within the limits)
     and draws one arm's joints again, uniformly within their limits; the others draw every
-    joint that moves a hand so (`_starts`). A quarter as many when no attempt collided
-    (from those stalled at a joint limit). Off without restarts (a warm start asks for the
-    grasp nearest it, not any grasp); an attempt budget, not a time budget, so that a seed
-    gives the same grasp on any machine. A hook beyond the arm's reach is refused before
+    joint that moves a hand so (`_starts`). When no attempt collided, from those stalled
+    at a joint limit. Off without restarts (a warm start asks for the grasp nearest it, not
+    any grasp); an attempt budget, not a time budget, so that a seed gives the same grasp
+    on any machine. A hook beyond the arm's reach is refused before
     any attempt (`Scene.out_of_reach`)."""
     self_motions: int = 8
     """Then the self-motion (`self_motion_grasps`) of up to this many colliding attempts is
     followed out of the collision, each on a self-motion not followed yet (a few ms to a
-    few tens each). On the 400 placements of assets/cases/random.toml these and the whole
-    draws of `arm_restarts` verify 199, every one of the 198 that 1000 plain restarts
-    verify among them; one self-motion and no whole draws, 195 (docs/measurements.md)."""
+    few tens each). On the 800 placements of assets/cases/random.toml (seeds 0 and 1)
+    these and the whole draws of `arm_restarts` verify 397, every one of the 395 that 1000
+    plain restarts verify among them (docs/measurements.md)."""
     check_collisions: bool = True
     explain: bool = True
     """Name the colliding pairs (a full pass over every pair: ~1 ms). Off in hot loops."""
@@ -290,8 +290,10 @@ def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
             drawn = rng.normal(0.0, options.restart_spread, model.nv)
             yield np.where(moving, scene.q_rest + drawn, start)
     kind, count = "collision", options.arm_restarts
-    if not any(a[2] == kind for a in failed):  # seldom a grasp, and most refusals: fewer
-        kind, count = "joint_limits", count // 4
+    if not any(a[2] == kind for a in failed):
+        # As many: random.toml's random-097 goal (seed 1) is held after 1,643 iterations of
+        # joint-limit failures, which a quarter as many draws stopped short of.
+        kind = "joint_limits"
     bases, seen = [], 0  # the attempts of that kind, those of this phase included
     arms = arm_indices(scene)
     low, high = scene.sampling_bounds
