@@ -104,7 +104,8 @@ class SimOptions:
     gui: bool = False
     """Open pybullet's own window (one per process) instead of running headless."""
     solver_iterations: int = 50
-    """Constraint solver iterations per step (pybullet's default)."""
+    """Constraint solver iterations per step (pybullet's default). 30 or 20 run the default
+    task 15-25% faster, but the held cube slips about twice as far (docs/measurements.md)."""
 
     def __post_init__(self) -> None:
         check_ranges(self, dt=POSITIVE, solver_iterations=AT_LEAST_ONE)
