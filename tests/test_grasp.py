@@ -212,6 +212,18 @@ def test_a_grasp_past_attempts_stalled_at_the_limits_is_found(scene, default_sce
     assert result.ok and verify_grasp(scene, result.q, goal).ok, result.message
 
 
+def test_a_grasp_beside_the_chest_needs_the_300_arm_restarts(scene, default_scenario):
+    """anywhere.toml's anywhere-039 start, 2 cm from the chest, as seed 1's grasp stage
+    meets it: 1000 plain restarts hold it, and so do the default 300 arm restarts; 200
+    called it a collision of both forearms with the chest."""
+    cube = resting_placement(default_scenario, Placement((0.2402, 0.0171, 0.93), -0.2282))
+    fewer = GraspOptions(arm_restarts=200)
+    refused = solve_grasp(scene, cube, options=fewer, rng=np.random.default_rng(1))
+    assert refused.reason == "collision" and "CHEST_JOINT0_Link" in refused.message
+    result = solve_grasp(scene, cube, rng=np.random.default_rng(1))
+    assert result.ok and verify_grasp(scene, result.q, cube).ok, result.message
+
+
 def test_arm_restarts_clear_an_elbow_on_the_wall(scene):
     """The lab's table3-06 goal: the restarts around the rest posture all put the right
     elbow on the wall; drawing the right arm again, within its limits, finds a free grasp.

@@ -83,15 +83,18 @@ class GraspOptions:
     restart_spread: float = 1.0
     """Standard deviation (rad) of the random postures of the restarts (0.6 finds 93% of
     the reachable placements with 8 restarts, 1.0 finds 97%, 1.5 fewer again)."""
-    arm_restarts: int = 200
+    arm_restarts: int = 300
     """Further attempts once every restart has failed: every other one keeps one of the
     attempts that failed only by a collision (the hands on their hooks, within the limits)
     and draws one arm's joints again, uniformly within their limits; the others draw every
     joint that moves a hand so (`_starts`). When no attempt collided, from those stalled
     at a joint limit. Off without restarts (a warm start asks for the grasp nearest it, not
     any grasp); an attempt budget, not a time budget, so that a seed gives the same grasp
-    on any machine. A hook beyond the arm's reach is refused before
-    any attempt (`Scene.out_of_reach`)."""
+    on any machine. A hook beyond the arm's reach is refused before any attempt
+    (`Scene.out_of_reach`). With 300 rather than 200, anywhere.toml (2 seeds) and a fresh
+    400 placements (`cases random --seed 91`) verify every placement that 1000 plain
+    restarts do (200 missed one of each), for 0.05-0.15 s more on each refusal
+    (docs/measurements.md)."""
     self_motions: int = 8
     """Then the self-motion (`self_motion_grasps`) of up to this many colliding attempts is
     followed out of the collision, each on a self-motion not followed yet (a few ms to a
