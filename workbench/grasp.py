@@ -294,8 +294,9 @@ def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
             yield np.where(moving, scene.q_rest + drawn, start)
     kind, count = "collision", options.arm_restarts
     if not any(a[2] == kind for a in failed):
-        # As many: random.toml's random-097 goal (seed 1) is held after 1,643 iterations of
-        # joint-limit failures, which a quarter as many draws stopped short of.
+        # As many: at random.toml's random-097 goal (seed 1) every attempt stalls at a
+        # joint limit, and a quarter as many draws (1,643 iterations) stop short of the
+        # grasp that these find (after 4,510).
         kind = "joint_limits"
     bases, seen = [], 0  # the attempts of that kind, those of this phase included
     arms = arm_indices(scene)
