@@ -117,8 +117,6 @@ class TaskPlanner(EndPlanner):
         """The ends planned again, matched to the other's grasp (`replace_matched`)."""
         self.original: dict[str, End] | None = None
         """Both ends as chosen before the first match."""
-        self.matched_first: str | None = None
-        """The end matched before the first carry (`match_families`), if any."""
 
     def run(self, start: Placement, goal: Placement, q_rest, hints) -> TaskPlan:
         started = time.perf_counter()
@@ -154,11 +152,11 @@ class TaskPlanner(EndPlanner):
             for end, planned in ends.items():
                 chosen[end] = next(planned)
                 phases.update(chosen[end].phases(end))
-            self.matched_first = self.match_families(ends, chosen, phases)
+            matched_first = self.match_families(ends, chosen, phases)
             self.emit(PhaseStarted("carry"))
             tolerances = TaskTolerances.for_task(options)
             for _ in range(options.carry_attempts):
-                carry, carry_seconds = self.carry(ends, chosen, phases)
+                carry, carry_seconds = self.carry(ends, chosen, phases, matched_first)
                 phases["carry"] = Phase("carry", carry.path, True, carry_seconds, carry.message)
                 plan = finish("ok", "")
                 verdict = verify_task_plan(scene, plan.phases, start, goal, q_rest, tolerances)
@@ -182,7 +180,7 @@ class TaskPlanner(EndPlanner):
             "the scenario and the seed",
         )
 
-    def carry(self, ends, chosen, phases) -> tuple[PlanResult, float]:
+    def carry(self, ends, chosen, phases, matched_first=None) -> tuple[PlanResult, float]:
         """The carry between the `chosen` ends' lifted grasps, planned again (up to
         `carry_attempts` times, the generator running on) while its path grazes something
         between two waypoints (the planner checks each step at a few points, the task every
@@ -190,14 +188,14 @@ class TaskPlanner(EndPlanner):
         planned `ends` when the search found that end's tree boxed in (near the chest, a
         grasp's arms can hold the cube in a pocket of placements it cannot leave, while
         another grasp of the same placement carries it away), or afresh when a search ran out
-        of its share of the time (`_SHARE`). `chosen`
-        and `phases` follow the ends replaced. Returns the result and the time of all the
-        attempts."""
+        of its share of the time (`_SHARE`). `chosen` and `phases` follow the ends replaced;
+        `matched_first` names the end matched before it (`match_families`), for the note.
+        Returns the result and the time of all the attempts."""
         options = self.options
         seconds = 0.0
         replaced: list[str] = []  # the ends planned again, in turn
-        first = self.matched_first
-        before = [f"the {first}'s end matched to the other's grasp first"] if first else []
+        first = f"the {matched_first}'s end matched to the other's grasp first"
+        before = [first] if matched_first else []
 
         def note(attempt: int) -> str:
             said = before + ([f"attempt {attempt + 1}"] if attempt else [])
@@ -307,7 +305,8 @@ class TaskPlanner(EndPlanner):
                 phases.update(reference.phases(other))
             found = self.match(end, reference)
             if found is not None:
-                self.choose(end, found, ends, chosen, phases)
+                chosen[end], ends[end] = found
+                phases.update(chosen[end].phases(end))
                 return end
         return None
 
@@ -324,12 +323,6 @@ class TaskPlanner(EndPlanner):
                 raise
             return None
         return None if found is None else (found, planned)
-
-    @staticmethod
-    def choose(end: str, found, ends, chosen, phases) -> None:
-        """Make `found` (an End and the generator of the next) the `end`'s."""
-        chosen[end], ends[end] = found
-        phases.update(chosen[end].phases(end))
 
     def boxed_in(self, result: PlanResult, lifted: tuple[GraspPath, GraspPath]) -> str:
         """When the carry's search failed: each tree that never rose `BOXED_IN_RISE` above
