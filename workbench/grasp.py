@@ -292,16 +292,14 @@ def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
         else:
             drawn = rng.normal(0.0, options.restart_spread, model.nv)
             yield np.where(moving, scene.q_rest + drawn, start)
-    kind, count = "collision", options.arm_restarts
-    if not any(a[2] == kind for a in failed):
-        # As many: at random.toml's random-097 goal (seed 1) every attempt stalls at a
-        # joint limit, and a quarter as many draws (1,643 iterations) stop short of the
-        # grasp that these find (after 4,510).
-        kind = "joint_limits"
+    # From those stalled at a joint limit when none collided, as many: at random.toml's
+    # random-097 goal (seed 1) every attempt stalls at one, and a quarter as many draws
+    # (1,643 iterations) stop short of the grasp that these find (after 4,510).
+    kind = "collision" if any(a[2] == "collision" for a in failed) else "joint_limits"
     bases, seen = [], 0  # the attempts of that kind, those of this phase included
     arms = arm_indices(scene)
     low, high = scene.sampling_bounds
-    for attempt in range(count):
+    for attempt in range(options.arm_restarts):
         bases += [a[0] for a in failed[seen:] if a[2] == kind]
         seen = len(failed)
         if not bases:
