@@ -80,13 +80,16 @@ def chest_index(scene) -> int:
     return int(np.argmax(np.abs(scene.redundant_direction)))
 
 
-def solve_arms(scene, cube: pin.SE3, q: np.ndarray, moving: np.ndarray) -> np.ndarray | None:
-    """q with both hands on the cube's hooks, only the `moving` joints changed (damped least
-    squares from q, within the limits), or None when it does not converge."""
+def solve_arms(scene, cube: pin.SE3, q: np.ndarray, held: np.ndarray) -> np.ndarray | None:
+    """q with both hands on the cube's hooks, the `held` joints (a mask) unchanged (damped
+    least squares from q, within the limits), or None when it does not converge.
+    `workbench.grasp`'s IK moves every joint that moves a hand; here the chest is a
+    coordinate of the fill and must stay where the grid puts it."""
     model, data = scene.model, scene.data().model
     targets = scene.hook_placements(cube)
     frames = (scene.left_hand_id, scene.right_hand_id)
     error, jacobian = np.empty(12), np.empty((12, model.nv))
+    diagonal = np.arange(12) * 13  # flat indices of a 12x12 diagonal
     for _ in range(30):
         pin.computeJointJacobians(model, data, scene.pin_q(q))
         for row, frame, target in zip((0, 6), frames, targets):
@@ -95,8 +98,10 @@ def solve_arms(scene, cube: pin.SE3, q: np.ndarray, moving: np.ndarray) -> np.nd
             jacobian[row : row + 6] = pin.getFrameJacobian(model, data, frame, pin.LOCAL)
         if error @ error < 1e-10:
             return q
-        jacobian[:, ~moving] = 0.0
-        step = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + 1e-6 * np.eye(12), error)
+        jacobian[:, held] = 0.0
+        normal = jacobian @ jacobian.T
+        normal.flat[diagonal] += 1e-6
+        step = jacobian.T @ np.linalg.solve(normal, error)
         q = np.clip(q + np.clip(step, -0.2, 0.2), scene.lower, scene.upper)
     return None
 
@@ -123,8 +128,8 @@ def flood(
     target = grid_offset(resting, other)
     up = ESCAPE_RISE / STEPS[2]
     chest = chest_index(scene)
-    moving = scene.moves_a_hand.copy()
-    moving[chest] = False
+    held = ~scene.moves_a_hand
+    held[chest] = True
     chest_rest = q_grasp[chest]
     origin = (0, 0, 0, 0, 0)
     found = {origin: [q_grasp]}
@@ -149,7 +154,7 @@ def flood(
             if not scene.lower[chest] <= start[chest] <= scene.upper[chest]:
                 continue
             cube = placement_at(resting, there)
-            q = solve_arms(scene, cube, start, moving)
+            q = solve_arms(scene, cube, start, held)
             if q is None or np.abs(q - q_here)[scene.moves_a_hand].max() > JUMP:
                 continue
             if any(np.abs(q - seen).max() <= SAME for seen in found.get(there, ())):
