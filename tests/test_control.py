@@ -191,6 +191,13 @@ def test_carry_delivers_the_cube(carried):
     assert metrics.duration_s == pytest.approx(len(result.steps) * 1e-3)
 
 
+def test_the_squeezed_cube_moves_with_the_hands(carried):
+    """The contacts are solved exactly at every step (`SimOptions.exact_contacts`): the cube
+    stays within 30 um of where the hands took it. The 50 sweeps of sequential impulses,
+    which never converge on a squeeze, let it slip 56 um on this carry."""
+    assert carried[0].metrics.max_slip_m < 3e-5
+
+
 def test_carry_goes_through_every_phase_in_order(carried):
     steps = carried[0].steps
     assert list(np.unique(steps.phase)) == list(range(len(PHASES)))

@@ -82,6 +82,8 @@ BAD_FIELDS = [
     ("redundant = { CHEST_JOINT0 = 1.0 }", "redundant = { CHEST_JOINT0 = true }", "joints"),
     ("[hands.right]", "[hands.middle]", "hands"),
     ("[base]", "[basement]", "basement"),
+    ("exact_contacts = true", 'exact_contacts = "yes"', "sim.exact_contacts"),
+    ("exact_contacts = true", "exact_contact = true", "sim.exact_contact"),
 ]
 
 

@@ -40,6 +40,9 @@ A profile is a small TOML file in `assets/robots/` (see `assets/robots/nextage.t
     min_stiffness = 0.0       # N m/rad: light joints' kp raised to at least this stiffness
     squeeze_force = 15.0
 
+    [sim]
+    exact_contacts = false    # the simulator solves its contacts exactly (see below)
+
 What the fields mean:
 
 - `model.source`: ``lab`` paths are relative to the lab's model folder (`workbench.assets`);
@@ -78,6 +81,11 @@ What the fields mean:
   (`control.ControlOptions`) for this robot: a light wrist under the default 400/s^2 gives
   too little stiffness to hold a box, and `min_stiffness` raises such joints' gains alone
   (the profile's values replace the defaults; a run's own options win).
+- `sim.exact_contacts`: the simulator solves this robot's contacts as one complementarity
+  problem at each step (`sim.SimOptions.exact_contacts`) instead of pybullet's 50 sweeps:
+  exact, and faster where two hands squeeze the box. Set it only once the robot's case
+  files deliver as before: the PR2's and Baxter's grips then slip (13 of 20 and 5 of 24
+  runs failed, docs/measurements.md).
 
 Loading checks the file's fields (`ProfileError`, a `ScenarioError` naming the file and
 the field); `Scene` checks them against the model (names that the URDF lacks).
@@ -174,6 +182,8 @@ class RobotProfile:
     """Links whose visual mesh's convex hull is also their collision geometry."""
     control: dict[str, float] = field(default_factory=dict)
     """`ControlOptions` fields (kp, kd, squeeze_force) this robot sets."""
+    exact_contacts: bool = False
+    """Whether the simulator solves this robot's contacts exactly (`sim.exact_contacts`)."""
     folder: Path | None = None
     """The model folder when `source` is one (resolved), else None."""
     file: str = field(default="<profile>", compare=False)
@@ -282,7 +292,7 @@ def profile_from_dict(
         data,
         "",
         required={"model", "hands", "base"},
-        optional={"description", "joints", "limits", "collision", "control"},
+        optional={"description", "joints", "limits", "collision", "control", "sim"},
     )
     model = read.table(data["model"], "model")
     read.keys(model, "model", required={"source", "urdf"}, optional={"srdf"})
@@ -319,6 +329,9 @@ def profile_from_dict(
     gains = _numbers(read, control, "control")
     if any(not v >= 0 for v in gains.values()):
         read.fail("control", "gains and force must not be negative")
+    sim = read.table(data.get("sim", {}), "sim")
+    read.keys(sim, "sim", required=set(), optional={"exact_contacts"})
+    exact_contacts = read.boolean(sim.get("exact_contacts", False), "sim.exact_contacts")
     acceleration = read.number(limits.get("acceleration", 2.0), "limits.acceleration")
     if acceleration <= 0:
         read.fail("limits.acceleration", f"must be positive, got {acceleration!r}")
@@ -357,6 +370,7 @@ def profile_from_dict(
         disabled_pairs=disabled,
         collision_from_visual=from_visual,
         control=gains,
+        exact_contacts=exact_contacts,
         folder=model_folder,
         file=source,
     )

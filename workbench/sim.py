@@ -21,6 +21,10 @@ URDF and pinocchio's are removed here (tests/test_sim.py checks that the two mod
 The broad phase pairs only what can touch (`SimWorld._filter_contacts`): pybullet's robot
 has no self-collision, so its own pairs, and the static ones, are never paired.
 
+The contacts are solved exactly at each step (Bullet's MLCP solver, Dantzig's pivoting)
+for the robots whose profile asks for it, else by pybullet's 50 sweeps of sequential
+impulses (`SimOptions.exact_contacts` says why).
+
 The box is the scenario's: a convex hull of its corners (as the lab's cube, a mesh: it rests
 on pybullet's collision margins, 1 mm up), of its mass, with the friction of the lab's cube
 and three times the inertia pybullet computes for it (the lab's cube URDF asks for that
@@ -104,8 +108,19 @@ class SimOptions:
     gui: bool = False
     """Open pybullet's own window (one per process) instead of running headless."""
     solver_iterations: int = 50
-    """Constraint solver iterations per step (pybullet's default). 30 or 20 run the default
-    task 15-25% faster, but the held cube slips about twice as far (docs/measurements.md)."""
+    """Constraint solver iterations per step (pybullet's default): the sweeps of sequential
+    impulses without `exact_contacts`, and with it those of the projected Gauss-Seidel
+    that Bullet falls back to on a step whose direct solve fails."""
+    exact_contacts: bool = True
+    """For a robot whose profile asks for it (`[sim] exact_contacts`: the Nextage, Talos,
+    Tiago Pro, G1), solve each step's contacts, friction and active joint limits as one
+    complementarity problem by Dantzig's pivoting (Bullet's MLCP solver), not by
+    `solver_iterations` sweeps of sequential impulses. Two hands squeezing a box never
+    bring the sweeps to their residual (every held step of the default task used all 50):
+    the direct solve is exact, and cheaper there, 70 us a held step against 118. Friction
+    is then a pyramid (two rows in the contact plane, each bounded by the normal force, as
+    in ODE), not the sweeps' cone. False: the sweeps for every robot, to compare
+    (docs/measurements.md has the figures of both)."""
 
     def __post_init__(self) -> None:
         check_ranges(self, dt=POSITIVE, solver_iterations=AT_LEAST_ONE)
@@ -161,6 +176,12 @@ class SimWorld:
             numSolverIterations=options.solver_iterations,
             physicsClientId=client,
         )
+        if options.exact_contacts and robot.exact_contacts:
+            with _quiet():  # (pybullet prints that it switched)
+                pybullet.setPhysicsEngineParameter(
+                    constraintSolverType=pybullet.CONSTRAINT_SOLVER_LCP_DANTZIG,
+                    physicsClientId=client,
+                )
         # Headless, nothing draws the visual meshes: not reading them takes the Nextage's
         # load from 70-95 ms to 8 (the collision shapes, hence the physics, are the same).
         headless = 0 if options.gui else pybullet.URDF_IGNORE_VISUAL_SHAPES

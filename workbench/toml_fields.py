@@ -54,6 +54,11 @@ class TomlFields:
             self.fail(where, f"must be a non-negative integer, got {value!r}")
         return value
 
+    def boolean(self, value: object, where: str) -> bool:
+        if not isinstance(value, bool):
+            self.fail(where, f"must be true or false, got {value!r}")
+        return value
+
     def number(self, value: object, where: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.fail(where, f"must be a number, got {value!r}")
