@@ -41,7 +41,7 @@ A profile is a small TOML file in `assets/robots/` (see `assets/robots/nextage.t
     squeeze_force = 15.0
 
     [sim]
-    exact_contacts = false    # the simulator solves its contacts exactly (see below)
+    exact_contacts = false    # true: the simulator solves its contacts exactly (see below)
 
 What the fields mean:
 
