@@ -613,7 +613,8 @@ def free_port() -> int:
 def test_streams_to_a_running_viewer_and_still_saves(scene, visuals, tmp_path):
     # A gRPC server in this process stands in for the viewer (rerun's own, as a viewer hosts).
     server = rr.RecordingStream("viewer_stand_in", recording_id="stand-in")
-    url = server.serve_grpc(grpc_port=free_port())
+    serve = getattr(server, "serve_relay", None) or server.serve_grpc  # renamed in 0.47
+    url = serve(grpc_port=free_port())
     try:
         recorder = Recorder(scene, options=options(tmp_path, connect=url), visuals=visuals)
         assert recorder.streaming_to == url and recorder.warnings == ()
