@@ -13,6 +13,9 @@ Prints, for the default scenario (medians over `--rounds`, with the range):
 - the same with a first tab open and rendering beside the new one (it draws the growing
   trees during the plan), during a `--plan-seconds` plan against idle: what a user who
   opens a second tab sees (issue 24);
+- the CPU that one open tab takes while nothing changes (the server idle, the scene
+  loaded): viser redraws it once a second, and a software-rendered frame is what the
+  worker beside the browser goes without;
 - grasp-preview rate while "dragging" the start cube (updates sent at 120 Hz through the
   same handler as the gizmo, for 3 s): IK solves drawn per second, and updates dropped;
 - what the server process does while the worker plans: its CPU, the tree redraws a
@@ -53,6 +56,7 @@ worker, which yields the CPU to everything else, may grow a tree slowly)."""
 MEASURES = (
     "panel",
     "panel-beside-a-tab",
+    "idle-tab",
     "previews",
     "server",
     "cancel",
@@ -160,6 +164,43 @@ def open_tab(app, browser) -> float:
         page.goto(app.url)
         expect(page.get_by_text("Start cube")).to_be_visible(timeout=WAIT * 1000)
         return time.perf_counter() - started
+    finally:
+        context.close()
+
+
+def chromium_cpu_seconds() -> float:
+    """CPU seconds used so far by this machine's Chromium processes (from /proc)."""
+    ticks = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            if "chrom" not in Path(f"/proc/{pid}/comm").read_text():
+                continue
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:  # ended meanwhile
+            continue
+        total += (int(fields[11]) + int(fields[12])) / ticks
+    return total
+
+
+def measure_idle_tab(app, browser, rounds: int, seconds: float = 10.0) -> None:
+    """Chromium's CPU, in % of a core, over `seconds` with one tab open on the idle server,
+    once its scene has loaded (the first 20 s), in `rounds` windows."""
+    from playwright.sync_api import expect
+
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    try:
+        page = context.new_page()
+        page.goto(app.url)
+        expect(page.get_by_text("Start cube")).to_be_visible(timeout=WAIT * 1000)
+        time.sleep(20.0)  # the meshes arrive and the scene fades in
+        shares = []
+        for _ in range(rounds):
+            used, started = chromium_cpu_seconds(), time.perf_counter()
+            time.sleep(seconds)
+            shares.append(100 * (chromium_cpu_seconds() - used) / (time.perf_counter() - started))
+        median, low, high = statistics.median(shares), min(shares), max(shares)
+        print(f"one idle tab: Chromium uses {median:.0f}% of a core (range {low:.0f}-{high:.0f}%)")
     finally:
         context.close()
 
@@ -308,7 +349,7 @@ def main():
     assert app.wait_idle(60)
     print(f"server built and idle: {time.perf_counter() - started:.2f} s ({app.url})")
     try:
-        pages = {"panel", "panel-beside-a-tab"} & chosen
+        pages = {"panel", "panel-beside-a-tab", "idle-tab"} & chosen
         if pages and not args.no_browser:
             from playwright.sync_api import sync_playwright
 
@@ -320,6 +361,8 @@ def main():
                     measure_time_to_panel(app, browser, args.rounds)
                 if "panel-beside-a-tab" in chosen:
                     measure_time_to_panel_beside_a_tab(app, browser, args.rounds, args.plan_seconds)
+                if "idle-tab" in chosen:
+                    measure_idle_tab(app, browser, args.rounds)
                 browser.close()
         if "previews" in chosen:
             measure_preview_rate(app)

@@ -92,6 +92,14 @@ class WorkbenchApp:
         self.server = viser.ViserServer(host=host, port=port, label=workbench_label(scene))
         self.requested_port = port
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
+        # A hemisphere light instead of viser's image-based lighting: it looks much the
+        # same, and a software-rendered tab, which viser redraws once a second, then takes
+        # less than half the CPU from the worker beside it (47% of a core idle against
+        # 109%: examples/measure_ui.py --only idle-tab).
+        self.server.scene.configure_environment_map(None)
+        self.server.scene.add_light_hemisphere(
+            "/hemisphere", sky_color=(255, 255, 255), ground_color=(160, 150, 140), intensity=1.5
+        )
         self.notifier = Notifier(self.server, self.state)
         self.jobs = JobRunner(name="workbench-previews")
         self.renderer = Renderer(self.state)
