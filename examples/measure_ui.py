@@ -1,4 +1,4 @@
-"""Measure the browser workbench: time to panel, previews, cancel, a killed worker, memory.
+"""Measure the browser workbench: panels, an idle tab's CPU, previews, cancel, a killed worker.
 
     python examples/measure_ui.py [--assets DIR] [--no-browser] [--rounds 5] [--runs 20]
         [--plan-seconds 60] [--only MEASURE ...]
