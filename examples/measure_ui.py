@@ -1,4 +1,4 @@
-"""Measure the browser workbench: panels, an idle tab's CPU, previews, cancel, a killed worker.
+"""Measure the browser workbench: panels, an idle tab's CPU, previews, cancel, kills, memory.
 
     python examples/measure_ui.py [--assets DIR] [--no-browser] [--rounds 5] [--runs 20]
         [--plan-seconds 60] [--only MEASURE ...]
