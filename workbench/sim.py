@@ -170,18 +170,16 @@ class SimWorld:
             raise RuntimeError("pybullet could not connect (a GUI is already open?)")
         client = self._client
         pybullet.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=client)
-        pybullet.setPhysicsEngineParameter(
-            fixedTimeStep=options.dt,
-            numSubSteps=0,
-            numSolverIterations=options.solver_iterations,
-            physicsClientId=client,
-        )
-        if options.exact_contacts and robot.exact_contacts:
-            with _quiet():  # (pybullet prints that it switched)
-                pybullet.setPhysicsEngineParameter(
-                    constraintSolverType=pybullet.CONSTRAINT_SOLVER_LCP_DANTZIG,
-                    physicsClientId=client,
-                )
+        exact = options.exact_contacts and robot.exact_contacts
+        solver = {"constraintSolverType": pybullet.CONSTRAINT_SOLVER_LCP_DANTZIG} if exact else {}
+        with _quiet():  # (pybullet prints that it switched solvers)
+            pybullet.setPhysicsEngineParameter(
+                fixedTimeStep=options.dt,
+                numSubSteps=0,
+                numSolverIterations=options.solver_iterations,
+                physicsClientId=client,
+                **solver,
+            )
         # Headless, nothing draws the visual meshes: not reading them takes the Nextage's
         # load from 70-95 ms to 8 (the collision shapes, hence the physics, are the same).
         headless = 0 if options.gui else pybullet.URDF_IGNORE_VISUAL_SHAPES
