@@ -180,7 +180,7 @@ class TaskPlanner(EndPlanner):
             "the scenario and the seed",
         )
 
-    def carry(self, ends, chosen, phases, matched_first=None) -> tuple[PlanResult, float]:
+    def carry(self, ends, chosen, phases, matched_first: str | None) -> tuple[PlanResult, float]:
         """The carry between the `chosen` ends' lifted grasps, planned again (up to
         `carry_attempts` times, the generator running on) while its path grazes something
         between two waypoints (the planner checks each step at a few points, the task every
@@ -194,8 +194,9 @@ class TaskPlanner(EndPlanner):
         options = self.options
         seconds = 0.0
         replaced: list[str] = []  # the ends planned again, in turn
-        first = f"the {matched_first}'s end matched to the other's grasp first"
-        before = [first] if matched_first else []
+        before = []  # what the carry's note says came before it
+        if matched_first:
+            before.append(f"the {matched_first}'s end matched to the other's grasp first")
 
         def note(attempt: int) -> str:
             said = before + ([f"attempt {attempt + 1}"] if attempt else [])
