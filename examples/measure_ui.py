@@ -33,10 +33,12 @@ and the worker for the CPU.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -123,13 +125,7 @@ def measure_time_to_panel(app, browser, rounds: int) -> None:
 def measure_time_to_panel_beside_a_tab(app, browser, rounds: int, plan_seconds: float) -> None:
     """A new tab's seconds to its panel's text while a first tab is open (and, during the
     plan, drawing the trees), idle server against a `plan_seconds` plan, interleaved."""
-    from playwright.sync_api import expect
-
-    first = browser.new_context(viewport={"width": 1280, "height": 800})
-    try:
-        page = first.new_page()
-        page.goto(app.url)
-        expect(page.get_by_text("Start cube")).to_be_visible(timeout=WAIT * 1000)
+    with tab(app, browser):  # the first tab, open and rendering throughout
         open_tab(app, browser)  # the browser's second tab is slower
         idle, planning = [], []
         for _ in range(rounds):
@@ -143,8 +139,6 @@ def measure_time_to_panel_beside_a_tab(app, browser, rounds: int, plan_seconds: 
             planning.append(open_tab(app, browser))
             assert app.runner.running == "plan", "the plan ended before the tab had its panel"
             stop(app, ticket)
-    finally:
-        first.close()
     ratio = statistics.median(planning) / statistics.median(idle)
     print(f"time to panel beside a rendering tab, idle server:  {spread(idle)}")
     print(
@@ -153,8 +147,10 @@ def measure_time_to_panel_beside_a_tab(app, browser, rounds: int, plan_seconds: 
     )
 
 
-def open_tab(app, browser) -> float:
-    """Seconds from opening a new tab to its panel's text visible (the tab is closed)."""
+@contextlib.contextmanager
+def tab(app, browser) -> Iterator[float]:
+    """A new tab open on the page while inside; yields the seconds from opening it to its
+    panel's text visible."""
     from playwright.sync_api import expect
 
     context = browser.new_context(viewport={"width": 1280, "height": 800})
@@ -163,9 +159,15 @@ def open_tab(app, browser) -> float:
         started = time.perf_counter()
         page.goto(app.url)
         expect(page.get_by_text("Start cube")).to_be_visible(timeout=WAIT * 1000)
-        return time.perf_counter() - started
+        yield time.perf_counter() - started
     finally:
         context.close()
+
+
+def open_tab(app, browser) -> float:
+    """Seconds from opening a new tab to its panel's text visible (the tab is closed)."""
+    with tab(app, browser) as seconds:
+        return seconds
 
 
 def chromium_cpu_seconds() -> float:
@@ -186,13 +188,7 @@ def chromium_cpu_seconds() -> float:
 def measure_idle_tab(app, browser, rounds: int, seconds: float = 10.0) -> None:
     """Chromium's CPU, in % of a core, over `seconds` with one tab open on the idle server,
     once its scene has loaded (the first 20 s), in `rounds` windows."""
-    from playwright.sync_api import expect
-
-    context = browser.new_context(viewport={"width": 1280, "height": 800})
-    try:
-        page = context.new_page()
-        page.goto(app.url)
-        expect(page.get_by_text("Start cube")).to_be_visible(timeout=WAIT * 1000)
+    with tab(app, browser):
         time.sleep(20.0)  # the meshes arrive and the scene fades in
         shares = []
         for _ in range(rounds):
@@ -201,8 +197,6 @@ def measure_idle_tab(app, browser, rounds: int, seconds: float = 10.0) -> None:
             shares.append(100 * (chromium_cpu_seconds() - used) / (time.perf_counter() - started))
         median, low, high = statistics.median(shares), min(shares), max(shares)
         print(f"one idle tab: Chromium uses {median:.0f}% of a core (range {low:.0f}-{high:.0f}%)")
-    finally:
-        context.close()
 
 
 def measure_preview_rate(app, seconds: float = 3.0, input_hz: float = 120.0) -> None:
