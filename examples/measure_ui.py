@@ -89,8 +89,8 @@ def set_options(app, values: dict) -> None:
     from workbench.task import TaskOptions
 
     defaults = {**vars(CarryOptions()), "time_limit": TaskOptions().time_limit}
-    for name, (handle, _) in app.planner_panel.option_inputs.items():
-        handle.value = values.get(name, defaults[name])
+    for name in app.planner_panel.option_inputs:  # set_option: the angles shown in degrees
+        app.planner_panel.set_option(name, values.get(name, defaults[name]))
 
 
 def long_plan(app):
