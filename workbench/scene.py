@@ -92,6 +92,9 @@ class SceneData:
     model: pin.Data
     checkers: dict[tuple[float, float | None], CollisionChecker]
     """One per (clearance, hands_clearance) asked for, made on first use."""
+    requests: pin.GeometryData | None = None
+    """Every pair's query set up (`Scene._requests`), no margin yet: what each new
+    checker copies."""
 
 
 class Scene:
@@ -268,6 +271,15 @@ class Scene:
         self._hand_cube_pair = np.arange(len(collision.collisionPairs)) >= (
             len(pairs) + len(self_pairs)
         )
+        first = np.array([p.first for p in collision.collisionPairs])
+        second = np.array([p.second for p in collision.collisionPairs])
+        self._pair_rows = np.minimum(first, second), np.maximum(first, second)
+        objects = {self.cube_id, self.table_id}
+        self._cube_table_pair = np.array(
+            [{p.first, p.second} == objects for p in collision.collisionPairs]
+        )
+        obstacles = np.isin(first, self.obstacle_ids) | np.isin(second, self.obstacle_ids)
+        self._cube_obstacle_pair = ((first == self.cube_id) | (second == self.cube_id)) & obstacles
 
     # ------------------------------------------------------------------ data
 
@@ -287,41 +299,56 @@ class Scene:
         return checkers[key]
 
     def _new_checker(self, clearance: float, hands_clearance: float | None) -> CollisionChecker:
-        geometry = pin.GeometryData(self.collision_model)
-        for index, request in enumerate(geometry.collisionRequests):
-            request.num_max_contacts = 1
-            # With the penetration computed (EPA), not only GJK's yes or no: coal 3.0's
-            # boolean query, without it, calls 1-11 in 10,000 poses of our boxes and
-            # cylinders apart while they overlap by up to 5 mm (examples/collision_query.py),
-            # and a search that tries hundreds of grasps finds them: random.toml's
-            # random-093 start "grasped" with a forearm 2.5 mm into the chest. With it,
-            # none; 2-3% on a task plan.
-            request.enable_contact = True
-            # Each GJK from its own default guess, not the pair's last answer: with cached
-            # guesses a verdict near a margin depended on the queries before it, so the
-            # same case and seed planned differently after other runs in the process.
-            # Pinocchio turns on coal's deprecated flag for this; only it turns it off.
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", DeprecationWarning)
-                request.enable_cached_gjk_guess = False
-            if self._hand_cube_pair[index]:
-                if hands_clearance is None:
-                    geometry.deactivateCollisionPair(index)
-                else:
-                    request.security_margin = hands_clearance
-                continue
-            pair = {self.collision_model.collisionPairs[index].first}
-            pair.add(self.collision_model.collisionPairs[index].second)
-            if pair == {self.cube_id, self.table_id}:
-                continue  # the cube rests 5 mm above the table: no margin between those two
-            if self._environment_pair[index]:
-                request.security_margin = clearance
-            if self.cube_id in pair and pair & set(self.obstacle_ids) and clearance > 0:
-                request.security_margin = clearance + CUBE_SAG
+        data = self.data()
+        if data.requests is None:
+            data.requests = self._requests()
+        # A copy of the queries set up once (1 ms against 5 for setting up each of them).
+        geometry = data.requests.copy()
+        margins = np.zeros((self.collision_model.ngeoms,) * 2)
+        margins[self._pair_rows] = self._margins(clearance, hands_clearance)
+        geometry.setSecurityMargins(
+            self.collision_model, margins, upper=True, sync_distance_upper_bound=False
+        )
+        if hands_clearance is None:
+            for index in np.flatnonzero(self._hand_cube_pair):
+                geometry.deactivateCollisionPair(int(index))
         broad_phase = pin.BroadPhaseManager_NaiveCollisionManager(
             self.model, self.collision_model, geometry
         )
         return CollisionChecker(geometry, broad_phase)
+
+    def _margins(self, clearance: float, hands_clearance: float | None) -> np.ndarray:
+        """Each collision pair's security margin: `clearance` between the robot or the cube
+        and the table or an obstacle (and between the robot and the cube), more between the
+        cube and an obstacle (`CUBE_SAG`), none between the cube and the table (it rests 5
+        mm above it) nor within the robot, and `hands_clearance` (when given) between the
+        hands and the cube."""
+        margins = np.where(self._environment_pair, clearance, 0.0)
+        if clearance > 0:
+            margins[self._cube_obstacle_pair] = clearance + CUBE_SAG
+        margins[self._cube_table_pair] = 0.0
+        margins[self._hand_cube_pair] = 0.0 if hands_clearance is None else hands_clearance
+        return margins
+
+    def _requests(self) -> pin.GeometryData:
+        geometry = pin.GeometryData(self.collision_model)
+        # Each GJK from its own default guess, not the pair's last answer: with cached
+        # guesses a verdict near a margin depended on the queries before it, so the
+        # same case and seed planned differently after other runs in the process.
+        # Pinocchio turns on coal's deprecated flag for this; only it turns it off.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            for request in geometry.collisionRequests:
+                request.num_max_contacts = 1
+                # With the penetration computed (EPA), not only GJK's yes or no: coal
+                # 3.0's boolean query, without it, calls 1-11 in 10,000 poses of our boxes
+                # and cylinders apart while they overlap by up to 5 mm
+                # (examples/collision_query.py), and a search that tries hundreds of
+                # grasps finds them: random.toml's random-093 start "grasped" with a
+                # forearm 2.5 mm into the chest. With it, none; 2-3% on a task plan.
+                request.enable_contact = True
+                request.enable_cached_gjk_guess = False
+        return geometry
 
     # ------------------------------------------------------------------ queries
 
