@@ -1,9 +1,10 @@
 """Measure the browser workbench: panels, an idle tab's CPU, previews, cancel, kills, memory.
 
     python examples/measure_ui.py [--assets DIR] [--no-browser] [--rounds 5] [--runs 20]
-        [--plan-seconds 60] [--only MEASURE ...]
+        [--plan-seconds 60] [--idle-tab-query QUERY] [--only MEASURE ...]
 
     python examples/measure_ui.py --only panel-beside-a-tab --rounds 3 --plan-seconds 60
+    python examples/measure_ui.py --only idle-tab --rounds 3 --idle-tab-query '?fixedDpr=0.5'
 
 Prints, for the default scenario (medians over `--rounds`, with the range):
 
@@ -148,16 +149,16 @@ def measure_time_to_panel_beside_a_tab(app, browser, rounds: int, plan_seconds: 
 
 
 @contextlib.contextmanager
-def tab(app, browser) -> Iterator[float]:
-    """A new tab open on the page while inside; yields the seconds from opening it to its
-    panel's text visible."""
+def tab(app, browser, query: str = "") -> Iterator[float]:
+    """A new tab open on the page (its address followed by `query`) while inside; yields
+    the seconds from opening it to its panel's text visible."""
     from playwright.sync_api import expect
 
     context = browser.new_context(viewport={"width": 1280, "height": 800})
     try:
         page = context.new_page()
         started = time.perf_counter()
-        page.goto(app.url)
+        page.goto(app.url + query)
         expect(page.get_by_text("Start cube")).to_be_visible(timeout=WAIT * 1000)
         yield time.perf_counter() - started
     finally:
@@ -185,10 +186,11 @@ def chromium_cpu_seconds() -> float:
     return total
 
 
-def measure_idle_tab(app, browser, rounds: int, seconds: float = 10.0) -> None:
-    """Chromium's CPU, in % of a core, over `seconds` with one tab open on the idle server,
-    once its scene has loaded (the first 20 s), in `rounds` windows."""
-    with tab(app, browser):
+def measure_idle_tab(app, browser, rounds: int, query: str = "", seconds: float = 10.0) -> None:
+    """Chromium's CPU, in % of a core, over `seconds` with one tab open on the idle server
+    (at the page's address followed by `query`), once its scene has loaded (the first 20
+    s), in `rounds` windows."""
+    with tab(app, browser, query):
         time.sleep(20.0)  # the meshes arrive and the scene fades in
         shares = []
         for _ in range(rounds):
@@ -196,7 +198,10 @@ def measure_idle_tab(app, browser, rounds: int, seconds: float = 10.0) -> None:
             time.sleep(seconds)
             shares.append(100 * (chromium_cpu_seconds() - used) / (time.perf_counter() - started))
         median, low, high = statistics.median(shares), min(shares), max(shares)
-        print(f"one idle tab: Chromium uses {median:.0f}% of a core (range {low:.0f}-{high:.0f}%)")
+        print(
+            f"one idle tab{' at ' + query if query else ''}: Chromium uses {median:.0f}% of a "
+            f"core (range {low:.0f}-{high:.0f}%)"
+        )
 
 
 def measure_preview_rate(app, seconds: float = 3.0, input_hz: float = 120.0) -> None:
@@ -333,6 +338,11 @@ def main():
         help="the long plan's time limit beside a rendering tab (s)",
     )
     parser.add_argument(
+        "--idle-tab-query",
+        default="",
+        help="what follows the idle tab's address, e.g. '?fixedDpr=0.5' (viser's resolution)",
+    )
+    parser.add_argument(
         "--only", choices=MEASURES, action="append", help="only these measures (repeatable)"
     )
     args = parser.parse_args()
@@ -356,7 +366,7 @@ def main():
                 if "panel-beside-a-tab" in chosen:
                     measure_time_to_panel_beside_a_tab(app, browser, args.rounds, args.plan_seconds)
                 if "idle-tab" in chosen:
-                    measure_idle_tab(app, browser, args.rounds)
+                    measure_idle_tab(app, browser, args.rounds, args.idle_tab_query)
                 browser.close()
         if "previews" in chosen:
             measure_preview_rate(app)
