@@ -98,6 +98,18 @@ def test_cube_in_the_obstacle_collides(scene, default_scenario):
     assert ("cube", "obstacle:wall") in scene.collision_pairs(scene.q_rest, cube)
 
 
+@pytest.mark.parametrize(("clearance", "collides"), [(0.0, False), (0.001, True), (0.002, True)])
+def test_the_cube_keeps_its_sag_more_from_an_obstacle(scene, default_scenario, clearance, collides):
+    """3 mm from the wall, the cube is closer than a clearance plus CUBE_SAG (4 mm), and
+    clear of it at no clearance; every checker gets its own margins (`Scene._margins`)."""
+    wall = default_scenario.obstacles[0]
+    near_face = wall.placement.xyz[1] - wall.size[1] / 2
+    y = near_face - default_scenario.cube.size[1] / 2 - 0.003
+    cube = Placement((wall.placement.xyz[0], y, wall.placement.xyz[2]))
+    assert scene.collides(scene.q_rest, cube, clearance) is collides
+    assert scene.collides(scene.q_rest, cube, clearance, hands_clearance=0.003) is collides
+
+
 def test_srdf_adjacent_pairs_are_not_checked(scene):
     geometry = scene.collision_model.geometryObjects
     links = {
