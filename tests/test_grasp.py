@@ -11,7 +11,15 @@ import pytest
 
 from workbench.cases import load_cases
 from workbench.files import PROJECT_DIR
-from workbench.grasp import GraspOptions, self_motion_grasps, solve_grasp, verify_grasp
+from workbench.grasp import (
+    GraspOptions,
+    GraspTolerances,
+    converged_is_on_hooks,
+    self_motion_grasps,
+    solve_grasp,
+    solve_grasp_step,
+    verify_grasp,
+)
 from workbench.planner import plan_straight
 from workbench.scenario import Placement
 from workbench.task import raised, resting_placement
@@ -272,3 +280,44 @@ def test_the_restarts_leave_the_joints_that_move_no_hand_where_they_were(scene, 
     head = scene.still_indices
     assert len(head) == 2
     np.testing.assert_array_equal(grasp.q[head], scene.q_rest[head])
+
+
+def test_a_planner_step_gives_what_solve_grasp_gives_without_restarts(scene, default_scenario):
+    """`solve_grasp_step` (the planner's steps) against `solve_grasp` with no restarts, from
+    warm starts that converge at once, that take a few iterations, that land in the wall
+    and that cannot converge (a cube out of reach): "ok" and "collision" where solve_grasp
+    says so, with the same q."""
+    rng = np.random.default_rng(0)
+    start = default_scenario.cube_start
+    q = solve_grasp(scene, start).q
+    wall = default_scenario.obstacles[0].placement
+    options = GraspOptions(restarts=0, explain=False)
+    reasons = set()
+    for offset in [(0.0, 0.0), (0.01, 0.0), (0.0, 0.05), (0.1, 0.0), (0.9, 0.0)]:
+        for _ in range(5):
+            cube = Placement((start.xyz[0] + offset[0], start.xyz[1] + offset[1], start.xyz[2]))
+            guess = q + rng.normal(0.0, 0.02, scene.model.nv)
+            expected = solve_grasp(scene, cube, guess, options)
+            got, reason = solve_grasp_step(scene, cube.se3(), guess, options)
+            if expected.reason in ("ok", "collision"):  # (else solve_grasp says where it began)
+                np.testing.assert_array_equal(got, expected.q)
+            assert (reason == "ok", reason == "collision") == (
+                expected.reason == "ok",
+                expected.reason == "collision",
+            ), (offset, reason, expected.reason)
+            reasons.add(reason)
+    in_wall = Placement((wall.xyz[0], wall.xyz[1], start.xyz[2]))
+    expected = solve_grasp(scene, in_wall, q, options)
+    got, reason = solve_grasp_step(scene, in_wall.se3(), q, options)
+    np.testing.assert_array_equal(got, expected.q)
+    assert reason == expected.reason == "collision"
+    assert "ok" in reasons and len(reasons - {"ok"}) >= 1, reasons
+
+
+def test_only_a_convergence_within_the_tolerances_is_taken_for_the_hands_on_their_hooks():
+    tolerances = GraspTolerances()
+    assert converged_is_on_hooks(GraspOptions(), tolerances)
+    assert not converged_is_on_hooks(GraspOptions(convergence=2e-3), tolerances)
+    assert converged_is_on_hooks(
+        GraspOptions(convergence=2e-3), GraspTolerances(position=3e-3, rotation=3e-3)
+    )

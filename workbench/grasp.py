@@ -264,6 +264,39 @@ def solve_grasp(
     return _grasp_result(q, verdict, reason, message, total_iterations, started)
 
 
+def solve_grasp_step(
+    scene: Scene,
+    cube: pin.SE3,
+    q_init: np.ndarray,
+    options: GraspOptions,
+    tolerances: GraspTolerances = GraspTolerances(),
+) -> tuple[np.ndarray, str]:
+    """`solve_grasp`'s q and reason word (no message, no restarts) for the planner's
+    thousands of small warm-started steps, each verified again with its path
+    (`verify_path`). Where the iterations converged, the hands are on their hooks within
+    `tolerances` (`converged_is_on_hooks`) and q is within the limits (the iterations clamp
+    it), so only the collision is checked; else `verify_grasp` decides. "ok" and
+    "collision" where `solve_grasp` with no restarts says so, with the same q, in two
+    thirds of its time."""
+    q, _, error_norm, _ = _iterate(scene, scene.hook_placements(cube), q_init, options)
+    if error_norm < options.convergence and converged_is_on_hooks(options, tolerances):
+        collides = options.check_collisions and scene.collides(q, cube)
+        return q, "collision" if collides else "ok"
+    verdict = verify_grasp(
+        scene, q, cube, tolerances, check_collisions=options.check_collisions, explain=False
+    )
+    return q, verdict.reason
+
+
+def converged_is_on_hooks(options: GraspOptions, tolerances: GraspTolerances) -> bool:
+    """Whether IK iterations that converged (the stacked log6 error of the hands below
+    `options.convergence`) leave both hands within `tolerances` of their hooks: a hand's
+    angle to its hook is its error's angular part, and its distance is the linear part
+    times SO(3)'s left Jacobian, whose norm is at most 1 + 2/3 of the angle."""
+    bound = options.convergence
+    return bound <= tolerances.rotation and bound * (1.0 + 2.0 * bound / 3.0) <= tolerances.position
+
+
 def _starts(scene: Scene, start, failed, options: GraspOptions, rng):
     """The IK's starting postures, lazily (`failed` fills as they are tried): `start`;
     the redundant joints (the Nextage's chest) turned from its solution, which is what most

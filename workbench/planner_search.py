@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 
 from workbench.events import PathFound, PathImproved, Progress, TreeExtended
-from workbench.grasp import GraspOptions, solve_grasp, verify_grasp
+from workbench.grasp import GraspOptions, solve_grasp, solve_grasp_step, verify_grasp
 from workbench.path import GraspPath
 from workbench.placement import Placement, nearest_yaws
 from workbench.planner_types import BETWEEN, STEP_SPACING, CarryOptions, PlanResult, PlanStats, Tree
@@ -136,11 +136,11 @@ class CarrySearch:
         for guess in guesses:
             for options in self.step_grasps:
                 self.ik_calls += 1
-                result = solve_grasp(self.scene, _pose_se3(pose), guess, options)
-                if result.reason in ("ok", "collision"):
+                q, reason = solve_grasp_step(self.scene, _pose_se3(pose), guess, options)
+                if reason in ("ok", "collision"):
                     self.collision_checks += 1
-                if result.ok and self.close(pose_from, q_from, pose, result.q):
-                    return result.q
+                if reason == "ok" and self.close(pose_from, q_from, pose, q):
+                    return q
         return None
 
     def close(self, pose_a, q_a, pose_b, q_b) -> bool:
