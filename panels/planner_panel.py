@@ -75,6 +75,8 @@ class PlannerPanel:
         self.hand_paths: list = []
         """The hands' paths drawn, one line-segments object per phase but the carry."""
         self.option_inputs: dict = {}
+        self._radians: dict[str, tuple[float, float]] = {}
+        """For each angle: the degrees last shown and the radians they stand for."""
         with server.gui.add_folder("Planner", order=ORDER["Planner"]):
             # The options in plain sight: a collapsed folder of them looks like an empty input.
             self._add_option_inputs(server)
@@ -104,7 +106,8 @@ class PlannerPanel:
                 handle = server.gui.add_number(label, default, min=1, step=1, hint=hint)
             elif isinstance(default, float):
                 if field.name in DEGREES:
-                    default = round(math.degrees(default), 6)
+                    self._radians[field.name] = (round(math.degrees(default), 6), default)
+                    default = self._radians[field.name][0]
                 step = 10 ** math.floor(math.log10(abs(default))) / 10 if default else 0.01
                 handle = server.gui.add_number(label, default, min=0.0, step=step, hint=hint)
             else:
@@ -112,15 +115,22 @@ class PlannerPanel:
             self.option_inputs[field.name] = (handle, type(default))
 
     def option_value(self, name: str):
-        """What input `name` says, in the option's own unit (radians for the angles)."""
+        """What input `name` says, in the option's own unit (radians for the angles: the
+        very value set, while the input still shows it, else its degrees converted)."""
         handle, kind = self.option_inputs[name]
         value = kind(handle.value)
-        return math.radians(value) if name in DEGREES else value
+        if name not in DEGREES:
+            return value
+        shown, radians = self._radians[name]
+        return radians if value == shown else math.radians(value)
 
     def set_option(self, name: str, value) -> None:
         """Set input `name` from a value in the option's own unit."""
         handle, _ = self.option_inputs[name]
-        handle.value = round(math.degrees(value), 6) if name in DEGREES else value
+        if name in DEGREES:
+            self._radians[name] = (round(math.degrees(value), 6), value)
+            value = self._radians[name][0]
+        handle.value = value
 
     # ------------------------------------------------------------------ actions
 

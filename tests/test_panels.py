@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import math
 import os
 import threading
 from pathlib import Path
@@ -34,6 +35,7 @@ from panels.state import UNDO_DEPTH
 from panels.tree_view import TreeBuffer, TreeView
 from panels.widgets import said_once
 from workbench.grasp import verify_grasp
+from workbench.planner import CarryOptions
 from workbench.scenario import Placement, load_scenario
 from workbench.task import resting_placement, verify_task_plan
 
@@ -443,6 +445,19 @@ def test_clearing_the_results_leaves_nothing_of_them_on_the_page(fresh):
     assert not motion.cube.visible and motion.time_slider.disabled
     np.testing.assert_allclose(fresh.scene_panel.robot.q, snapshot.start.q)
     assert motion.trajectory_button.disabled and motion.simulate_button.disabled
+
+
+def test_the_planner_panel_plans_with_the_options_it_shows(fresh):
+    """Its angles are shown in degrees, rounded to 6 places; untouched, they are the very
+    radians of the options, as from the command line (the round trip through 34.377468
+    degrees made the yaw margin 0.600000005 rad, and the default task another plan: a
+    13.39 s trajectory against 13.77); an angle typed in is its degrees converted."""
+    panel = fresh.planner_panel
+    assert panel.options().carry == CarryOptions()
+    panel.option_inputs["margin_yaw"][0].value = 30.0  # as a user types it
+    assert panel.options().carry.margin_yaw == math.radians(30.0)
+    panel.set_option("margin_yaw", CarryOptions().margin_yaw)
+    assert panel.options().carry == CarryOptions()
 
 
 def test_step_by_step_equals_run_all(fresh):
