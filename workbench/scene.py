@@ -262,24 +262,18 @@ class Scene:
         collision.removeAllCollisionPairs()
         for pair in pairs + self_pairs + hand_pairs:
             collision.addCollisionPair(pair)
-        self._environment_pair = np.array(
-            [
-                p.first >= self.robot_geometry_count or p.second >= self.robot_geometry_count
-                for p in collision.collisionPairs
-            ]
-        )
-        self._hand_cube_pair = np.arange(len(collision.collisionPairs)) >= (
-            len(pairs) + len(self_pairs)
-        )
-        first = np.array([p.first for p in collision.collisionPairs])
-        second = np.array([p.second for p in collision.collisionPairs])
-        self._pair_rows = np.minimum(first, second), np.maximum(first, second)
-        objects = {self.cube_id, self.table_id}
-        self._cube_table_pair = np.array(
-            [{p.first, p.second} == objects for p in collision.collisionPairs]
-        )
-        obstacles = np.isin(first, self.obstacle_ids) | np.isin(second, self.obstacle_ids)
-        self._cube_obstacle_pair = ((first == self.cube_id) | (second == self.cube_id)) & obstacles
+        # Each pair's kind, for its margin (`_margins`): its geometries as (lower, higher).
+        lower, higher = np.sort([[p.first, p.second] for p in collision.collisionPairs]).T
+        self._pair_rows = lower, higher
+
+        def with_one_of(ids) -> np.ndarray:
+            return np.isin(lower, ids) | np.isin(higher, ids)
+
+        cube = with_one_of([self.cube_id])
+        self._environment_pair = higher >= self.robot_geometry_count
+        self._hand_cube_pair = np.arange(len(lower)) >= len(pairs) + len(self_pairs)
+        self._cube_table_pair = cube & with_one_of([self.table_id])
+        self._cube_obstacle_pair = cube & with_one_of(self.obstacle_ids)
 
     # ------------------------------------------------------------------ data
 
