@@ -75,8 +75,8 @@ class PlannerPanel:
         self.hand_paths: list = []
         """The hands' paths drawn, one line-segments object per phase but the carry."""
         self.option_inputs: dict = {}
-        self._radians: dict[str, tuple[float, float]] = {}
-        """For each angle: the degrees last shown and the radians they stand for."""
+        self._radians: dict[str, float] = {}
+        """Each angle's value last set (radians), which its input shows in `_degrees`."""
         with server.gui.add_folder("Planner", order=ORDER["Planner"]):
             # The options in plain sight: a collapsed folder of them looks like an empty input.
             self._add_option_inputs(server)
@@ -106,8 +106,8 @@ class PlannerPanel:
                 handle = server.gui.add_number(label, default, min=1, step=1, hint=hint)
             elif isinstance(default, float):
                 if field.name in DEGREES:
-                    self._radians[field.name] = (round(math.degrees(default), 6), default)
-                    default = self._radians[field.name][0]
+                    self._radians[field.name] = default
+                    default = _degrees(default)
                 step = 10 ** math.floor(math.log10(abs(default))) / 10 if default else 0.01
                 handle = server.gui.add_number(label, default, min=0.0, step=step, hint=hint)
             else:
@@ -121,15 +121,15 @@ class PlannerPanel:
         value = kind(handle.value)
         if name not in DEGREES:
             return value
-        shown, radians = self._radians[name]
-        return radians if value == shown else math.radians(value)
+        radians = self._radians[name]
+        return radians if value == _degrees(radians) else math.radians(value)
 
     def set_option(self, name: str, value) -> None:
         """Set input `name` from a value in the option's own unit."""
         handle, _ = self.option_inputs[name]
         if name in DEGREES:
-            self._radians[name] = (round(math.degrees(value), 6), value)
-            value = self._radians[name][0]
+            self._radians[name] = value
+            value = _degrees(value)
         handle.value = value
 
     # ------------------------------------------------------------------ actions
@@ -286,3 +286,8 @@ def _planning(attempt: int, options: TaskOptions, elapsed: float) -> str:
         "the ends (grasps, approach)" if not attempt else f"carry attempt {attempt} of {attempts}"
     )
     return f"**Planning**: {what}; {left:.1f} s of the {options.time_limit:g} s limit left"
+
+
+def _degrees(radians: float) -> float:
+    """An angle as its input shows it: degrees to 6 places."""
+    return round(math.degrees(radians), 6)
