@@ -133,10 +133,11 @@ class CarrySearch:
         guesses = [q_from if q_guess is None else q_guess]
         if self.retry and q_guess is not None:
             guesses.append(q_from)
+        cube = _pose_se3(pose)
         for guess in guesses:
             for options in self.step_grasps:
                 self.ik_calls += 1
-                q, reason = solve_grasp_step(self.scene, _pose_se3(pose), guess, options)
+                q, reason = solve_grasp_step(self.scene, cube, guess, options)
                 if reason in ("ok", "collision"):
                     self.collision_checks += 1
                 if reason == "ok" and self.close(pose_from, q_from, pose, q):
