@@ -15,6 +15,7 @@ import json
 import multiprocessing
 import os
 import secrets
+import select
 import shutil
 import signal
 import subprocess
@@ -37,9 +38,12 @@ from workbench.workers import RayCluster
 
 pytestmark = pytest.mark.cluster
 
-RUNS = 8
-"""lab-default planned with seeds 0-7: each run takes a second or more, so that the runs
-queue on the two nodes' two CPUs and the second node is running one when it is killed."""
+RUNS = 6
+STAGES = "control"
+"""lab-default run to its simulation with seeds 0-5: each run takes a second or more, so
+that the runs queue on the two nodes' two CPUs and the second node is running one when it
+is killed. (Plans alone take 0.15 s now: in one CI run the second node was idle at the end
+of every run, and was never killed.)"""
 CASES = """scenario = "default"
 [[case]]
 name = "lab-default"
@@ -83,6 +87,25 @@ def title(pid: int) -> str:
     with contextlib.suppress(OSError):
         return Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[0].decode()
     return ""
+
+
+def still_alive(pids: set[int], within: float) -> set[int]:
+    """Those of `pids` still alive after `within` s, all waited for at once (by their
+    pidfds, readable when they exit), not one after another."""
+    descriptors = {}
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError):
+            descriptors[os.pidfd_open(pid)] = pid
+    deadline = time.monotonic() + within
+    try:
+        waiting = set(descriptors)
+        while waiting and (left := deadline - time.monotonic()) > 0:
+            readable, _, _ = select.select(list(waiting), [], [], left)
+            waiting -= set(readable)
+        return {descriptors[descriptor] for descriptor in waiting}
+    finally:
+        for descriptor in descriptors:
+            os.close(descriptor)
 
 
 def kill(pids: set[int], signum=signal.SIGKILL) -> None:
@@ -131,7 +154,7 @@ def two_nodes(monkeypatch) -> Iterator[TwoNodes]:
     finally:
         everything = processes_of(tokens.head) | processes_of(tokens.second)
         kill(everything, signal.SIGTERM)
-        kill({pid for pid in everything if alive(pid, within=10.0)})
+        kill(still_alive(everything, within=10.0))
         shutil.rmtree(temp, ignore_errors=True)
 
 
@@ -158,7 +181,7 @@ def bench_killing_the_second_node(address: str, case_file: str, assets_dir: str,
     report = run_bench(
         cases,
         assets_dir,
-        BenchOptions(stages=("plan",), seeds=RUNS),
+        BenchOptions(stages=(STAGES,), seeds=RUNS),
         kill_the_second_node,
         RayCluster(address),
     )
@@ -172,7 +195,7 @@ def test_a_two_node_cluster_gives_the_serial_verdicts_and_survives_a_dead_node(
 ):
     case_file = tmp_path / "cases.toml"
     case_file.write_text(CASES, encoding="utf-8")
-    argv = ["bench", "--cases", str(case_file), "--stages", "plan", "--seeds", str(RUNS)]
+    argv = ["bench", "--cases", str(case_file), "--stages", STAGES, "--seeds", str(RUNS)]
     argv += ["--assets", str(assets_dir), "--offline"]
 
     assert main([*argv, "--jobs", "1", "--json", str(tmp_path / "serial.json")]) == 0
@@ -187,7 +210,7 @@ def test_a_two_node_cluster_gives_the_serial_verdicts_and_survives_a_dead_node(
     assert f"(Ray, {two_nodes.address}, started in" in done.stderr
     assert on_cluster["workers"]["slots"] == 2  # the head's CPU and the second node's
     assert without_timings(on_cluster["cases"]) == without_timings(serial["cases"])
-    assert on_cluster["summary"]["plan"]["verified"] == RUNS
+    assert on_cluster["summary"][STAGES]["verified"] == RUNS
 
     # Again, and kill the second node mid-run.
     second = processes_of(two_nodes.second)
