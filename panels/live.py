@@ -1,5 +1,5 @@
 """What the worker's events leave for the page to draw: the growing trees and the running
-simulation.
+simulation's progress.
 
 The worker's listener thread (panels.runner) feeds every event to `LivePlan.on_event` and
 `LiveRun.on_event`; the renderer's thread reads them at its own rate (panels.planner_panel,
@@ -12,10 +12,8 @@ from __future__ import annotations
 import threading
 import time
 
-import numpy as np
-
 from panels.tree_view import TreeBuffer
-from workbench.events import Event, PhaseStarted, Progress, SimSteps, StageStarted, TreeExtended
+from workbench.events import Event, PhaseStarted, Progress, StageStarted, TreeExtended
 
 
 class LivePlan:
@@ -52,24 +50,21 @@ class LivePlan:
 
 
 class LiveRun:
-    """The running simulation's latest state (q, cube pose) and its progress (0-1)."""
+    """The running simulation's progress (0-1). Its states are not kept: the page does not
+    draw the robot while it simulates (panels.motion_panel.PROGRESS_HZ)."""
 
     def __init__(self):
         self._lock = threading.Lock()
-        self._latest: tuple[np.ndarray, np.ndarray] | None = None
         self._fraction = 0.0
 
     def on_event(self, event: Event) -> None:
-        if isinstance(event, SimSteps) and len(event):
-            with self._lock:
-                self._latest = (event.q[-1].copy(), event.cube[-1].copy())
-        elif isinstance(event, Progress) and event.stage == "control":
+        if isinstance(event, Progress) and event.stage == "control":
             with self._lock:
                 self._fraction = event.fraction or 0.0
         elif isinstance(event, StageStarted) and event.name == "control":
             with self._lock:
-                self._latest, self._fraction = None, 0.0
+                self._fraction = 0.0
 
-    def latest(self) -> tuple[tuple[np.ndarray, np.ndarray] | None, float]:
+    def fraction(self) -> float:
         with self._lock:
-            return self._latest, self._fraction
+            return self._fraction

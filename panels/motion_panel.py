@@ -2,18 +2,18 @@
 
 "Build trajectory" and "Simulate" ask the worker for the next stages of the run that
 made the plan (the same options, seed and random generator: the same results as Run
-all). The simulation streams its latest state, drawn live at the renderer's rate. A time
-slider with play/pause and speed then scrubs the path, the trajectory or the simulation
-(the simulated cube, not the planned one). Plots show the tracking error (mrad), the
-torques (N m) and the hand-to-hook error (mm) of the simulated run against its time in
-seconds, with a line at the slider's time, and the delivery verdict.
+all). While the simulation runs, a progress bar follows it; the robot is not drawn
+moving meanwhile (see `PROGRESS_HZ`). A time slider with play/pause and speed then
+scrubs the path, the trajectory or the simulation (the simulated cube, not the planned
+one). Plots show the tracking error (mrad), the torques (N m) and the hand-to-hook error
+(mm) of the simulated run against its time in seconds, with a line at the slider's time,
+and the delivery verdict.
 
 A run started by a dropped cube ("Replan on drop") plays its simulation as soon as it is
 delivered, from the start, as Play would.
 
-The robot is drawn here: the running simulation while it runs, else the chosen timeline
-at the slider's time, else the start cube's grasp; with the results cleared, nothing of
-them stays on screen.
+The robot is drawn here: the chosen timeline at the slider's time, else the start cube's
+grasp; with the results cleared, nothing of them stays on screen.
 """
 
 from __future__ import annotations
@@ -41,10 +41,14 @@ PLOT_POINTS = 800
 """Samples per plotted series: enough for the eye, small enough to resend with the cursor."""
 CURSOR_HZ = 8.0
 """Highest rate at which the plots' time line follows the slider (each move resends them)."""
-LIVE_HZ = 10.0
-"""Highest rate at which the running simulation is drawn: each pose redraws every open
-tab, and a tab's software WebGL takes the CPU the simulation runs on (the playback that
-follows, from the timeline, is drawn at the renderer's rate)."""
+PROGRESS_HZ = 10.0
+"""Highest rate at which the running simulation's progress bar moves. Its robot is not
+drawn as it runs: at 8-13x real time the poses would flash by, and each one redraws every
+open tab, whose software WebGL (no GPU) takes the CPU the simulation runs on. Drawn at
+10 Hz, they made the default run's simulation take 2.5-4.7 s in the page (median 3.0)
+instead of 1.4-1.9 s (1.7), and the drop-to-playing of tests/test_browser.py 3.6-6.2 s
+(4.6) instead of 2.3-3.0 s (2.8), five runs each. The delivered run is played from its
+timeline at the renderer's rate."""
 
 
 class MotionPanel:
@@ -59,7 +63,7 @@ class MotionPanel:
         self._playing = False
         self._clock: float | None = None
         self._cursor_at = 0.0
-        self._live_drawn_at = 0.0
+        self._progress_at = 0.0
         self._drawn_control = None
         self._slider_line: timelines.Timeline | None = None
         with server.gui.add_folder(
@@ -90,7 +94,7 @@ class MotionPanel:
                 ),
             }
         self.trajectory_button.on_click(lambda _: self.trajectory())
-        self.simulate_button.on_click(lambda _: self.simulate())
+        self.simulate_button.on_click(lambda _: self.simulate(play=True))
         self.source.on_update(lambda _: self._source_changed())
         self.time_slider.on_update(lambda _: context.renderer.invalidate())
         self.play_button.on_click(lambda _: self.toggle_play())
@@ -111,9 +115,11 @@ class MotionPanel:
         """Build the trajectory of the plan on the page (the run's next stage)."""
         return self.context.runner.start("trajectory", self.context.state.snapshot().inputs)
 
-    def simulate(self) -> Ticket | None:
-        """Simulate the trajectory on the page (the run's next stage)."""
-        return self.context.runner.start("simulate", self.context.state.snapshot().inputs)
+    def simulate(self, play: bool = False) -> Ticket | None:
+        """Simulate the trajectory on the page (the run's next stage); `play` (a click):
+        the robot plays the simulation once it is delivered."""
+        inputs = self.context.state.snapshot().inputs
+        return self.context.runner.start("simulate", inputs, play=play)
 
     def toggle_play(self) -> None:
         """Play or pause (the renderer moves the slider)."""
@@ -146,13 +152,13 @@ class MotionPanel:
         self._draw_placement(snapshot)
 
     def tick(self, now: float, snapshot: Snapshot) -> None:
-        """Advance the playback, draw the running simulation, move the plots' line."""
+        """Advance the playback, move the simulation's progress bar and the plots' line."""
         if self._playing:
             self._advance(now)
             self._draw_placement(snapshot)
-        elif snapshot.stage == "control" and now - self._live_drawn_at >= 1.0 / LIVE_HZ:
-            self._live_drawn_at = now
-            self._draw_placement(snapshot)
+        elif snapshot.stage == "control" and now - self._progress_at >= 1.0 / PROGRESS_HZ:
+            self._progress_at = now
+            self.progress.value = float(np.clip(100.0 * self._live.fraction(), 0.0, 100.0))
         if now - self._cursor_at >= 1.0 / CURSOR_HZ:
             self._cursor_at = now
             at = float(self.time_slider.value) if self.source.value == "simulation" else 0.0
@@ -215,16 +221,12 @@ class MotionPanel:
         self.time_slider.step = 0.01
 
     def _draw_placement(self, snapshot: Snapshot) -> None:
-        """The robot and the cube: the running simulation, else the chosen timeline at the
-        slider's time, else the start cube's grasp (and no carried cube)."""
+        """The robot and the cube: the chosen timeline at the slider's time, else the start
+        cube's grasp (and no carried cube)."""
         robot = self.robot()
         cube = None
-        latest, fraction = self._live.latest()
         line = self.timelines.get(self.source.value)
-        if snapshot.stage == "control" and latest is not None:
-            q, cube = latest
-            self.progress.value = float(np.clip(100.0 * fraction, 0.0, 100.0))
-        elif line is not None:
+        if line is not None:
             q, cube = line.at(float(self.time_slider.value))
         elif snapshot.start is not None and snapshot.start.q is not None:
             q = snapshot.start.q

@@ -96,7 +96,7 @@ class RunPanel:
             self.library_status = server.gui.add_markdown(self._library_note)
         self._asked: str | None = None
         """The name whose file exists, which Save asked before overwriting."""
-        self.run_button.on_click(lambda _: self.run_all())
+        self.run_button.on_click(lambda _: self.run_all(play=True))
         self.load_button.on_click(lambda _: self.load(self.scenario_dropdown.value))
         self.save_button.on_click(lambda _: self.save(self.save_name.value))
         self.overwrite_button.on_click(lambda _: self.overwrite())
@@ -105,8 +105,8 @@ class RunPanel:
     # ------------------------------------------------------------------ actions
 
     def run_all(self, record: bool | None = None, play: bool = False) -> Ticket | None:
-        """Every stage, in the worker, with the planner panel's options and seed; `play`:
-        the robot plays the simulation once it is delivered."""
+        """Every stage, in the worker, with the planner panel's options and seed; `play`
+        (a click, a drop): the robot plays the simulation once it is delivered."""
         record = bool(self.record_checkbox.value) if record is None else record
         inputs = self.inputs()
         return self.context.runner.start(

@@ -106,9 +106,9 @@ class Ready:
 
 @dataclass(frozen=True)
 class Events:
-    """A batch of what a job's stages emitted, in order (worker -> server). Of the
-    `SimSteps` and `Progress` events, a batch keeps the latest (one row): the page draws
-    the latest state, and the whole run arrives in the control stage's result."""
+    """A batch of what a job's stages emitted, in order (worker -> server), but for the
+    simulation's `SimSteps`, which the page does not draw (the whole run arrives in the
+    control stage's result); of the `Progress` events, a batch keeps the latest."""
 
     job_id: int
     events: tuple[Event, ...]
@@ -267,9 +267,10 @@ class _Worker:
         return run.failed is not None and run.failed[1] == "cancelled"
 
     def _on_event(self, run: _Run, event) -> None:
-        if isinstance(event, SimSteps | Progress):  # only the latest of these is drawn
-            run.batch = [e for e in run.batch if type(e) is not type(event)]
-            event = _last_row(event) if isinstance(event, SimSteps) else event
+        if isinstance(event, SimSteps):  # the recorder's; the page does not draw them
+            return
+        if isinstance(event, Progress):  # only the latest is drawn
+            run.batch = [e for e in run.batch if not isinstance(e, Progress)]
         run.batch.append(event)
         now = time.perf_counter()
         boundary = isinstance(event, StageStarted | StageFinished)
@@ -320,11 +321,6 @@ class _Worker:
                 error,
             )
         )
-
-
-def _last_row(steps: SimSteps) -> SimSteps:
-    names = SimSteps.__dataclass_fields__
-    return SimSteps(**{name: getattr(steps, name)[-1:] for name in names})
 
 
 def worker_main(connection: Connection, cancelled, assets_dir: str) -> None:

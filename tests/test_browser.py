@@ -488,6 +488,13 @@ def test_simulate_from_the_page_then_scrub_and_read_the_plots_in_seconds(app, pa
     assert "ok: delivered" not in page.locator("body").inner_text()
     assert len(result.steps) > 1
     assert motion.source.value == "simulation"
+    if result.ok:  # clicked and delivered: the robot plays it (it was not drawn meanwhile)
+        pause = page.get_by_role("button", name="Pause", exact=True)
+        expect(pause).to_be_visible(timeout=WAIT * 1000)
+        pause.click()
+        expect(page.get_by_role("button", name="Play", exact=True)).to_be_visible(
+            timeout=WAIT * 1000
+        )
     line = motion.timelines["simulation"]
     middle = line.duration / 2
     motion.time_slider.value = middle
@@ -505,6 +512,7 @@ def test_simulate_from_the_page_then_scrub_and_read_the_plots_in_seconds(app, pa
             chart.data[0].some((t, i) => Math.abs(t - middle) < 0.05 &&
                                          !Number.isNaN(chart.data[chart.data.length - 1][i])))""",
         arg=middle,
+        polling=100,  # not at animation frames, which a tab rendering in software may not draw
         timeout=WAIT * 1000,
     )  # laid out, with the slider's line at its time
     charts = page.evaluate(
