@@ -28,7 +28,6 @@ from pathlib import Path
 
 import pytest
 
-from tests.test_cli import alive
 from tests.test_record import free_port
 from tests.test_workers import TOKEN, needs_ray, started_with, without_timings
 from workbench.bench import BenchOptions, run_bench
@@ -224,7 +223,7 @@ def test_a_two_node_cluster_gives_the_serial_verdicts_and_survives_a_dead_node(
     result = json.loads((tmp_path / "killed.json").read_text())
     report, held, killed = result["report"], result["held"], result["killed"]
     assert held, "the second node never ran a run while the others were going"
-    assert not [pid for pid in second | set(killed["pids"]) if alive(pid, within=10.0)]
+    assert not still_alive(second | set(killed["pids"]), within=10.0)
     assert report["partial"] is False and len(report["cases"]) == RUNS
     assert report["summary"]["errors"] == 0
     assert without_timings(report["cases"]) == without_timings(serial["cases"])
