@@ -9,8 +9,8 @@ one). Plots show the tracking error (mrad), the torques (N m) and the hand-to-ho
 (mm) of the simulated run against its time in seconds, with a line at the slider's time,
 and the delivery verdict.
 
-A run started by a dropped cube ("Replan on drop") plays its simulation as soon as it is
-delivered, from the start, as Play would.
+A run started by a click (Simulate, Run all) or by a dropped cube ("Replan on drop") plays
+its simulation as soon as it is delivered, from the start, as Play would.
 
 The robot is drawn here: the chosen timeline at the slider's time, else the start cube's
 grasp; with the results cleared, nothing of them stays on screen.
@@ -144,7 +144,7 @@ class MotionPanel:
         self.progress.visible = simulating
         self.verdict.content = in_mm(_verdict(snapshot))
         if self._update_timelines(snapshot) == "simulation" and _plays(snapshot):
-            self._playing, self._clock = True, None  # a dropped cube's run: play it
+            self._playing, self._clock = True, None  # a clicked or dropped run: play it
         self.play_button.label = "Pause" if self._playing else "Play"
         if control is not self._drawn_control:
             self._drawn_control = control
@@ -288,7 +288,7 @@ class MotionPanel:
 
 def _plays(snapshot: Snapshot) -> bool:
     """Whether the robot plays the simulation on the page as it arrives: the run was
-    started by a dropped cube ("Replan on drop") and delivered."""
+    started by a click or a dropped cube ("Replan on drop") and delivered."""
     control = snapshot.control
     return snapshot.play_delivered and control is not None and control.ok
 

@@ -67,7 +67,7 @@ class Ticket:
         self.job = job
         self.kind = kind
         self.play = play
-        """Play the simulation once it is delivered (a run started by a dropped cube)."""
+        """Play the simulation once it is delivered (a run started by a click or a drop)."""
         self.stage_started: float | None = None
         """When the running stage's start arrived (the listener's clock)."""
         self.superseded = False

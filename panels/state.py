@@ -99,8 +99,9 @@ class Snapshot:
     """(stage, seconds) of each stage of the job on the page, as it finished (wall time
     from its start to its result, as the server saw them arrive)."""
     play_delivered: bool = False
-    """The job on the page was started by a dropped cube ("Replan on drop"): once its
-    simulation is delivered the robot plays it, without another click."""
+    """The job on the page was started by a click on Run all or Simulate, or by a dropped
+    cube ("Replan on drop"): once its simulation is delivered the robot plays it, without
+    another click."""
     seed: int = 0
     recording: str | None = None
     """The .rrd file the last recorded run wrote."""
