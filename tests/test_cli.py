@@ -3,13 +3,16 @@ message, on stderr, without a traceback; an interrupted run."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import select
 import shutil
 import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -557,20 +560,28 @@ def children(pid: int) -> set[int]:
 
 
 def alive(pid: int, within: float = 10.0) -> bool:
-    """Whether process `pid` is still alive after `within` s (waited for by its pidfd,
-    which becomes readable when it exits: a child of an exited parent, such as
-    multiprocessing's resource tracker, exits when it reads its parent's end of a pipe)."""
-    import select
+    """Whether process `pid` is still alive after `within` s (`still_alive`)."""
+    return pid in still_alive({pid}, within)
 
+
+def still_alive(pids: set[int], within: float) -> set[int]:
+    """Those of `pids` still alive after `within` s, all waited for at once by their pidfds,
+    which become readable when they exit (a child of an exited parent, such as
+    multiprocessing's resource tracker, exits when it reads its parent's end of a pipe)."""
+    descriptors = {}
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError):
+            descriptors[os.pidfd_open(pid)] = pid
+    deadline = time.monotonic() + within
     try:
-        descriptor = os.pidfd_open(pid)
-    except ProcessLookupError:
-        return False
-    try:
-        readable, _, _ = select.select([descriptor], [], [], within)
-        return not readable
+        waiting = set(descriptors)
+        while waiting and (left := deadline - time.monotonic()) > 0:
+            readable, _, _ = select.select(list(waiting), [], [], left)
+            waiting -= set(readable)
+        return {descriptors[descriptor] for descriptor in waiting}
     finally:
-        os.close(descriptor)
+        for descriptor in descriptors:
+            os.close(descriptor)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])

@@ -15,7 +15,6 @@ import json
 import multiprocessing
 import os
 import secrets
-import select
 import shutil
 import signal
 import subprocess
@@ -28,6 +27,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.test_cli import still_alive
 from tests.test_record import free_port
 from tests.test_workers import TOKEN, needs_ray, started_with, without_timings
 from workbench.bench import BenchOptions, run_bench
@@ -86,25 +86,6 @@ def title(pid: int) -> str:
     with contextlib.suppress(OSError):
         return Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[0].decode()
     return ""
-
-
-def still_alive(pids: set[int], within: float) -> set[int]:
-    """Those of `pids` still alive after `within` s, all waited for at once (by their
-    pidfds, readable when they exit), not one after another."""
-    descriptors = {}
-    for pid in pids:
-        with contextlib.suppress(ProcessLookupError):
-            descriptors[os.pidfd_open(pid)] = pid
-    deadline = time.monotonic() + within
-    try:
-        waiting = set(descriptors)
-        while waiting and (left := deadline - time.monotonic()) > 0:
-            readable, _, _ = select.select(list(waiting), [], [], left)
-            waiting -= set(readable)
-        return {descriptors[descriptor] for descriptor in waiting}
-    finally:
-        for descriptor in descriptors:
-            os.close(descriptor)
 
 
 def kill(pids: set[int], signum=signal.SIGKILL) -> None:
