@@ -33,7 +33,7 @@ from tests.test_workers import TOKEN, needs_ray, started_with, without_timings
 from workbench.bench import BenchOptions, run_bench
 from workbench.cases import load_cases
 from workbench.cli import main
-from workbench.workers import RayCluster
+from workbench.workers import RAY_LOCAL_ONLY, RayCluster
 
 pytestmark = pytest.mark.cluster
 
@@ -111,6 +111,9 @@ def two_nodes(monkeypatch) -> Iterator[TwoNodes]:
     def start(token: str, *argv: str) -> None:
         ports = [f"{option}={free_port()}" for option in common_ports]
         env = {**os.environ, **auth, **FAST_HEALTH_CHECKS, TOKEN: token}
+        # A local instance started earlier in this process (tests/test_workers.py) left
+        # Ray's loopback-only switch set, which refuses a second node.
+        env.pop(RAY_LOCAL_ONLY, None)
         started = subprocess.run(
             [ray_command, "start", *common, *ports, *argv],
             env=env,
