@@ -9,7 +9,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from workbench.curves import Bezier, PiecewiseBezier, bernstein, fit_spline, segment_demand
+from workbench.curves import (
+    Bezier,
+    PiecewiseBezier,
+    SplineFit,
+    bernstein,
+    fit_spline,
+    segment_demand,
+)
 from workbench.grasp import GraspOptions, solve_grasp
 from workbench.path import GraspPath
 from workbench.quaternions import quaternions_of
@@ -143,6 +150,20 @@ def test_fit_spline_is_c2_and_starts_and_ends_at_rest():
     np.testing.assert_allclose(curve(2.0), q[-1], atol=1e-14)
     for order in (1, 2):
         np.testing.assert_allclose(curve.derivative(order)(np.array([0.0, 2.0])), 0.0, atol=1e-12)
+
+
+def test_a_spline_basis_gives_the_curve_s_values_for_any_control_points():
+    rng = np.random.default_rng(3)
+    times = np.sort(rng.uniform(0.0, 3.0, 50))
+    fit = SplineFit(np.r_[0.0, times, 3.0], rng.normal(size=(52, 2)), 9)
+    at = np.r_[0.0, rng.uniform(0.0, 3.0, 40), 3.0]
+    basis = fit.basis(at)
+    other = rng.normal(size=(12, 2))
+    other[:3], other[-3:] = fit.q[0], fit.q[-1]  # the fixed ends, as in any fit
+    for control in (fit.control_points(1e-3), other):
+        np.testing.assert_allclose(basis(control), fit.bezier(control)(at), atol=1e-14)
+        np.testing.assert_allclose(basis[::3](control), basis(control)[::3], atol=0)
+    np.testing.assert_allclose(basis.rows.sum(axis=1), 1.0, atol=1e-15)
 
 
 def test_segment_demand_is_the_exact_peak():

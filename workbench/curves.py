@@ -220,10 +220,9 @@ class SplineFit:
         m = max(int(segments), 3)
         self.m, self.q, self.times = m, q, times
         self.span = times[-1] / m
-        index = np.minimum((times / self.span).astype(int), m - 1)
-        rows = bernstein(3, times / self.span - index) @ _BSPLINE_TO_BEZIER
+        basis = self.basis(times)
         design = np.zeros((len(times), m + 3))
-        design[np.arange(len(times))[:, None], index[:, None] + np.arange(4)] = rows
+        design[np.arange(len(times))[:, None], basis.columns] = basis.rows
         design /= math.sqrt(len(times))
         fixed = np.r_[0:3, m : m + 3]
         self.free = np.arange(3, m)
@@ -238,13 +237,21 @@ class SplineFit:
         self.data_rhs = free_design.T @ target
         self.penalty_rhs = -free_penalty.T @ (penalty[:, fixed] @ self.control[fixed])
 
-    def curve(self, smoothing: float = 1e-12, lower=None, upper=None) -> PiecewiseBezier:
-        """The fitted spline for this smoothing weight, as cubic Bezier segments. With
-        `lower` and `upper`, its control points are clamped to them, which keeps the whole
-        curve within them (a B-spline lies in the convex hull of its control points) where
-        a fit to a path that runs along a limit would overshoot it."""
-        m, control = self.m, self.control.copy()
-        if m > 3:
+    def basis(self, times: np.ndarray) -> SplineBasis:
+        """The spline's basis at `times` in [0, times[-1]]: its values there for any
+        control points, without building the curve."""
+        u = np.asarray(times, dtype=float) / self.span
+        index = np.minimum(u.astype(int), self.m - 1)
+        rows = bernstein(3, u - index) @ _BSPLINE_TO_BEZIER
+        return SplineBasis(index[:, None] + np.arange(4), rows)
+
+    def control_points(self, smoothing: float = 1e-12, lower=None, upper=None) -> np.ndarray:
+        """(segments + 3, d) B-spline control points of the fit for this smoothing weight.
+        With `lower` and `upper`, clamped to them, which keeps the whole curve within them
+        (a B-spline lies in the convex hull of its control points) where a fit to a path
+        that runs along a limit would overshoot it."""
+        control = self.control.copy()
+        if self.m > 3:
             # Normal equations: the B-spline basis is well conditioned (banded, a partition
             # of unity) and the penalty keeps empty spans determined.
             control[self.free] = np.linalg.solve(
@@ -253,12 +260,44 @@ class SplineFit:
             )
         if lower is not None:
             control = np.minimum(np.maximum(control, lower), upper)
+        return control
+
+    def bezier(self, control: np.ndarray) -> PiecewiseBezier:
+        """The spline with these control points (`control_points`) as cubic Bezier
+        segments."""
         windows = np.lib.stride_tricks.sliding_window_view(control, 4, axis=0)  # (m, nq, 4)
         points = np.einsum("bc,mjc->mbj", _BSPLINE_TO_BEZIER, windows)
         # Equal in exact arithmetic; set exactly so that dq and ddq are exactly zero at the ends.
         points[0, :3] = self.q[0]
         points[-1, 1:] = self.q[-1]
-        return PiecewiseBezier(np.linspace(0.0, self.times[-1], m + 1), points)
+        return PiecewiseBezier(np.linspace(0.0, self.times[-1], self.m + 1), points)
+
+    def curve(self, smoothing: float = 1e-12, lower=None, upper=None) -> PiecewiseBezier:
+        """The fitted spline for this smoothing weight, as cubic Bezier segments, clamped
+        to `lower` and `upper` when given (`control_points`)."""
+        return self.bezier(self.control_points(smoothing, lower, upper))
+
+
+@dataclass(frozen=True)
+class SplineBasis:
+    """A uniform cubic B-spline's basis at k fixed times: the four control points that
+    each time's span weighs and their weights. The same values as the curve's, in a
+    quarter of the operations (a fit's search measures many control points at the same
+    times)."""
+
+    columns: np.ndarray
+    """(k, 4) indices of the control points weighed at each time."""
+    rows: np.ndarray
+    """(k, 4) their weights (non-negative, summing to 1)."""
+
+    def __call__(self, control: np.ndarray) -> np.ndarray:
+        """(k, d) values at the times of the spline with these (segments + 3, d) control
+        points."""
+        return np.einsum("kc,kcd->kd", self.rows, control[self.columns])
+
+    def __getitem__(self, times) -> SplineBasis:
+        """The basis at some of the times (a slice or an index array)."""
+        return SplineBasis(self.columns[times], self.rows[times])
 
 
 def fit_spline(

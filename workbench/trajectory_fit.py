@@ -93,20 +93,22 @@ def smoothest_fit(
     samples = _waypoint_samples(times, options.deviation_samples)
     hooks = hooks_of(scene, *cube.frames_at(samples))
     hands = hand_positions(scene)
+    basis = fit.basis(samples)
+    coarse = slice(None, None, _COARSE_STRIDE)
 
-    def deviation(trajectory: Trajectory, rows=slice(None)) -> float:
-        q = trajectory.positions(samples[rows])
+    def deviation(control: np.ndarray, rows=slice(None)) -> float:
+        q = basis[rows](control)
         return float(hand_deviations(hands, q, hooks[rows]).max())
 
-    def attempt(log_smoothing: float) -> tuple[Trajectory, float]:
-        """The fit and its deviation, or, when too far, a lower bound of it: a fit that
-        strays past the target at every `_COARSE_STRIDE`-th sample (most of those rounded
-        too far do) is not measured at the others."""
-        trajectory = Trajectory(fit.curve(10.0**log_smoothing, scene.lower, scene.upper), cube)
-        bound = deviation(trajectory, slice(None, None, _COARSE_STRIDE))
+    def attempt(log_smoothing: float) -> tuple[np.ndarray, float]:
+        """The fit's control points and their deviation, or, when too far, a lower bound
+        of it: a fit that strays past the target at every `_COARSE_STRIDE`-th sample (most
+        of those rounded too far do) is not measured at the others."""
+        control = fit.control_points(10.0**log_smoothing, scene.lower, scene.upper)
+        bound = deviation(control, coarse)
         if bound > options.target_deviation:
-            return trajectory, bound
-        return trajectory, deviation(trajectory)
+            return control, bound
+        return control, deviation(control)
 
     # The deviation is not monotonic in the smoothing: almost none lets the spline ring
     # between waypoints. So scan the decades from the smoothest down, then bisect below the
@@ -117,7 +119,8 @@ def smoothest_fit(
         if tried[-1][1] <= options.target_deviation:
             break
     else:  # none within the target: the closest, measured at every sample
-        return min(((t, deviation(t)) for t, _ in tried), key=lambda t: t[1])
+        best = min(((c, deviation(c)) for c, _ in tried), key=lambda c: c[1])
+        return Trajectory(fit.bezier(best[0]), cube), best[1]
     best = tried[-1]
     low, high = log_smoothing, log_smoothing + 1.0
     for _ in range(options.smoothing_steps if len(tried) > 1 else 0):
@@ -127,7 +130,7 @@ def smoothest_fit(
             low, best = middle, candidate
         else:
             high = middle
-    return best
+    return Trajectory(fit.bezier(best[0]), cube), best[1]
 
 
 _COARSE_STRIDE = 8
