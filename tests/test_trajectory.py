@@ -8,7 +8,9 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from threadpoolctl import threadpool_info
 
+from workbench.blas import one_blas_thread
 from workbench.curves import (
     Bezier,
     PiecewiseBezier,
@@ -136,6 +138,19 @@ def test_piecewise_bezier_is_its_segments_laid_end_to_end():
 
 
 # ---------------------------------------------------------------------------- spline fit
+
+
+def test_one_blas_thread_limits_blas_and_restores_its_threads():
+    def blas_threads():
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+    before = blas_threads()
+    assert before, "NumPy's BLAS was not found"
+    with one_blas_thread():
+        with one_blas_thread():
+            assert blas_threads() == [1] * len(before)
+        assert blas_threads() == [1] * len(before)
+    assert blas_threads() == before
 
 
 def test_fit_spline_is_c2_and_starts_and_ends_at_rest():

@@ -28,8 +28,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-from threadpoolctl import threadpool_limits
 
+from workbench.blas import one_blas_thread
 from workbench.curves import Bezier, PiecewiseBezier, SplineFit, segment_demand
 from workbench.scene import Scene, format_pairs
 from workbench.task import PHASES, Phase, TaskPlan
@@ -205,12 +205,10 @@ def build_task_trajectory(
     segments: list[TaskSegment] = []
     checked: dict[Trajectory, TrajectoryVerdict] = {}  # what build_trajectory verified
     uniform = math.nan
-    with threadpool_limits(1, "blas"):  # see trajectory.build_trajectory
+    with one_blas_thread():  # see workbench.blas
         for phase in phases:
             if phase.held:
-                built = build_trajectory(
-                    scene, phase.path, options, tolerances, one_blas_thread_already=True
-                )
+                built = build_trajectory(scene, phase.path, options, tolerances)
                 if not built.ok:
                     return TaskTrajectoryResult(
                         False,

@@ -22,8 +22,8 @@ import time
 
 import numpy as np
 import pinocchio as pin
-from threadpoolctl import threadpool_limits
 
+from workbench.blas import one_blas_thread
 from workbench.path import GraspPath
 from workbench.scene import Scene
 from workbench.trajectory_check import verify_trajectory
@@ -69,20 +69,10 @@ def build_trajectory(
     path: GraspPath,
     options: TrajectoryOptions = TrajectoryOptions(),
     tolerances: TrajectoryTolerances = TrajectoryTolerances(),
-    *,
-    one_blas_thread_already: bool = False,
 ) -> TrajectoryResult:
     """A timed C2 trajectory through the path's waypoints, as fast as the limits allow,
-    checked by `verify_trajectory` (see the module's docstring for the method).
-
-    `one_blas_thread_already`: the caller already runs under ``threadpool_limits(1,
-    "blas")`` (`build_task_trajectory` does, around all its phases): entering it again costs
-    threadpoolctl's scan of the loaded libraries, 1-4 ms each time."""
-    if one_blas_thread_already:
-        return _build_trajectory(scene, path, options, tolerances)
-    # One BLAS thread: on two cores OpenBLAS's threads make these few-hundred-unknown
-    # solves 10x slower (measured: a 300x300 Cholesky 115 ms with 2 threads, 1.2 ms with 1).
-    with threadpool_limits(1, "blas"):
+    checked by `verify_trajectory` (see the module's docstring for the method)."""
+    with one_blas_thread():  # see workbench.blas
         return _build_trajectory(scene, path, options, tolerances)
 
 
