@@ -135,6 +135,33 @@ def test_fast_check_agrees_with_the_full_pass(scene, default_scenario):
         assert scene.collides(q, cube) == bool(scene.collision_pairs(q, cube))
 
 
+def test_margins_asked_in_any_order_each_give_their_own_verdicts(scene, default_scenario):
+    """A thread's queries serve every (clearance, hands_clearance): asked in turn at random,
+    each gives the verdicts of a workspace that was only ever asked for it (a new thread's)."""
+    rng = np.random.default_rng(2)
+    grasp = solve_grasp(scene, default_scenario.cube_start).q
+    start = default_scenario.cube_start.xyz
+    poses = [
+        (grasp + rng.normal(0.0, 0.03, scene.model.nq), Placement(start + rng.normal(0, 0.005, 3)))
+        for _ in range(150)
+    ]
+    margins = [(0.002, None), (0.001, 0.003), (0.0, 0.0), (0.0, None), (0.01, 0.005)]
+    alone = {}
+
+    def only(margin):
+        alone[margin] = [scene.collides(q, cube, *margin) for q, cube in poses]
+
+    for margin in margins:
+        thread = threading.Thread(target=only, args=(margin,))
+        thread.start()
+        thread.join()
+    assert len({tuple(verdicts) for verdicts in alone.values()}) == len(margins)
+    asked = [(i, margins[rng.integers(len(margins))]) for i in range(len(poses)) for _ in range(2)]
+    rng.shuffle(asked)
+    for i, margin in asked:
+        assert scene.collides(*poses[i], *margin) == alone[margin][i], (i, margin)
+
+
 def test_limits(scene):
     q = scene.q_rest.copy()
     q[scene.model.joints[scene.model.getJointId("LARM_JOINT2")].idx_q] = 3.0

@@ -75,14 +75,21 @@ where a hand beside an obstacle cannot take it lower it is carried that much low
 
 
 @dataclass
-class CollisionChecker:
-    """Coal's per-pair state for one set of margins, and its broad phase: an AABB pre-check
-    of every pair before the exact test, 10x faster than testing every pair exactly
-    (measured on a free grasp: 21 us against 207 us for the 742 pairs), with the same
-    verdicts, margins included."""
+class CollisionQueries:
+    """Coal's per-pair state, and its broad phase: an AABB pre-check of every pair before
+    the exact test, 10x faster than testing every pair exactly (measured on a free grasp:
+    21 us against 207 us for the 742 pairs), with the same verdicts, margins included (it
+    inflates each AABB by its pairs' margins at every update).
+
+    One per thread, whatever the margins: a query sets its own (`Scene._queries`) when they
+    differ from the last one's, in 3-4 us. Each pair's state takes 11 kB (coal's GJK and
+    EPA workspaces), 8 MB for the Nextage's 746 pairs, so a copy per set of margins cost
+    1-6 ms and 2,000 fresh pages each (six sets in a run)."""
 
     geometry: pin.GeometryData
     broad_phase: pin.BroadPhaseManager_NaiveCollisionManager
+    margins: tuple[float, float | None] | None = None
+    """The (clearance, hands_clearance) whose margins the queries hold."""
 
 
 @dataclass
@@ -90,11 +97,11 @@ class SceneData:
     """The mutable pinocchio and coal workspace of one thread."""
 
     model: pin.Data
-    checkers: dict[tuple[float, float | None], CollisionChecker]
-    """One per (clearance, hands_clearance) asked for, made on first use."""
-    requests: pin.GeometryData | None = None
-    """Every pair's query set up (`Scene._requests`), no margin yet: what each new
-    checker copies."""
+    margins: dict[tuple[float, float | None], np.ndarray]
+    """Each pair's security margin (`Scene._margins`) per (clearance, hands_clearance)
+    asked for, as the (geometries, geometries) matrix that coal takes."""
+    queries: CollisionQueries | None = None
+    """Every pair's query set up (`Scene._requests`), made on first use."""
 
 
 class Scene:
@@ -272,6 +279,7 @@ class Scene:
         cube = with_one_of([self.cube_id])
         self._environment_pair = higher >= self.robot_geometry_count
         self._hand_cube_pair = np.arange(len(lower)) >= len(pairs) + len(self_pairs)
+        self._hand_cube_indices = [int(i) for i in np.flatnonzero(self._hand_cube_pair)]
         self._cube_table_pair = cube & with_one_of([self.table_id])
         self._cube_obstacle_pair = cube & with_one_of(self.obstacle_ids)
 
@@ -285,31 +293,35 @@ class Scene:
             self._local.data = data
         return data
 
-    def _checker(self, clearance: float, hands_clearance: float | None) -> CollisionChecker:
-        checkers = self.data().checkers
-        key = (clearance, hands_clearance)
-        if key not in checkers:
-            checkers[key] = self._new_checker(clearance, hands_clearance)
-        return checkers[key]
-
-    def _new_checker(self, clearance: float, hands_clearance: float | None) -> CollisionChecker:
+    def _queries(self, clearance: float, hands_clearance: float | None) -> CollisionQueries:
+        """This thread's collision queries, with the margins of (clearance,
+        hands_clearance), and the hands-cube pairs checked only when it is given."""
         data = self.data()
-        if data.requests is None:
-            data.requests = self._requests()
-        # A copy of the queries set up once (1 ms against 5 for setting up each of them).
-        geometry = data.requests.copy()
-        margins = np.zeros((self.collision_model.ngeoms,) * 2)
-        margins[self._pair_rows] = self._margins(clearance, hands_clearance)
-        geometry.setSecurityMargins(
-            self.collision_model, margins, upper=True, sync_distance_upper_bound=False
-        )
-        if hands_clearance is None:
-            for index in np.flatnonzero(self._hand_cube_pair):
-                geometry.deactivateCollisionPair(int(index))
-        broad_phase = pin.BroadPhaseManager_NaiveCollisionManager(
-            self.model, self.collision_model, geometry
-        )
-        return CollisionChecker(geometry, broad_phase)
+        queries = data.queries
+        if queries is None:
+            geometry = self._requests()
+            broad_phase = pin.BroadPhaseManager_NaiveCollisionManager(
+                self.model, self.collision_model, geometry
+            )
+            queries = data.queries = CollisionQueries(geometry, broad_phase)
+        key = (clearance, hands_clearance)
+        if queries.margins != key:
+            margins = data.margins.get(key)
+            if margins is None:
+                margins = np.zeros((self.collision_model.ngeoms,) * 2, order="F")
+                margins[self._pair_rows] = self._margins(clearance, hands_clearance)
+                data.margins[key] = margins
+            geometry = queries.geometry
+            geometry.setSecurityMargins(
+                self.collision_model, margins, upper=True, sync_distance_upper_bound=False
+            )
+            for index in self._hand_cube_indices:
+                if hands_clearance is None:
+                    geometry.deactivateCollisionPair(index)
+                else:
+                    geometry.activateCollisionPair(index)
+            queries.margins = key
+        return queries
 
     def _margins(self, clearance: float, hands_clearance: float | None) -> np.ndarray:
         """Each collision pair's security margin: `clearance` between the robot or the cube
@@ -497,7 +509,7 @@ class Scene:
         actual contact. The hands may touch the cube (they hold it) unless
         `hands_clearance` is given: then they must keep that far from it (moving on or off
         it). Stops at the first colliding pair."""
-        return self._check(q, cube, self._checker(clearance, hands_clearance))
+        return self._check(q, cube, self._queries(clearance, hands_clearance))
 
     def collision_pairs(
         self,
@@ -508,7 +520,7 @@ class Scene:
     ) -> list[tuple[str, str]]:
         """Every pair that `collides` would find, as (link or object, link or object)
         names, for diagnostics."""
-        geometry = self._place(q, cube, self._checker(clearance, hands_clearance))
+        geometry = self._place(q, cube, self._queries(clearance, hands_clearance))
         pin.computeCollisions(self.collision_model, geometry, False)
         names = []
         for index, result in enumerate(geometry.collisionResults):
@@ -519,17 +531,17 @@ class Scene:
                     names.append(name)
         return names
 
-    def _check(self, q, cube, checker: CollisionChecker) -> bool:
-        self._place(q, cube, checker)
-        checker.broad_phase.update(False)
-        return bool(pin.computeCollisions(checker.broad_phase, True))
+    def _check(self, q, cube, queries: CollisionQueries) -> bool:
+        self._place(q, cube, queries)
+        queries.broad_phase.update(False)
+        return bool(pin.computeCollisions(queries.broad_phase, True))
 
-    def _place(self, q, cube, checker: CollisionChecker) -> pin.GeometryData:
+    def _place(self, q, cube, queries: CollisionQueries) -> pin.GeometryData:
         model = self.data().model
         pin.forwardKinematics(self.model, model, self.pin_q(q))
-        pin.updateGeometryPlacements(self.model, model, self.collision_model, checker.geometry)
-        checker.geometry.oMg[self.cube_id] = _se3(cube)
-        return checker.geometry
+        pin.updateGeometryPlacements(self.model, model, self.collision_model, queries.geometry)
+        queries.geometry.oMg[self.cube_id] = _se3(cube)
+        return queries.geometry
 
     def _object_name(self, geometry_id: int) -> str:
         geometry = self.collision_model.geometryObjects[geometry_id]
