@@ -18,6 +18,7 @@ from workbench.curves import (
     bernstein,
     fit_spline,
     segment_demand,
+    solve_banded,
 )
 from workbench.grasp import GraspOptions, solve_grasp
 from workbench.path import GraspPath
@@ -179,6 +180,16 @@ def test_a_spline_basis_gives_the_curve_s_values_for_any_control_points():
         np.testing.assert_allclose(basis(control), fit.bezier(control)(at), atol=1e-14)
         np.testing.assert_allclose(basis[::3](control), basis(control)[::3], atol=0)
     np.testing.assert_allclose(basis.rows.sum(axis=1), 1.0, atol=1e-15)
+
+
+@pytest.mark.parametrize("n", [20, 100, 145, 146, 244])
+def test_the_banded_solve_is_the_dense_one(n):
+    """Block elimination, blocks of 48: a last block of 1 or 2 rows (145, 146) is merged."""
+    rng = np.random.default_rng(n)
+    lower = np.tril(np.triu(rng.uniform(-1.0, 1.0, (n, n)), -3))
+    matrix = lower @ lower.T + np.eye(n)  # positive definite, half-bandwidth 6
+    rhs = rng.normal(size=(n, 5))
+    np.testing.assert_allclose(solve_banded(matrix, rhs, 6), np.linalg.solve(matrix, rhs))
 
 
 def test_segment_demand_is_the_exact_peak():

@@ -4,7 +4,8 @@ Generic numerics, nothing about robots: `bernstein` evaluates the basis, `Bezier
 `PiecewiseBezier` evaluate any derivative (vectorised), raise their degree and scale time;
 `SplineFit` fits a uniform cubic B-spline (C2, stored as cubic Bezier segments) to
 samples by penalised least squares, set up once so that each smoothing weight costs one
-small solve; `segment_demand` gives the exact peaks of velocity and acceleration on each
+banded solve (`solve_banded`), and `SplineBasis` gives its values at fixed times for any
+control points; `segment_demand` gives the exact peaks of velocity and acceleration on each
 segment of a piecewise cubic. `workbench.trajectory` times robot motions with them.
 
 Why a spline, not one Bezier: the report's single Bezier through duplicated points cannot
@@ -254,9 +255,10 @@ class SplineFit:
         if self.m > 3:
             # Normal equations: the B-spline basis is well conditioned (banded, a partition
             # of unity) and the penalty keeps empty spans determined.
-            control[self.free] = np.linalg.solve(
+            control[self.free] = solve_banded(
                 self.data_normal + smoothing * self.penalty_normal,
                 self.data_rhs + smoothing * self.penalty_rhs,
+                _HALF_BANDWIDTH,
             )
         if lower is not None:
             control = np.minimum(np.maximum(control, lower), upper)
@@ -298,6 +300,51 @@ class SplineBasis:
     def __getitem__(self, times) -> SplineBasis:
         """The basis at some of the times (a slice or an index array)."""
         return SplineBasis(self.columns[times], self.rows[times])
+
+
+_HALF_BANDWIDTH = 3
+"""Non-zero diagonals on each side of the main one in the fit's normal equations: a cubic
+B-spline's basis functions overlap their three neighbours (the penalty's second
+differences, two)."""
+
+
+def solve_banded(
+    matrix: np.ndarray, rhs: np.ndarray, half_bandwidth: int, block: int = 48
+) -> np.ndarray:
+    """matrix^-1 rhs for a symmetric positive definite matrix whose non-zeros lie within
+    `half_bandwidth` of the diagonal: block elimination over diagonal blocks of `block`
+    rows, each coupled to the next only through a half_bandwidth-square corner, so a few
+    small dense solves instead of one of the whole (n^3). Without pivoting between the
+    blocks, which a positive definite matrix does not need. On two cores, one BLAS thread:
+    0.28 ms against 0.68 ms for 244 unknowns and 15 right-hand sides, 0.18 against 0.29 ms
+    for 165; dense below three blocks."""
+    n, half = len(matrix), half_bandwidth
+    cuts = [*range(0, n, block), n]
+    if cuts[-1] - cuts[-2] < half:  # a last block too thin for its corner: merged
+        del cuts[-2]
+    if len(cuts) < 4:
+        return np.linalg.solve(matrix, rhs)
+    width = rhs.shape[1]
+    eliminated = []
+    schur, reduced = matrix[: cuts[1], : cuts[1]], rhs[: cuts[1]]
+    for low, cut, high in zip(cuts, cuts[1:], cuts[2:]):
+        # The block [low, cut) in terms of the next: x_low = solved_rhs - solved_corner x_cut.
+        right = np.zeros((cut - low, half + width))
+        right[-half:, :half] = matrix[cut - half : cut, cut : cut + half]
+        right[:, half:] = reduced
+        solved = np.linalg.solve(schur, right)
+        eliminated.append(solved)
+        below = matrix[cut : cut + half, cut - half : cut]
+        schur = matrix[cut:high, cut:high].copy()
+        schur[:half, :half] -= below @ solved[-half:, :half]
+        reduced = rhs[cut:high].copy()
+        reduced[:half] -= below @ solved[-half:, half:]
+    x = np.linalg.solve(schur, reduced)
+    parts = [x]
+    for solved in reversed(eliminated):
+        x = solved[:, half:] - solved[:, :half] @ x[:half]
+        parts.append(x)
+    return np.concatenate(parts[::-1])
 
 
 def fit_spline(
