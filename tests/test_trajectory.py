@@ -190,6 +190,9 @@ def test_the_banded_solve_is_the_dense_one(n):
     matrix = lower @ lower.T + np.eye(n)  # positive definite, half-bandwidth 6
     rhs = rng.normal(size=(n, 5))
     np.testing.assert_allclose(solve_banded(matrix, rhs, 6), np.linalg.solve(matrix, rhs))
+    np.testing.assert_allclose(
+        solve_banded(matrix, rhs[:, 0], 6), np.linalg.solve(matrix, rhs[:, 0])
+    )
 
 
 def test_segment_demand_is_the_exact_peak():

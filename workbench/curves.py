@@ -311,13 +311,15 @@ differences, two)."""
 def solve_banded(
     matrix: np.ndarray, rhs: np.ndarray, half_bandwidth: int, block: int = 48
 ) -> np.ndarray:
-    """matrix^-1 rhs for a symmetric positive definite matrix whose non-zeros lie within
-    `half_bandwidth` of the diagonal: block elimination over diagonal blocks of `block`
-    rows, each coupled to the next only through a half_bandwidth-square corner, so a few
-    small dense solves instead of one of the whole (n^3). Without pivoting between the
-    blocks, which a positive definite matrix does not need. On two cores, one BLAS thread:
-    0.28 ms against 0.68 ms for 244 unknowns and 15 right-hand sides, 0.18 against 0.29 ms
-    for 165; dense below three blocks."""
+    """matrix^-1 rhs ((n,) or (n, k)) for a symmetric positive definite matrix whose
+    non-zeros lie within `half_bandwidth` of the diagonal: block elimination over diagonal
+    blocks of `block` rows, each coupled to the next only through a half_bandwidth-square
+    corner, so a few small dense solves instead of one of the whole (n^3). Without
+    pivoting between the blocks, which a positive definite matrix does not need. On two
+    cores, one BLAS thread: 0.28 ms against 0.68 ms for 244 unknowns and 15 right-hand
+    sides, 0.18 against 0.29 ms for 165; dense below three blocks."""
+    if np.ndim(rhs) == 1:
+        return solve_banded(matrix, np.reshape(rhs, (-1, 1)), half_bandwidth, block)[:, 0]
     n, half = len(matrix), half_bandwidth
     cuts = [*range(0, n, block), n]
     if cuts[-1] - cuts[-2] < half:  # a last block too thin for its corner: merged
