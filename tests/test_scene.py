@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import threading
+import warnings
 
 import coal
 import numpy as np
@@ -162,6 +163,16 @@ def test_margins_asked_in_any_order_each_give_their_own_verdicts(scene, default_
         assert scene.collides(*poses[i], *margin) == alone[margin][i], (i, margin)
 
 
+def test_every_pair_computes_the_penetration_from_its_own_default_guess(scene):
+    geometry = scene._queries(0.002, None).geometry
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # coal's, for the cached guess
+        for request in geometry.collisionRequests:
+            assert request.enable_contact and request.num_max_contacts == 1
+            assert not request.enable_cached_gjk_guess
+            assert request.gjk_initial_guess == coal.GJKInitialGuess.DefaultGuess
+
+
 def test_limits(scene):
     q = scene.q_rest.copy()
     q[scene.model.joints[scene.model.getJointId("LARM_JOINT2")].idx_q] = 3.0
@@ -242,6 +253,7 @@ def test_the_reach_bound_never_refuses_where_a_configuration_puts_the_hands(robo
                 assert abs(math.remainder(turn - centre, 2 * math.pi)) <= half + 1e-6
 
 
+@pytest.mark.filterwarnings("error::DeprecationWarning")  # coal's, were a thread to set it up
 def test_threads_get_their_own_workspace(scene, default_scenario):
     rng = np.random.default_rng(1)
     configurations = [scene.q_rest + rng.normal(0, 0.4, scene.model.nq) for _ in range(200)]
@@ -298,6 +310,9 @@ def test_hands_against_the_cube_only_when_asked(scene, default_scenario):
     pairs = scene.collision_pairs(q, cube, hands_clearance=0.003)
     assert ("LARM_JOINT5_Link", "cube") in pairs and ("RARM_JOINT5_Link", "cube") in pairs
     assert not scene.collides(scene.q_rest, cube, hands_clearance=0.003)
+    # Asked next without: the pairs not checked then are not reported from the last query.
+    assert scene.collision_pairs(q, cube, hands_clearance=0.003)
+    assert scene.collision_pairs(q, cube) == []
 
 
 def test_hand_positions_are_the_hand_placements_row_by_row(scene):

@@ -38,7 +38,6 @@ from __future__ import annotations
 import copy
 import math
 import threading
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -341,19 +340,21 @@ class Scene:
         # Each GJK from its own default guess, not the pair's last answer: with cached
         # guesses a verdict near a margin depended on the queries before it, so the
         # same case and seed planned differently after other runs in the process.
-        # Pinocchio turns on coal's deprecated flag for this; only it turns it off.
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DeprecationWarning)
-            for request in geometry.collisionRequests:
-                request.num_max_contacts = 1
-                # With the penetration computed (EPA), not only GJK's yes or no: coal
-                # 3.0's boolean query, without it, calls 1-11 in 10,000 poses of our boxes
-                # and cylinders apart while they overlap by up to 5 mm
-                # (examples/collision_query.py), and a search that tries hundreds of
-                # grasps finds them: random.toml's random-093 start "grasped" with a
-                # forearm 2.5 mm into the chest. With it, none; 2-3% on a task plan.
-                request.enable_contact = True
-                request.enable_cached_gjk_guess = False
+        # Pinocchio's queries turn on coal's deprecated flag for this, whose setter warns
+        # (and `warnings.catch_warnings` is not thread-safe: two threads setting up their
+        # queries let the warnings through), so every pair gets a query of coal's own, which
+        # has it off: the same fields as pinocchio's but these two.
+        request = coal.CollisionRequest()
+        request.num_max_contacts = 1
+        # With the penetration computed (EPA), not only GJK's yes or no: coal 3.0's boolean
+        # query, without it, calls 1-11 in 10,000 poses of our boxes and cylinders apart
+        # while they overlap by up to 5 mm (examples/collision_query.py), and a search that
+        # tries hundreds of grasps finds them: random.toml's random-093 start "grasped"
+        # with a forearm 2.5 mm into the chest. With it, none; 2-3% on a task plan.
+        request.enable_contact = True
+        requests = geometry.collisionRequests
+        for index in range(len(requests)):
+            requests[index] = request  # a copy
         return geometry
 
     # ------------------------------------------------------------------ queries
@@ -523,8 +524,10 @@ class Scene:
         geometry = self._place(q, cube, self._queries(clearance, hands_clearance))
         pin.computeCollisions(self.collision_model, geometry, False)
         names = []
+        # An inactive pair keeps the result of the last query that checked it.
+        active = geometry.activeCollisionPairs
         for index, result in enumerate(geometry.collisionResults):
-            if result.isCollision():
+            if active[index] and result.isCollision():
                 pair = self.collision_model.collisionPairs[index]
                 name = (self._object_name(pair.first), self._object_name(pair.second))
                 if name not in names:
