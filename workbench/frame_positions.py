@@ -15,13 +15,15 @@ Joints of other kinds than revolute (aligned, unaligned or unbounded) and prisma
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 VECTORISED_FROM = 300
-"""Rows from which the vectorised pass is used: it costs about 0.3 ms whatever the rows
-(a dozen NumPy calls per joint) and 1-2 us a row, pinocchio 2.5-5 us a row (measured)."""
+"""Rows from which the vectorised pass is used: for the Nextage's hands it costs about 0.4
+ms whatever the rows (a few NumPy calls per joint) and 0.6 us a row, pinocchio 2.3 us a
+row (measured): even at about 220 rows."""
 _AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 
 
@@ -69,7 +71,13 @@ class FramePositions:
         self.vectorised = all(
             motion is not None and model.joints[j].nv == 1 for j, motion in motions.items()
         )
-        self._motions = motions
+        self._links = (
+            [_Link.of(model, j, motions[j]) for j in self._chain] if self.vectorised else []
+        )
+        self._ends = [
+            (model.frames[f].parentJoint, model.frames[f].placement.translation.copy())
+            for f in self.frames
+        ]
         self._data: pin.Data | None = None
 
     def __call__(self, qs: np.ndarray) -> np.ndarray:
@@ -77,42 +85,76 @@ class FramePositions:
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
         if not self.vectorised or len(qs) < VECTORISED_FROM:
             return self._row_by_row(qs)
-        model, k = self.model, len(qs)
+        k = len(qs)
         # Rotations as (3, 3, k) and translations as (3, k): each entry one contiguous row
         # of the k configurations, so that every product below is a few whole-row operations.
         rotations = {0: np.broadcast_to(np.eye(3)[:, :, None], (3, 3, k))}
         translations = {0: np.zeros((3, k))}
-        for joint in self._chain:
-            parent = model.parents[joint]
-            placement = model.jointPlacements[joint]
-            parent_rotation = rotations[parent]
-            # oMi = oMparent * jointPlacement * motion(q)
-            rotation = np.matmul(placement.rotation.T, parent_rotation)  # rows: R[a] P
-            translation = translations[parent] + _times(parent_rotation, placement.translation)
-            kind, axis = self._motions[joint]
-            value = qs[:, model.joints[joint].idx_v]
-            if kind == "revolute":
-                rotation = _rotated(rotation, axis, value)
+        for link in self._links:
+            parent_rotation = rotations[link.parent]
+            # oMi = oMparent * jointPlacement * motion(q); rotations by exactly the identity
+            # (every joint placement of the Nextage) and zero offsets are left out: the same
+            # numbers, without their products.
+            rotation = parent_rotation
+            if link.rotation_t is not None:
+                rotation = np.matmul(link.rotation_t, parent_rotation)  # rows: R[a] P
+            translation = translations[link.parent]
+            if link.translation is not None:
+                translation = translation + _times(parent_rotation, link.translation)
+            value = qs[:, link.index]
+            if link.revolute:
+                rotation = _rotated(rotation, link.axis, value)
             else:
-                translation = translation + _times(rotation, axis) * value
-            rotations[joint], translations[joint] = rotation, translation
+                translation = translation + _times(rotation, link.axis) * value
+            rotations[link.joint], translations[link.joint] = rotation, translation
         positions = np.empty((k, len(self.frames), 3))
-        for column, frame in enumerate(self.frames):
-            joint = model.frames[frame].parentJoint
-            offset = model.frames[frame].placement.translation
+        for column, (joint, offset) in enumerate(self._ends):
             positions[:, column] = (translations[joint] + _times(rotations[joint], offset)).T
         return positions
 
     def _row_by_row(self, qs: np.ndarray) -> np.ndarray:
         if self._data is None:
             self._data = self.model.createData()
-        model, data = self.model, self._data
-        positions = np.empty((len(qs), len(self.frames), 3))
-        for row, configuration in enumerate(qs):
-            pin.forwardKinematics(model, data, self.pin_q(configuration))
-            for column, frame in enumerate(self.frames):
-                positions[row, column] = pin.updateFramePlacement(model, data, frame).translation
-        return positions
+        model, data, frames = self.model, self._data, self.frames
+        forward, place = pin.forwardKinematics, pin.updateFramePlacement
+        # Gathered, then one array: writing each position into an array costs more than
+        # the kinematics (3.8 against 2.3 us a row for two frames).
+        rows = []
+        for configuration in qs:
+            forward(model, data, self.pin_q(configuration))
+            rows += [place(model, data, frame).translation for frame in frames]
+        return np.array(rows, dtype=float).reshape(len(qs), len(frames), 3)
+
+
+@dataclass(frozen=True)
+class _Link:
+    """One joint of a chain, as the vectorised pass uses it (read from the model once)."""
+
+    joint: int
+    parent: int
+    rotation_t: np.ndarray | None
+    """The transpose of its placement's rotation in its parent; None for the identity."""
+    translation: np.ndarray | None
+    """Its placement's offset in its parent; None for zero."""
+    revolute: bool
+    axis: np.ndarray
+    index: int
+    """Its coordinate in q."""
+
+    @staticmethod
+    def of(model: pin.Model, joint: int, motion: tuple[str, np.ndarray]) -> _Link:
+        placement = model.jointPlacements[joint]
+        rotation, translation = placement.rotation.copy(), placement.translation.copy()
+        kind, axis = motion
+        return _Link(
+            joint=joint,
+            parent=model.parents[joint],
+            rotation_t=None if np.array_equal(rotation, np.eye(3)) else rotation.T.copy(),
+            translation=translation if translation.any() else None,
+            revolute=kind == "revolute",
+            axis=axis,
+            index=model.joints[joint].idx_v,
+        )
 
 
 def _times(rotations: np.ndarray, vector: np.ndarray) -> np.ndarray:
