@@ -41,6 +41,8 @@ PLOT_POINTS = 800
 """Samples per plotted series: enough for the eye, small enough to resend with the cursor."""
 CURSOR_HZ = 8.0
 """Highest rate at which the plots' time line follows the slider (each move resends them)."""
+LAYOUT_HZ = 1.0
+"""Rate at which the plots are laid out again while they show a run (`TimePlot.lay_out`)."""
 PROGRESS_HZ = 10.0
 """Highest rate at which the running simulation's progress bar moves. Its robot is not
 drawn as it runs: at 8-13x real time the poses would flash by, and each one redraws every
@@ -63,6 +65,7 @@ class MotionPanel:
         self._playing = False
         self._clock: float | None = None
         self._cursor_at = 0.0
+        self._layout_at = 0.0
         self._progress_at = 0.0
         self._drawn_control = None
         self._slider_line: timelines.Timeline | None = None
@@ -164,6 +167,10 @@ class MotionPanel:
             at = float(self.time_slider.value) if self.source.value == "simulation" else 0.0
             for plot in self.plots.values():
                 plot.cursor(at)
+        if now - self._layout_at >= 1.0 / LAYOUT_HZ:
+            self._layout_at = now
+            for plot in self.plots.values():
+                plot.lay_out()
 
     def _update_timelines(self, snapshot: Snapshot) -> str | None:
         """The scrubbable runs of the results on the page, made once per result; returns

@@ -16,6 +16,8 @@ import numpy as np
 
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c")
 CURSOR_COLOR = "#777777"
+ASPECT = 1.6
+"""Width over height of a chart."""
 
 
 class TimePlot:
@@ -36,13 +38,14 @@ class TimePlot:
             scales={"x": {"time": False}},
             axes=({"label": "time (s)"}, {"label": unit, "size": 56}),
             padding=(12, 16, 0, 0),
-            aspect=1.6,
+            aspect=ASPECT,
             visible=False,
         )
         self.unit = unit
         self._t: np.ndarray | None = None
         self._values: tuple[np.ndarray, ...] = ()
         self._cursor: float | None = None
+        self._stretched = False
 
     def show(self, t: np.ndarray, *values: np.ndarray) -> None:
         self._t = np.asarray(t, dtype=float)
@@ -56,6 +59,18 @@ class TimePlot:
     def hide(self) -> None:
         self._t, self._values, self._cursor = None, (), None
         self.handle.visible = False
+
+    def lay_out(self) -> None:
+        """Have the page lay the chart out again (while it shows a run).
+
+        viser's uPlot wrapper can leave a chart that has just appeared without its axes'
+        ticks (in about one headless run in five) until its size changes, and a change
+        in its first seconds may not take: a height changed by a ten-millionth, now and
+        then, lays them out (a chart's whole redraw, not its data's)."""
+        if self._t is None:
+            return
+        self._stretched = not self._stretched
+        self.handle.aspect = ASPECT * (1.0 + 1e-7) if self._stretched else ASPECT
 
     def cursor(self, at: float) -> None:
         """Draw the time line at `at` seconds (nothing is sent if it is already there)."""
