@@ -27,7 +27,7 @@ from panels import (
     plain_name,
     serve,
 )
-from panels.plots import with_cursor
+from panels.plots import ASPECT, TimePlot, with_cursor
 from panels.rotations import yaw_of, yaw_wxyz
 from panels.scene_panel import COLORS
 from panels.stage_worker import AUTOGROUP_NICENESS, NICENESS
@@ -746,6 +746,30 @@ def test_the_plot_cursor_is_a_vertical_line_at_the_time_asked():
     assert list(x) == [0.0, 0.5, 0.75, 0.75, 1.0, 1.5, 2.0]
     np.testing.assert_allclose(y[2:4], 7.5)
     assert np.isnan(line[[0, 1, 4, 5, 6]]).all() and list(line[2:4]) == [0.0, 21.0]
+
+
+def test_a_plot_is_laid_out_again_only_while_it_shows_a_run():
+    """`lay_out` changes the chart's height by a hair, back and forth (the page lays it out
+    anew), and sends nothing while no run is shown."""
+    handle = SimpleNamespace()
+
+    def add_uplot(data, series, **props):
+        vars(handle).update(props, data=data)
+        return handle
+
+    plot = TimePlot(SimpleNamespace(add_uplot=add_uplot), "Tracking", "mrad", ["error"])
+    plot.lay_out()
+    assert handle.aspect == ASPECT
+    plot.show(np.linspace(0.0, 2.0, 5), np.ones(5))
+    aspects = []
+    for _ in range(2):
+        plot.lay_out()
+        aspects.append(handle.aspect)
+    assert aspects[0] != ASPECT and aspects[1] == ASPECT
+    assert aspects[0] == pytest.approx(ASPECT, rel=1e-6)
+    plot.hide()
+    plot.lay_out()
+    assert handle.aspect == ASPECT and not handle.visible
 
 
 @pytest.mark.skipif(not Path("/proc/self/autogroup").exists(), reason="no Linux autogroups")
