@@ -46,6 +46,7 @@ import numpy as np
 import pinocchio as pin
 
 from workbench import palette
+from workbench.frame_positions import FramePositions
 from workbench.robot import RobotProfile, load_profile
 from workbench.robot_model import (
     add_hook_frame,
@@ -101,6 +102,9 @@ class SceneData:
     asked for, as the (geometries, geometries) matrix that coal takes."""
     queries: CollisionQueries | None = None
     """Every pair's query set up (`Scene._requests`), made on first use."""
+    hands: FramePositions | None = None
+    """The hand frames' positions at many configurations (`Scene.hand_positions`), made
+    on first use."""
 
 
 class Scene:
@@ -429,18 +433,13 @@ class Scene:
 
     def hand_positions(self, qs: np.ndarray) -> np.ndarray:
         """(k, 2, 3) positions of the left and right hand frames at each of the k rows of
-        qs: a motion's hand paths, for checks and drawings. What `hand_placements` gives,
-        row by row, without its per-call overhead (the trajectory's checks ask for
-        thousands)."""
-        model, data = self.model, self.data().model
-        left, right = self.hand_ids
-        kinematics, frame = pin.forwardKinematics, pin.updateFramePlacement
-        positions = np.empty((len(qs), 2, 3))
-        for row, configuration in enumerate(qs):
-            kinematics(model, data, self.pin_q(configuration))
-            positions[row, 0] = frame(model, data, left).translation
-            positions[row, 1] = frame(model, data, right).translation
-        return positions
+        qs (what `hand_placements` gives, row by row): a motion's hand paths, for checks
+        and drawings, vectorised over the rows when there are many (`frame_positions`:
+        the trajectory's checks ask for thousands)."""
+        data = self.data()
+        if data.hands is None:
+            data.hands = FramePositions(self.model, self.hand_ids, self.pin_q)
+        return data.hands(qs)
 
     def out_of_reach(
         self,

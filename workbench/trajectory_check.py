@@ -8,7 +8,6 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from workbench.frame_positions import FramePositions
 from workbench.path import GraspPath
 from workbench.quaternions import rotation_matrices
 from workbench.scene import Scene, format_pairs
@@ -33,14 +32,9 @@ def hooks_of(scene: Scene, rotations: np.ndarray, centres: np.ndarray) -> np.nda
     return centres[:, None, :] + np.einsum("kab,hb->kha", rotations, offsets)
 
 
-def hand_positions(scene: Scene) -> FramePositions:
-    """The hand frames' positions at many configurations at once (`frame_positions`)."""
-    return FramePositions(scene.model, scene.hand_ids, scene.pin_q)
-
-
-def hand_deviations(hand_positions: FramePositions, q: np.ndarray, hooks: np.ndarray):
+def hand_deviations(scene: Scene, q: np.ndarray, hooks: np.ndarray) -> np.ndarray:
     """(k,) distance (m) of the farther hand from its hook, for each q and (2, 3) hooks."""
-    hands = hand_positions(q)
+    hands = scene.hand_positions(q)
     return np.linalg.norm(hands - hooks, axis=2).max(axis=1).reshape(len(q))
 
 
@@ -130,7 +124,7 @@ def verify_trajectory(
         )
     cubes = trajectory.cube_placements(times)
     hooks = hooks_of(scene, rotation_matrices(cubes[:, 3:]), cubes[:, :3])
-    deviations = hand_deviations(hand_positions(scene), q, hooks)
+    deviations = hand_deviations(scene, q, hooks)
     deviation = float(deviations.max())
     figures = dict(ratios, max_hand_deviation_m=deviation)
     if deviation > tolerances.max_deviation:

@@ -32,7 +32,7 @@ import numpy as np
 from workbench.curves import SplineFit, segment_demand
 from workbench.path import GraspPath
 from workbench.scene import Scene
-from workbench.trajectory_check import hand_deviations, hand_positions, hooks_of
+from workbench.trajectory_check import hand_deviations, hooks_of
 from workbench.trajectory_motion import CubeMotion, Trajectory
 from workbench.trajectory_options import TrajectoryOptions
 from workbench.trajectory_timing import profiled_times, time_scale_for
@@ -92,13 +92,12 @@ def smoothest_fit(
     cube = CubeMotion(times, path.placements)
     samples = _waypoint_samples(times, options.deviation_samples)
     hooks = hooks_of(scene, *cube.frames_at(samples))
-    hands = hand_positions(scene)
     basis = fit.basis(samples)
     coarse = slice(None, None, _COARSE_STRIDE)
 
     def deviation(control: np.ndarray, rows=slice(None)) -> float:
         q = basis[rows](control)
-        return float(hand_deviations(hands, q, hooks[rows]).max())
+        return float(hand_deviations(scene, q, hooks[rows]).max())
 
     def attempt(log_smoothing: float) -> tuple[np.ndarray, float]:
         """The fit's control points and their deviation, or, when too far, a lower bound
