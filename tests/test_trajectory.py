@@ -8,9 +8,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from threadpoolctl import threadpool_info
 
-from workbench.blas import one_blas_thread
 from workbench.curves import (
     Bezier,
     PiecewiseBezier,
@@ -141,19 +139,6 @@ def test_piecewise_bezier_is_its_segments_laid_end_to_end():
 # ---------------------------------------------------------------------------- spline fit
 
 
-def test_one_blas_thread_limits_blas_and_restores_its_threads():
-    def blas_threads():
-        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
-
-    before = blas_threads()
-    assert before, "NumPy's BLAS was not found"
-    with one_blas_thread():
-        with one_blas_thread():
-            assert blas_threads() == [1] * len(before)
-        assert blas_threads() == [1] * len(before)
-    assert blas_threads() == before
-
-
 def test_fit_spline_is_c2_and_starts_and_ends_at_rest():
     times = np.linspace(0.0, 2.0, 41)
     q = np.stack([np.sin(times), times**2], axis=1)
@@ -182,9 +167,35 @@ def test_a_spline_basis_gives_the_curve_s_values_for_any_control_points():
     np.testing.assert_allclose(basis.rows.sum(axis=1), 1.0, atol=1e-15)
 
 
-@pytest.mark.parametrize("n", [20, 100, 145, 146, 244])
+@pytest.mark.parametrize("smoothing", [1e-12, 1e-3, 1.0])
+def test_a_spline_fit_is_the_least_squares_one(smoothing):
+    """The normal equations, assembled from the basis's non-zeros, solve the stacked least
+    squares problem written out densely: the samples, and the penalty's second differences
+    of the control points, the three at either end fixed."""
+    rng = np.random.default_rng(7)
+    times = np.r_[0.0, np.sort(rng.uniform(0.0, 2.0, 60)), 2.0]
+    q = rng.normal(size=(62, 3))
+    segments = 160  # banded: more unknowns than three blocks of the solve
+    fit = SplineFit(times, q, segments)
+    size, span = segments + 3, 2.0 / segments
+    design = np.zeros((len(times), size))
+    basis = fit.basis(times)
+    design[np.arange(len(times))[:, None], basis.columns] = basis.rows
+    penalty = np.diff(np.eye(size), n=2, axis=0) * math.sqrt(smoothing / span**3)
+    stacked = np.vstack([design / math.sqrt(len(times)), penalty])
+    target = np.vstack([q / math.sqrt(len(times)), np.zeros((size - 2, 3))])
+    control = fit.control_points(smoothing)
+    free = np.arange(3, segments)
+    target -= stacked[:, np.r_[0:3, segments:size]] @ control[np.r_[0:3, segments:size]]
+    expected = np.linalg.lstsq(stacked[:, free], target, rcond=None)[0]
+    np.testing.assert_allclose(control[free], expected, atol=1e-9)
+    np.testing.assert_allclose(control[:3], np.broadcast_to(q[0], (3, 3)), atol=0)
+
+
+@pytest.mark.parametrize("n", [20, 50, 60, 97, 100, 145, 146, 244])
 def test_the_banded_solve_is_the_dense_one(n):
-    """Block elimination, blocks of 48: a last block of 1 or 2 rows (145, 146) is merged."""
+    """Block elimination, blocks of 48: a last block of 1 or 2 rows (50, 97, 145, 146) is
+    merged, and one block left (50) is solved densely."""
     rng = np.random.default_rng(n)
     lower = np.tril(np.triu(rng.uniform(-1.0, 1.0, (n, n)), -3))
     matrix = lower @ lower.T + np.eye(n)  # positive definite, half-bandwidth 6

@@ -222,21 +222,30 @@ class SplineFit:
         self.m, self.q, self.times = m, q, times
         self.span = times[-1] / m
         basis = self.basis(times)
-        design = np.zeros((len(times), m + 3))
-        design[np.arange(len(times))[:, None], basis.columns] = basis.rows
-        design /= math.sqrt(len(times))
         fixed = np.r_[0:3, m : m + 3]
         self.free = np.arange(3, m)
         self.control = np.empty((m + 3, q.shape[1]))
         self.control[:3] = q[0]
         self.control[m:] = q[-1]
-        penalty = np.diff(np.eye(m + 3), n=2, axis=0) / math.sqrt(self.span**3)
-        target = q / math.sqrt(len(times)) - design[:, fixed] @ self.control[fixed]
-        free_design, free_penalty = design[:, self.free], penalty[:, self.free]
-        self.data_normal = free_design.T @ free_design
-        self.penalty_normal = free_penalty.T @ free_penalty
-        self.data_rhs = free_design.T @ target
-        self.penalty_rhs = -free_penalty.T @ (penalty[:, fixed] @ self.control[fixed])
+        # The design matrix has four non-zeros a row and the penalty's second differences
+        # three, so both Gram matrices are sums of small outer products: no dense products
+        # (1.6 ms at 250 control points, 8x that with BLAS on two threads beside a busy core).
+        data = _gram(basis.columns, basis.rows, m + 3) / len(times)
+        second_differences = np.arange(m + 1)[:, None] + np.arange(3)
+        penalty = (
+            _gram(second_differences, np.broadcast_to([1.0, -2.0, 1.0], (m + 1, 3)), m + 3)
+            / self.span**3
+        )
+        d = q.shape[1]
+        flat = (basis.columns[:, :, None] * d + np.arange(d)).ravel()
+        data_q = np.bincount(flat, (basis.rows[:, :, None] * q[:, None, :]).ravel(), (m + 3) * d)
+        free, fixed_control = slice(3, m), self.control[fixed]
+        self.data_normal = data[free, free]
+        self.penalty_normal = penalty[free, free]
+        self.data_rhs = (
+            data_q.reshape(m + 3, d)[free] / len(times) - data[free][:, fixed] @ fixed_control
+        )
+        self.penalty_rhs = -penalty[free][:, fixed] @ fixed_control
 
     def basis(self, times: np.ndarray) -> SplineBasis:
         """The spline's basis at `times` in [0, times[-1]]: its values there for any
@@ -302,6 +311,14 @@ class SplineBasis:
         return SplineBasis(self.columns[times], self.rows[times])
 
 
+def _gram(columns: np.ndarray, weights: np.ndarray, size: int) -> np.ndarray:
+    """(size, size) A^T A of the matrix A whose row i holds `weights[i]` at `columns[i]`
+    ((k, w) each) and zeros elsewhere."""
+    flat = columns[:, :, None] * size + columns[:, None, :]
+    products = weights[:, :, None] * weights[:, None, :]
+    return np.bincount(flat.ravel(), products.ravel(), size * size).reshape(size, size)
+
+
 _HALF_BANDWIDTH = 3
 """Non-zero diagonals on each side of the main one in the fit's normal equations: a cubic
 B-spline's basis functions overlap their three neighbours (the penalty's second
@@ -316,15 +333,16 @@ def solve_banded(
     blocks of `block` rows, each coupled to the next only through a half_bandwidth-square
     corner, so a few small dense solves instead of one of the whole (n^3). Without
     pivoting between the blocks, which a positive definite matrix does not need. On two
-    cores, one BLAS thread: 0.28 ms against 0.68 ms for 244 unknowns and 15 right-hand
-    sides, 0.18 against 0.29 ms for 165; dense below three blocks."""
+    cores: 0.28 ms against 0.68 ms for 244 unknowns and 15 right-hand sides, 0.09 against
+    0.15 ms for 143. Dense for one block: no dense solve is of more than 50 rows, where
+    BLAS on two threads beside a busy core is no slower than on one."""
     if np.ndim(rhs) == 1:
         return solve_banded(matrix, np.reshape(rhs, (-1, 1)), half_bandwidth, block)[:, 0]
     n, half = len(matrix), half_bandwidth
     cuts = [*range(0, n, block), n]
     if cuts[-1] - cuts[-2] < half:  # a last block too thin for its corner: merged
         del cuts[-2]
-    if len(cuts) < 4:
+    if len(cuts) < 3:
         return np.linalg.solve(matrix, rhs)
     width = rhs.shape[1]
     eliminated = []

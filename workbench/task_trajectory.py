@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from workbench.blas import one_blas_thread
 from workbench.curves import Bezier, PiecewiseBezier, SplineFit, segment_demand
 from workbench.scene import Scene, format_pairs
 from workbench.task import PHASES, Phase, TaskPlan
@@ -205,41 +204,40 @@ def build_task_trajectory(
     segments: list[TaskSegment] = []
     checked: dict[Trajectory, TrajectoryVerdict] = {}  # what build_trajectory verified
     uniform = math.nan
-    with one_blas_thread():  # see workbench.blas
-        for phase in phases:
-            if phase.held:
-                built = build_trajectory(scene, phase.path, options, tolerances)
-                if not built.ok:
-                    return TaskTrajectoryResult(
-                        False,
-                        built.reason,
-                        f"{phase.name}: {built.message}",
-                        None,
-                        seconds=time.perf_counter() - started,
-                    )
-                if phase.name == "carry":
-                    uniform = built.uniform_duration_s
-                segments.append(TaskSegment(phase.name, built.trajectory, (1.0, 1.0)))
-                checked[built.trajectory] = TrajectoryVerdict(
-                    True,
+    for phase in phases:
+        if phase.held:
+            built = build_trajectory(scene, phase.path, options, tolerances)
+            if not built.ok:
+                return TaskTrajectoryResult(
+                    False,
                     built.reason,
-                    built.message,
-                    built.max_hand_deviation_m,
-                    built.max_velocity_ratio,
-                    built.max_acceleration_ratio,
+                    f"{phase.name}: {built.message}",
+                    None,
+                    seconds=time.perf_counter() - started,
                 )
-                continue
-            resting = pin.SE3ToXYZQUAT(phase.path.placements[0])
-            q = phase.path.q
-            if phase.name in ("approach", "retreat"):
-                motion = joint_motion(scene, q[0], q[-1], options, via=q[1:-1])
-            else:
-                motion = dense_motion(scene, q, options)
-            if phase.name == "release":
-                segments += _grip_change(phase.name, q[0], (1.0, 0.0), resting, options)
-            segments.append(TaskSegment(phase.name, motion, (0.0, 0.0), resting))
-            if phase.name == "close":
-                segments += _grip_change(phase.name, q[-1], (0.0, 1.0), resting, options)
+            if phase.name == "carry":
+                uniform = built.uniform_duration_s
+            segments.append(TaskSegment(phase.name, built.trajectory, (1.0, 1.0)))
+            checked[built.trajectory] = TrajectoryVerdict(
+                True,
+                built.reason,
+                built.message,
+                built.max_hand_deviation_m,
+                built.max_velocity_ratio,
+                built.max_acceleration_ratio,
+            )
+            continue
+        resting = pin.SE3ToXYZQUAT(phase.path.placements[0])
+        q = phase.path.q
+        if phase.name in ("approach", "retreat"):
+            motion = joint_motion(scene, q[0], q[-1], options, via=q[1:-1])
+        else:
+            motion = dense_motion(scene, q, options)
+        if phase.name == "release":
+            segments += _grip_change(phase.name, q[0], (1.0, 0.0), resting, options)
+        segments.append(TaskSegment(phase.name, motion, (0.0, 0.0), resting))
+        if phase.name == "close":
+            segments += _grip_change(phase.name, q[-1], (0.0, 1.0), resting, options)
     trajectory = TaskTrajectory(tuple(segments))
     verdict = verify_task_trajectory(scene, trajectory, phases, options, tolerances, checked)
     durations = {name: end - start for name, (start, end) in trajectory.phase_times().items()}

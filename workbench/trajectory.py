@@ -23,7 +23,6 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from workbench.blas import one_blas_thread
 from workbench.path import GraspPath
 from workbench.scene import Scene
 from workbench.trajectory_check import verify_trajectory
@@ -72,13 +71,6 @@ def build_trajectory(
 ) -> TrajectoryResult:
     """A timed C2 trajectory through the path's waypoints, as fast as the limits allow,
     checked by `verify_trajectory` (see the module's docstring for the method)."""
-    with one_blas_thread():  # see workbench.blas
-        return _build_trajectory(scene, path, options, tolerances)
-
-
-def _build_trajectory(
-    scene: Scene, path: GraspPath, options: TrajectoryOptions, tolerances: TrajectoryTolerances
-) -> TrajectoryResult:
     started = time.perf_counter()
     problem = _path_problem(scene, path)
     if problem is not None:
