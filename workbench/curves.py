@@ -223,7 +223,8 @@ class SplineFit:
         self.span = times[-1] / m
         basis = self.basis(times)
         fixed = np.r_[0:3, m : m + 3]
-        self.free = np.arange(3, m)
+        self.free = slice(3, m)
+        """The control points the fit solves for (the first and last three are fixed)."""
         self.control = np.empty((m + 3, q.shape[1]))
         self.control[:3] = q[0]
         self.control[m:] = q[-1]
@@ -239,7 +240,7 @@ class SplineFit:
         d = q.shape[1]
         flat = (basis.columns[:, :, None] * d + np.arange(d)).ravel()
         data_q = np.bincount(flat, (basis.rows[:, :, None] * q[:, None, :]).ravel(), (m + 3) * d)
-        free, fixed_control = slice(3, m), self.control[fixed]
+        free, fixed_control = self.free, self.control[fixed]
         self.data_normal = data[free, free]
         self.penalty_normal = penalty[free, free]
         self.data_rhs = (
